@@ -1,0 +1,40 @@
+# hexagen: `make generate` renders the C for AIRFRAME into OUT; `make test` runs every check.
+# The first use creates .venv and installs the project into it.
+
+PYTHON   ?= python3
+VENV     := .venv
+PY       := $(VENV)/bin/python
+AIRFRAME ?= model/airframes/s550.toml
+OUT      ?= generated
+SCENARIO ?= paper-circle
+
+.PHONY: all generate design test verify fly bench clean
+
+all: generate
+
+$(VENV)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(VENV)/bin/pip install --quiet --upgrade pip
+	$(VENV)/bin/pip install --quiet -e '.[test,plot]'
+	touch $@
+
+generate: $(VENV)/.installed
+	$(PY) -m codegen generate --airframe $(AIRFRAME) --out $(OUT)
+
+design: $(VENV)/.installed
+	$(PY) -m codegen design --airframe $(AIRFRAME)
+
+test: $(VENV)/.installed
+	$(PY) -m pytest
+
+verify: $(VENV)/.installed
+	$(PY) -m verify all
+
+fly: $(VENV)/.installed
+	$(PY) -m verify fly --airframe $(AIRFRAME) --scenario $(SCENARIO)
+
+bench: $(VENV)/.installed
+	$(PY) -m verify bench
+
+clean:
+	rm -rf $(VENV) build .pytest_cache

@@ -1,0 +1,205 @@
+"""The offline robust design: from an airframe to one plain, JSON-serialisable `Design`.
+
+airframe ─► linearise at hover ─► discretise ─► split ─► per subsystem: DARE K, Lyapunov P,
+L = BᵀPĀ, γ_max, Theorem 1 margin, residual checks ─► Design.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from codegen import GENERATOR, __version__
+from codegen.discretise import discretise
+from codegen.linearise import linearise_at_hover
+from codegen.riccati import (dare_residual, dlqr, gamma_max, lyapunov, lyapunov_residual,
+                             riccati_difference, spectral_radius, theorem1)
+from codegen.subsystems import split_subsystems
+from model.airframe import Airframe, AirframeError
+from model.allocation import allocation_matrix, rotor_momentum_signs
+from model.design_model import STATE_NAMES, VIRTUAL_INPUTS
+
+RESIDUAL_TOL = 1e-9
+"""Relative DARE / Lyapunov residual above which the design is rejected."""
+
+STABILITY_MARGIN = 1e-9
+"""A closed loop counts as Schur when its spectral radius is below 1 - STABILITY_MARGIN."""
+
+
+@dataclass(frozen=True)
+class SubsystemDesign:
+    name: str
+    states: list[int]
+    state_names: list[str]
+    input: str
+    A: list[list[float]]
+    B: list[list[float]]
+    Q: list[list[float]]
+    R: list[list[float]]
+    X: list[list[float]]  # DARE solution
+    K: list[float]  # LQR gain, u = K e
+    P: list[list[float]]  # Lyapunov solution for Ā = A + BK
+    L: list[float]  # BᵀPĀ
+    gamma: float
+    gamma_max: float | None  # None: no finite bound up to 1e9
+    gamma_limit: float  # largest float32 strictly below gamma_max (the C clamp)
+    robust_gain: list[float]  # K - γL at the design γ
+    eig_lqr: list[list[float]]  # eigenvalues of A + BK as [re, im]
+    eig_robust: list[list[float]]  # eigenvalues of A + B(K - γL)
+    rho_lqr: float
+    rho_robust: float
+    dare_residual: float
+    lyapunov_residual: float
+    riccati_iterations: int
+    P_min_eigenvalue: float
+    theorem1: dict
+
+
+@dataclass(frozen=True)
+class Design:
+    generator: str
+    version: str
+    airframe: dict  # name, path, sha256, description
+    h: float
+    discretisation: str
+    mass: float
+    gravity: float
+    inertia: list[float]
+    rotor_inertia: float
+    max_tilt_rad: float
+    thrust_coefficient: float
+    thrust_min: float
+    thrust_max: float
+    thrust_model_factor: float
+    rotor_channels: list[int]
+    rotor_momentum_signs: list[float]
+    allocation: list[list[float]]  # M, 4 x 6: [T, τx, τy, τz] = M f
+    allocation_pinv: list[list[float]]  # M⁺, 6 x 4
+    wrench_max: list[float]  # |τx|, |τy|, |τz| reachable within the limits about hover, and T max
+    A_continuous: list[list[float]]
+    B_continuous: list[list[float]]
+    subsystems: list[SubsystemDesign]
+
+    def to_json(self) -> str:
+        return json.dumps(asdict(self), indent=2, sort_keys=False, allow_nan=False) + "\n"
+
+    def subsystem(self, name: str) -> SubsystemDesign:
+        return next(s for s in self.subsystems if s.name == name)
+
+
+def display_path(path: str) -> str:
+    """The airframe path as written into generated files: relative to the working folder when
+    inside it, else the file name alone, so that output never holds an absolute path."""
+    p = Path(path)
+    if not p.is_absolute():
+        return p.as_posix()
+    try:
+        return p.resolve().relative_to(Path.cwd().resolve()).as_posix()
+    except ValueError:
+        return p.name
+
+
+def _eig(M: np.ndarray) -> list[list[float]]:
+    ev = np.linalg.eigvals(M)
+    ev = ev[np.lexsort((ev.imag, -np.abs(ev)))]
+    return [[float(e.real), float(e.imag)] for e in ev]
+
+
+def _float32_below(x: float) -> float:
+    f = np.float32(x)
+    if float(f) >= x:
+        f = np.nextafter(f, np.float32(0))
+    return float(f)
+
+
+def design_subsystem(af: Airframe, name: str, A, B, states, input_name) -> SubsystemDesign:
+    """K, P, L, γ range and checks for one subsystem; raises AirframeError on a bad tuning."""
+    t = af.tunings[name]
+    field = f"controller.{name}"
+    try:
+        K, X = dlqr(A, B, t.Q, t.R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise AirframeError(af.path, f"{field}.Q", f"DARE has no stabilising solution ({exc})") from None
+    Abar = A + B @ K
+    rho = spectral_radius(Abar)
+    if not rho < 1 - STABILITY_MARGIN:
+        raise AirframeError(af.path, f"{field}.Q",
+                            f"tuning does not stabilise the subsystem (spectral radius of A + BK "
+                            f"= {rho:.12f}): a mode on the unit circle carries no weight in Q")
+    P = lyapunov(Abar, t.Q)
+    L = B.T @ P @ Abar
+    res_dare = dare_residual(A, B, t.Q, t.R, X)
+    res_lyap = lyapunov_residual(Abar, t.Q, P)
+    p_min = float(np.linalg.eigvalsh(P).min())
+    for what, res in (("DARE", res_dare), ("Lyapunov", res_lyap)):
+        if not res <= RESIDUAL_TOL:
+            raise AirframeError(af.path, field, f"{what} residual {res:.3g} exceeds {RESIDUAL_TOL:g}")
+    if not p_min > 0:
+        raise AirframeError(af.path, f"{field}.Q",
+                            f"Lyapunov solution P is not positive definite (min eigenvalue {p_min:.3g})")
+    gmax = gamma_max(A, B, K, L)
+    if not t.gamma < gmax:
+        raise AirframeError(af.path, f"{field}.gamma",
+                            f"must be < gamma_max = {gmax:.6g} (A + B(K - gamma L) is not Schur "
+                            f"beyond it), got {t.gamma:g}")
+    Arob = A + B @ (K - t.gamma * L)
+    iters = riccati_difference(A, B, t.Q, t.R, X)
+    th = theorem1(t.Q, B, P, L, t.gamma)
+    return SubsystemDesign(
+        name=name, states=list(states), state_names=[STATE_NAMES[i] for i in states],
+        input=input_name, A=A.tolist(), B=B.tolist(), Q=t.Q.tolist(), R=t.R.tolist(),
+        X=X.tolist(), K=K[0].tolist(), P=P.tolist(), L=L[0].tolist(), gamma=t.gamma,
+        gamma_max=None if math.isinf(gmax) else gmax,
+        gamma_limit=_float32_below(gmax) if math.isfinite(gmax) else float(np.finfo(np.float32).max),
+        robust_gain=(K - t.gamma * L)[0].tolist(), eig_lqr=_eig(Abar), eig_robust=_eig(Arob),
+        rho_lqr=rho, rho_robust=spectral_radius(Arob), dare_residual=res_dare,
+        lyapunov_residual=res_lyap, riccati_iterations=iters, P_min_eigenvalue=p_min,
+        theorem1=asdict(th),
+    )
+
+
+def _wrench_max(af: Airframe, M: np.ndarray) -> list[float]:
+    """Largest |τx|, |τy|, |τz| reachable from hover thrusts, and the largest collective thrust.
+
+    For each torque axis, the largest scalar s with M⁺(m g e_T + s e_τ) inside the limits.
+    """
+    Mp = np.linalg.pinv(M)
+    f0 = Mp @ np.array([af.mass * af.gravity, 0, 0, 0])
+    out = []
+    for axis in (1, 2, 3):
+        d = Mp[:, axis]
+        up, down = d > 1e-12, d < -1e-12
+        room = np.concatenate([(af.thrust_max - f0[up]) / d[up], (af.thrust_min - f0[down]) / d[down]])
+        out.append(float(room.min()))
+    out.append(6 * af.thrust_max)
+    return out
+
+
+def build_design(af: Airframe) -> Design:
+    """The whole offline design for one airframe (pure function of the airframe)."""
+    M = allocation_matrix(af)
+    Ac, Bc = linearise_at_hover(af)
+    Ad, Bd = discretise(Ac, Bc, af.h, af.discretisation)
+    subs = []
+    for sp in split_subsystems(Ac, Bc):
+        idx = list(sp.states)
+        subs.append(design_subsystem(af, sp.name, Ad[np.ix_(idx, idx)], Bd[np.ix_(idx, [sp.input])],
+                                     idx, VIRTUAL_INPUTS[sp.input]))
+    return Design(
+        generator=GENERATOR, version=__version__,
+        airframe={"name": af.name, "path": display_path(af.path), "sha256": af.sha256, "description": af.description},
+        h=af.h, discretisation=af.discretisation, mass=af.mass, gravity=af.gravity,
+        inertia=list(af.inertia), rotor_inertia=af.rotor_inertia,
+        max_tilt_rad=math.radians(af.max_tilt_deg), thrust_coefficient=af.thrust_coefficient,
+        thrust_min=af.thrust_min, thrust_max=af.thrust_max,
+        thrust_model_factor=af.thrust_model_factor,
+        rotor_channels=[r.channel for r in af.rotors],
+        rotor_momentum_signs=rotor_momentum_signs(af).tolist(),
+        allocation=M.tolist(), allocation_pinv=np.linalg.pinv(M).tolist(),
+        wrench_max=_wrench_max(af, M),
+        A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
+    )

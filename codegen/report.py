@@ -1,0 +1,56 @@
+"""A readable report of a `Design` (what ``python -m codegen design`` prints)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from codegen.design import Design
+
+TITLES = {"z": "z (altitude)", "psi": "psi (yaw)", "theta": "x-theta", "phi": "y-phi"}
+
+
+def _mat(M, indent: str = "    ") -> str:
+    M = np.atleast_2d(np.asarray(M, dtype=float))
+    return "\n".join(indent + "[" + "  ".join(f"{v: .9g}" for v in row) + "]" for row in M)
+
+
+def _eigs(E) -> str:
+    return ", ".join(f"{re:.6f}{im:+.6f}j" if abs(im) > 0 else f"{re:.6f}" for re, im in E)
+
+
+def format_report(d: Design) -> str:
+    a = d.airframe
+    out = [
+        f"hexagen {d.version} design for airframe {a['name']!r} ({a['path']})",
+        f"  sha256 {a['sha256']}",
+        f"  h = {d.h:g} s, discretisation: {d.discretisation}, mass {d.mass:g} kg, "
+        f"inertia {d.inertia} kg m^2",
+        "",
+        "Allocation M ([T, tau_x, tau_y, tau_z] = M f, rotor order of the airframe file):",
+        _mat(d.allocation),
+        f"Reachable about hover: |tau_x| {d.wrench_max[0]:.4g} N m, |tau_y| {d.wrench_max[1]:.4g} N m, "
+        f"|tau_z| {d.wrench_max[2]:.4g} N m; T max {d.wrench_max[3]:.4g} N",
+    ]
+    for s in d.subsystems:
+        gm = "inf" if s.gamma_max is None else f"{s.gamma_max:.9g}"
+        th = s.theorem1
+        out += [
+            "",
+            f"== subsystem {TITLES[s.name]}: states {s.state_names}, input {s.input}",
+            "  A =", _mat(s.A), "  B =", _mat(s.B),
+            "  Q =", _mat(s.Q), f"  R = {s.R[0][0]:.9g}",
+            "  K (u = K e, DARE) =", _mat([s.K]),
+            "  P (Abar' P Abar - P + Q = 0) =", _mat(s.P),
+            "  L = B' P Abar =", _mat([s.L]),
+            f"  gamma = {s.gamma:.9g}   gamma_max = {gm}   (A + B(K - gamma L) Schur for gamma in [0, gamma_max))",
+            "  K - gamma L =", _mat([s.robust_gain]),
+            f"  eig(A + BK)            = {_eigs(s.eig_lqr)}   rho = {s.rho_lqr:.9f}",
+            f"  eig(A + B(K - gamma L)) = {_eigs(s.eig_robust)}   rho = {s.rho_robust:.9f}",
+            f"  residuals: DARE {s.dare_residual:.2e}, Lyapunov {s.lyapunov_residual:.2e}; "
+            f"min eig P {s.P_min_eigenvalue:.6g}; Riccati difference eq. converged in "
+            f"{s.riccati_iterations} steps",
+            f"  Theorem 1 (spectral norms, D = I): lambda_min(Q) {th['lambda_min_Q']:.6g}, "
+            f"lambda_max(B'PB) {th['lambda_max_BPB']:.6g}, ||L|| {th['norm_L']:.6g}, "
+            f"admissible uncertainty gamma_1 < {th['gamma1_max']:.6g}",
+        ]
+    return "\n".join(out) + "\n"

@@ -1,0 +1,295 @@
+"""Airframe files: load a TOML description of a hexacopter build target and validate it.
+
+Every rule broken is reported as one line ``FILE: FIELD: RULE`` through `AirframeError`;
+nothing is silently defaulted or ignored (unknown keys are errors).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+import numpy as np
+
+SUBSYSTEMS = ("z", "psi", "theta", "phi")
+"""Subsystem names as the airframe file uses them (the paper's z, ψ, x-θ, y-φ)."""
+
+SUBSYSTEM_SIZES = {"z": 2, "psi": 2, "theta": 4, "phi": 4}
+
+
+class AirframeError(ValueError):
+    """A user error in an airframe file: names the file, the field and the rule."""
+
+    def __init__(self, path: str | Path, field: str, rule: str):
+        self.path = str(path)
+        self.field = field
+        self.rule = rule
+        super().__init__(f"{self.path}: {field}: {rule}")
+
+
+@dataclass(frozen=True)
+class Rotor:
+    angle_deg: float  # counter-clockwise from the nose, seen from above
+    spin: str  # "cw" or "ccw", seen from above
+    channel: int  # output channel, 1-based (PX4 motor number)
+
+    @property
+    def spin_sign(self) -> int:
+        """+1 for clockwise (reaction torque along +z), -1 for counter-clockwise."""
+        return 1 if self.spin == "cw" else -1
+
+
+@dataclass(frozen=True)
+class Tuning:
+    Q: np.ndarray
+    R: np.ndarray
+    gamma: float
+
+
+@dataclass(frozen=True)
+class Airframe:
+    path: str  # as given by the user (never absolutised, for reproducible output)
+    name: str
+    sha256: str
+    description: str
+    mass: float
+    inertia: tuple[float, float, float]
+    arm_length: float
+    rotor_inertia: float
+    gravity: float
+    thrust_coefficient: float
+    yaw_coefficient: float
+    thrust_min: float
+    thrust_max: float
+    time_constant: float
+    thrust_model_factor: float
+    drag_area: tuple[float, float, float]
+    air_density: float
+    rotors: tuple[Rotor, ...]
+    h: float
+    discretisation: str
+    max_tilt_deg: float
+    tunings: dict[str, Tuning]
+
+    @property
+    def omega_max(self) -> float:
+        return math.sqrt(self.thrust_max / self.thrust_coefficient)
+
+    @property
+    def omega_min(self) -> float:
+        return math.sqrt(self.thrust_min / self.thrust_coefficient)
+
+
+_SCHEMA: dict[str, dict[str, str]] = {
+    "airframe": {"name": "str", "description": "str"},
+    "vehicle": {
+        "mass": "pos",
+        "inertia": "vec3pos",
+        "arm_length": "pos",
+        "rotor_inertia": "nonneg",
+        "gravity": "pos",
+    },
+    "motor": {
+        "thrust_coefficient": "pos",
+        "yaw_coefficient": "pos",
+        "thrust_min": "nonneg",
+        "thrust_max": "pos",
+        "time_constant": "nonneg",
+        "thrust_model_factor": "unit",
+    },
+    "aerodynamics": {"drag_area": "vec3nonneg", "air_density": "nonneg"},
+    "controller": {
+        "h": "pos",
+        "discretisation": "str",
+        "max_tilt_deg": "pos",
+        "z": "table",
+        "psi": "table",
+        "theta": "table",
+        "phi": "table",
+    },
+}
+_TUNING_KEYS = {"Q", "R", "gamma"}
+_ROTOR_KEYS = {"angle_deg", "spin", "channel"}
+
+
+class _Checker:
+    def __init__(self, path: str):
+        self.path = path
+
+    def fail(self, field: str, rule: str) -> AirframeError:
+        return AirframeError(self.path, field, rule)
+
+    def table(self, data: object, field: str, keys: set[str]) -> dict:
+        if not isinstance(data, dict):
+            raise self.fail(field, "must be a table")
+        for key in sorted(set(data) - keys):
+            raise self.fail(f"{field}.{key}" if field else key, "unknown key")
+        for key in sorted(keys - set(data)):
+            raise self.fail(f"{field}.{key}" if field else key, "missing required key")
+        return data
+
+    def number(self, value: object, field: str) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(field, f"must be a number, got {type(value).__name__}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.fail(field, "must be finite")
+        return value
+
+    def kind(self, value: object, field: str, kind: str):
+        if kind == "str":
+            if not isinstance(value, str):
+                raise self.fail(field, f"must be a string, got {type(value).__name__}")
+            return value
+        if kind.startswith("vec3"):
+            if not isinstance(value, list) or len(value) != 3:
+                raise self.fail(field, "must be a list of 3 numbers")
+            return tuple(self.kind(v, f"{field}[{i}]", kind[4:]) for i, v in enumerate(value))
+        x = self.number(value, field)
+        if kind == "pos" and not x > 0:
+            raise self.fail(field, f"must be > 0, got {x:g}")
+        if kind == "nonneg" and not x >= 0:
+            raise self.fail(field, f"must be >= 0, got {x:g}")
+        if kind == "unit" and not 0 <= x <= 1:
+            raise self.fail(field, f"must be in [0, 1], got {x:g}")
+        return x
+
+    def weight(self, value: object, field: str, n: int) -> np.ndarray:
+        """A weight matrix: a list of n numbers (the diagonal) or an n x n list of lists."""
+        if isinstance(value, (int, float)) and not isinstance(value, bool) and n == 1:
+            value = [value]
+        if not isinstance(value, list) or len(value) != n:
+            raise self.fail(field, f"must be a list of {n} numbers (diagonal) or {n}x{n} rows")
+        if all(isinstance(row, list) for row in value):
+            rows = []
+            for i, row in enumerate(value):
+                if len(row) != n:
+                    raise self.fail(f"{field}[{i}]", f"must have {n} entries")
+                rows.append([self.number(v, f"{field}[{i}][{j}]") for j, v in enumerate(row)])
+            M = np.array(rows)
+        else:
+            M = np.diag([self.number(v, f"{field}[{i}]") for i, v in enumerate(value)])
+        if not np.allclose(M, M.T, rtol=0, atol=1e-12 * max(1.0, np.abs(M).max())):
+            raise self.fail(field, "must be symmetric")
+        lam_min = float(np.linalg.eigvalsh(M).min())
+        if lam_min < -1e-12 * max(1.0, np.abs(M).max()):
+            raise self.fail(field, f"must be positive semi-definite (smallest eigenvalue {lam_min:.3g})")
+        return M
+
+
+def _read_toml(path: Path) -> dict:
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise AirframeError(path, "(file)", "no such file") from None
+    except OSError as exc:
+        raise AirframeError(path, "(file)", f"cannot be read ({exc.strerror})") from None
+    try:
+        return tomllib.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise AirframeError(path, "(file)", "must be UTF-8 text") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise AirframeError(path, "(syntax)", f"invalid TOML: {exc}") from None
+
+
+def load_airframe(path: str | Path) -> Airframe:
+    """Load and validate an airframe file.
+
+    Checks types, ranges and finiteness of every field and rejects unknown keys. Rules that
+    need the model (allocation rank, stabilisability, γ < γ_max) are checked by the later
+    stages, which raise `AirframeError` naming the same file and field.
+    """
+    path = Path(path)
+    data = _read_toml(path)
+    ck = _Checker(str(path))
+    top = set(_SCHEMA) | {"rotor"}
+    ck.table(data, "", top)
+    sec = {}
+    for name, fields in _SCHEMA.items():
+        t = ck.table(data[name], name, set(fields))
+        sec[name] = {k: (t[k] if kind == "table" else ck.kind(t[k], f"{name}.{k}", kind))
+                     for k, kind in fields.items()}
+
+    rotors_raw = data["rotor"]
+    if not isinstance(rotors_raw, list) or len(rotors_raw) != 6:
+        raise ck.fail("rotor", "must be an array of exactly 6 [[rotor]] tables")
+    rotors = []
+    for i, r in enumerate(rotors_raw):
+        f = f"rotor[{i + 1}]"
+        ck.table(r, f, _ROTOR_KEYS)
+        angle = ck.number(r["angle_deg"], f"{f}.angle_deg")
+        if not -360.0 <= angle <= 360.0:
+            raise ck.fail(f"{f}.angle_deg", f"must be in [-360, 360], got {angle:g}")
+        spin = r["spin"]
+        if spin not in ("cw", "ccw"):
+            raise ck.fail(f"{f}.spin", f"must be \"cw\" or \"ccw\", got {spin!r}")
+        ch = r["channel"]
+        if isinstance(ch, bool) or not isinstance(ch, int) or not 1 <= ch <= 6:
+            raise ck.fail(f"{f}.channel", f"must be an integer in 1..6, got {ch!r}")
+        rotors.append(Rotor(angle, spin, ch))
+    channels = [r.channel for r in rotors]
+    if sorted(channels) != list(range(1, 7)):
+        raise ck.fail("rotor.channel", f"must use each output channel 1..6 once, got {channels}")
+
+    veh, mot, aero, ctl = sec["vehicle"], sec["motor"], sec["aerodynamics"], sec["controller"]
+    if mot["thrust_min"] >= mot["thrust_max"]:
+        raise ck.fail("motor.thrust_min", "must be < motor.thrust_max")
+    if 6 * mot["thrust_max"] <= veh["mass"] * veh["gravity"]:
+        raise ck.fail("motor.thrust_max", "six rotors at full thrust cannot lift the vehicle (6 thrust_max <= m g)")
+    if 6 * mot["thrust_min"] >= veh["mass"] * veh["gravity"]:
+        raise ck.fail("motor.thrust_min", "six rotors at minimum thrust already exceed the weight (6 thrust_min >= m g)")
+    if ctl["discretisation"] not in ("euler", "zoh"):
+        raise ck.fail("controller.discretisation", f"must be \"euler\" or \"zoh\", got {ctl['discretisation']!r}")
+    if not ctl["max_tilt_deg"] < 90:
+        raise ck.fail("controller.max_tilt_deg", f"must be in (0, 90), got {ctl['max_tilt_deg']:g}")
+    if ctl["h"] > 1.0:
+        raise ck.fail("controller.h", f"must be <= 1 s (a sample period), got {ctl['h']:g}")
+    Ix, Iy, Iz = veh["inertia"]
+    if Ix + Iy < Iz or Iy + Iz < Ix or Ix + Iz < Iy:
+        raise ck.fail("vehicle.inertia", "principal moments must satisfy the triangle inequality (Ix + Iy >= Iz, ...)")
+
+    tunings = {}
+    for name in SUBSYSTEMS:
+        f = f"controller.{name}"
+        t = ck.table(ctl[name], f, _TUNING_KEYS)
+        n = SUBSYSTEM_SIZES[name]
+        Q = ck.weight(t["Q"], f"{f}.Q", n)
+        Rm = ck.weight(t["R"], f"{f}.R", 1)
+        if not Rm[0, 0] > 0:
+            raise ck.fail(f"{f}.R", f"must be > 0 (positive definite), got {Rm[0, 0]:g}")
+        gamma = ck.number(t["gamma"], f"{f}.gamma")
+        if gamma < 0:
+            raise ck.fail(f"{f}.gamma", f"must be >= 0, got {gamma:g}")
+        tunings[name] = Tuning(Q, Rm, gamma)
+
+    return Airframe(
+        path=str(path),
+        name=sec["airframe"]["name"],
+        sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+        description=sec["airframe"]["description"],
+        mass=veh["mass"],
+        inertia=veh["inertia"],
+        arm_length=veh["arm_length"],
+        rotor_inertia=veh["rotor_inertia"],
+        gravity=veh["gravity"],
+        thrust_coefficient=mot["thrust_coefficient"],
+        yaw_coefficient=mot["yaw_coefficient"],
+        thrust_min=mot["thrust_min"],
+        thrust_max=mot["thrust_max"],
+        time_constant=mot["time_constant"],
+        thrust_model_factor=mot["thrust_model_factor"],
+        drag_area=aero["drag_area"],
+        air_density=aero["air_density"],
+        rotors=tuple(rotors),
+        h=ctl["h"],
+        discretisation=ctl["discretisation"],
+        max_tilt_deg=ctl["max_tilt_deg"],
+        tunings=tunings,
+    )
