@@ -163,8 +163,6 @@ class _Checker:
 
     def weight(self, value: object, field: str, n: int) -> np.ndarray:
         """A weight matrix: a list of n numbers (the diagonal) or an n x n list of lists."""
-        if isinstance(value, (int, float)) and not isinstance(value, bool) and n == 1:
-            value = [value]
         if not isinstance(value, list) or len(value) != n:
             raise self.fail(field, f"must be a list of {n} numbers (diagonal) or {n}x{n} rows")
         if all(isinstance(row, list) for row in value):
@@ -261,9 +259,10 @@ def load_airframe(path: str | Path) -> Airframe:
         t = ck.table(ctl[name], f, _TUNING_KEYS)
         n = SUBSYSTEM_SIZES[name]
         Q = ck.weight(t["Q"], f"{f}.Q", n)
-        Rm = ck.weight(t["R"], f"{f}.R", 1)
-        if not Rm[0, 0] > 0:
-            raise ck.fail(f"{f}.R", f"must be > 0 (positive definite), got {Rm[0, 0]:g}")
+        r = ck.number(t["R"], f"{f}.R")
+        if not r > 0:
+            raise ck.fail(f"{f}.R", f"must be > 0 (positive definite), got {r:g}")
+        Rm = np.array([[r]])
         gamma = ck.number(t["gamma"], f"{f}.gamma")
         if gamma < 0:
             raise ck.fail(f"{f}.gamma", f"must be >= 0, got {gamma:g}")

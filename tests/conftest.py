@@ -1,0 +1,50 @@
+"""Shared fixtures: the shipped airframes and their designs, built once per session."""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+AIRFRAMES = ROOT / "model" / "airframes"
+AIRFRAME_NAMES = ("paper-sim", "s550", "typhoon-h480")
+
+
+@pytest.fixture(autouse=True, scope="session")
+def _run_from_root():
+    """Paths in generated files are relative to the project root, as `make` runs them."""
+    old = os.getcwd()
+    os.chdir(ROOT)
+    yield
+    os.chdir(old)
+
+
+def airframe_path(name: str) -> str:
+    return f"model/airframes/{name}.toml"
+
+
+@pytest.fixture(scope="session")
+def airframes():
+    from model.airframe import load_airframe
+
+    return {n: load_airframe(airframe_path(n)) for n in AIRFRAME_NAMES}
+
+
+@pytest.fixture(scope="session")
+def designs(airframes):
+    from codegen.design import build_design
+
+    return {n: build_design(af) for n, af in airframes.items()}
+
+
+def require_tool(tool: str, install: str) -> str:
+    """Path of `tool`, or skip with the install line; in CI (HEXAGEN_REQUIRE_TOOLCHAINS) fail."""
+    path = shutil.which(tool)
+    if path is None:
+        if os.environ.get("HEXAGEN_REQUIRE_TOOLCHAINS"):
+            pytest.fail(f"{tool} is required in CI: {install}")
+        pytest.skip(f"{tool} not found: {install}")
+    return path
