@@ -75,11 +75,14 @@ class Design:
     thrust_min: float
     thrust_max: float
     thrust_model_factor: float
+    rotor_angles_deg: list[float]
+    rotor_spins: list[str]
     rotor_channels: list[int]
     rotor_momentum_signs: list[float]
     allocation: list[list[float]]  # M, 4 x 6: [T, τx, τy, τz] = M f
     allocation_pinv: list[list[float]]  # M⁺, 6 x 4
-    wrench_max: list[float]  # |τx|, |τy|, |τz| reachable within the limits about hover, and T max
+    torque_limit: list[float]  # max |τx|, |τy|, |τz| any rotor thrusts within the limits can give
+    thrust_direction: list[float]  # d = M⁺ e_T, rotor thrusts per newton of collective thrust
     A_continuous: list[list[float]]
     B_continuous: list[list[float]]
     subsystems: list[SubsystemDesign]
@@ -162,26 +165,31 @@ def design_subsystem(af: Airframe, name: str, A, B, states, input_name) -> Subsy
     )
 
 
-def _wrench_max(af: Airframe, M: np.ndarray) -> list[float]:
-    """Largest |τx|, |τy|, |τz| reachable from hover thrusts, and the largest collective thrust.
+def _torque_limit(af: Airframe, M: np.ndarray) -> list[float]:
+    """max over f in [f_min, f_max]^6 of |M_a f| for each torque axis a (a box LP, closed form)."""
+    lim = []
+    for row in M[1:]:
+        hi = np.where(row > 0, row * af.thrust_max, row * af.thrust_min).sum()
+        lo = np.where(row > 0, row * af.thrust_min, row * af.thrust_max).sum()
+        lim.append(float(max(hi, -lo)))
+    return lim
 
-    For each torque axis, the largest scalar s with M⁺(m g e_T + s e_τ) inside the limits.
-    """
-    Mp = np.linalg.pinv(M)
-    f0 = Mp @ np.array([af.mass * af.gravity, 0, 0, 0])
-    out = []
-    for axis in (1, 2, 3):
-        d = Mp[:, axis]
-        up, down = d > 1e-12, d < -1e-12
-        room = np.concatenate([(af.thrust_max - f0[up]) / d[up], (af.thrust_min - f0[down]) / d[down]])
-        out.append(float(room.min()))
-    out.append(6 * af.thrust_max)
-    return out
+
+def _thrust_direction(af: Airframe, Mp: np.ndarray) -> np.ndarray:
+    """d = M⁺ e_T; the mixer needs every rotor to share collective thrust (dᵢ > 0) and the
+    pure-thrust range [f_min/dᵢ, f_max/dᵢ] of all rotors to overlap."""
+    d = Mp[:, 0]
+    if not np.all(d > 1e-9):
+        raise AirframeError(af.path, "rotor", "collective thrust must load every rotor (M⁺ e_T > 0)")
+    if np.max(af.thrust_min / d) > np.min(af.thrust_max / d):
+        raise AirframeError(af.path, "rotor", "pure collective thrust cannot keep every rotor inside its limits")
+    return d
 
 
 def build_design(af: Airframe) -> Design:
     """The whole offline design for one airframe (pure function of the airframe)."""
     M = allocation_matrix(af)
+    Mp = np.linalg.pinv(M)
     Ac, Bc = linearise_at_hover(af)
     Ad, Bd = discretise(Ac, Bc, af.h, af.discretisation)
     subs = []
@@ -197,9 +205,11 @@ def build_design(af: Airframe) -> Design:
         max_tilt_rad=math.radians(af.max_tilt_deg), thrust_coefficient=af.thrust_coefficient,
         thrust_min=af.thrust_min, thrust_max=af.thrust_max,
         thrust_model_factor=af.thrust_model_factor,
+        rotor_angles_deg=[r.angle_deg for r in af.rotors],
+        rotor_spins=[r.spin for r in af.rotors],
         rotor_channels=[r.channel for r in af.rotors],
         rotor_momentum_signs=rotor_momentum_signs(af).tolist(),
-        allocation=M.tolist(), allocation_pinv=np.linalg.pinv(M).tolist(),
-        wrench_max=_wrench_max(af, M),
+        allocation=M.tolist(), allocation_pinv=Mp.tolist(),
+        torque_limit=_torque_limit(af, M), thrust_direction=_thrust_direction(af, Mp).tolist(),
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
     )

@@ -28,8 +28,8 @@ def format_report(d: Design) -> str:
         "",
         "Allocation M ([T, tau_x, tau_y, tau_z] = M f, rotor order of the airframe file):",
         _mat(d.allocation),
-        f"Reachable about hover: |tau_x| {d.wrench_max[0]:.4g} N m, |tau_y| {d.wrench_max[1]:.4g} N m, "
-        f"|tau_z| {d.wrench_max[2]:.4g} N m; T max {d.wrench_max[3]:.4g} N",
+        f"Torque limits (any rotor thrusts in [{d.thrust_min:g}, {d.thrust_max:g}] N): |tau_x| "
+        f"{d.torque_limit[0]:.4g}, |tau_y| {d.torque_limit[1]:.4g}, |tau_z| {d.torque_limit[2]:.4g} N m",
     ]
     for s in d.subsystems:
         gm = "inf" if s.gamma_max is None else f"{s.gamma_max:.9g}"

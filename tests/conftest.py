@@ -48,3 +48,16 @@ def require_tool(tool: str, install: str) -> str:
             pytest.fail(f"{tool} is required in CI: {install}")
         pytest.skip(f"{tool} not found: {install}")
     return path
+
+
+@pytest.fixture(scope="session")
+def generated_dirs(designs, tmp_path_factory):
+    """Each shipped airframe rendered into its own folder (s550 is also golden-checked)."""
+    from codegen.render import generate
+
+    out = {}
+    for name, d in designs.items():
+        folder = tmp_path_factory.mktemp(f"gen-{name}")
+        generate(d, folder / "out")
+        out[name] = folder / "out"
+    return out

@@ -1,0 +1,153 @@
+"""Render a `Design` into C through the Jinja2 templates; write the output folder atomically."""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import jinja2
+import numpy as np
+
+from codegen.design import Design
+from codegen.report import TITLES
+
+TEMPLATE_DIR = Path(__file__).resolve().parent.parent / "templates"
+
+RENDER_LIST: tuple[tuple[str, str], ...] = (
+    ("hexa_common.h.j2", "hexa_common.h"),
+    ("hexa_controller.h.j2", "hexa_controller.h"),
+    ("hexa_controller.c.j2", "hexa_controller.c"),
+    ("hexa_mixer.h.j2", "hexa_mixer.h"),
+    ("hexa_mixer.c.j2", "hexa_mixer.c"),
+    ("CMakeLists.txt.j2", "CMakeLists.txt"),
+    ("px4_CMakeLists.txt.j2", "px4/CMakeLists.txt"),
+)
+"""Every generated file but design.json: (template, output name)."""
+
+INPUT_LIMITS = {
+    "position": 1.0e5,  # m: beyond this a position estimate is a fault, not a flight
+    "velocity": 1.0e3,  # m/s
+    "accel": 1.0e3,  # m/s^2, feed-forward
+    "angle": 1.0e3,  # rad: angles may wind up, a thousand radians cannot be an estimate
+    "rate": 1.0e3,  # rad/s
+    "rotor_momentum": 1.0e6,  # rad/s
+    "mixer_input": 1.0e6,  # N, N m
+}
+
+
+def c_float(x: float) -> str:
+    """A float32 C literal that round-trips: 9 significant digits and an ``f`` suffix."""
+    x = float(x)
+    if not math.isfinite(x):
+        raise ValueError(f"non-finite constant {x!r} cannot be emitted")
+    f = np.float32(x)
+    if abs(float(f)) == 0.0:
+        return "0.0f"
+    s = f"{float(f):.9g}"
+    if "e" not in s and "." not in s:
+        s += ".0"
+    assert np.float32(float(s)) == f
+    return s + "f"
+
+
+def _environment() -> jinja2.Environment:
+    env = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(str(TEMPLATE_DIR)),
+        undefined=jinja2.StrictUndefined,
+        keep_trailing_newline=True,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        autoescape=False,
+    )
+    env.filters["c_float"] = c_float
+    return env
+
+
+def context(d: Design) -> dict:
+    """The plain values the templates receive."""
+    major, minor, patch = (int(p) for p in d.version.split("."))
+    return {
+        "generator": d.generator,
+        "version": d.version,
+        "version_int": major * 10000 + minor * 100 + patch,
+        "airframe": d.airframe,
+        "airframe_id": "0x" + d.airframe["sha256"][:8],
+        "h": d.h,
+        "mass": d.mass,
+        "gravity": d.gravity,
+        "inertia": d.inertia,
+        "rotor_inertia": d.rotor_inertia,
+        "max_tilt_deg": f"{math.degrees(d.max_tilt_rad):g}",
+        "cos_max_tilt": math.cos(d.max_tilt_rad),
+        "pi": math.pi,
+        "two_pi": 2 * math.pi,
+        "hover_thrust": d.mass * d.gravity,
+        "thrust_total_min": 6 * d.thrust_min,
+        "thrust_total_max": 6 * d.thrust_max,
+        "torque_limit": d.torque_limit,
+        "limits": INPUT_LIMITS,
+        "subsystems": [
+            {"name": s.name, "NAME": s.name.upper(), "title": TITLES[s.name], "n": len(s.states),
+             "states": s.states, "state_names": s.state_names, "input": s.input,
+             "K": s.K, "L": s.L, "gamma": s.gamma, "gamma_limit": s.gamma_limit}
+            for s in d.subsystems
+        ],
+        "thrust_min": d.thrust_min,
+        "thrust_max": d.thrust_max,
+        "thrust_coefficient": d.thrust_coefficient,
+        "thrust_model_factor": d.thrust_model_factor,
+        "omega_max": math.sqrt(d.thrust_max / d.thrust_coefficient),
+        "pinv": d.allocation_pinv,
+        "channels0": [c - 1 for c in d.rotor_channels],
+        "momentum_signs": d.rotor_momentum_signs,
+        "rotors": [{"angle": f"{a:g}", "spin": sp, "channel": c}
+                   for a, sp, c in zip(d.rotor_angles_deg, d.rotor_spins, d.rotor_channels)],
+    }
+
+
+def render(d: Design) -> dict[str, str]:
+    """All generated files as {relative name: text}."""
+    env = _environment()
+    ctx = context(d)
+    files = {out: env.get_template(tpl).render(ctx) for tpl, out in RENDER_LIST}
+    files["design.json"] = d.to_json()
+    return files
+
+
+def write_tree(files: dict[str, str], out: str | Path) -> None:
+    """Replace folder `out` with exactly `files`, whole or not at all.
+
+    The files are written into a fresh sibling folder first; only when all of them are
+    written is the old folder moved aside and the new one renamed into place.
+    """
+    out = Path(out)
+    parent = out.parent if str(out.parent) else Path(".")
+    parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.new-", dir=parent))
+    try:
+        for name, text in sorted(files.items()):
+            path = tmp / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(text, encoding="utf-8", newline="\n")
+        os.chmod(tmp, 0o755)
+        old = None
+        if out.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
+            os.rmdir(old)
+            os.rename(out, old)
+        os.rename(tmp, out)
+        if old is not None:
+            shutil.rmtree(old)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def generate(d: Design, out: str | Path) -> list[str]:
+    """Render `d` and replace folder `out` with the result; returns the file names."""
+    files = render(d)
+    write_tree(files, out)
+    return sorted(files)
