@@ -1,0 +1,81 @@
+"""Compile gates: PX4's warning flags on gcc and clang, Cortex-M4F with no double-precision
+helpers, cppcheck. Missing tools skip with the install line (CI installs all and fails)."""
+
+import re
+import subprocess
+
+import pytest
+
+from conftest import AIRFRAME_NAMES, require_tool
+from verify.build import STRICT_FLAGS
+
+SOURCES = ("hexa_controller.c", "hexa_mixer.c")
+ARM_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os"]
+LIBM_FLOAT = {"sinf", "cosf", "sqrtf", "floorf", "fabsf", "fmodf", "tanf", "atan2f"}
+
+
+def run(cmd, cwd):
+    r = subprocess.run(cmd, cwd=cwd, capture_output=True, text=True)
+    assert r.returncode == 0, f"{' '.join(map(str, cmd))}\n{r.stdout}{r.stderr}"
+    assert r.stderr == "", r.stderr  # not even a note
+    return r.stdout
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+@pytest.mark.parametrize("cc", ["gcc", "clang"])
+def test_host_compilers_px4_flags(generated_dirs, tmp_path, name, cc):
+    exe = require_tool(cc, "apt-get install gcc clang")
+    for src in SOURCES:
+        for opt in ("-O0", "-O2"):
+            run([exe, *STRICT_FLAGS, opt, "-c", src, "-o", str(tmp_path / f"{src}{opt}.o")],
+                generated_dirs[name])
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_headers_compile_as_cpp(generated_dirs, tmp_path, name):
+    """extern "C" guards: the headers are usable from PX4's C++ modules."""
+    exe = require_tool("g++", "apt-get install g++")
+    src = tmp_path / "use.cpp"
+    src.write_text('#include "hexa_controller.h"\n#include "hexa_mixer.h"\n'
+                   "int main() { hexa_controller_config_t c; return hexa_controller_config_init(&c); }\n")
+    run([exe, "-std=c++14", "-Wall", "-Wextra", "-Werror", "-I", str(generated_dirs[name]), "-c",
+         str(src), "-o", str(tmp_path / "use.o")], tmp_path)
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_cortex_m4f_single_precision_only(generated_dirs, tmp_path, name):
+    gcc = require_tool("arm-none-eabi-gcc", "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
+    nm = require_tool("arm-none-eabi-nm", "apt-get install binutils-arm-none-eabi")
+    objs = []
+    for src in SOURCES:
+        obj = tmp_path / f"{src}.o"
+        run([gcc, *STRICT_FLAGS, *ARM_FLAGS, "-c", src, "-o", str(obj)], generated_dirs[name])
+        objs.append(str(obj))
+    symbols = run([nm, *objs], tmp_path)
+    assert not re.search(r"__aeabi_[a-z]*d|__aeabi_d|__.*df[23]", symbols), symbols
+    undefined = set(run([nm, "-u", *objs], tmp_path).split()) - {"U"} - {o + ":" for o in objs}
+    assert undefined <= LIBM_FLOAT, undefined
+    # The FPU is used: hardware single-precision instructions, no soft-float calls.
+    dis = run([gcc.replace("gcc", "objdump"), "-d", objs[0]], tmp_path)
+    assert "vmul.f32" in dis and "vmul.f64" not in dis
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_cppcheck_clean(generated_dirs, name):
+    exe = require_tool("cppcheck", "apt-get install cppcheck")
+    out = subprocess.run([exe, "--enable=warning,style,performance,portability", "--std=c99",
+                          "--error-exitcode=1", "--quiet", "--inline-suppr", "."],
+                         cwd=generated_dirs[name], capture_output=True, text=True)
+    assert out.returncode == 0 and out.stderr == "", out.stderr
+
+
+def test_version_guard_refuses_mixed_headers(generated_dirs, tmp_path):
+    """hexa_mixer.h of one airframe with hexa_common.h of another does not compile."""
+    exe = require_tool("gcc", "apt-get install gcc")
+    mixed = tmp_path / "mixed"
+    mixed.mkdir()
+    (mixed / "hexa_common.h").write_bytes((generated_dirs["s550"] / "hexa_common.h").read_bytes())
+    (mixed / "hexa_mixer.h").write_bytes((generated_dirs["typhoon-h480"] / "hexa_mixer.h").read_bytes())
+    (mixed / "t.c").write_text('#include "hexa_mixer.h"\n')
+    r = subprocess.run([exe, "-std=c99", "-c", "t.c", "-o", "t.o"], cwd=mixed, capture_output=True, text=True)
+    assert r.returncode != 0 and "generated for another airframe" in r.stderr

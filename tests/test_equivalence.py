@@ -1,0 +1,187 @@
+"""The C controller and mixer against the float64 NumPy reference of verify/reference.py.
+
+Tolerance (float32 rounding): every output must satisfy |c - ref| <= 64 ε · scale with
+ε = 2⁻²⁴, where `scale` is the running-error magnitude the reference propagates (the same
+expression with absolute values). Each output is a chain of at most 12-term sums and ~6
+further operations and one cosf/sinf (≤ 2 ulp), each contributing at most one ε of its own
+magnitude (Higham, γ_n = nε/(1 - nε)), and constants rounded once to float32: < 32 ε·scale.
+The factor 64 leaves a factor two. Rotor speeds and commands inherit the thrust bound
+through √ and the concave thrust-curve inverse u(·): |√a - √b| ≤ √|a - b|,
+|u(a) - u(b)| ≤ u(|a - b|).
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from conftest import AIRFRAME_NAMES
+from verify import reference
+from verify.cbind import Generated
+
+EPS = 2.0**-24
+N = 10_000
+
+
+def f32(x):
+    return np.float32(x).astype(np.float64)
+
+
+@pytest.fixture(scope="module")
+def built(generated_dirs):
+    return {n: Generated(folder) for n, folder in generated_dirs.items()}
+
+
+def random_case(rng, d):
+    x = f32(np.concatenate([[rng.uniform(-50, 50), rng.uniform(-10, 10), rng.uniform(-50, 50),
+                              rng.uniform(-10, 10), rng.uniform(-5, 60), rng.uniform(-10, 10)],
+                             [rng.uniform(-0.9, 0.9), rng.uniform(-4, 4), rng.uniform(-0.9, 0.9),
+                              rng.uniform(-4, 4), rng.uniform(-math.pi, math.pi), rng.uniform(-4, 4)]]))
+    ref = {"position": f32(rng.uniform(-50, 50, 3)), "velocity": f32(rng.uniform(-10, 10, 3)),
+           "acceleration": f32(rng.uniform(-5, 5, 3) * (rng.random() < 0.7)),
+           "yaw": float(f32(rng.uniform(-math.pi, math.pi))), "yaw_rate": float(f32(rng.uniform(-2, 2)))}
+    om = float(f32(rng.uniform(-1, 1) * 2 * math.sqrt(d["thrust_max"] / d["thrust_coefficient"])))
+    gmax = [s["gamma_max"] for s in d["subsystems"]]
+    gamma = f32([rng.uniform(0, 1.2 * g) for g in gmax])  # also beyond γ_max: clamped
+    return x, ref, om, gamma
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_controller_matches_float64_reference(built, designs, name):
+    from dataclasses import asdict
+
+    d = asdict(designs[name])
+    g = built[name]
+    cfg = g.config()
+    rng = np.random.default_rng(10 + AIRFRAME_NAMES.index(name))
+    worst = 0.0
+    for _ in range(N):
+        x, ref, om, gamma = random_case(rng, d)
+        for i, gm in enumerate(gamma):
+            cfg.gamma[i] = gm
+        status, out = g.controller(cfg, x, ref, om)
+        assert status in (0, 1)
+        want, _, scale = reference.controller(d, gamma, x, ref, om)
+        got = np.array([out.wrench.thrust, *out.wrench.torque])
+        err = np.abs(got - want) / (64 * EPS * scale + 1e-30)
+        worst = max(worst, float(err.max()))
+        assert np.all(err <= 1), (x, ref, om, gamma, got, want)
+    print(f"{name}: worst controller error {worst:.3f} of the bound")
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_mixer_matches_float64_reference(built, designs, name):
+    from dataclasses import asdict
+
+    d = asdict(designs[name])
+    g = built[name]
+    rng = np.random.default_rng(20 + AIRFRAME_NAMES.index(name))
+    Tmax = 6 * d["thrust_max"]
+    lim = np.array(d["torque_limit"])
+    Mp = np.abs(np.array(d["allocation_pinv"]))
+    for _ in range(N):
+        w = f32([rng.uniform(-0.1, 1.2) * Tmax, *(rng.uniform(-1.5, 1.5, 3) * lim * rng.random())])
+        status, out = g.mixer(w[0], w[1:])
+        assert status in (0, 1)
+        f, omega, cmd, om_sum, flags = reference.mixer(d, w)
+        tol_f = 64 * EPS * (Mp @ np.abs(w) + d["thrust_max"])
+        np.testing.assert_array_less(np.abs(np.array(out.thrust) - f), tol_f + 1e-30)
+        tol_w = np.sqrt(tol_f / d["thrust_coefficient"]) + 64 * EPS * omega
+        np.testing.assert_array_less(np.abs(np.array(out.omega) - omega), tol_w + 1e-30)
+        tol_u = reference.thrust_curve_inverse(tol_f / d["thrust_max"], d["thrust_model_factor"]) + 64 * EPS
+        chan = np.array(d["rotor_channels"]) - 1
+        np.testing.assert_array_less(np.abs(np.array(out.command)[chan] - cmd[chan]), tol_u + 1e-30)
+        assert abs(out.rotor_momentum - om_sum) <= tol_w.sum() + 64 * EPS * np.abs(omega).sum()
+        assert np.all(np.array(out.thrust) >= d["thrust_min"]) and np.all(np.array(out.thrust) <= d["thrust_max"])
+        assert np.all((np.array(out.command) >= 0) & (np.array(out.command) <= 1))
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_hover_gives_equal_thrusts_summing_to_mg(built, designs, name):
+    d = designs[name]
+    g = built[name]
+    x = np.zeros(12)
+    x[4] = 3.0
+    ref = {"position": [0, 0, 3.0], "velocity": [0, 0, 0], "acceleration": [0, 0, 0], "yaw": 0.0, "yaw_rate": 0.0}
+    status, out = g.controller(g.config(), x, ref, 0.0)
+    assert status == 0
+    mg = d.mass * d.gravity
+    assert out.wrench.thrust == pytest.approx(mg, rel=2e-7)  # m and g rounded to float32
+    assert list(out.wrench.torque) == [0.0, 0.0, 0.0]
+    status, mix = g.mixer(out.wrench.thrust, out.wrench.torque)
+    assert status == 0 and mix.saturation == 0
+    np.testing.assert_allclose(mix.thrust, mg / 6, rtol=1e-6)
+    assert sum(mix.thrust) == pytest.approx(mg, rel=1e-6)
+    np.testing.assert_allclose(mix.omega, math.sqrt(mg / 6 / d.thrust_coefficient), rtol=1e-6)
+
+
+def test_pure_roll_torque_gives_eq3_pattern(built, designs):
+    """Paper geometry: τφ = l cos30° (f1 + f5 - f6 - f2): a pure roll torque raises rotors
+    1 and 5 and lowers 2 and 6 by the same amount, leaving 3 and 4 at hover."""
+    d = designs["s550"]
+    g = built["s550"]
+    mg = d.mass * d.gravity
+    tau = 0.5
+    status, mix = g.mixer(mg, [tau, 0.0, 0.0])
+    assert status == 0
+    f = np.array(mix.thrust)
+    df = tau / (4 * 0.2675 * math.cos(math.radians(30)))
+    np.testing.assert_allclose(f - mg / 6, [df, -df, 0, 0, df, -df], atol=2e-6)
+
+
+def test_saturation_priority_keeps_roll_gives_up_yaw(built, designs):
+    d = designs["s550"]
+    g = built["s550"]
+    status, mix = g.mixer(6 * d.thrust_max * 0.95, [1.0, 0.0, 0.3])
+    assert status == 1
+    M = np.array(d.allocation)
+    w = M @ np.array(mix.thrust)
+    assert w[1] == pytest.approx(1.0, rel=1e-5)  # roll kept whole
+    assert w[0] < 6 * d.thrust_max * 0.95  # thrust moved down to make room
+    assert abs(w[3]) < 0.3 and mix.saturation & 0x4  # yaw given up
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf])
+def test_nonfinite_inputs_give_safe_outputs(built, designs, bad):
+    d = designs["s550"]
+    g = built["s550"]
+    ref = {"position": [0, 0, 3.0], "velocity": [0, 0, 0], "acceleration": [0, 0, 0], "yaw": 0.0, "yaw_rate": 0.0}
+    for i in range(12):
+        x = np.zeros(12)
+        x[i] = bad
+        status, out = g.controller(g.config(), x, ref, 0.0)
+        assert status == -2
+        assert out.wrench.thrust == pytest.approx(d.mass * d.gravity, rel=1e-6)
+        assert list(out.wrench.torque) == [0, 0, 0]
+    status, out = g.controller(g.config(), np.zeros(12), ref, bad)
+    assert status == -2
+    status, mix = g.mixer(bad, [0, 0, 0])
+    assert status == -2 and list(mix.thrust) == [d.thrust_min] * 6 and list(mix.command) == [0] * 6
+    status, mix = g.mixer(10.0, [0, bad, 0])
+    assert status == -2
+
+
+def test_absurd_inputs_give_range_status(built, designs):
+    g = built["s550"]
+    ref = {"position": [0, 0, 3.0], "velocity": [0, 0, 0], "acceleration": [0, 0, 0], "yaw": 0.0, "yaw_rate": 0.0}
+    x = np.zeros(12)
+    x[0] = 3e38
+    status, out = g.controller(g.config(), x, ref, 0.0)
+    assert status == -3 and math.isfinite(out.wrench.thrust)
+    status, mix = g.mixer(1e30, [0, 0, 0])
+    assert status == -3 and all(math.isfinite(v) for v in mix.omega)
+
+
+def test_gamma_runtime_clamp(built, designs):
+    import ctypes
+
+    g = built["s550"]
+    cfg = g.config()
+    d = designs["s550"]
+    assert [cfg.gamma[i] for i in range(4)] == [np.float32(s.gamma) for s in d.subsystems]
+    assert g.lib.hexa_controller_set_gamma(ctypes.byref(cfg), 2, 1e9) == 1
+    assert cfg.gamma[2] == np.float32(d.subsystem("theta").gamma_limit) < d.subsystem("theta").gamma_max
+    assert g.lib.hexa_controller_set_gamma(ctypes.byref(cfg), 0, -1.0) == 1 and cfg.gamma[0] == 0
+    assert g.lib.hexa_controller_set_gamma(ctypes.byref(cfg), 0, math.nan) == -2 and cfg.gamma[0] == 0
+    assert g.lib.hexa_controller_set_gamma(ctypes.byref(cfg), 7, 1.0) == -3
+    assert g.lib.hexa_controller_set_gamma(ctypes.byref(cfg), 1, 3.0) == 0 and cfg.gamma[1] == 3.0

@@ -1,0 +1,69 @@
+/*
+ * libFuzzer target over the whole input of the generated controller and mixer.
+ *
+ * The input bytes are read as 32 floats (zero-padded): state (12), reference (11), rotor
+ * momentum (1), gamma (4), and a raw wrench (4) for the mixer. Any output that is not
+ * finite or leaves its documented limits traps, and so does a status the header does not
+ * document. Built with clang -fsanitize=fuzzer,address,undefined (see tests/test_fuzz.py).
+ */
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+#include "hexa_controller.h"
+#include "hexa_mixer.h"
+
+#define CHECK(cond) do { if (!(cond)) { __builtin_trap(); } } while (0)
+
+static int finite(float v) { return v - v == 0.0f; }
+
+static void check_mixer(hexa_status_t st, const hexa_mixer_output_t *m)
+{
+    CHECK(st == HEXA_OK || st == HEXA_SATURATED || st == HEXA_ERR_NONFINITE || st == HEXA_ERR_RANGE);
+    for (unsigned i = 0; i < HEXA_NUM_ROTORS; ++i) {
+        CHECK(finite(m->thrust[i]) && m->thrust[i] >= HEXA_ROTOR_THRUST_MIN_N && m->thrust[i] <= HEXA_ROTOR_THRUST_MAX_N);
+        CHECK(finite(m->omega[i]) && m->omega[i] >= 0.0f && m->omega[i] <= HEXA_ROTOR_OMEGA_MAX_RADPS * 1.0001f);
+        CHECK(finite(m->command[i]) && m->command[i] >= 0.0f && m->command[i] <= 1.0f);
+    }
+    CHECK(finite(m->rotor_momentum));
+}
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    float v[32] = {0};
+    memcpy(v, data, size < sizeof v ? size : sizeof v);
+
+    hexa_state_t s;
+    memcpy(&s, v, sizeof s);
+    hexa_reference_t r;
+    memcpy(r.position, v + 12, sizeof r.position);
+    memcpy(r.velocity, v + 15, sizeof r.velocity);
+    memcpy(r.acceleration, v + 18, sizeof r.acceleration);
+    r.yaw = v[21];
+    r.yaw_rate = v[22];
+    hexa_controller_config_t cfg;
+    CHECK(hexa_controller_config_init(&cfg) == HEXA_OK);
+    for (unsigned i = 0; i < HEXA_NUM_SUBSYSTEMS; ++i) {
+        (void)hexa_controller_set_gamma(&cfg, (hexa_subsystem_t)i, v[24 + i]);
+        CHECK(cfg.gamma[i] >= 0.0f);
+    }
+    cfg.gamma[3] = v[27]; /* the step must also survive a raw, unclamped config */
+
+    hexa_controller_output_t out;
+    const hexa_status_t st = hexa_controller_step(&cfg, &s, &r, v[23], &out);
+    CHECK(st == HEXA_OK || st == HEXA_SATURATED || st == HEXA_ERR_NONFINITE || st == HEXA_ERR_RANGE);
+    CHECK(finite(out.wrench.thrust) && out.wrench.thrust >= HEXA_THRUST_MIN_N && out.wrench.thrust <= HEXA_THRUST_MAX_N);
+    for (unsigned i = 0; i < 3u; ++i) {
+        CHECK(finite(out.wrench.torque[i]) && out.wrench.torque[i] >= -HEXA_TORQUE_LIMIT_NM[i] &&
+              out.wrench.torque[i] <= HEXA_TORQUE_LIMIT_NM[i]);
+    }
+    for (unsigned i = 0; i < HEXA_NUM_SUBSYSTEMS; ++i) {
+        CHECK(finite(out.virtual_input[i]));
+    }
+
+    hexa_mixer_output_t m;
+    check_mixer(hexa_mixer_step(&out.wrench, &m), &m);
+    const hexa_wrench_t raw = { v[28], { v[29], v[30], v[31] } };
+    check_mixer(hexa_mixer_step(&raw, &m), &m);
+    return 0;
+}
