@@ -1,0 +1,96 @@
+"""The scenario suite of `make verify`: the generated C flown against the truth plant, each
+scenario judged by the thresholds argued in verify/scenarios.toml."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from verify.fly import fly
+from verify.scenarios import load_scenarios
+
+SCENARIOS = load_scenarios()
+REQUIRED = {"paper-circle", "flight-circle", "hover", "wind", "mass-plus-20", "mass-minus-20",
+            "inertia-plus-30", "inertia-minus-30", "motor-lag-50ms", "attitude-20deg"}
+
+
+@pytest.fixture(scope="module")
+def flights():
+    return {}
+
+
+def get(flights, name):
+    if name not in flights:
+        flights[name] = fly(name)
+    return flights[name]
+
+
+def test_suite_has_the_required_scenarios():
+    assert REQUIRED <= set(SCENARIOS)
+    paper = SCENARIOS["paper-circle"]
+    assert (paper.radius, paper.angular_rate, paper.altitude) == (4.0, 0.09, 3.0)
+    assert paper.duration == pytest.approx(2 * np.pi / 0.09, abs=1e-4)  # 69.8131 s, erratum 5
+    assert SCENARIOS["wind"].wind_mean == 5.9 and SCENARIOS["wind"].turbulence_w20 > 0
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_scenario(flights, name):
+    f = get(flights, name)
+    m = f.metrics
+    print(f"{name}: rms xy {m.rms_xy:.4f} m, rms z {m.rms[2]:.4f} m, tilt {m.max_tilt_deg:.2f} deg, "
+          f"saturated {100 * m.saturated_fraction:.2f} %")
+    assert f.trajectory.completed and not m.diverged
+    assert f.passed, f.failures
+
+
+def test_paper_circle_starts_with_4m_error(flights):
+    """Erratum 11: x(0) = 0 with x_d(0) = 4 m; the loop closes the error."""
+    tr = get(flights, "paper-circle").trajectory
+    assert tr.s[0, 0] == 0 and tr.ref[0, 0] == pytest.approx(4.0)
+    assert abs(tr.s[-1, 0] - tr.ref[-1, 0]) < 0.05
+
+
+def test_generated_c_is_what_flies(flights):
+    """The flight-circle scenario uses the committed generated/ folder itself."""
+    from verify.fly import generated_for
+
+    assert generated_for("model/airframes/s550.toml") == ROOT / "generated"
+
+
+def test_mass_error_gives_predicted_altitude_offset(flights, designs):
+    """No integral action: e_z = g (m_p/m_d - 1) / |K_1 - γ L_1| (linear analysis)."""
+    z = designs["s550"].subsystem("z")
+    gain = abs(z.K[0] - z.gamma * z.L[0])
+    for name, scale in (("mass-plus-20", 1.2), ("mass-minus-20", 0.8)):
+        tr = get(flights, name).trajectory
+        offset = float(np.mean(tr.s[-500:, 2] - 3.0))
+        want = -9.81 * (scale - 1) / gain
+        assert offset == pytest.approx(want, rel=0.05), name
+
+
+def test_wind_flight_is_reproducible():
+    a, b = fly("wind"), fly("wind")
+    np.testing.assert_array_equal(a.trajectory.s, b.trajectory.s)
+
+
+def test_verify_cli_prints_table():
+    r = subprocess.run([sys.executable, "-m", "verify", "fly", "--scenario", "hover"], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert "hover" in r.stdout and "PASS" in r.stdout
+    r = subprocess.run([sys.executable, "-m", "verify", "fly", "--scenario", "nope"], cwd=ROOT,
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and "unknown scenario" in r.stderr
+
+
+def test_plots_like_the_papers_figures(tmp_path):
+    pytest.importorskip("matplotlib", reason="pip install 'hexagen[plot]' (make installs it)")
+    r = subprocess.run([sys.executable, "-m", "verify", "fly", "--scenario", "paper-circle",
+                        "--plot", str(tmp_path)], cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in tmp_path.glob("*.png"))
+    assert names == [f"paper-circle-{a}.png" for a in ("path3d", "psi", "x", "y", "z")]
+    for p in tmp_path.glob("*.png"):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000

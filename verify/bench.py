@@ -1,0 +1,69 @@
+"""Benchmarks that print figures (never timed tests): design time, C controller and mixer
+per call on the host, closed-loop flight speed, and Cortex-M4F code size and stack depth."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from verify.build import ROOT, STRICT_FLAGS
+
+ARM = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os"]
+
+
+def _best(fn, repeat=5):
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return min(times)
+
+
+def main() -> int:
+    from codegen.design import build_design
+    from model.airframe import load_airframe
+    from verify.cbind import Generated
+    from verify.fly import fly
+
+    af = load_airframe("model/airframes/s550.toml")
+    print(f"design (s550, all four subsystems): {_best(lambda: build_design(af), 3) * 1e3:.1f} ms")
+
+    g = Generated(ROOT / "generated")
+    cfg = g.config()
+    rng = np.random.default_rng(0)
+    ref = {"position": [4, 0, 3], "velocity": [0, 0.36, 0], "acceleration": [0, 0, 0], "yaw": 0.0, "yaw_rate": 0.0}
+    xs = rng.uniform(-0.3, 0.3, (2000, 12))
+    t_ctl = _best(lambda: [g.controller(cfg, x, ref, 0.0) for x in xs]) / len(xs)
+    t_mix = _best(lambda: [g.mixer(16.8, [0.1, -0.1, 0.01]) for _ in range(2000)]) / 2000
+    print(f"controller step via ctypes (host, includes ctypes overhead): {t_ctl * 1e6:.2f} us/call")
+    print(f"mixer step via ctypes (host, includes ctypes overhead): {t_mix * 1e6:.2f} us/call")
+
+    fly("flight-circle")  # build and warm up
+    t_fly = _best(lambda: fly("flight-circle"), 3)
+    print(f"closed-loop flight, 69.8 s at 1 kHz plant / 100 Hz controller: {t_fly:.3f} s "
+          f"({69.8131 / t_fly:.0f}x real time)")
+
+    gcc = shutil.which("arm-none-eabi-gcc")
+    if gcc is None:
+        print("Cortex-M4F figures skipped: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
+        return 0
+    with tempfile.TemporaryDirectory() as tmp:
+        for src in ("hexa_controller.c", "hexa_mixer.c"):
+            obj = Path(tmp) / f"{src}.o"
+            subprocess.run([gcc, *STRICT_FLAGS, *ARM, "-fstack-usage", "-c", str(ROOT / "generated" / src),
+                            "-o", str(obj)], check=True, cwd=tmp)
+            size = subprocess.run([gcc.replace("gcc", "size"), str(obj)], capture_output=True, text=True,
+                                  check=True).stdout.splitlines()[1].split()
+            su = (Path(tmp) / f"{src}.su")
+            if not su.exists():
+                su = obj.with_suffix(".su")
+            stack = max(int(line.split("\t")[1]) for line in su.read_text().splitlines())
+            print(f"{src} on Cortex-M4F -Os: text {size[0]} B, data {size[1]} B, bss {size[2]} B; "
+                  f"deepest frame {stack} B")
+    return 0

@@ -1,0 +1,116 @@
+"""Scenarios as data (verify/scenarios.toml): load, build the flight inputs, judge the metrics."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib  # type: ignore[no-redef]
+
+import numpy as np
+
+from model.airframe import Airframe
+from model.truth_plant import PARAM_NAMES, default_params
+from verify.plant import PLANT_DT
+from verify.wind import wind_series
+
+SCENARIO_FILE = Path(__file__).resolve().parent / "scenarios.toml"
+_KEYS = {"airframe", "description", "trajectory", "radius", "angular_rate", "altitude", "duration",
+         "settle_time", "feedforward", "initial_attitude_deg", "wind_mean", "wind_direction_deg",
+         "turbulence_w20", "noise_std", "delay", "seed", "report_only", "plant", "absolute",
+         "thresholds"}
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    airframe: str
+    description: str
+    trajectory: str
+    radius: float
+    angular_rate: float
+    altitude: float
+    duration: float
+    settle_time: float
+    feedforward: bool
+    initial_attitude_deg: list[float]
+    wind_mean: float
+    wind_direction_deg: float
+    turbulence_w20: float
+    noise_std: list[float]
+    delay: int
+    seed: int
+    report_only: bool
+    plant: dict = field(default_factory=dict)
+    absolute: list[str] = field(default_factory=list)
+    thresholds: dict = field(default_factory=dict)
+
+
+def load_scenarios(path: Path = SCENARIO_FILE) -> dict[str, Scenario]:
+    data = tomllib.loads(path.read_text())
+    defaults = data["defaults"]
+    out = {}
+    for name, over in data["scenario"].items():
+        merged = {"absolute": [], **defaults, **over}
+        unknown = set(merged) - _KEYS
+        if unknown:
+            raise ValueError(f"{path}: scenario.{name}: unknown keys {sorted(unknown)}")
+        for k in merged.get("plant", {}):
+            if k not in PARAM_NAMES:
+                raise ValueError(f"{path}: scenario.{name}.plant.{k}: not a plant parameter {PARAM_NAMES}")
+        out[name] = Scenario(name=name, **merged)
+    return out
+
+
+def plant_params(af: Airframe, sc: Scenario) -> np.ndarray:
+    """Design values, each scaled by scenario.plant[name] (or set, for names in `absolute`)."""
+    p = default_params(af)
+    for k, v in sc.plant.items():
+        i = PARAM_NAMES.index(k)
+        p[i] = v if k in sc.absolute else p[i] * v
+    return p
+
+
+def reference(sc: Scenario, h: float) -> np.ndarray:
+    """(n, 11) reference at the controller rate: position, velocity, acceleration, yaw, yaw rate."""
+    n = int(round(sc.duration / h))
+    t = np.arange(n) * h
+    ref = np.zeros((n, 11))
+    ref[:, 2] = sc.altitude
+    if sc.trajectory == "circle":
+        r, w = sc.radius, sc.angular_rate
+        ref[:, 0], ref[:, 1] = r * np.cos(w * t), r * np.sin(w * t)
+        ref[:, 3], ref[:, 4] = -r * w * np.sin(w * t), r * w * np.cos(w * t)
+        if sc.feedforward:
+            ref[:, 6], ref[:, 7] = -r * w * w * np.cos(w * t), -r * w * w * np.sin(w * t)
+    elif sc.trajectory != "hover":
+        raise ValueError(f"scenario {sc.name}: unknown trajectory {sc.trajectory!r}")
+    return ref
+
+
+def initial_state(af: Airframe, sc: Scenario, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Plant state at t = 0 (the paper's x(0) = y(0) = 0, z(0) = altitude) and hover rotor speeds."""
+    s0 = np.zeros(12)
+    s0[2] = sc.altitude
+    s0[6:9] = np.radians(sc.initial_attitude_deg)
+    m, k, g = p[PARAM_NAMES.index("mass")], p[PARAM_NAMES.index("k")], p[PARAM_NAMES.index("g")]
+    w0 = np.full(6, math.sqrt(m * g / (6 * k)))
+    return s0, w0
+
+
+def wind(sc: Scenario, n_ctrl: int, h: float) -> np.ndarray:
+    sub = int(round(h / PLANT_DT))
+    return wind_series(n_ctrl * sub, PLANT_DT, sc.wind_mean, sc.wind_direction_deg,
+                       sc.turbulence_w20, sc.altitude, sc.seed)
+
+
+def noise(sc: Scenario, n_ctrl: int) -> np.ndarray | None:
+    if not any(sc.noise_std):
+        return None
+    pos, vel, ang, rate = sc.noise_std
+    std = np.array([pos, vel, pos, vel, pos, vel, ang, rate, ang, rate, ang, rate])
+    return np.random.default_rng(sc.seed + 1000).standard_normal((n_ctrl, 12)) * std

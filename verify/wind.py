@@ -1,0 +1,98 @@
+"""Wind: a mean wind plus Dryden gusts, MIL-F-8785C low-altitude form, seeded.
+
+Low altitude (h < 1000 ft), with h in feet and W20 the wind speed at 20 ft:
+σ_w = 0.1 W20,  σ_u = σ_v = σ_w / (0.177 + 0.000823 h)^0.4,
+L_w = h,  L_u = L_v = h / (0.177 + 0.000823 h)^1.2  (ft);  h is clamped to [10, 1000] ft.
+Forming filters (V the airspeed):
+H_u(s) = σ_u √(2 L_u / (π V)) / (1 + (L_u/V) s)
+H_v(s) = σ_v √(L_v / (π V)) (1 + √3 (L_v/V) s) / (1 + (L_v/V) s)²,  H_w likewise with L_w.
+Driven by white noise of two-sided PSD π (rad/s convention) each has variance σ². The
+filters are sampled exactly: x⁺ = e^{A dt} x + ξ, ξ ~ N(0, ∫₀^dt e^{Aτ} B S Bᵀ e^{Aᵀτ} dτ)
+(Van Loan), so the sampled gusts have the continuous spectrum at any dt.
+u is along the mean wind, v across it, w vertical.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import expm, solve_continuous_lyapunov
+
+FT = 0.3048
+
+
+@dataclass(frozen=True)
+class DrydenAxis:
+    sigma: float  # m/s
+    length: float  # m
+    order: int  # 1 (u) or 2 (v, w)
+
+
+def dryden_low_altitude(altitude_m: float, w20: float) -> tuple[DrydenAxis, DrydenAxis, DrydenAxis]:
+    """Intensities and scale lengths (u, v, w) of the MIL-F-8785C low-altitude model."""
+    h = min(max(altitude_m / FT, 10.0), 1000.0)
+    sw = 0.1 * w20
+    su = sw / (0.177 + 0.000823 * h) ** 0.4
+    Lu = h / (0.177 + 0.000823 * h) ** 1.2 * FT
+    Lw = h * FT
+    return DrydenAxis(su, Lu, 1), DrydenAxis(su, Lu, 2), DrydenAxis(sw, Lw, 2)
+
+
+def forming_filter(axis: DrydenAxis, V: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """State space (A, B, C) of the forming filter of one axis."""
+    T = axis.length / V
+    if axis.order == 1:
+        k = axis.sigma * math.sqrt(2 * axis.length / (math.pi * V))
+        return np.array([[-1 / T]]), np.array([[1.0]]), np.array([[k / T]])
+    # k (1 + √3 T s) / (1 + T s)^2 = k/T² (1 + √3 T s) / (s + 1/T)^2, controllable canonical form
+    k = axis.sigma * math.sqrt(axis.length / (math.pi * V))
+    A = np.array([[0.0, 1.0], [-1 / T**2, -2 / T]])
+    B = np.array([[0.0], [1.0]])
+    C = np.array([[k / T**2, k * math.sqrt(3) / T]])
+    return A, B, C
+
+
+NOISE_PSD = math.pi
+"""Two-sided PSD of the driving white noise for which the forming filters give variance σ²."""
+
+
+def sampled_filter(A, B, dt: float):
+    """(Ad, chol(Qd)) of the exactly sampled filter driven by white noise of PSD NOISE_PSD."""
+    n = A.shape[0]
+    M = np.zeros((2 * n, 2 * n))
+    M[:n, :n] = -A
+    M[:n, n:] = B @ B.T * NOISE_PSD
+    M[n:, n:] = A.T
+    E = expm(M * dt)
+    Ad = E[n:, n:].T
+    Qd = Ad @ E[:n, n:]
+    Qd = (Qd + Qd.T) / 2
+    return Ad, np.linalg.cholesky(Qd + 1e-300 * np.eye(n))
+
+
+def wind_series(n: int, dt: float, mean_speed: float, direction_deg: float, w20: float,
+                altitude_m: float, seed: int) -> np.ndarray:
+    """(n, 3) wind velocity in world ENU (m/s): mean toward `direction_deg` (counter-clockwise
+    from east) plus Dryden gusts of intensity `w20`; reproducible for a given seed."""
+    d = math.radians(direction_deg)
+    along = np.array([math.cos(d), math.sin(d), 0.0])
+    across = np.array([-math.sin(d), math.cos(d), 0.0])
+    out = np.tile(mean_speed * along, (n, 1))
+    if w20 <= 0:
+        return out
+    rng = np.random.default_rng(seed)
+    V = max(mean_speed, 1.0)  # airspeed seen by a hovering vehicle, at least 1 m/s
+    gust = np.zeros((n, 3))
+    for j, axis in enumerate(dryden_low_altitude(altitude_m, w20)):
+        A, B, C = forming_filter(axis, V)
+        Ad, L = sampled_filter(A, B, dt)
+        # start in the stationary distribution
+        P = solve_continuous_lyapunov(A, -B @ B.T * NOISE_PSD)
+        x = np.linalg.cholesky(P) @ rng.standard_normal(A.shape[0])
+        xi = rng.standard_normal((n, A.shape[0])) @ L.T
+        for k in range(n):
+            gust[k, j] = (C @ x)[0]
+            x = Ad @ x + xi[k]
+    return out + gust[:, :1] * along + gust[:, 1:2] * across + gust[:, 2:3] * np.array([0, 0, 1.0])
