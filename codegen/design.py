@@ -16,8 +16,16 @@ import numpy as np
 from codegen import GENERATOR, __version__
 from codegen.discretise import discretise
 from codegen.linearise import linearise_at_hover
-from codegen.riccati import (dare_residual, dlqr, gamma_max, lyapunov, lyapunov_residual,
-                             riccati_difference, spectral_radius, theorem1)
+from codegen.riccati import (
+    dare_residual,
+    dlqr,
+    gamma_max,
+    lyapunov,
+    lyapunov_residual,
+    riccati_difference,
+    spectral_radius,
+    theorem1,
+)
 from codegen.subsystems import split_subsystems
 from model.airframe import Airframe, AirframeError
 from model.allocation import allocation_matrix, rotor_momentum_signs

@@ -104,7 +104,7 @@ def context(d: Design) -> dict:
         "channels0": [c - 1 for c in d.rotor_channels],
         "momentum_signs": d.rotor_momentum_signs,
         "rotors": [{"angle": f"{a:g}", "spin": sp, "channel": c}
-                   for a, sp, c in zip(d.rotor_angles_deg, d.rotor_spins, d.rotor_channels)],
+                   for a, sp, c in zip(d.rotor_angles_deg, d.rotor_spins, d.rotor_channels, strict=True)],
     }
 
 

@@ -38,9 +38,9 @@ def split_subsystems(A: np.ndarray, B: np.ndarray, tol: float = 0.0) -> list[Spl
     def union(a: int, b: int) -> None:
         parent[find(a)] = find(b)
 
-    for i, j in zip(*np.nonzero(np.abs(A) > tol)):
+    for i, j in zip(*np.nonzero(np.abs(A) > tol), strict=True):
         union(int(i), int(j))
-    for i, k in zip(*np.nonzero(np.abs(B) > tol)):
+    for i, k in zip(*np.nonzero(np.abs(B) > tol), strict=True):
         union(int(i), n + int(k))
     groups: dict[int, list[int]] = {}
     for node in range(n + m):

@@ -1,5 +1,5 @@
 """Symbolic hexacopter physics (CasADi SX): allocation, design model, truth plant."""
 
-from model.airframe import AirframeError, Airframe, load_airframe
+from model.airframe import Airframe, AirframeError, load_airframe
 
-__all__ = ["AirframeError", "Airframe", "load_airframe"]
+__all__ = ["Airframe", "AirframeError", "load_airframe"]

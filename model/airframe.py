@@ -242,7 +242,8 @@ def load_airframe(path: str | Path) -> Airframe:
     if 6 * mot["thrust_max"] <= veh["mass"] * veh["gravity"]:
         raise ck.fail("motor.thrust_max", "six rotors at full thrust cannot lift the vehicle (6 thrust_max <= m g)")
     if 6 * mot["thrust_min"] >= veh["mass"] * veh["gravity"]:
-        raise ck.fail("motor.thrust_min", "six rotors at minimum thrust already exceed the weight (6 thrust_min >= m g)")
+        raise ck.fail("motor.thrust_min",
+                      "six rotors at minimum thrust already exceed the weight (6 thrust_min >= m g)")
     if ctl["discretisation"] not in ("euler", "zoh"):
         raise ck.fail("controller.discretisation", f"must be \"euler\" or \"zoh\", got {ctl['discretisation']!r}")
     if not ctl["max_tilt_deg"] < 90:

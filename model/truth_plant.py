@@ -39,7 +39,7 @@ def truth_dynamics(af: Airframe, s: ca.SX, omega: ca.SX, wind: ca.SX, prm: ca.SX
     I ω̇_b = τ - ω_b × I ω_b - ω_b × (0, 0, Jp Ω);  Euler rates from body rates (ZYX).
     Rotor geometry (angles, arm, spin) is the airframe's; k and c are parameters.
     """
-    P = dict(zip(PARAM_NAMES, (prm[i] for i in range(len(PARAM_NAMES)))))
+    P = dict(zip(PARAM_NAMES, (prm[i] for i in range(len(PARAM_NAMES))), strict=True))
     vel = s[3:6]
     phi, theta, psi = s[6], s[7], s[8]
     rates = s[9:12]

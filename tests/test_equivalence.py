@@ -83,7 +83,7 @@ def test_mixer_matches_float64_reference(built, designs, name):
         w = f32([rng.uniform(-0.1, 1.2) * Tmax, *(rng.uniform(-1.5, 1.5, 3) * lim * rng.random())])
         status, out = g.mixer(w[0], w[1:])
         assert status in (0, 1)
-        f, omega, cmd, om_sum, flags = reference.mixer(d, w)
+        f, omega, cmd, om_sum, _flags = reference.mixer(d, w)
         tol_f = 64 * EPS * (Mp @ np.abs(w) + d["thrust_max"])
         np.testing.assert_array_less(np.abs(np.array(out.thrust) - f), tol_f + 1e-30)
         tol_w = np.sqrt(tol_f / d["thrust_coefficient"]) + 64 * EPS * omega

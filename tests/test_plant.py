@@ -23,7 +23,8 @@ def plant(request, airframes):
 
 def random_point(rng, p0):
     s = np.concatenate([rng.uniform(-5, 5, 6), rng.uniform(-1, 1, 3), rng.uniform(-3, 3, 3)])
-    return s, rng.uniform(200, 900, 6), rng.uniform(100, 1000, 6), rng.uniform(-6, 6, 3), p0 * rng.uniform(0.7, 1.3, p0.size)
+    rotor, cmd, wind = rng.uniform(200, 900, 6), rng.uniform(100, 1000, 6), rng.uniform(-6, 6, 3)
+    return s, rotor, cmd, wind, p0 * rng.uniform(0.7, 1.3, p0.size)
 
 
 def test_compiled_step_matches_casadi(plant):
@@ -75,7 +76,7 @@ def test_free_fall(plant):
     p[[P["CdA_x"], P["CdA_y"], P["CdA_z"]]] = 0
     s0 = np.zeros(12)
     s0[2] = 100.0
-    s, w = loop.plant_run(1000, p, s0, np.zeros(6), np.zeros(6))
+    s, _w = loop.plant_run(1000, p, s0, np.zeros(6), np.zeros(6))
     t = np.arange(1, 1001) * PLANT_DT
     np.testing.assert_allclose(s[:, 2], 100 - p[P["g"]] * t**2 / 2, rtol=0, atol=1e-9)
     np.testing.assert_allclose(s[:, 5], -p[P["g"]] * t, rtol=0, atol=1e-9)

@@ -28,7 +28,7 @@ def get(flights, name):
 
 
 def test_suite_has_the_required_scenarios():
-    assert REQUIRED <= set(SCENARIOS)
+    assert set(SCENARIOS) >= REQUIRED
     paper = SCENARIOS["paper-circle"]
     assert (paper.radius, paper.angular_rate, paper.altitude) == (4.0, 0.09, 3.0)
     assert paper.duration == pytest.approx(2 * np.pi / 0.09, abs=1e-4)  # 69.8131 s, erratum 5

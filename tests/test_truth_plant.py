@@ -18,7 +18,7 @@ def sympy_truth(af):
     s = sp.Matrix(sp.symbols("px py pz vx vy vz phi theta psi p q r", real=True))
     om = sp.Matrix(sp.symbols("w1:7", real=True))
     wind = sp.Matrix(sp.symbols("wx wy wz", real=True))
-    P = dict(zip(PARAM_NAMES, sp.symbols(" ".join(PARAM_NAMES), real=True)))
+    P = dict(zip(PARAM_NAMES, sp.symbols(" ".join(PARAM_NAMES), real=True), strict=True))
     phi, th, ps = s[6], s[7], s[8]
     R = sp.rot_axis3(ps).T * sp.rot_axis2(th).T * sp.rot_axis1(phi).T
     f = [P["k"] * w**2 for w in om]
@@ -65,5 +65,5 @@ def test_truth_plant_matches_sympy(airframes, name):
         p = p0 * rng.uniform(0.7, 1.3, p0.size)
         got = [np.array(M) for M in J(x, w, wi, p)]
         want = [np.array(f_sym(x, w, wi, p), dtype=float)] + [np.array(j(x, w, wi, p), dtype=float) for j in J_sym]
-        for g, wv in zip(got, want):
+        for g, wv in zip(got, want, strict=True):
             np.testing.assert_allclose(g, wv, rtol=1e-12, atol=1e-12)

@@ -11,12 +11,14 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 CACHE = Path(os.environ.get("HEXAGEN_BUILD_DIR", ROOT / "build"))
 
-PX4_FLAGS = ("-std=c99 -Wall -Wextra -Werror -Wdouble-promotion -Wfloat-equal -Wshadow "
-             "-Wcast-align -Wpointer-arith -Wstrict-prototypes -Wbad-function-cast "
-             "-Wnested-externs -fno-common").split()
+PX4_FLAGS = [
+    "-std=c99", "-Wall", "-Wextra", "-Werror", "-Wdouble-promotion", "-Wfloat-equal", "-Wshadow",
+    "-Wcast-align", "-Wpointer-arith", "-Wstrict-prototypes", "-Wbad-function-cast",
+    "-Wnested-externs", "-fno-common",
+]
 """PX4's C warning flags (DESIGN.md), to which the gates add -Wconversion -pedantic."""
 
-STRICT_FLAGS = PX4_FLAGS + ["-Wconversion", "-pedantic"]
+STRICT_FLAGS = [*PX4_FLAGS, "-Wconversion", "-pedantic"]
 
 
 class BuildError(RuntimeError):

@@ -101,7 +101,7 @@ class ClosedLoop:
             noise: np.ndarray | None = None, delay: int = 0, gamma=None) -> Trajectory:
         af = self.af
         n = ref.shape[0]
-        sub = int(round(af.h / PLANT_DT))
+        sub = round(af.h / PLANT_DT)
         if abs(sub * PLANT_DT - af.h) > CTRL_SUBSTEPS_ROUND:
             raise ValueError(f"controller period {af.h} s is not a multiple of the plant step {PLANT_DT} s")
         assert wind.shape == (n * sub, 3)

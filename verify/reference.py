@@ -109,7 +109,7 @@ def mixer(d: dict, wrench):
         flags |= 2
     f = t * Mp[:, 0] + s * rp
     room = [1.0]
-    for fi, yi in zip(f, yaw):
+    for fi, yi in zip(f, yaw, strict=True):
         if yi > 0 and fi + yi > d["thrust_max"]:
             room.append((d["thrust_max"] - fi) / yi)
         elif yi < 0 and fi + yi < d["thrust_min"]:

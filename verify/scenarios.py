@@ -77,7 +77,7 @@ def plant_params(af: Airframe, sc: Scenario) -> np.ndarray:
 
 def reference(sc: Scenario, h: float) -> np.ndarray:
     """(n, 11) reference at the controller rate: position, velocity, acceleration, yaw, yaw rate."""
-    n = int(round(sc.duration / h))
+    n = round(sc.duration / h)
     t = np.arange(n) * h
     ref = np.zeros((n, 11))
     ref[:, 2] = sc.altitude
@@ -103,7 +103,7 @@ def initial_state(af: Airframe, sc: Scenario, p: np.ndarray) -> tuple[np.ndarray
 
 
 def wind(sc: Scenario, n_ctrl: int, h: float) -> np.ndarray:
-    sub = int(round(h / PLANT_DT))
+    sub = round(h / PLANT_DT)
     return wind_series(n_ctrl * sub, PLANT_DT, sc.wind_mean, sc.wind_direction_deg,
                        sc.turbulence_w20, sc.altitude, sc.seed)
 

@@ -1,0 +1,15 @@
+"""The Python sources are ruff-clean under the rules selected in pyproject.toml."""
+
+import subprocess
+import sys
+
+import pytest
+
+from conftest import ROOT
+
+
+def test_ruff_clean():
+    pytest.importorskip("ruff", reason="pip install ruff (the test extra installs it)")
+    r = subprocess.run([sys.executable, "-m", "ruff", "check", "model", "codegen", "verify", "tests"],
+                       cwd=ROOT, capture_output=True, text=True, check=False)
+    assert r.returncode == 0, r.stdout + r.stderr
