@@ -12,10 +12,10 @@ SCENARIO ?= paper-circle
 
 all: generate
 
-$(VENV)/.installed: pyproject.toml
+$(VENV)/.installed: pyproject.toml constraints.txt
 	$(PYTHON) -m venv $(VENV)
 	$(VENV)/bin/pip install --quiet --upgrade pip
-	$(VENV)/bin/pip install --quiet -e '.[test,plot]'
+	$(VENV)/bin/pip install --quiet -c constraints.txt -e '.[test,plot]'
 	touch $@
 
 generate: $(VENV)/.installed

@@ -8,13 +8,9 @@ from __future__ import annotations
 
 import hashlib
 import math
+import tomllib
 from dataclasses import dataclass
 from pathlib import Path
-
-try:
-    import tomllib
-except ModuleNotFoundError:  # Python 3.10
-    import tomli as tomllib  # type: ignore[no-redef]
 
 import numpy as np
 
@@ -182,7 +178,7 @@ class _Checker:
         return M
 
 
-def _read_toml(path: Path) -> dict:
+def _read_toml(path: Path) -> tuple[dict, bytes]:
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
@@ -190,32 +186,14 @@ def _read_toml(path: Path) -> dict:
     except OSError as exc:
         raise AirframeError(path, "(file)", f"cannot be read ({exc.strerror})") from None
     try:
-        return tomllib.loads(raw.decode("utf-8"))
+        return tomllib.loads(raw.decode("utf-8")), raw
     except UnicodeDecodeError:
         raise AirframeError(path, "(file)", "must be UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
         raise AirframeError(path, "(syntax)", f"invalid TOML: {exc}") from None
 
 
-def load_airframe(path: str | Path) -> Airframe:
-    """Load and validate an airframe file.
-
-    Checks types, ranges and finiteness of every field and rejects unknown keys. Rules that
-    need the model (allocation rank, stabilisability, γ < γ_max) are checked by the later
-    stages, which raise `AirframeError` naming the same file and field.
-    """
-    path = Path(path)
-    data = _read_toml(path)
-    ck = _Checker(str(path))
-    top = set(_SCHEMA) | {"rotor"}
-    ck.table(data, "", top)
-    sec = {}
-    for name, fields in _SCHEMA.items():
-        t = ck.table(data[name], name, set(fields))
-        sec[name] = {k: (t[k] if kind == "table" else ck.kind(t[k], f"{name}.{k}", kind))
-                     for k, kind in fields.items()}
-
-    rotors_raw = data["rotor"]
+def _rotors(ck: _Checker, rotors_raw: object) -> tuple[Rotor, ...]:
     if not isinstance(rotors_raw, list) or len(rotors_raw) != 6:
         raise ck.fail("rotor", "must be an array of exactly 6 [[rotor]] tables")
     rotors = []
@@ -235,13 +213,17 @@ def load_airframe(path: str | Path) -> Airframe:
     channels = [r.channel for r in rotors]
     if sorted(channels) != list(range(1, 7)):
         raise ck.fail("rotor.channel", f"must use each output channel 1..6 once, got {channels}")
+    return tuple(rotors)
 
-    veh, mot, aero, ctl = sec["vehicle"], sec["motor"], sec["aerodynamics"], sec["controller"]
+
+def _check_consistency(ck: _Checker, veh: dict, mot: dict, ctl: dict) -> None:
+    """Rules that relate several fields."""
+    weight = veh["mass"] * veh["gravity"]
     if mot["thrust_min"] >= mot["thrust_max"]:
         raise ck.fail("motor.thrust_min", "must be < motor.thrust_max")
-    if 6 * mot["thrust_max"] <= veh["mass"] * veh["gravity"]:
+    if 6 * mot["thrust_max"] <= weight:
         raise ck.fail("motor.thrust_max", "six rotors at full thrust cannot lift the vehicle (6 thrust_max <= m g)")
-    if 6 * mot["thrust_min"] >= veh["mass"] * veh["gravity"]:
+    if 6 * mot["thrust_min"] >= weight:
         raise ck.fail("motor.thrust_min",
                       "six rotors at minimum thrust already exceed the weight (6 thrust_min >= m g)")
     if ctl["discretisation"] not in ("euler", "zoh"):
@@ -254,42 +236,51 @@ def load_airframe(path: str | Path) -> Airframe:
     if Ix + Iy < Iz or Iy + Iz < Ix or Ix + Iz < Iy:
         raise ck.fail("vehicle.inertia", "principal moments must satisfy the triangle inequality (Ix + Iy >= Iz, ...)")
 
+
+def _tunings(ck: _Checker, ctl: dict) -> dict[str, Tuning]:
     tunings = {}
     for name in SUBSYSTEMS:
         f = f"controller.{name}"
         t = ck.table(ctl[name], f, _TUNING_KEYS)
-        n = SUBSYSTEM_SIZES[name]
-        Q = ck.weight(t["Q"], f"{f}.Q", n)
+        Q = ck.weight(t["Q"], f"{f}.Q", SUBSYSTEM_SIZES[name])
         r = ck.number(t["R"], f"{f}.R")
         if not r > 0:
             raise ck.fail(f"{f}.R", f"must be > 0 (positive definite), got {r:g}")
-        Rm = np.array([[r]])
         gamma = ck.number(t["gamma"], f"{f}.gamma")
         if gamma < 0:
             raise ck.fail(f"{f}.gamma", f"must be >= 0, got {gamma:g}")
-        tunings[name] = Tuning(Q, Rm, gamma)
+        tunings[name] = Tuning(Q, np.array([[r]]), gamma)
+    return tunings
 
+
+def load_airframe(path: str | Path) -> Airframe:
+    """Load and validate an airframe file.
+
+    Checks types, ranges and finiteness of every field and rejects unknown keys. Rules that
+    need the model (allocation rank, stabilisability, γ < γ_max) are checked by the later
+    stages, which raise `AirframeError` naming the same file and field.
+    """
+    path = Path(path)
+    data, raw = _read_toml(path)
+    ck = _Checker(str(path))
+    ck.table(data, "", set(_SCHEMA) | {"rotor"})
+    sec = {}
+    for name, fields in _SCHEMA.items():
+        t = ck.table(data[name], name, set(fields))
+        sec[name] = {k: (t[k] if kind == "table" else ck.kind(t[k], f"{name}.{k}", kind))
+                     for k, kind in fields.items()}
+    rotors = _rotors(ck, data["rotor"])
+    veh, mot, aero, ctl = sec["vehicle"], sec["motor"], sec["aerodynamics"], sec["controller"]
+    _check_consistency(ck, veh, mot, ctl)
     return Airframe(
-        path=str(path),
-        name=sec["airframe"]["name"],
-        sha256=hashlib.sha256(path.read_bytes()).hexdigest(),
+        path=str(path), name=sec["airframe"]["name"], sha256=hashlib.sha256(raw).hexdigest(),
         description=sec["airframe"]["description"],
-        mass=veh["mass"],
-        inertia=veh["inertia"],
-        arm_length=veh["arm_length"],
-        rotor_inertia=veh["rotor_inertia"],
-        gravity=veh["gravity"],
-        thrust_coefficient=mot["thrust_coefficient"],
-        yaw_coefficient=mot["yaw_coefficient"],
-        thrust_min=mot["thrust_min"],
-        thrust_max=mot["thrust_max"],
-        time_constant=mot["time_constant"],
-        thrust_model_factor=mot["thrust_model_factor"],
-        drag_area=aero["drag_area"],
-        air_density=aero["air_density"],
-        rotors=tuple(rotors),
-        h=ctl["h"],
-        discretisation=ctl["discretisation"],
-        max_tilt_deg=ctl["max_tilt_deg"],
-        tunings=tunings,
+        mass=veh["mass"], inertia=veh["inertia"], arm_length=veh["arm_length"],
+        rotor_inertia=veh["rotor_inertia"], gravity=veh["gravity"],
+        thrust_coefficient=mot["thrust_coefficient"], yaw_coefficient=mot["yaw_coefficient"],
+        thrust_min=mot["thrust_min"], thrust_max=mot["thrust_max"],
+        time_constant=mot["time_constant"], thrust_model_factor=mot["thrust_model_factor"],
+        drag_area=aero["drag_area"], air_density=aero["air_density"], rotors=rotors,
+        h=ctl["h"], discretisation=ctl["discretisation"], max_tilt_deg=ctl["max_tilt_deg"],
+        tunings=_tunings(ck, ctl),
     )
