@@ -3,15 +3,16 @@ per call on the host, closed-loop flight speed, and Cortex-M4F code size and sta
 
 from __future__ import annotations
 
+import ctypes as C
 import shutil
 import subprocess
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+from verify.build import ROOT, STRICT_FLAGS, shared_library
 
-from verify.build import ROOT, STRICT_FLAGS
+BENCH = ROOT / "verify" / "driver" / "hexa_bench.c"
 
 ARM = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os"]
 
@@ -28,21 +29,18 @@ def _best(fn, repeat=5):
 def main() -> int:
     from codegen.design import build_design
     from model.airframe import load_airframe
-    from verify.cbind import Generated
     from verify.fly import fly
 
     af = load_airframe("model/airframes/s550.toml")
     print(f"design (s550, all four subsystems): {_best(lambda: build_design(af), 3) * 1e3:.1f} ms")
 
-    g = Generated(ROOT / "generated")
-    cfg = g.config()
-    rng = np.random.default_rng(0)
-    ref = {"position": [4, 0, 3], "velocity": [0, 0.36, 0], "acceleration": [0, 0, 0], "yaw": 0.0, "yaw_rate": 0.0}
-    xs = rng.uniform(-0.3, 0.3, (2000, 12))
-    t_ctl = _best(lambda: [g.controller(cfg, x, ref, 0.0) for x in xs]) / len(xs)
-    t_mix = _best(lambda: [g.mixer(16.8, [0.1, -0.1, 0.01]) for _ in range(2000)]) / 2000
-    print(f"controller step via ctypes (host, includes ctypes overhead): {t_ctl * 1e6:.2f} us/call")
-    print(f"mixer step via ctypes (host, includes ctypes overhead): {t_mix * 1e6:.2f} us/call")
+    gen = ROOT / "generated"
+    lib = C.CDLL(str(shared_library([BENCH, gen / "hexa_controller.c", gen / "hexa_mixer.c"], [gen],
+                                    "hexa_bench", ("-O2",))))
+    lib.hexa_bench_ns.argtypes = [C.c_int]
+    lib.hexa_bench_ns.restype = C.c_double
+    ns = min(lib.hexa_bench_ns(1_000_000) for _ in range(5))
+    print(f"controller + mixer step on this host (C, -O2, best of 5 x 1e6 calls): {ns:.0f} ns/call")
 
     fly("flight-circle")  # build and warm up
     t_fly = _best(lambda: fly("flight-circle"), 3)

@@ -1,0 +1,14 @@
+"""`make bench` keeps working: it prints its figures (no timing is asserted: figures, not tests)."""
+
+import subprocess
+import sys
+
+from conftest import ROOT
+
+
+def test_bench_prints_figures():
+    r = subprocess.run([sys.executable, "-m", "verify", "bench"], cwd=ROOT, capture_output=True,
+                       text=True, check=False)
+    assert r.returncode == 0, r.stderr
+    for needle in ("design (s550", "ns/call", "x real time"):
+        assert needle in r.stdout, r.stdout
