@@ -198,6 +198,7 @@ def build_design(af: Airframe) -> Design:
     """The whole offline design for one airframe (pure function of the airframe)."""
     M = allocation_matrix(af)
     Mp = np.linalg.pinv(M)
+    Mp[np.abs(Mp) < 1e-12 * np.abs(Mp).max()] = 0.0  # round-off of the SVD, not geometry
     Ac, Bc = linearise_at_hover(af)
     Ad, Bd = discretise(Ac, Bc, af.h, af.discretisation)
     subs = []

@@ -41,3 +41,14 @@ def test_px4_hexa_x_torque_signs(airframes):
     assert M[1, 0] == pytest.approx(-l)  # M1 at 270°
     assert M[2, 2] == pytest.approx(-l * math.cos(math.radians(30)))  # M3, front
     np.testing.assert_allclose(M[3], 0.06 * np.array([1, -1, 1, -1, -1, 1]), atol=1e-15)
+
+
+@pytest.mark.parametrize("name", ["paper-sim", "s550", "typhoon-h480"])
+def test_pseudo_inverse(designs, name):
+    """M M⁺ = I (M has full row rank), and M⁺ is the minimum-norm inverse: M⁺ = Mᵀ(MMᵀ)⁻¹."""
+    d = designs[name]
+    M, Mp = np.array(d.allocation), np.array(d.allocation_pinv)
+    np.testing.assert_allclose(M @ Mp, np.eye(4), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(Mp, M.T @ np.linalg.inv(M @ M.T), rtol=0, atol=1e-12 * np.abs(Mp).max())
+    # hover: pure collective thrust loads every rotor equally on these symmetric frames
+    np.testing.assert_allclose(Mp[:, 0], 1 / 6, rtol=1e-12)
