@@ -79,3 +79,30 @@ def test_version_guard_refuses_mixed_headers(generated_dirs, tmp_path):
     (mixed / "t.c").write_text('#include "hexa_mixer.h"\n')
     r = subprocess.run([exe, "-std=c99", "-c", "t.c", "-o", "t.o"], cwd=mixed, capture_output=True, text=True)
     assert r.returncode != 0 and "generated for another airframe" in r.stderr
+
+
+def _cmake_build(tmp_path, source_dir):
+    cmake = require_tool("cmake", "apt-get install cmake")
+    build = tmp_path / "build"
+    run([cmake, "-S", str(source_dir), "-B", str(build), "-DCMAKE_C_FLAGS=" + " ".join(STRICT_FLAGS)], tmp_path)
+    r = subprocess.run([cmake, "--build", str(build)], capture_output=True, text=True, check=False)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return build
+
+
+def test_plain_cmake_builds_the_library(generated_dirs, tmp_path):
+    build = _cmake_build(tmp_path, generated_dirs["s550"])
+    assert (build / "libhexa_control.a").exists()
+
+
+def test_px4_cmake_variant(generated_dirs, tmp_path):
+    """px4/CMakeLists.txt inside a stand-in PX4 tree whose px4_add_library is PX4's signature
+    (target, sources...) reduced to add_library."""
+    tree = tmp_path / "px4"
+    tree.mkdir()
+    (tree / "CMakeLists.txt").write_text(
+        "cmake_minimum_required(VERSION 3.13)\nproject(px4_stub C)\n"
+        "function(px4_add_library target)\n  add_library(${target} STATIC ${ARGN})\nendfunction()\n"
+        f"add_subdirectory({(generated_dirs['s550'] / 'px4').as_posix()} hexa_control)\n")
+    build = _cmake_build(tmp_path, tree)
+    assert (build / "hexa_control" / "libhexa_control.a").exists()
