@@ -13,7 +13,8 @@ from verify.scenarios import load_scenarios
 
 SCENARIOS = load_scenarios()
 REQUIRED = {"paper-circle", "flight-circle", "hover", "wind", "mass-plus-20", "mass-minus-20",
-            "inertia-plus-30", "inertia-minus-30", "motor-lag-50ms", "attitude-20deg"}
+            "inertia-plus-30", "inertia-minus-30", "motor-lag-50ms", "attitude-20deg",
+            "motor-constant-minus-10", "noise-delay"}
 
 
 @pytest.fixture(scope="module")
@@ -60,10 +61,11 @@ def test_generated_c_is_what_flies(flights):
 
 
 def test_mass_error_gives_predicted_altitude_offset(flights, designs):
-    """No integral action: e_z = g (m_p/m_d - 1) / |K_1 - γ L_1| (linear analysis)."""
+    """No integral action: e_z = g (m_p/m_d - 1) / |K_1 - γ L_1| (linear analysis), to 5 %."""
     z = designs["s550"].subsystem("z")
     gain = abs(z.K[0] - z.gamma * z.L[0])
-    for name, scale in (("mass-plus-20", 1.2), ("mass-minus-20", 0.8)):
+    # a thrust coefficient k' = 0.9 k acts as a mass ratio 1/0.9
+    for name, scale in (("mass-plus-20", 1.2), ("mass-minus-20", 0.8), ("motor-constant-minus-10", 1 / 0.9)):
         tr = get(flights, name).trajectory
         offset = float(np.mean(tr.s[-500:, 2] - 3.0))
         want = -9.81 * (scale - 1) / gain
@@ -94,3 +96,9 @@ def test_plots_like_the_papers_figures(tmp_path):
     assert names == [f"paper-circle-{a}.png" for a in ("path3d", "psi", "x", "y", "z")]
     for p in tmp_path.glob("*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+
+
+def test_feedforward_removes_the_circle_lag(flights):
+    plain = get(flights, "flight-circle").metrics.rms_xy
+    ff = get(flights, "feedforward-circle").metrics.rms_xy
+    assert ff < plain / 10

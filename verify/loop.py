@@ -115,7 +115,9 @@ class ClosedLoop:
                    status=np.zeros((n, 2), np.int32), saturation=np.zeros(n, np.uint32))
         channels = np.array([r.channel for r in af.rotors], dtype=np.int32)
         p = np.ascontiguousarray(p, dtype=float)
-        omega_max = float(np.sqrt(af.thrust_max / p[PARAM_NAMES.index("k")]))
+        # The ESC maps a command to a rotor speed; full command is the motor's top speed, a
+        # property of the motor (the plant's omega_max), not of the propeller's k.
+        omega_max = float(p[PARAM_NAMES.index("omega_max")])
         done = self.lib.hexa_loop_run(
             n, sub, _ptr(p, C.c_double), _ptr(np.ascontiguousarray(s0, float), C.c_double),
             _ptr(np.ascontiguousarray(w0, float), C.c_double), _ptr(ref32, C.c_float),
