@@ -90,6 +90,55 @@ static float hexa_gamma(const hexa_controller_config_t *cfg, unsigned int i)
     return (g > HEXA_GAMMA_LIMIT[i]) ? HEXA_GAMMA_LIMIT[i] : g;
 }
 
+hexa_status_t hexa_state_from_px4(const float position_ned[3], const float velocity_ned[3], float roll,
+                                  float pitch, float yaw, const float rates_frd[3], hexa_state_t *state)
+{
+    if (position_ned == NULL || velocity_ned == NULL || rates_frd == NULL || state == NULL) {
+        return HEXA_ERR_NULL;
+    }
+    const float in[] = {
+        position_ned[0], position_ned[1], position_ned[2], velocity_ned[0], velocity_ned[1],
+        velocity_ned[2], roll, pitch, yaw, rates_frd[0], rates_frd[1], rates_frd[2],
+    };
+    hexa_status_t status = HEXA_OK;
+    for (size_t i = 0u; i < sizeof in / sizeof in[0]; ++i) {
+        if (!hexa_finite(in[i])) {
+            status = HEXA_ERR_NONFINITE;
+        }
+    }
+    if (status == HEXA_OK && fabsf(cosf(pitch)) < HEXA_PITCH_SINGULAR_RAD) {
+        status = HEXA_ERR_RANGE;
+    }
+    if (status != HEXA_OK) {
+        state->x = state->vx = state->y = state->vy = state->z = state->vz = 0.0f;
+        state->theta = state->theta_dot = state->phi = state->phi_dot = state->psi = state->psi_dot = 0.0f;
+        return status;
+    }
+    /* FLU body rates from FRD: (p, -q, -r); ENU angles from NED: (roll, -pitch, pi/2 - yaw). */
+    const float phi = roll;
+    const float theta = -pitch;
+    const float p = rates_frd[0];
+    const float q = -rates_frd[1];
+    const float r = -rates_frd[2];
+    const float cphi = cosf(phi);
+    const float sphi = sinf(phi);
+    const float ctheta = cosf(theta);
+    const float ttheta = sinf(theta) / ctheta;
+    state->x = position_ned[1];
+    state->vx = velocity_ned[1];
+    state->y = position_ned[0];
+    state->vy = velocity_ned[0];
+    state->z = -position_ned[2];
+    state->vz = -velocity_ned[2];
+    state->phi = phi;
+    state->theta = theta;
+    state->psi = hexa_wrap_pi(0.5f * HEXA_PI - yaw);
+    state->phi_dot = p + sphi * ttheta * q + cphi * ttheta * r; /* ZYX Euler-angle rates */
+    state->theta_dot = cphi * q - sphi * r;
+    state->psi_dot = (sphi * q + cphi * r) / ctheta;
+    return HEXA_OK;
+}
+
 hexa_status_t hexa_controller_config_init(hexa_controller_config_t *cfg)
 {
     if (cfg == NULL) {

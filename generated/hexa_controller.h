@@ -113,6 +113,18 @@ hexa_status_t hexa_controller_step(const hexa_controller_config_t *cfg, const he
                                    const hexa_reference_t *ref, float rotor_momentum,
                                    hexa_controller_output_t *out);
 
+/** Build the state from PX4's estimates: position and velocity in NED (m, m/s,
+ *  vehicle_local_position), ZYX Euler angles of the FRD body relative to NED (rad, from
+ *  vehicle_attitude), body rates in FRD (rad/s, vehicle_angular_velocity). Converts to ENU /
+ *  FLU (x = east = y_NED, y = north = x_NED, z = -z_NED; roll = roll, pitch = -pitch,
+ *  yaw = pi/2 - yaw wrapped to [-pi, pi)) and body rates to Euler-angle rates.
+ *  Returns HEXA_ERR_NONFINITE for NaN/Inf input and HEXA_ERR_RANGE within
+ *  HEXA_PITCH_SINGULAR_RAD of +-90 deg pitch (Euler rates undefined); *state is then zeroed. */
+hexa_status_t hexa_state_from_px4(const float position_ned[3], const float velocity_ned[3], float roll,
+                                  float pitch, float yaw, const float rates_frd[3], hexa_state_t *state);
+
+#define HEXA_PITCH_SINGULAR_RAD 1.0e-3f
+
 #define HEXA_THRUST_MIN_N 0.0f
 #define HEXA_THRUST_MAX_N 54.0f
 #define HEXA_HOVER_THRUST_N 16.7927589f

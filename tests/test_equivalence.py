@@ -185,3 +185,52 @@ def test_gamma_runtime_clamp(built, designs):
     assert g.lib.hexa_controller_set_gamma(ctypes.byref(cfg), 0, math.nan) == -2 and cfg.gamma[0] == 0
     assert g.lib.hexa_controller_set_gamma(ctypes.byref(cfg), 7, 1.0) == -3
     assert g.lib.hexa_controller_set_gamma(ctypes.byref(cfg), 1, 3.0) == 0 and cfg.gamma[1] == 3.0
+
+
+def _rot(phi, th, ps):
+    cf, sf, ct, st, cp, sp = (np.cos(phi), np.sin(phi), np.cos(th), np.sin(th), np.cos(ps), np.sin(ps))
+    return np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
+                     [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf], [-st, ct * sf, ct * cf]])
+
+
+def _euler(R):
+    return np.array([np.arctan2(R[2, 1], R[2, 2]), -np.arcsin(R[2, 0]), np.arctan2(R[1, 0], R[0, 0])])
+
+
+def test_state_from_px4_against_rotation_matrices(built):
+    """Independent reference: build R_NED←FRD, change frames with the permutation matrices
+    (ENU←NED, FRD←FLU), read the ZYX angles back; Euler rates by a central difference of the
+    angles along the attitude propagated with the FRD body rates (Rodrigues).
+    Tolerance: float32 (angles ~1e-6 rad) plus the O(dt²) difference error (dt = 1e-4 s)."""
+    g = built["s550"]
+    T = np.array([[0, 1, 0], [1, 0, 0], [0, 0, -1.0]])
+    Fm = np.diag([1, -1, -1.0])
+    rng = np.random.default_rng(30)
+
+    def expm_so3(w, dt):
+        th = np.linalg.norm(w) * dt
+        k = w / np.linalg.norm(w)
+        Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        return np.eye(3) + np.sin(th) * Kx + (1 - np.cos(th)) * Kx @ Kx
+
+    for _ in range(500):
+        pos, vel = f32(rng.uniform(-50, 50, 3)), f32(rng.uniform(-10, 10, 3))
+        roll, pitch, yaw = (float(f32(v)) for v in (rng.uniform(-1, 1), rng.uniform(-1.2, 1.2), rng.uniform(-3, 3)))
+        rates = f32(rng.uniform(-2, 2, 3))
+        status, x = g.state_from_px4(pos, vel, roll, pitch, yaw, rates)
+        assert status == 0
+        Rn = _rot(roll, pitch, yaw)
+        ang = _euler(T @ Rn @ Fm)
+        dt = 1e-4
+        a_plus = _euler(T @ Rn @ expm_so3(rates, dt) @ Fm)
+        a_minus = _euler(T @ Rn @ expm_so3(rates, -dt) @ Fm)
+        d = (a_plus - a_minus + np.pi) % (2 * np.pi) - np.pi
+        rate = d / (2 * dt)
+        want = np.array([pos[1], vel[1], pos[0], vel[0], -pos[2], -vel[2], ang[1], rate[1], ang[0], rate[0],
+                         ang[2], rate[2]])
+        err = np.abs(x - want)
+        err[10] = min(err[10], 2 * np.pi - err[10])  # yaw wraps
+        np.testing.assert_allclose(err, 0, atol=2e-5 * (1 + np.abs(want)).max())
+    assert g.state_from_px4([0, 0, 0], [0, 0, 0], 0.0, math.pi / 2, 0.0, [0, 0, 0])[0] == -3
+    status, x = g.state_from_px4([math.nan, 0, 0], [0, 0, 0], 0.0, 0.0, 0.0, [0, 0, 0])
+    assert status == -2 and not np.any(x)

@@ -56,6 +56,9 @@ class Generated:
         self.lib.hexa_controller_set_gamma.restype = C.c_int
         self.lib.hexa_mixer_step.argtypes = [C.POINTER(Wrench), C.POINTER(MixerOutput)]
         self.lib.hexa_mixer_step.restype = C.c_int
+        self.lib.hexa_state_from_px4.argtypes = [C.POINTER(F), C.POINTER(F), F, F, F, C.POINTER(F),
+                                                 C.POINTER(State)]
+        self.lib.hexa_state_from_px4.restype = C.c_int
 
     def config(self) -> Config:
         cfg = Config()
@@ -75,3 +78,10 @@ class Generated:
         w = Wrench(float(thrust), (F * 3)(*[float(t) for t in torque]))
         out = MixerOutput()
         return self.lib.hexa_mixer_step(C.byref(w), C.byref(out)), out
+
+    def state_from_px4(self, pos_ned, vel_ned, roll, pitch, yaw, rates_frd):
+        st = State()
+        arr = [(F * 3)(*[float(v) for v in a]) for a in (pos_ned, vel_ned, rates_frd)]
+        status = self.lib.hexa_state_from_px4(arr[0], arr[1], float(roll), float(pitch), float(yaw),
+                                              arr[2], C.byref(st))
+        return status, np.array([getattr(st, n) for n, _ in State._fields_])

@@ -2,7 +2,8 @@
  * libFuzzer target over the whole input of the generated controller and mixer.
  *
  * The input bytes are read as 32 floats (zero-padded): state (12), reference (11), rotor
- * momentum (1), gamma (4), and a raw wrench (4) for the mixer. Any output that is not
+ * momentum (1), gamma (4), and a raw wrench (4) for the mixer; the first 12 also feed
+ * hexa_state_from_px4. Any output that is not
  * finite or leaves its documented limits traps, and so does a status the header does not
  * document. Built with clang -fsanitize=fuzzer,address,undefined (see tests/test_fuzz.py).
  */
@@ -63,6 +64,15 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 
     hexa_mixer_output_t m;
     check_mixer(hexa_mixer_step(&out.wrench, &m), &m);
+
+    hexa_state_t conv;
+    const hexa_status_t sc = hexa_state_from_px4(v, v + 3, v[6], v[7], v[8], v + 9, &conv);
+    CHECK(sc == HEXA_OK || sc == HEXA_ERR_NONFINITE || sc == HEXA_ERR_RANGE);
+    if (sc == HEXA_OK) {
+        CHECK(conv.psi >= -3.15f && conv.psi <= 3.15f);
+    } else {
+        CHECK(conv.x == 0.0f && conv.psi_dot == 0.0f);
+    }
     const hexa_wrench_t raw = { v[28], { v[29], v[30], v[31] } };
     check_mixer(hexa_mixer_step(&raw, &m), &m);
     return 0;
