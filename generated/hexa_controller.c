@@ -81,6 +81,22 @@ static float hexa_wrap_pi(float a)
     return a - HEXA_TWO_PI * floorf((a + HEXA_PI) / HEXA_TWO_PI);
 }
 
+/* HEXA_ERR_NONFINITE if any value is NaN or +-Inf, else HEXA_ERR_RANGE if any |value[i]| >
+ * limit[i], else HEXA_OK. */
+static hexa_status_t hexa_check_values(const float *value, const float *limit, size_t n)
+{
+    hexa_status_t status = HEXA_OK;
+    for (size_t i = 0u; i < n; ++i) {
+        if (!hexa_finite(value[i])) {
+            return HEXA_ERR_NONFINITE;
+        }
+        if (fabsf(value[i]) > limit[i]) {
+            status = HEXA_ERR_RANGE;
+        }
+    }
+    return status;
+}
+
 static float hexa_gamma(const hexa_controller_config_t *cfg, unsigned int i)
 {
     float g = cfg->gamma[i];
@@ -96,16 +112,17 @@ hexa_status_t hexa_state_from_px4(const float position_ned[3], const float veloc
     if (position_ned == NULL || velocity_ned == NULL || rates_frd == NULL || state == NULL) {
         return HEXA_ERR_NULL;
     }
-    const float in[] = {
+    const float value[] = {
         position_ned[0], position_ned[1], position_ned[2], velocity_ned[0], velocity_ned[1],
         velocity_ned[2], roll, pitch, yaw, rates_frd[0], rates_frd[1], rates_frd[2],
     };
-    hexa_status_t status = HEXA_OK;
-    for (size_t i = 0u; i < sizeof in / sizeof in[0]; ++i) {
-        if (!hexa_finite(in[i])) {
-            status = HEXA_ERR_NONFINITE;
-        }
-    }
+    static const float limit[] = {
+        HEXA_LIMIT_POSITION_M, HEXA_LIMIT_POSITION_M, HEXA_LIMIT_POSITION_M,
+        HEXA_LIMIT_VELOCITY_MPS, HEXA_LIMIT_VELOCITY_MPS, HEXA_LIMIT_VELOCITY_MPS,
+        HEXA_LIMIT_ANGLE_RAD, HEXA_LIMIT_ANGLE_RAD, HEXA_LIMIT_ANGLE_RAD,
+        HEXA_LIMIT_RATE_RADPS, HEXA_LIMIT_RATE_RADPS, HEXA_LIMIT_RATE_RADPS,
+    };
+    hexa_status_t status = hexa_check_values(value, limit, sizeof value / sizeof value[0]);
     if (status == HEXA_OK && fabsf(cosf(pitch)) < HEXA_PITCH_SINGULAR_RAD) {
         status = HEXA_ERR_RANGE;
     }
@@ -200,16 +217,7 @@ static hexa_status_t hexa_check_inputs(const hexa_state_t *s, const hexa_referen
         HEXA_LIMIT_RATE_RADPS, HEXA_LIMIT_RATE_RADPS, HEXA_LIMIT_RATE_RADPS, HEXA_LIMIT_RATE_RADPS,
         HEXA_LIMIT_ROTOR_MOMENTUM_RADPS,
     };
-    hexa_status_t status = HEXA_OK;
-    for (size_t i = 0u; i < sizeof value / sizeof value[0]; ++i) {
-        if (!hexa_finite(value[i])) {
-            return HEXA_ERR_NONFINITE;
-        }
-        if (fabsf(value[i]) > limit[i]) {
-            status = HEXA_ERR_RANGE;
-        }
-    }
-    return status;
+    return hexa_check_values(value, limit, sizeof value / sizeof value[0]);
 }
 
 hexa_status_t hexa_controller_step(const hexa_controller_config_t *cfg, const hexa_state_t *state,

@@ -118,8 +118,9 @@ hexa_status_t hexa_controller_step(const hexa_controller_config_t *cfg, const he
  *  vehicle_attitude), body rates in FRD (rad/s, vehicle_angular_velocity). Converts to ENU /
  *  FLU (x = east = y_NED, y = north = x_NED, z = -z_NED; roll = roll, pitch = -pitch,
  *  yaw = pi/2 - yaw wrapped to [-pi, pi)) and body rates to Euler-angle rates.
- *  Returns HEXA_ERR_NONFINITE for NaN/Inf input and HEXA_ERR_RANGE within
- *  HEXA_PITCH_SINGULAR_RAD of +-90 deg pitch (Euler rates undefined); *state is then zeroed. */
+ *  Returns HEXA_ERR_NONFINITE for NaN/Inf input, HEXA_ERR_RANGE for input beyond the
+ *  HEXA_LIMIT_* ranges or within HEXA_PITCH_SINGULAR_RAD of +-90 deg pitch (Euler rates
+ *  undefined); *state is then zeroed. */
 hexa_status_t hexa_state_from_px4(const float position_ned[3], const float velocity_ned[3], float roll,
                                   float pitch, float yaw, const float rates_frd[3], hexa_state_t *state);
 

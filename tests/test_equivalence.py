@@ -234,3 +234,6 @@ def test_state_from_px4_against_rotation_matrices(built):
     assert g.state_from_px4([0, 0, 0], [0, 0, 0], 0.0, math.pi / 2, 0.0, [0, 0, 0])[0] == -3
     status, x = g.state_from_px4([math.nan, 0, 0], [0, 0, 0], 0.0, 0.0, 0.0, [0, 0, 0])
     assert status == -2 and not np.any(x)
+    # found by the fuzzer: a yaw of 4e18 rad cannot be wrapped in float32; it is out of range
+    status, x = g.state_from_px4([0, 0, 0], [0, 0, 0], 0.0, 0.0, 4.0058678e18, [0, 0, 0])
+    assert status == -3 and not np.any(x)
