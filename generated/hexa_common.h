@@ -12,6 +12,7 @@
 #ifndef HEXA_COMMON_H
 #define HEXA_COMMON_H
 
+#include <math.h>
 #include <stdbool.h>
 #include <stdint.h>
 
@@ -35,6 +36,14 @@ typedef enum {
     HEXA_ERR_NONFINITE = -2, /**< an input was NaN or +-Inf; safe output written */
     HEXA_ERR_RANGE = -3      /**< an input was finite but outside its documented range; safe output */
 } hexa_status_t;
+
+/** Largest finite float; |v| <= HEXA_FLOAT_MAX is false exactly for NaN and +-Inf. */
+#define HEXA_FLOAT_MAX 3.40282347e+38f
+
+static inline bool hexa_finite(float v)
+{
+    return fabsf(v) <= HEXA_FLOAT_MAX;
+}
 
 /** Collective thrust along body +z and body torques (FLU body frame). */
 typedef struct {

@@ -24,7 +24,6 @@
 #define HEXA_COS_MAX_TILT 0.819152057f /* cos(35 deg), tilt compensation limit */
 #define HEXA_PI 3.14159274f
 #define HEXA_TWO_PI 6.28318548f
-#define HEXA_FLOAT_MAX 3.40282347e+38f
 
 const float HEXA_TORQUE_LIMIT_NM[3] = { 4.16991234f, 4.81500006f, 0.396899998f }; /* box-LP bound over rotor limits */
 
@@ -47,11 +46,6 @@ static const float HEXA_GAMMA_LIMIT[HEXA_NUM_SUBSYSTEMS] = {
     HEXA_GAMMA_THETA_LIMIT,
     HEXA_GAMMA_PHI_LIMIT,
 };
-
-static bool hexa_finite(float v)
-{
-    return fabsf(v) <= HEXA_FLOAT_MAX; /* false for NaN and +-Inf */
-}
 
 static float hexa_clamp(float v, float lo, float hi, bool *clamped)
 {

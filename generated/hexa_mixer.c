@@ -14,7 +14,6 @@
 #include <math.h>
 #include <stddef.h>
 
-#define HEXA_FLOAT_MAX 3.40282347e+38f
 #define HEXA_THRUST_COEFF 1.06999996e-05f /* k, N/(rad/s)^2 */
 #define HEXA_BISECTION_STEPS 24u /* float mantissa: 24 halvings reach one ulp of 1 */
 
@@ -33,11 +32,6 @@ static const uint8_t HEXA_CHANNEL[HEXA_NUM_ROTORS] = { 0u, 1u, 2u, 3u, 4u, 5u };
 
 /* sigma_i with Omega = sum sigma_i omega_i: +1 counter-clockwise, -1 clockwise. */
 static const float HEXA_MOMENTUM_SIGN[HEXA_NUM_ROTORS] = { -1.0f, 1.0f, -1.0f, 1.0f, 1.0f, -1.0f };
-
-static bool hexa_finite(float v)
-{
-    return fabsf(v) <= HEXA_FLOAT_MAX;
-}
 
 /* Interval [lo, hi] of collective thrust t with t d_i + s rp_i inside the rotor limits. */
 static void hexa_thrust_interval(const float rp[HEXA_NUM_ROTORS], float s, float *lo, float *hi)

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from conftest import AIRFRAME_NAMES
+from frames import euler_zyx, rot_zyx
 from verify import reference
 from verify.cbind import Generated
 
@@ -187,16 +188,6 @@ def test_gamma_runtime_clamp(built, designs):
     assert g.lib.hexa_controller_set_gamma(ctypes.byref(cfg), 1, 3.0) == 0 and cfg.gamma[1] == 3.0
 
 
-def _rot(phi, th, ps):
-    cf, sf, ct, st, cp, sp = (np.cos(phi), np.sin(phi), np.cos(th), np.sin(th), np.cos(ps), np.sin(ps))
-    return np.array([[cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf],
-                     [sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf], [-st, ct * sf, ct * cf]])
-
-
-def _euler(R):
-    return np.array([np.arctan2(R[2, 1], R[2, 2]), -np.arcsin(R[2, 0]), np.arctan2(R[1, 0], R[0, 0])])
-
-
 def test_state_from_px4_against_rotation_matrices(built):
     """Independent reference: build R_NED←FRD, change frames with the permutation matrices
     (ENU←NED, FRD←FLU), read the ZYX angles back; Euler rates by a central difference of the
@@ -219,11 +210,11 @@ def test_state_from_px4_against_rotation_matrices(built):
         rates = f32(rng.uniform(-2, 2, 3))
         status, x = g.state_from_px4(pos, vel, roll, pitch, yaw, rates)
         assert status == 0
-        Rn = _rot(roll, pitch, yaw)
-        ang = _euler(T @ Rn @ Fm)
+        Rn = rot_zyx(roll, pitch, yaw)
+        ang = euler_zyx(T @ Rn @ Fm)
         dt = 1e-4
-        a_plus = _euler(T @ Rn @ expm_so3(rates, dt) @ Fm)
-        a_minus = _euler(T @ Rn @ expm_so3(rates, -dt) @ Fm)
+        a_plus = euler_zyx(T @ Rn @ expm_so3(rates, dt) @ Fm)
+        a_minus = euler_zyx(T @ Rn @ expm_so3(rates, -dt) @ Fm)
         d = (a_plus - a_minus + np.pi) % (2 * np.pi) - np.pi
         rate = d / (2 * dt)
         want = np.array([pos[1], vel[1], pos[0], vel[0], -pos[2], -vel[2], ang[1], rate[1], ang[0], rate[0],

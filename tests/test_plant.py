@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from frames import rot_zyx
 from model.truth_plant import PARAM_NAMES, default_params, plant_step_function
 from test_truth_plant import sympy_truth
 from verify.fly import closed_loop
@@ -122,13 +123,7 @@ def test_energy_and_momentum_conserved(plant):
     E = 0.5 * m * np.sum(s[:, 3:6] ** 2, 1) + m * g * s[:, 2] + 0.5 * np.sum(I * s[:, 9:12] ** 2, 1)
     assert np.max(np.abs(E - E[0])) <= 1e-9 * abs(E[0])
 
-    def R(phi, th, ps):
-        cf, sf, ct, st, cp, sp_ = np.cos(phi), np.sin(phi), np.cos(th), np.sin(th), np.cos(ps), np.sin(ps)
-        return np.array([[cp * ct, cp * st * sf - sp_ * cf, cp * st * cf + sp_ * sf],
-                         [sp_ * ct, sp_ * st * sf + cp * cf, sp_ * st * cf - cp * sf],
-                         [-st, ct * sf, ct * cf]])
-
-    H = np.array([R(*row[6:9]) @ (I * row[9:12]) for row in s])
+    H = np.array([rot_zyx(*row[6:9]) @ (I * row[9:12]) for row in s])
     assert np.max(np.linalg.norm(H - H[0], axis=1)) <= 1e-9 * np.linalg.norm(H[0])
     # linear momentum: horizontal velocity constant
     assert np.max(np.abs(s[:, 3:5] - s0[3:5])) <= 1e-12

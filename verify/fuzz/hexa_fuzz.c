@@ -16,17 +16,17 @@
 
 #define CHECK(cond) do { if (!(cond)) { __builtin_trap(); } } while (0)
 
-static int finite(float v) { return v - v == 0.0f; }
+static int fin(float v) { return v - v == 0.0f; }
 
 static void check_mixer(hexa_status_t st, const hexa_mixer_output_t *m)
 {
     CHECK(st == HEXA_OK || st == HEXA_SATURATED || st == HEXA_ERR_NONFINITE || st == HEXA_ERR_RANGE);
     for (unsigned i = 0; i < HEXA_NUM_ROTORS; ++i) {
-        CHECK(finite(m->thrust[i]) && m->thrust[i] >= HEXA_ROTOR_THRUST_MIN_N && m->thrust[i] <= HEXA_ROTOR_THRUST_MAX_N);
-        CHECK(finite(m->omega[i]) && m->omega[i] >= 0.0f && m->omega[i] <= HEXA_ROTOR_OMEGA_MAX_RADPS * 1.0001f);
-        CHECK(finite(m->command[i]) && m->command[i] >= 0.0f && m->command[i] <= 1.0f);
+        CHECK(fin(m->thrust[i]) && m->thrust[i] >= HEXA_ROTOR_THRUST_MIN_N && m->thrust[i] <= HEXA_ROTOR_THRUST_MAX_N);
+        CHECK(fin(m->omega[i]) && m->omega[i] >= 0.0f && m->omega[i] <= HEXA_ROTOR_OMEGA_MAX_RADPS * 1.0001f);
+        CHECK(fin(m->command[i]) && m->command[i] >= 0.0f && m->command[i] <= 1.0f);
     }
-    CHECK(finite(m->rotor_momentum));
+    CHECK(fin(m->rotor_momentum));
 }
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
@@ -53,13 +53,13 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     hexa_controller_output_t out;
     const hexa_status_t st = hexa_controller_step(&cfg, &s, &r, v[23], &out);
     CHECK(st == HEXA_OK || st == HEXA_SATURATED || st == HEXA_ERR_NONFINITE || st == HEXA_ERR_RANGE);
-    CHECK(finite(out.wrench.thrust) && out.wrench.thrust >= HEXA_THRUST_MIN_N && out.wrench.thrust <= HEXA_THRUST_MAX_N);
+    CHECK(fin(out.wrench.thrust) && out.wrench.thrust >= HEXA_THRUST_MIN_N && out.wrench.thrust <= HEXA_THRUST_MAX_N);
     for (unsigned i = 0; i < 3u; ++i) {
-        CHECK(finite(out.wrench.torque[i]) && out.wrench.torque[i] >= -HEXA_TORQUE_LIMIT_NM[i] &&
+        CHECK(fin(out.wrench.torque[i]) && out.wrench.torque[i] >= -HEXA_TORQUE_LIMIT_NM[i] &&
               out.wrench.torque[i] <= HEXA_TORQUE_LIMIT_NM[i]);
     }
     for (unsigned i = 0; i < HEXA_NUM_SUBSYSTEMS; ++i) {
-        CHECK(finite(out.virtual_input[i]));
+        CHECK(fin(out.virtual_input[i]));
     }
 
     hexa_mixer_output_t m;
