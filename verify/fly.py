@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
 
 from codegen.design import build_design
-from codegen.render import generate
+from codegen.render import render, write_tree
 from model.airframe import load_airframe
 from verify import metrics as M
 from verify import scenarios as S
@@ -42,9 +43,11 @@ def generated_for(airframe_path: str, generated: str | Path | None = None) -> Pa
             return folder
         if generated:
             raise ValueError(f"{folder}: not generated from {airframe_path} (sha256 differs)")
-    folder = CACHE / f"gen-{af.sha256[:16]}"
+    files = render(build_design(af))  # keyed by content: a template change is a new folder
+    key = hashlib.sha256("".join(files[k] for k in sorted(files)).encode()).hexdigest()[:16]
+    folder = CACHE / f"gen-{key}"
     if not (folder / "design.json").exists():
-        generate(build_design(af), folder)
+        write_tree(files, folder)
     return folder
 
 
