@@ -57,12 +57,14 @@ def test_truth_plant_matches_sympy(airframes, name):
     J = ca.Function("J", [S, O, Wd, Pp], [e, ca.jacobian(e, S), ca.jacobian(e, O), ca.jacobian(e, Wd)])
     rng = np.random.default_rng(3)
     p0 = default_params(af)
+    hover = (np.zeros(12), np.full(6, np.sqrt(af.mass * af.gravity / (6 * af.thrust_coefficient))),
+             np.zeros(3), p0)
+    points = [hover]
     for _ in range(20):
         x = np.concatenate([rng.uniform(-5, 5, 6), rng.uniform(-1.2, 1.2, 3), rng.uniform(-3, 3, 3)])
         x[7] = rng.uniform(-1.2, 1.2)  # θ away from ±π/2
-        w = rng.uniform(100, 900, 6)
-        wi = rng.uniform(-6, 6, 3)
-        p = p0 * rng.uniform(0.7, 1.3, p0.size)
+        points.append((x, rng.uniform(100, 900, 6), rng.uniform(-6, 6, 3), p0 * rng.uniform(0.7, 1.3, p0.size)))
+    for x, w, wi, p in points:
         got = [np.array(M) for M in J(x, w, wi, p)]
         want = [np.array(f_sym(x, w, wi, p), dtype=float)] + [np.array(j(x, w, wi, p), dtype=float) for j in J_sym]
         for g, wv in zip(got, want, strict=True):
