@@ -78,10 +78,6 @@ class Airframe:
     def omega_max(self) -> float:
         return math.sqrt(self.thrust_max / self.thrust_coefficient)
 
-    @property
-    def omega_min(self) -> float:
-        return math.sqrt(self.thrust_min / self.thrust_coefficient)
-
 
 _SCHEMA: dict[str, dict[str, str]] = {
     "airframe": {"name": "str", "description": "str"},

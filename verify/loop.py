@@ -15,7 +15,8 @@ from verify.build import CACHE, ROOT, shared_library
 from verify.plant import PLANT_DT, generate_plant_sources
 
 DRIVER = ROOT / "verify" / "driver" / "hexa_loop.c"
-CTRL_SUBSTEPS_ROUND = 1e-9
+PERIOD_TOL = 1e-9
+"""s; the controller period must be a whole number of plant steps to this tolerance."""
 
 
 def _ptr(a: np.ndarray, ctype):
@@ -102,7 +103,7 @@ class ClosedLoop:
         af = self.af
         n = ref.shape[0]
         sub = round(af.h / PLANT_DT)
-        if abs(sub * PLANT_DT - af.h) > CTRL_SUBSTEPS_ROUND:
+        if abs(sub * PLANT_DT - af.h) > PERIOD_TOL:
             raise ValueError(f"controller period {af.h} s is not a multiple of the plant step {PLANT_DT} s")
         assert wind.shape == (n * sub, 3)
         ref32 = np.ascontiguousarray(ref, dtype=np.float32)

@@ -15,8 +15,6 @@
 #include "hexa_mixer.h"
 #include "hexa_plant.h"
 
-#define N_PARAM 14
-
 typedef int (*casadi_fn)(const casadi_real **arg, casadi_real **res, casadi_int *iw, casadi_real *w, int mem);
 typedef int (*casadi_work_fn)(casadi_int *sz_arg, casadi_int *sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 
