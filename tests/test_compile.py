@@ -38,8 +38,11 @@ def test_headers_compile_as_cpp(generated_dirs, tmp_path, name):
     src = tmp_path / "use.cpp"
     src.write_text('#include "hexa_controller.h"\n#include "hexa_mixer.h"\n'
                    "int main() { hexa_controller_config_t c; return hexa_controller_config_init(&c); }\n")
-    run([exe, "-std=c++14", "-Wall", "-Wextra", "-Werror", "-I", str(generated_dirs[name]), "-c",
-         str(src), "-o", str(tmp_path / "use.o")], tmp_path)
+    # a subset of PX4's C++ warning flags (cmake/px4_add_common_flags.cmake)
+    px4_cxx = ["-std=c++14", "-Wall", "-Wextra", "-Werror", "-Wcast-align", "-Wfloat-equal", "-Wlogical-op",
+               "-Wmissing-declarations", "-Wpointer-arith", "-Wshadow", "-Wuninitialized", "-Wold-style-cast",
+               "-Wdouble-promotion", "-fno-exceptions", "-fno-rtti"]
+    run([exe, *px4_cxx, "-I", str(generated_dirs[name]), "-c", str(src), "-o", str(tmp_path / "use.o")], tmp_path)
 
 
 @pytest.mark.parametrize("name", AIRFRAME_NAMES)
