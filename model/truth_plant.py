@@ -107,12 +107,3 @@ def truth_function(af: Airframe) -> ca.Function:
     prm = ca.SX.sym("p", len(PARAM_NAMES))
     return ca.Function("truth", [s, om, wind, prm], [truth_dynamics(af, s, om, wind, prm)],
                        ["s", "omega", "wind", "p"], ["sdot"])
-
-
-def to_paper_state(s: np.ndarray) -> np.ndarray:
-    """Map plant states (..., 12) to the paper's x1..x12, Euler rates from body rates."""
-    s = np.asarray(s, dtype=float)
-    phi, theta = s[..., 6], s[..., 7]
-    phd, thd, psd = euler_rates(phi, theta, s[..., 9], s[..., 10], s[..., 11], np.sin, np.cos)
-    return np.stack([s[..., 0], s[..., 3], s[..., 1], s[..., 4], s[..., 2], s[..., 5],
-                     theta, thd, phi, phd, s[..., 8], psd], axis=-1)

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from model.allocation import allocation_matrix, rotor_momentum_signs
+from model.allocation import allocation_function, allocation_matrix, rotor_momentum_signs
 
 
 def paper_eq3(l: float, c: float) -> np.ndarray:
@@ -52,3 +52,10 @@ def test_pseudo_inverse(designs, name):
     np.testing.assert_allclose(Mp, M.T @ np.linalg.inv(M @ M.T), rtol=0, atol=1e-12 * np.abs(Mp).max())
     # hover: pure collective thrust loads every rotor equally on these symmetric frames
     np.testing.assert_allclose(Mp[:, 0], 1 / 6, rtol=1e-12)
+
+
+def test_allocation_function_is_the_matrix(airframes):
+    af = airframes["typhoon-h480"]
+    f = np.random.default_rng(0).uniform(0, 19, 6)
+    np.testing.assert_allclose(np.array(allocation_function(af)(f)).ravel(), allocation_matrix(af) @ f,
+                               rtol=1e-14, atol=1e-14)

@@ -102,3 +102,17 @@ def test_feedforward_removes_the_circle_lag(flights):
     plain = get(flights, "flight-circle").metrics.rms_xy
     ff = get(flights, "feedforward-circle").metrics.rms_xy
     assert ff < plain / 10
+
+
+def test_controller_is_handed_the_plant_state(flights):
+    """The driver's measurement (CasADi hexa_plant_measure) is the plant state in the paper's
+    order with Euler-angle rates: checked against W(φ, θ) η̇ = ω_b solved with NumPy."""
+    tr = get(flights, "attitude-20deg").trajectory
+    for k in range(0, len(tr.t), 97):
+        s = tr.s[k]
+        phi, th = s[6], s[7]
+        W = np.array([[1, 0, -np.sin(th)], [0, np.cos(phi), np.sin(phi) * np.cos(th)],
+                      [0, -np.sin(phi), np.cos(phi) * np.cos(th)]])
+        phd, thd, psd = np.linalg.solve(W, s[9:12])
+        want = [s[0], s[3], s[1], s[4], s[2], s[5], th, thd, phi, phd, s[8], psd]
+        np.testing.assert_allclose(tr.x[k], np.float32(want), rtol=1e-6, atol=1e-6)
