@@ -90,7 +90,6 @@ class Design:
     allocation: list[list[float]]  # M, 4 x 6: [T, τx, τy, τz] = M f
     allocation_pinv: list[list[float]]  # M⁺, 6 x 4
     torque_limit: list[float]  # max |τx|, |τy|, |τz| any rotor thrusts within the limits can give
-    thrust_direction: list[float]  # d = M⁺ e_T, rotor thrusts per newton of collective thrust
     A_continuous: list[list[float]]
     B_continuous: list[list[float]]
     subsystems: list[SubsystemDesign]
@@ -183,15 +182,15 @@ def _torque_limit(af: Airframe, M: np.ndarray) -> list[float]:
     return lim
 
 
-def _thrust_direction(af: Airframe, Mp: np.ndarray) -> np.ndarray:
-    """d = M⁺ e_T; the mixer needs every rotor to share collective thrust (dᵢ > 0) and the
-    pure-thrust range [f_min/dᵢ, f_max/dᵢ] of all rotors to overlap."""
+def _check_thrust_direction(af: Airframe, Mp: np.ndarray) -> None:
+    """d = M⁺ e_T (column 0 of the pseudo-inverse); the mixer needs every rotor to share
+    collective thrust (dᵢ > 0) and the pure-thrust range [f_min/dᵢ, f_max/dᵢ] of all rotors
+    to overlap."""
     d = Mp[:, 0]
     if not np.all(d > 1e-9):
         raise AirframeError(af.path, "rotor", "collective thrust must load every rotor (M⁺ e_T > 0)")
     if np.max(af.thrust_min / d) > np.min(af.thrust_max / d):
         raise AirframeError(af.path, "rotor", "pure collective thrust cannot keep every rotor inside its limits")
-    return d
 
 
 def build_design(af: Airframe) -> Design:
@@ -199,6 +198,7 @@ def build_design(af: Airframe) -> Design:
     M = allocation_matrix(af)
     Mp = np.linalg.pinv(M)
     Mp[np.abs(Mp) < 1e-12 * np.abs(Mp).max()] = 0.0  # round-off of the SVD, not geometry
+    _check_thrust_direction(af, Mp)
     Ac, Bc = linearise_at_hover(af)
     Ad, Bd = discretise(Ac, Bc, af.h, af.discretisation)
     subs = []
@@ -219,6 +219,6 @@ def build_design(af: Airframe) -> Design:
         rotor_channels=[r.channel for r in af.rotors],
         rotor_momentum_signs=rotor_momentum_signs(af).tolist(),
         allocation=M.tolist(), allocation_pinv=Mp.tolist(),
-        torque_limit=_torque_limit(af, M), thrust_direction=_thrust_direction(af, Mp).tolist(),
+        torque_limit=_torque_limit(af, M),
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
     )

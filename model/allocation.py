@@ -15,17 +15,20 @@ import numpy as np
 from model.airframe import Airframe, AirframeError
 
 
-def allocation_expr(airframe: Airframe, f: ca.SX) -> ca.SX:
+def allocation_expr(airframe: Airframe, f: ca.SX, c: ca.SX | float | None = None) -> ca.SX:
     """Wrench [T, τx, τy, τz] (N, N m) as a CasADi expression of the rotor thrusts f (6).
 
     Parameters
     ----------
     airframe : Airframe
-        Geometry (angles, spin directions, arm length) and yaw coefficient c.
+        Geometry (angles, spin directions, arm length) and, by default, yaw coefficient c.
     f : casadi.SX
         Rotor thrusts, 6 x 1, in the airframe's rotor order.
+    c : casadi.SX or float, optional
+        Yaw coefficient to use instead of the airframe's (the truth plant's parameter).
     """
-    l, c = airframe.arm_length, airframe.yaw_coefficient
+    l = airframe.arm_length
+    c = airframe.yaw_coefficient if c is None else c
     T = tx = ty = tz = 0
     for i, rotor in enumerate(airframe.rotors):
         a = math.radians(rotor.angle_deg)

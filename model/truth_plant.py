@@ -11,12 +11,11 @@ velocity, ZYX Euler angles, FLU body rates); rotor speeds ω (6) are the motor s
 
 from __future__ import annotations
 
-import math
-
 import casadi as ca
 import numpy as np
 
 from model.airframe import Airframe
+from model.allocation import allocation_expr, rotor_momentum_signs
 from model.rotation import euler_rates, rotation_zyx
 
 BODY_STATE_NAMES = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
@@ -43,17 +42,9 @@ def truth_dynamics(af: Airframe, s: ca.SX, omega: ca.SX, wind: ca.SX, prm: ca.SX
     vel = s[3:6]
     phi, theta, psi = s[6], s[7], s[8]
     rates = s[9:12]
-    f = P["k"] * omega**2
-    T = ca.sum1(f)
-    l = af.arm_length
-    tx = ty = tz = 0
-    Omega = 0
-    for i, rotor in enumerate(af.rotors):
-        a = math.radians(rotor.angle_deg)
-        tx = tx + l * math.sin(a) * f[i]
-        ty = ty - l * math.cos(a) * f[i]
-        tz = tz + rotor.spin_sign * P["c"] * f[i]
-        Omega = Omega - rotor.spin_sign * omega[i]
+    wrench = allocation_expr(af, P["k"] * omega**2, P["c"])
+    T, tau = wrench[0], wrench[1:4]
+    Omega = ca.dot(ca.DM(rotor_momentum_signs(af)), omega)
     R = rotation_zyx(phi, theta, psi, ca.sin, ca.cos)
     u = R.T @ (vel - wind)
     CdA = ca.vertcat(P["CdA_x"], P["CdA_y"], P["CdA_z"])
@@ -61,7 +52,6 @@ def truth_dynamics(af: Airframe, s: ca.SX, omega: ca.SX, wind: ca.SX, prm: ca.SX
     acc = (R @ (ca.vertcat(0, 0, T) + F_drag)) / P["mass"] - ca.vertcat(0, 0, P["g"])
     I = ca.diag(ca.vertcat(P["Ix"], P["Iy"], P["Iz"]))
     h_rotor = ca.vertcat(0, 0, P["Jp"] * Omega)
-    tau = ca.vertcat(tx, ty, tz)
     rates_dot = ca.solve(I, tau - ca.cross(rates, I @ rates) - ca.cross(rates, h_rotor))
     eul_dot = ca.vertcat(*euler_rates(phi, theta, rates[0], rates[1], rates[2], ca.sin, ca.cos))
     return ca.vertcat(vel, acc, eul_dot, rates_dot)
