@@ -4,6 +4,7 @@
 PYTHON   ?= python3
 VENV     := .venv
 PY       := $(VENV)/bin/python
+HEXAGEN  := $(VENV)/bin/hexagen
 AIRFRAME ?= model/airframes/s550.toml
 OUT      ?= generated
 SCENARIO ?= paper-circle
@@ -19,22 +20,22 @@ $(VENV)/.installed: pyproject.toml constraints.txt
 	touch $@
 
 generate: $(VENV)/.installed
-	$(PY) -m codegen generate --airframe $(AIRFRAME) --out $(OUT)
+	$(HEXAGEN) generate --airframe $(AIRFRAME) --out $(OUT)
 
 design: $(VENV)/.installed
-	$(PY) -m codegen design --airframe $(AIRFRAME)
+	$(HEXAGEN) design --airframe $(AIRFRAME)
 
 test: $(VENV)/.installed
 	$(PY) -m pytest
 
 verify: $(VENV)/.installed
-	$(PY) -m verify all
+	$(HEXAGEN) verify
 
 fly: $(VENV)/.installed
-	$(PY) -m verify fly --airframe $(AIRFRAME) --scenario $(SCENARIO)
+	$(HEXAGEN) fly --airframe $(AIRFRAME) --scenario $(SCENARIO)
 
 bench: $(VENV)/.installed
-	$(PY) -m verify bench
+	$(HEXAGEN) bench
 
 clean:
 	rm -rf $(VENV) build .pytest_cache

@@ -1,4 +1,7 @@
 """hexagen's design and emission stage: linearise, discretise, split, solve, render."""
 
-__version__ = "0.1.0"
+from hexagen import __version__
+
 GENERATOR = "hexagen"
+
+__all__ = ["GENERATOR", "__version__"]

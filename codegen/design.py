@@ -13,10 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
-from codegen import GENERATOR, __version__
-from codegen.discretise import discretise
-from codegen.linearise import linearise_at_hover
-from codegen.riccati import (
+from hexagen.codegen import GENERATOR, __version__
+from hexagen.codegen.discretise import discretise
+from hexagen.codegen.linearise import linearise_at_hover
+from hexagen.codegen.riccati import (
     dare_residual,
     dlqr,
     gamma_max,
@@ -26,10 +26,10 @@ from codegen.riccati import (
     spectral_radius,
     theorem1,
 )
-from codegen.subsystems import split_subsystems
-from model.airframe import Airframe, AirframeError
-from model.allocation import allocation_matrix, rotor_momentum_signs
-from model.design_model import STATE_NAMES, VIRTUAL_INPUTS
+from hexagen.codegen.subsystems import split_subsystems
+from hexagen.model.airframe import Airframe, AirframeError
+from hexagen.model.allocation import allocation_matrix, rotor_momentum_signs
+from hexagen.model.design_model import STATE_NAMES, VIRTUAL_INPUTS
 
 RESIDUAL_TOL = 1e-9
 """Relative DARE / Lyapunov residual above which the design is rejected."""
@@ -102,15 +102,10 @@ class Design:
 
 
 def display_path(path: str) -> str:
-    """The airframe path as written into generated files: relative to the working folder when
-    inside it, else the file name alone, so that output never holds an absolute path."""
-    p = Path(path)
-    if not p.is_absolute():
-        return p.as_posix()
-    try:
-        return p.resolve().relative_to(Path.cwd().resolve()).as_posix()
-    except ValueError:
-        return p.name
+    """The airframe as named in generated files: its file name alone. The content is pinned by
+    the sha256 beside it, so the same file generates the same bytes from any folder, on any
+    machine, whether it is a shipped airframe or a copy of one."""
+    return Path(path).name
 
 
 def _eig(M: np.ndarray) -> list[list[float]]:

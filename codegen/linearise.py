@@ -5,8 +5,8 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from model.airframe import Airframe
-from model.design_model import design_functions
+from hexagen.model.airframe import Airframe
+from hexagen.model.design_model import design_functions
 
 
 def linearise_at_hover(af: Airframe) -> tuple[np.ndarray, np.ndarray]:

@@ -11,10 +11,9 @@ from pathlib import Path
 import jinja2
 import numpy as np
 
-from codegen.design import Design
-from codegen.report import TITLES
-
-TEMPLATE_DIR = Path(__file__).resolve().parent.parent / "templates"
+from hexagen import resource
+from hexagen.codegen.design import Design
+from hexagen.codegen.report import TITLES
 
 RENDER_LIST: tuple[tuple[str, str], ...] = (
     ("hexa_common.h.j2", "hexa_common.h"),
@@ -55,7 +54,7 @@ def c_float(x: float) -> str:
 
 def _environment() -> jinja2.Environment:
     env = jinja2.Environment(
-        loader=jinja2.FileSystemLoader(str(TEMPLATE_DIR)),
+        loader=jinja2.FileSystemLoader(str(resource("templates"))),
         undefined=jinja2.StrictUndefined,
         keep_trailing_newline=True,
         trim_blocks=True,
@@ -117,33 +116,74 @@ def render(d: Design) -> dict[str, str]:
     return files
 
 
+MANIFEST = ".hexagen-manifest"
+"""Written last into every output folder: the files hexagen wrote there, one per line. A folder
+is replaced only when it is new, empty, or holds exactly files its manifest names."""
+
+
+class OutputError(Exception):
+    """The output folder cannot be written or replaced: one line naming the folder and why."""
+
+
+def _foreign_file(out: Path) -> str | None:
+    """The first file in `out` that hexagen did not write there (None when it may be replaced)."""
+    present = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if not p.is_dir())
+    if not present:
+        return None
+    manifest = out / MANIFEST
+    ours = set(manifest.read_text(encoding="utf-8").splitlines()) | {MANIFEST} if manifest.is_file() else set()
+    return next((p for p in present if p not in ours), None)
+
+
+def _check_replaceable(out: Path) -> None:
+    if out.is_symlink() or (out.exists() and not out.is_dir()):
+        raise OutputError(f"{out}: exists and is not a folder; refusing to replace it")
+    cwd = Path.cwd().resolve()
+    if out.resolve() == cwd or out.resolve() in cwd.parents:
+        raise OutputError(f"{out}: is the current folder (or holds it); name a folder inside it, e.g. --out hexa")
+    if out.exists():
+        foreign = _foreign_file(out)
+        if foreign is not None:
+            raise OutputError(f"{out}: holds {foreign}, which hexagen did not write; refusing to replace "
+                              "the folder (remove the file or choose another --out)")
+
+
 def write_tree(files: dict[str, str], out: str | Path) -> None:
-    """Replace folder `out` with exactly `files`, whole or not at all.
+    """Replace folder `out` with exactly `files` (and the manifest), whole or not at all.
 
     The files are written into a fresh sibling folder first; only when all of them are
-    written is the old folder moved aside and the new one renamed into place.
+    written is the old folder moved aside and the new one renamed into place. Every OS error
+    becomes one `OutputError` line, with the previous folder left as it was.
     """
     out = Path(out)
+    _check_replaceable(out)
     parent = out.parent if str(out.parent) else Path(".")
-    parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.new-", dir=parent))
+    tmp = old = None
     try:
+        parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.new-", dir=parent))
         for name, text in sorted(files.items()):
             path = tmp / name
             path.parent.mkdir(parents=True, exist_ok=True)
             path.write_text(text, encoding="utf-8", newline="\n")
+        (tmp / MANIFEST).write_text("".join(f"{n}\n" for n in sorted(files)), encoding="utf-8", newline="\n")
         os.chmod(tmp, 0o755)
-        old = None
         if out.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{out.name}.old-", dir=parent))
             os.rmdir(old)
             os.rename(out, old)
         os.rename(tmp, out)
-        if old is not None:
-            shutil.rmtree(old)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+        tmp = None
+    except OSError as exc:
+        if old is not None and not out.exists():
+            os.rename(old, out)  # put the previous output back
+            old = None
+        raise OutputError(f"{out}: cannot be written ({exc.strerror or exc})") from None
+    finally:
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
 
 
 def generate(d: Design, out: str | Path) -> list[str]:

@@ -1,10 +1,10 @@
-"""A readable report of a `Design` (what ``python -m codegen design`` prints)."""
+"""A readable report of a `Design` (what ``hexagen design`` prints)."""
 
 from __future__ import annotations
 
 import numpy as np
 
-from codegen.design import Design
+from hexagen.codegen.design import Design
 
 TITLES = {"z": "z (altitude)", "psi": "psi (yaw)", "theta": "x-theta", "phi": "y-phi"}
 

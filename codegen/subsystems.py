@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from model.design_model import STATE_NAMES, VIRTUAL_INPUTS
+from hexagen.model.design_model import STATE_NAMES, VIRTUAL_INPUTS
 
 SUBSYSTEM_OF_INPUT = {"v": "z", "a_psi": "psi", "a_theta": "theta", "a_phi": "phi"}
 """A subsystem is named after the one virtual input that drives it (paper: z, ψ, x-θ, y-φ)."""

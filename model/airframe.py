@@ -174,11 +174,31 @@ class _Checker:
         return M
 
 
+def shipped_airframes() -> dict[str, Path]:
+    """The airframes shipped inside the package, by name (file stem)."""
+    from hexagen import resource
+
+    return {p.stem: p for p in sorted(resource("model", "airframes").glob("*.toml"))}
+
+
+def resolve_airframe(spec: str | Path) -> Path:
+    """An airframe file: `spec` itself when it names a file, else the shipped airframe of that
+    name (``s550``), so the installed tool finds its own airframes from any folder."""
+    path = Path(spec)
+    if path.exists() or path.suffix or len(path.parts) > 1:
+        return path
+    shipped = shipped_airframes()
+    return shipped.get(str(spec), path)
+
+
 def _read_toml(path: Path) -> tuple[dict, bytes]:
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
-        raise AirframeError(path, "(file)", "no such file") from None
+        names = ", ".join(shipped_airframes())
+        raise AirframeError(path, "(file)", f"no such file (or shipped airframe: {names})") from None
+    except IsADirectoryError:
+        raise AirframeError(path, "(file)", "is a folder, not an airframe file") from None
     except OSError as exc:
         raise AirframeError(path, "(file)", f"cannot be read ({exc.strerror})") from None
     try:
@@ -256,7 +276,7 @@ def load_airframe(path: str | Path) -> Airframe:
     need the model (allocation rank, stabilisability, γ < γ_max) are checked by the later
     stages, which raise `AirframeError` naming the same file and field.
     """
-    path = Path(path)
+    path = resolve_airframe(path)
     data, raw = _read_toml(path)
     ck = _Checker(str(path))
     ck.table(data, "", set(_SCHEMA) | {"rotor"})

@@ -12,7 +12,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from model.airframe import Airframe, AirframeError
+from hexagen.model.airframe import Airframe, AirframeError
 
 
 def allocation_expr(airframe: Airframe, f: ca.SX, c: ca.SX | float | None = None) -> ca.SX:

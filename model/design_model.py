@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import casadi as ca
 
-from model.airframe import Airframe
-from model.rotation import rotation_zyx
+from hexagen.model.airframe import Airframe
+from hexagen.model.rotation import rotation_zyx
 
 STATE_NAMES = ("x", "vx", "y", "vy", "z", "vz", "theta", "theta_dot",
                "phi", "phi_dot", "psi", "psi_dot")

@@ -14,9 +14,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from model.airframe import Airframe
-from model.allocation import allocation_expr, rotor_momentum_signs
-from model.rotation import euler_rates, rotation_zyx
+from hexagen.model.airframe import Airframe
+from hexagen.model.allocation import allocation_expr, rotor_momentum_signs
+from hexagen.model.rotation import euler_rates, rotation_zyx
 
 BODY_STATE_NAMES = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
 PARAM_NAMES = ("mass", "Ix", "Iy", "Iz", "Jp", "k", "c", "tau_motor", "omega_max",

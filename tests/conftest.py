@@ -28,14 +28,14 @@ def airframe_path(name: str) -> str:
 
 @pytest.fixture(scope="session")
 def airframes():
-    from model.airframe import load_airframe
+    from hexagen.model.airframe import load_airframe
 
     return {n: load_airframe(airframe_path(n)) for n in AIRFRAME_NAMES}
 
 
 @pytest.fixture(scope="session")
 def designs(airframes):
-    from codegen.design import build_design
+    from hexagen.codegen.design import build_design
 
     return {n: build_design(af) for n, af in airframes.items()}
 
@@ -53,7 +53,7 @@ def require_tool(tool: str, install: str) -> str:
 @pytest.fixture(scope="session")
 def generated_dirs(designs, tmp_path_factory):
     """Each shipped airframe rendered into its own folder (s550 is also golden-checked)."""
-    from codegen.render import generate
+    from hexagen.codegen.render import generate
 
     out = {}
     for name, d in designs.items():

@@ -8,7 +8,7 @@ import sys
 import pytest
 
 from conftest import AIRFRAMES, ROOT
-from model.airframe import AirframeError, load_airframe
+from hexagen.model.airframe import AirframeError, load_airframe
 
 BASE = (AIRFRAMES / "s550.toml").read_text()
 
@@ -85,7 +85,7 @@ def test_shipped_airframes_load(name):
 
 
 def _check(path, field, rule):
-    from codegen.design import build_design
+    from hexagen.codegen.design import build_design
 
     with pytest.raises(AirframeError) as info:
         build_design(load_airframe(path))
@@ -117,7 +117,7 @@ def test_cli_reports_one_line_and_exit_2(tmp_path, command):
     bad.write_text(BASE.replace("mass = 1.7118", "mass = -3.0"))
     out = tmp_path / "out"
     args = ["--airframe", str(bad)] + (["--out", str(out)] if command == "generate" else [])
-    r = subprocess.run([sys.executable, "-m", "codegen", command, *args], cwd=ROOT,
+    r = subprocess.run([sys.executable, "-m", "hexagen", command, *args], cwd=ROOT,
                        capture_output=True, text=True)
     assert r.returncode == 2
     assert r.stdout == ""

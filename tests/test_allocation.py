@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from model.allocation import allocation_function, allocation_matrix, rotor_momentum_signs
+from hexagen.model.allocation import allocation_function, allocation_matrix, rotor_momentum_signs
 
 
 def paper_eq3(l: float, c: float) -> np.ndarray:

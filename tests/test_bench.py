@@ -7,7 +7,7 @@ from conftest import ROOT
 
 
 def test_bench_prints_figures():
-    r = subprocess.run([sys.executable, "-m", "verify", "bench"], cwd=ROOT, capture_output=True,
+    r = subprocess.run([sys.executable, "-m", "hexagen", "bench"], cwd=ROOT, capture_output=True,
                        text=True, check=False)
     assert r.returncode == 0, r.stderr
     for needle in ("design (s550", "ns/call", "x real time"):

@@ -7,7 +7,7 @@ import subprocess
 import pytest
 
 from conftest import AIRFRAME_NAMES, require_tool
-from verify.build import STRICT_FLAGS
+from hexagen.verify.build import STRICT_FLAGS
 
 SOURCES = ("hexa_controller.c", "hexa_mixer.c")
 ARM_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os"]

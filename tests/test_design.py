@@ -1,4 +1,4 @@
-"""The Design value, its JSON form and the `python -m codegen design` report."""
+"""The Design value, its JSON form and the `hexagen design` report."""
 
 import json
 import subprocess
@@ -8,12 +8,12 @@ from dataclasses import asdict
 import numpy as np
 import pytest
 
-from codegen.design import display_path
 from conftest import ROOT
+from hexagen.codegen.design import display_path
 
 
 def run_design(*args):
-    return subprocess.run([sys.executable, "-m", "codegen", "design", "--airframe",
+    return subprocess.run([sys.executable, "-m", "hexagen", "design", "--airframe",
                            "model/airframes/paper-sim.toml", *args], cwd=ROOT, capture_output=True,
                           text=True, check=False)
 
@@ -53,19 +53,19 @@ def test_subsystem_design_values(designs):
             np.testing.assert_allclose(s.robust_gain, np.array(s.K) - s.gamma * np.array(s.L), rtol=1e-12)
 
 
-def test_display_path_never_absolute(tmp_path, monkeypatch):
-    assert display_path("model/airframes/s550.toml") == "model/airframes/s550.toml"
-    monkeypatch.chdir(ROOT)
-    assert display_path(str(ROOT / "model/airframes/s550.toml")) == "model/airframes/s550.toml"
-    outside = tmp_path / "custom.toml"
-    assert display_path(str(outside)) == "custom.toml"
+def test_provenance_names_the_file_alone(tmp_path, monkeypatch):
+    """The rule: the file name alone, the same from any folder, for a shipped file or a copy."""
+    assert display_path("model/airframes/s550.toml") == "s550.toml"
+    monkeypatch.chdir(tmp_path)
+    assert display_path(str(ROOT / "model/airframes/s550.toml")) == "s550.toml"
+    assert display_path(str(tmp_path / "custom.toml")) == "custom.toml"
 
 
 def test_generation_from_absolute_path_has_no_absolute_path(tmp_path):
     src = tmp_path / "frame.toml"
     src.write_bytes((ROOT / "model/airframes/s550.toml").read_bytes())
     out = tmp_path / "out"
-    r = subprocess.run([sys.executable, "-m", "codegen", "generate", "--airframe", str(src), "--out", str(out)],
+    r = subprocess.run([sys.executable, "-m", "hexagen", "generate", "--airframe", str(src), "--out", str(out)],
                        cwd=ROOT, capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stderr
     for p in out.rglob("*"):
@@ -77,7 +77,7 @@ def test_generation_from_absolute_path_has_no_absolute_path(tmp_path):
 def test_both_discretisations_design(airframes, method):
     from dataclasses import replace
 
-    from codegen.design import build_design
+    from hexagen.codegen.design import build_design
 
     d = build_design(replace(airframes["s550"], discretisation=method))
     assert all(s.rho_robust < 1 for s in d.subsystems)

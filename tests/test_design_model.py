@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from codegen.linearise import linearise_at_hover
-from model.design_model import design_functions
+from hexagen.codegen.linearise import linearise_at_hover
+from hexagen.model.design_model import design_functions
 
 
 def sympy_design_model(af):

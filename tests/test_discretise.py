@@ -4,9 +4,9 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from codegen.discretise import discretise
-from codegen.linearise import linearise_at_hover
-from codegen.subsystems import split_subsystems
+from hexagen.codegen.discretise import discretise
+from hexagen.codegen.linearise import linearise_at_hover
+from hexagen.codegen.subsystems import split_subsystems
 
 
 def paper_matrices(h: float, g: float) -> dict:

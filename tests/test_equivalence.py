@@ -17,8 +17,10 @@ import pytest
 
 from conftest import AIRFRAME_NAMES
 from frames import euler_zyx, rot_zyx
-from verify import reference
-from verify.cbind import Generated
+from hexagen.verify import reference
+from hexagen.verify.cbind import Generated
+
+pytestmark = pytest.mark.verify  # part of `hexagen verify`
 
 EPS = 2.0**-24
 N = 10_000

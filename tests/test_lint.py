@@ -10,6 +10,7 @@ from conftest import ROOT
 
 def test_ruff_clean():
     pytest.importorskip("ruff", reason="pip install ruff (the test extra installs it)")
-    r = subprocess.run([sys.executable, "-m", "ruff", "check", "model", "codegen", "verify", "tests"],
-                       cwd=ROOT, capture_output=True, text=True, check=False)
+    paths = ["__init__.py", "__main__.py", "model", "codegen", "verify", "tests"]
+    r = subprocess.run([sys.executable, "-m", "ruff", "check", *paths], cwd=ROOT,
+                       capture_output=True, text=True, check=False)
     assert r.returncode == 0, r.stdout + r.stderr

@@ -8,10 +8,12 @@ import pytest
 import sympy as sp
 
 from frames import rot_zyx
-from model.truth_plant import PARAM_NAMES, default_params, plant_step_function
+from hexagen.model.truth_plant import PARAM_NAMES, default_params, plant_step_function
+from hexagen.verify.fly import closed_loop
+from hexagen.verify.plant import PLANT_DT
 from test_truth_plant import sympy_truth
-from verify.fly import closed_loop
-from verify.plant import PLANT_DT
+
+pytestmark = pytest.mark.verify  # part of `hexagen verify`
 
 P = {n: i for i, n in enumerate(PARAM_NAMES)}
 

@@ -8,17 +8,18 @@ import sys
 import numpy as np
 import pytest
 
-from codegen.render import RENDER_LIST, c_float, generate, render, write_tree
 from conftest import ROOT
+from hexagen.codegen.render import MANIFEST, RENDER_LIST, OutputError, c_float, generate, render, write_tree
 
 
 def tree(folder):
     return {p.relative_to(folder).as_posix(): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.verify
 def test_committed_generated_is_a_fresh_generation(tmp_path):
     """`generated/` must equal byte for byte what `make generate` produces now."""
-    r = subprocess.run([sys.executable, "-m", "codegen", "generate", "--airframe",
+    r = subprocess.run([sys.executable, "-m", "hexagen", "generate", "--airframe",
                         "model/airframes/s550.toml", "--out", str(tmp_path / "g")],
                        cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
@@ -29,7 +30,7 @@ def test_committed_generated_is_a_fresh_generation(tmp_path):
 
 
 def test_two_generations_identical(designs, airframes):
-    from codegen.design import build_design
+    from hexagen.codegen.design import build_design
 
     for name, d in designs.items():
         assert render(d) == render(build_design(airframes[name])), name
@@ -101,7 +102,7 @@ def test_write_tree_replaces_whole(tmp_path):
     out = tmp_path / "out"
     write_tree({"a.txt": "1", "sub/b.txt": "2"}, out)
     write_tree({"c.txt": "3"}, out)
-    assert tree(out) == {"c.txt": b"3"}
+    assert tree(out) == {"c.txt": b"3", MANIFEST: b"c.txt\n"}
     assert [p.name for p in tmp_path.iterdir()] == ["out"]  # no temporary folders left
 
 
@@ -109,13 +110,13 @@ def test_failed_generation_leaves_folder_untouched(tmp_path, designs, monkeypatc
     out = tmp_path / "out"
     generate(designs["s550"], out)
     before = tree(out)
-    import codegen.render as r
+    import hexagen.codegen.render as r
 
     def broken(*a, **k):
         raise OSError("disk full")
 
     monkeypatch.setattr(r.os, "rename", broken)
-    with pytest.raises(OSError):
+    with pytest.raises(OutputError, match=r"cannot be written \(disk full\)"):
         write_tree({"x": "y"}, out)
     assert tree(out) == before
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
@@ -127,8 +128,61 @@ def test_bad_airframe_leaves_generated_untouched(tmp_path):
     (out / "keep.txt").write_text("old")
     bad = tmp_path / "bad.toml"
     bad.write_text((ROOT / "model/airframes/s550.toml").read_text().replace("gamma = 2.79", "gamma = 1e6"))
-    r = subprocess.run([sys.executable, "-m", "codegen", "generate", "--airframe", str(bad),
+    r = subprocess.run([sys.executable, "-m", "hexagen", "generate", "--airframe", str(bad),
                         "--out", str(out)], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 2
     assert "controller.theta.gamma: must be < gamma_max" in r.stderr
     assert tree(out) == {"keep.txt": b"old"}
+
+
+def _generate_cli(out, cwd=ROOT):
+    return subprocess.run([sys.executable, "-m", "hexagen", "generate", "--airframe", "s550", "--out", str(out)],
+                          cwd=cwd, capture_output=True, text=True)
+
+
+def test_user_file_in_output_folder_is_never_removed(tmp_path):
+    out = tmp_path / "out"
+    assert _generate_cli(out).returncode == 0
+    (out / "notes.txt").write_text("mine")
+    before = tree(out)
+    r = _generate_cli(out)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1, r.stderr
+    assert f"{out}: holds notes.txt, which hexagen did not write" in r.stderr
+    assert tree(out) == before
+
+
+def test_foreign_folder_without_manifest_is_refused(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "keep.c").write_text("int x;")
+    r = _generate_cli(out)
+    assert r.returncode == 2 and "holds keep.c" in r.stderr
+    assert tree(out) == {"keep.c": b"int x;"}
+
+
+def test_empty_folder_and_own_output_are_replaced(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    assert _generate_cli(out).returncode == 0
+    assert _generate_cli(out).returncode == 0  # its own output, named by the manifest
+    assert sorted(tree(out)) == sorted([*(o for _, o in RENDER_LIST), "design.json", MANIFEST])
+
+
+def test_current_folder_is_refused_in_one_line(tmp_path):
+    r = _generate_cli(".", cwd=tmp_path)
+    assert r.returncode == 2 and r.stderr.startswith("error: .: is the current folder") and "Traceback" not in r.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_output_path_that_is_a_file_is_refused(tmp_path):
+    f = tmp_path / "out"
+    f.write_text("x")
+    r = _generate_cli(f)
+    assert r.returncode == 2 and "exists and is not a folder" in r.stderr and f.read_text() == "x"
+
+
+def test_unwritable_parent_is_one_line(tmp_path):
+    """A parent that is a file: mkdir fails with an OS error, reported in one line."""
+    (tmp_path / "afile").write_text("x")
+    r = _generate_cli(tmp_path / "afile" / "out")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "cannot be written" in r.stderr, r.stderr

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from codegen.riccati import gamma_max, spectral_radius, theorem1
+from hexagen.codegen.riccati import gamma_max, spectral_radius, theorem1
 
 NAMES = ["paper-sim", "s550", "typhoon-h480"]
 

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from verify.fly import fly
-from verify.scenarios import load_scenarios
+from hexagen.verify.fly import fly
+from hexagen.verify.scenarios import load_scenarios
 
 SCENARIOS = load_scenarios()
 REQUIRED = {"paper-circle", "flight-circle", "hover", "wind", "mass-plus-20", "mass-minus-20",
@@ -54,10 +54,13 @@ def test_paper_circle_starts_with_4m_error(flights):
 
 
 def test_generated_c_is_what_flies(flights):
-    """The flight-circle scenario uses the committed generated/ folder itself."""
-    from verify.fly import generated_for
+    """The s550 scenarios fly a fresh generation that is byte for byte the committed generated/."""
+    from hexagen.verify.fly import generated_for
 
-    assert generated_for("model/airframes/s550.toml") == ROOT / "generated"
+    folder = generated_for("s550")
+    for p in (ROOT / "generated").rglob("*"):
+        if p.is_file():
+            assert (folder / p.relative_to(ROOT / "generated")).read_bytes() == p.read_bytes(), p.name
 
 
 def test_mass_error_gives_predicted_altitude_offset(flights, designs):
@@ -78,18 +81,18 @@ def test_wind_flight_is_reproducible():
 
 
 def test_verify_cli_prints_table():
-    r = subprocess.run([sys.executable, "-m", "verify", "fly", "--scenario", "hover"], cwd=ROOT,
+    r = subprocess.run([sys.executable, "-m", "hexagen", "fly", "--scenario", "hover"], cwd=ROOT,
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     assert "hover" in r.stdout and "PASS" in r.stdout
-    r = subprocess.run([sys.executable, "-m", "verify", "fly", "--scenario", "nope"], cwd=ROOT,
+    r = subprocess.run([sys.executable, "-m", "hexagen", "fly", "--scenario", "nope"], cwd=ROOT,
                        capture_output=True, text=True)
     assert r.returncode == 2 and "unknown scenario" in r.stderr
 
 
 def test_plots_like_the_papers_figures(tmp_path):
     pytest.importorskip("matplotlib", reason="pip install 'hexagen[plot]' (make installs it)")
-    r = subprocess.run([sys.executable, "-m", "verify", "fly", "--scenario", "paper-circle",
+    r = subprocess.run([sys.executable, "-m", "hexagen", "fly", "--scenario", "paper-circle",
                         "--plot", str(tmp_path)], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     names = sorted(p.name for p in tmp_path.glob("*.png"))

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from model.truth_plant import PARAM_NAMES, default_params, truth_function
+from hexagen.model.truth_plant import PARAM_NAMES, default_params, truth_function
 
 
 def sympy_truth(af):

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_lyapunov
 
-from verify.wind import NOISE_PSD, dryden_low_altitude, forming_filter, sampled_filter, wind_series
+from hexagen.verify.wind import NOISE_PSD, dryden_low_altitude, forming_filter, sampled_filter, wind_series
+
+pytestmark = pytest.mark.verify  # part of `hexagen verify`
 
 
 def test_low_altitude_intensities():

@@ -10,9 +10,10 @@ import tempfile
 import time
 from pathlib import Path
 
-from verify.build import ROOT, STRICT_FLAGS, shared_library
+from hexagen import resource
+from hexagen.verify.build import STRICT_FLAGS, shared_library
 
-BENCH = ROOT / "verify" / "driver" / "hexa_bench.c"
+BENCH = resource("verify", "driver", "hexa_bench.c")
 
 ARM = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os"]
 
@@ -27,14 +28,14 @@ def _best(fn, repeat=5):
 
 
 def main() -> int:
-    from codegen.design import build_design
-    from model.airframe import load_airframe
-    from verify.fly import fly
+    from hexagen.codegen.design import build_design
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.fly import fly, generated_for
 
-    af = load_airframe("model/airframes/s550.toml")
+    af = load_airframe("s550")
     print(f"design (s550, all four subsystems): {_best(lambda: build_design(af), 3) * 1e3:.1f} ms")
 
-    gen = ROOT / "generated"
+    gen = generated_for("s550")
     lib = C.CDLL(str(shared_library([BENCH, gen / "hexa_controller.c", gen / "hexa_mixer.c"], [gen],
                                     "hexa_bench", ("-O2",))))
     lib.hexa_bench_ns.argtypes = [C.c_int]
@@ -54,7 +55,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for src in ("hexa_controller.c", "hexa_mixer.c"):
             obj = Path(tmp) / f"{src}.o"
-            subprocess.run([gcc, *STRICT_FLAGS, *ARM, "-fstack-usage", "-c", str(ROOT / "generated" / src),
+            subprocess.run([gcc, *STRICT_FLAGS, *ARM, "-fstack-usage", "-c", str(gen / src),
                             "-o", str(obj)], check=True, cwd=tmp)
             size = subprocess.run([gcc.replace("gcc", "size"), str(obj)], capture_output=True, text=True,
                                   check=True).stdout.splitlines()[1].split()

@@ -8,15 +8,24 @@ import shutil
 import subprocess
 from pathlib import Path
 
-ROOT = Path(__file__).resolve().parent.parent
-CACHE = Path(os.environ.get("HEXAGEN_BUILD_DIR", ROOT / "build"))
+
+def _cache_dir() -> Path:
+    """Where compiled loops and fresh generations are kept: $HEXAGEN_BUILD_DIR, else the user's
+    cache folder ($XDG_CACHE_HOME/hexagen or ~/.cache/hexagen); never inside the package."""
+    if os.environ.get("HEXAGEN_BUILD_DIR"):
+        return Path(os.environ["HEXAGEN_BUILD_DIR"])
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "hexagen"
+
+
+CACHE = _cache_dir()
 
 PX4_FLAGS = [
     "-std=c99", "-Wall", "-Wextra", "-Werror", "-Wdouble-promotion", "-Wfloat-equal", "-Wshadow",
     "-Wcast-align", "-Wpointer-arith", "-Wstrict-prototypes", "-Wbad-function-cast",
     "-Wnested-externs", "-fno-common",
 ]
-"""PX4's C warning flags (DESIGN.md), to which the gates add -Wconversion -pedantic."""
+"""PX4's C warning flags, to which the gates add -Wconversion -pedantic."""
 
 STRICT_FLAGS = [*PX4_FLAGS, "-Wconversion", "-pedantic"]
 

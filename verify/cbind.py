@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from verify.build import shared_library
+from hexagen.verify.build import shared_library
 
 F = C.c_float
 

@@ -7,15 +7,13 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
-from codegen.design import build_design
-from codegen.render import render, write_tree
-from model.airframe import load_airframe
-from verify import metrics as M
-from verify import scenarios as S
-from verify.build import CACHE, ROOT
-from verify.loop import ClosedLoop, Trajectory
-
-GENERATED = ROOT / "generated"
+from hexagen.codegen.design import build_design
+from hexagen.codegen.render import render, write_tree
+from hexagen.model.airframe import load_airframe
+from hexagen.verify import metrics as M
+from hexagen.verify import scenarios as S
+from hexagen.verify.build import CACHE
+from hexagen.verify.loop import ClosedLoop, Trajectory
 
 
 @dataclass
@@ -33,16 +31,16 @@ class Flight:
 
 def generated_for(airframe_path: str, generated: str | Path | None = None) -> Path:
     """The folder of generated C for this airframe: `generated` if given (it must have been
-    generated from this very file), `generated/` when it was, else a fresh generation in the
-    build cache."""
+    generated from this very file), else a fresh generation in the build cache, keyed by its
+    content (the tests check that the committed generated/ is byte for byte such a generation)."""
     af = load_airframe(airframe_path)
-    candidates = [Path(generated)] if generated else [GENERATED]
-    for folder in candidates:
-        meta = folder / "design.json"
-        if meta.exists() and json.loads(meta.read_text())["airframe"]["sha256"] == af.sha256:
-            return folder
-        if generated:
-            raise ValueError(f"{folder}: not generated from {airframe_path} (sha256 differs)")
+    if generated:
+        meta = Path(generated) / "design.json"
+        if not meta.exists():
+            raise ValueError(f"{generated}: no design.json: not a folder written by hexagen generate")
+        if json.loads(meta.read_text())["airframe"]["sha256"] != af.sha256:
+            raise ValueError(f"{generated}: not generated from {airframe_path} (sha256 differs)")
+        return Path(generated)
     files = render(build_design(af))  # keyed by content: a template change is a new folder
     key = hashlib.sha256("".join(files[k] for k in sorted(files)).encode()).hexdigest()[:16]
     folder = CACHE / f"gen-{key}"

@@ -9,12 +9,13 @@ from pathlib import Path
 
 import numpy as np
 
-from model.airframe import Airframe
-from model.truth_plant import PARAM_NAMES
-from verify.build import CACHE, ROOT, shared_library
-from verify.plant import PLANT_DT, generate_plant_sources
+from hexagen import resource
+from hexagen.model.airframe import Airframe
+from hexagen.model.truth_plant import PARAM_NAMES
+from hexagen.verify.build import CACHE, shared_library
+from hexagen.verify.plant import PLANT_DT, generate_plant_sources
 
-DRIVER = ROOT / "verify" / "driver" / "hexa_loop.c"
+DRIVER = resource("verify", "driver", "hexa_loop.c")
 PERIOD_TOL = 1e-9
 """s; the controller period must be a whole number of plant steps to this tolerance."""
 

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import casadi as ca
 
-from model.airframe import Airframe
-from model.rotation import euler_rates
-from model.truth_plant import plant_step_function, truth_function
+from hexagen.model.airframe import Airframe
+from hexagen.model.rotation import euler_rates
+from hexagen.model.truth_plant import plant_step_function, truth_function
 
 PLANT_DT = 1e-3
 """Plant integration step (1 kHz, DESIGN.md)."""

@@ -9,12 +9,13 @@ from pathlib import Path
 
 import numpy as np
 
-from model.airframe import Airframe
-from model.truth_plant import PARAM_NAMES, default_params
-from verify.plant import PLANT_DT
-from verify.wind import wind_series
+from hexagen import resource
+from hexagen.model.airframe import Airframe
+from hexagen.model.truth_plant import PARAM_NAMES, default_params
+from hexagen.verify.plant import PLANT_DT
+from hexagen.verify.wind import wind_series
 
-SCENARIO_FILE = Path(__file__).resolve().parent / "scenarios.toml"
+SCENARIO_FILE = resource("verify", "scenarios.toml")
 _KEYS = {"airframe", "description", "trajectory", "radius", "angular_rate", "altitude", "duration",
          "settle_time", "feedforward", "initial_attitude_deg", "wind_mean", "wind_direction_deg",
          "turbulence_w20", "noise_std", "delay", "seed", "report_only", "plant", "absolute",
