@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
@@ -27,7 +27,7 @@ from hexagen.codegen.riccati import (
     theorem1,
 )
 from hexagen.codegen.subsystems import split_subsystems
-from hexagen.model.airframe import Airframe, AirframeError
+from hexagen.model.airframe import FLOAT32_MAX, FLOAT32_RULE, Airframe, AirframeError, float32_ok
 from hexagen.model.allocation import allocation_matrix, rotor_momentum_signs
 from hexagen.model.design_model import STATE_NAMES, VIRTUAL_INPUTS
 
@@ -67,29 +67,86 @@ class SubsystemDesign:
     theorem1: dict
 
 
+INPUT_LIMITS = {
+    "limit_position_m": 1.0e5,  # beyond this a position estimate is a fault, not a flight
+    "limit_velocity_mps": 1.0e3,
+    "limit_accel_mps2": 1.0e3,  # feed-forward
+    "limit_angle_rad": 1.0e3,  # angles may wind up, a thousand radians cannot be an estimate
+    "limit_rate_radps": 1.0e3,
+    "limit_rotor_momentum_radps": 1.0e6,
+    "mixer_input_limit": 1.0e6,  # N, N m: |thrust|, |torque| accepted by hexa_mixer_step
+}
+"""The documented input ranges of the generated C (beyond them a step returns HEXA_ERR_RANGE)."""
+
+PITCH_SINGULAR_RAD = 1.0e-3
+"""hexa_state_from_px4 refuses |cos(pitch)| below this (Euler-angle rates undefined)."""
+
+BISECTION_STEPS = np.finfo(np.float32).nmant + 1
+"""Mixer roll/pitch bisection steps: 24 halvings of [0, 1] reach one float32 ulp of 1."""
+
+C_NAMES = {
+    "h": "HEXA_CONTROLLER_PERIOD_S",
+    "mass": "HEXA_MASS_KG",
+    "gravity": "HEXA_GRAVITY_MPS2",
+    "inertia": ("HEXA_IX", "HEXA_IY", "HEXA_IZ"),
+    "rotor_inertia": "HEXA_JP",
+    "thrust_coefficient": "HEXA_THRUST_COEFF",
+    "allocation_pinv": "HEXA_PINV",
+    "rotor_channel_index": "HEXA_CHANNEL",
+    "rotor_momentum_signs": "HEXA_MOMENTUM_SIGN",
+}
+"""C names of the Design fields that predate the naming rule. Every other number the C holds is
+named HEXA_ + its Design field in capitals (rotor_thrust_min_n is HEXA_ROTOR_THRUST_MIN_N); per
+subsystem S, K, L, gamma, gamma_limit are HEXA_K_S, HEXA_L_S, HEXA_GAMMA_S_DESIGN,
+HEXA_GAMMA_S_LIMIT; thrust_model_factor is the `fac` of hexa_command."""
+
+
 @dataclass(frozen=True)
 class Design:
+    """Every number the generated C holds is one of these fields (units in the name or here).
+
+    h s; mass kg; gravity m/s²; inertia (Ix, Iy, Iz) and rotor_inertia kg m²; thrust_coefficient
+    N/(rad/s)²; thrust_model_factor 1 (PX4 THR_MDL_FAC)."""
+
     generator: str
     version: str
+    generator_version: int  # version as MAJOR * 10000 + MINOR * 100 + PATCH
     airframe: dict  # name, path, sha256, description
+    airframe_id: str  # first 32 bits of the airframe file's sha256, as a C hex literal
     h: float
     discretisation: str
     mass: float
     gravity: float
     inertia: list[float]
     rotor_inertia: float
+    max_tilt_deg: float
     max_tilt_rad: float
+    cos_max_tilt: float  # the tilt compensation's floor for cos(φ) cos(θ)
     thrust_coefficient: float
-    thrust_min: float
-    thrust_max: float
+    rotor_thrust_min_n: float  # one rotor
+    rotor_thrust_max_n: float  # one rotor
+    rotor_omega_max_radps: float  # sqrt(rotor_thrust_max_n / thrust_coefficient)
+    total_thrust_min_n: float  # six rotors: the controller's collective thrust range
+    total_thrust_max_n: float
+    hover_thrust_n: float  # m g, also the controller's safe output
     thrust_model_factor: float
     rotor_angles_deg: list[float]
     rotor_spins: list[str]
-    rotor_channels: list[int]
+    rotor_channels: list[int]  # 1-based output channel (PX4 motor number) of each rotor
+    rotor_channel_index: list[int]  # the same, 0-based (index into hexa_mixer_output_t.command)
     rotor_momentum_signs: list[float]
     allocation: list[list[float]]  # M, 4 x 6: [T, τx, τy, τz] = M f
     allocation_pinv: list[list[float]]  # M⁺, 6 x 4
-    torque_limit: list[float]  # max |τx|, |τy|, |τz| any rotor thrusts within the limits can give
+    torque_limit_nm: list[float]  # max |τx|, |τy|, |τz| any rotor thrusts within the limits can give
+    limit_position_m: float
+    limit_velocity_mps: float
+    limit_accel_mps2: float
+    limit_angle_rad: float
+    limit_rate_radps: float
+    limit_rotor_momentum_radps: float
+    mixer_input_limit: float  # N, N m
+    pitch_singular_rad: float
+    bisection_steps: int
     A_continuous: list[list[float]]
     B_continuous: list[list[float]]
     subsystems: list[SubsystemDesign]
@@ -188,6 +245,58 @@ def _check_thrust_direction(af: Airframe, Mp: np.ndarray) -> None:
         raise AirframeError(af.path, "rotor", "pure collective thrust cannot keep every rotor inside its limits")
 
 
+NOT_IN_C = {"generator", "version", "generator_version", "airframe", "airframe_id", "discretisation",
+            "max_tilt_deg", "max_tilt_rad", "rotor_angles_deg", "rotor_spins", "rotor_channels", "allocation",
+            "A_continuous", "B_continuous", "subsystems"}
+"""Design fields the C does not hold as numbers (names, comments, the design's own matrices)."""
+
+
+def _check_float32(af: Airframe, d: Design) -> None:
+    """Every number the C holds is 0 or a normal float32 (the airframe file's own numbers were
+    checked at load; these are the ones the design computed from them)."""
+    values = [(f"design.{f.name}", getattr(d, f.name)) for f in fields(d) if f.name not in NOT_IN_C]
+    for s in d.subsystems:
+        values += [(f"design.subsystems.{s.name}.{k}", getattr(s, k)) for k in ("K", "L", "gamma", "gamma_limit")]
+    for field, value in values:
+        for i, x in enumerate(np.ravel(value)):
+            if not float32_ok(float(x)):
+                at = f"[{i}]" if np.ndim(value) else ""
+                raise AirframeError(af.path, field + at, f"{FLOAT32_RULE}, got {float(x):.9g}")
+
+
+def _check_c_range(af: Airframe, d: Design) -> None:
+    """What the C computes stays a finite float32 for any input within the documented limits
+    (HEXA_LIMIT_*, HEXA_MIXER_INPUT_LIMIT): bounds of the error vector, the four laws, the
+    thrust before its clamp, the torques and the mixer's thrust interval. γ is bounded by
+    gamma_limit (by the design γ where gamma_max is infinite and the C's clamp is FLT_MAX)."""
+    p, v, a = d.limit_position_m, d.limit_velocity_mps, d.limit_accel_mps2
+    ang, r, mom = d.limit_angle_rad, d.limit_rate_radps, d.limit_rotor_momentum_radps
+    e_max = np.array([4 * p, 4 * v, 4 * p, 4 * v, 2 * p, 2 * v, ang + 2 * a / d.gravity, r,
+                      ang + 2 * a / d.gravity, r, math.pi, 2 * r])
+    u = {}
+    for s in d.subsystems:
+        g = s.gamma_limit if s.gamma_max is not None else s.gamma
+        u[s.name] = float((np.abs(s.K) + g * np.abs(s.L)) @ e_max[s.states])
+    Ix, Iy, Iz = d.inertia
+    Jp = d.rotor_inertia
+    bounds = [(f"controller.{n}", f"virtual input u_{n}", b) for n, b in u.items()]
+    bounds += [
+        ("vehicle.mass", "thrust m (u_z + a_z + g) / cos(max_tilt) before its clamp",
+         d.mass * (u["z"] + a + d.gravity) / d.cos_max_tilt),
+        ("vehicle.inertia", "roll torque", Ix * u["phi"] + abs(Iy - Iz) * r * r + Jp * r * mom),
+        ("vehicle.inertia", "pitch torque", Iy * u["theta"] + abs(Iz - Ix) * r * r + Jp * r * mom),
+        ("vehicle.inertia", "yaw torque", Iz * u["psi"] + abs(Ix - Iy) * r * r),
+    ]
+    Mp = np.array(d.allocation_pinv)
+    rp = (np.abs(Mp[:, 1]) + np.abs(Mp[:, 2])) * d.mixer_input_limit
+    bounds.append(("rotor", "mixer thrust interval (f_max + |rp|) / d",
+                   float(np.max((d.rotor_thrust_max_n + rp) / Mp[:, 0]))))
+    for field, what, bound in bounds:
+        if not bound <= FLOAT32_MAX:
+            raise AirframeError(af.path, field, f"the C's {what} reaches {bound:.3g} at the documented input "
+                                                f"limits, beyond the float32 range ({FLOAT32_MAX:.9g})")
+
+
 def build_design(af: Airframe) -> Design:
     """The whole offline design for one airframe (pure function of the airframe)."""
     M = allocation_matrix(af)
@@ -201,19 +310,30 @@ def build_design(af: Airframe) -> Design:
         idx = list(sp.states)
         subs.append(design_subsystem(af, sp.name, Ad[np.ix_(idx, idx)], Bd[np.ix_(idx, [sp.input])],
                                      idx, VIRTUAL_INPUTS[sp.input]))
-    return Design(
-        generator=GENERATOR, version=__version__,
+    major, minor, patch = (int(p) for p in __version__.split("."))
+    max_tilt_rad = math.radians(af.max_tilt_deg)
+    d = Design(
+        generator=GENERATOR, version=__version__, generator_version=major * 10000 + minor * 100 + patch,
         airframe={"name": af.name, "path": display_path(af.path), "sha256": af.sha256, "description": af.description},
+        airframe_id="0x" + af.sha256[:8],
         h=af.h, discretisation=af.discretisation, mass=af.mass, gravity=af.gravity,
         inertia=list(af.inertia), rotor_inertia=af.rotor_inertia,
-        max_tilt_rad=math.radians(af.max_tilt_deg), thrust_coefficient=af.thrust_coefficient,
-        thrust_min=af.thrust_min, thrust_max=af.thrust_max,
+        max_tilt_deg=af.max_tilt_deg, max_tilt_rad=max_tilt_rad, cos_max_tilt=math.cos(max_tilt_rad),
+        thrust_coefficient=af.thrust_coefficient,
+        rotor_thrust_min_n=af.thrust_min, rotor_thrust_max_n=af.thrust_max, rotor_omega_max_radps=af.omega_max,
+        total_thrust_min_n=6 * af.thrust_min, total_thrust_max_n=6 * af.thrust_max,
+        hover_thrust_n=af.mass * af.gravity,
         thrust_model_factor=af.thrust_model_factor,
         rotor_angles_deg=[r.angle_deg for r in af.rotors],
         rotor_spins=[r.spin for r in af.rotors],
         rotor_channels=[r.channel for r in af.rotors],
+        rotor_channel_index=[r.channel - 1 for r in af.rotors],
         rotor_momentum_signs=rotor_momentum_signs(af).tolist(),
         allocation=M.tolist(), allocation_pinv=Mp.tolist(),
-        torque_limit=_torque_limit(af, M),
+        torque_limit_nm=_torque_limit(af, M),
+        **INPUT_LIMITS, pitch_singular_rad=PITCH_SINGULAR_RAD, bisection_steps=int(BISECTION_STEPS),
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
     )
+    _check_float32(af, d)
+    _check_c_range(af, d)
+    return d

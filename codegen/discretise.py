@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import expm
 
-METHODS = ("euler", "zoh")
+from hexagen.model.vocabulary import DISCRETISATIONS
 
 
 def discretise(A: np.ndarray, B: np.ndarray, h: float, method: str) -> tuple[np.ndarray, np.ndarray]:
@@ -22,4 +22,4 @@ def discretise(A: np.ndarray, B: np.ndarray, h: float, method: str) -> tuple[np.
         M[:n, :n], M[:n, n:] = A, B
         E = expm(h * M)
         return E[:n, :n], E[:n, n:]
-    raise ValueError(f"unknown discretisation {method!r}; expected one of {METHODS}")
+    raise ValueError(f"unknown discretisation {method!r}; expected one of {tuple(DISCRETISATIONS)}")

@@ -6,6 +6,7 @@ import math
 import os
 import shutil
 import tempfile
+from dataclasses import fields
 from pathlib import Path
 
 import jinja2
@@ -13,7 +14,7 @@ import numpy as np
 
 from hexagen import resource
 from hexagen.codegen.design import Design
-from hexagen.codegen.report import TITLES
+from hexagen.model.vocabulary import SUBSYSTEM_BY_NAME
 
 RENDER_LIST: tuple[tuple[str, str], ...] = (
     ("hexa_common.h.j2", "hexa_common.h"),
@@ -26,17 +27,6 @@ RENDER_LIST: tuple[tuple[str, str], ...] = (
 )
 """Every generated file but design.json: (template, output name)."""
 
-INPUT_LIMITS = {
-    "position": 1.0e5,  # m: beyond this a position estimate is a fault, not a flight
-    "velocity": 1.0e3,  # m/s
-    "accel": 1.0e3,  # m/s^2, feed-forward
-    "angle": 1.0e3,  # rad: angles may wind up, a thousand radians cannot be an estimate
-    "rate": 1.0e3,  # rad/s
-    "rotor_momentum": 1.0e6,  # rad/s
-    "mixer_input": 1.0e6,  # N, N m
-}
-
-
 def c_float(x: float) -> str:
     """A float32 C literal that round-trips: 9 significant digits and an ``f`` suffix."""
     x = float(x)
@@ -45,6 +35,8 @@ def c_float(x: float) -> str:
     f = np.float32(x)
     if abs(float(f)) == 0.0:
         return "0.0f"
+    if not np.isfinite(f) or abs(f) < np.finfo(np.float32).tiny:  # the design rejects these first
+        raise ValueError(f"constant {x!r} is not a normal float32")
     s = f"{float(f):.9g}"
     if "e" not in s and "." not in s:
         s += ".0"
@@ -62,49 +54,33 @@ def _environment() -> jinja2.Environment:
         autoescape=False,
     )
     env.filters["c_float"] = c_float
+    env.filters["g"] = c_g
     return env
 
 
+def c_g(x: float) -> str:
+    """A number for a comment, as Python's ``g`` format."""
+    return f"{float(x):g}"
+
+
+MATH_CONSTANTS = {"pi": math.pi, "two_pi": 2 * math.pi}
+"""The only numbers the templates receive that are not Design fields: mathematics, not design."""
+
+
 def context(d: Design) -> dict:
-    """The plain values the templates receive."""
-    major, minor, patch = (int(p) for p in d.version.split("."))
-    return {
-        "generator": d.generator,
-        "version": d.version,
-        "version_int": major * 10000 + minor * 100 + patch,
-        "airframe": d.airframe,
-        "airframe_id": "0x" + d.airframe["sha256"][:8],
-        "h": d.h,
-        "mass": d.mass,
-        "gravity": d.gravity,
-        "inertia": d.inertia,
-        "rotor_inertia": d.rotor_inertia,
-        "max_tilt_deg": f"{math.degrees(d.max_tilt_rad):g}",
-        "cos_max_tilt": math.cos(d.max_tilt_rad),
-        "pi": math.pi,
-        "two_pi": 2 * math.pi,
-        "hover_thrust": d.mass * d.gravity,
-        "thrust_total_min": 6 * d.thrust_min,
-        "thrust_total_max": 6 * d.thrust_max,
-        "torque_limit": d.torque_limit,
-        "limits": INPUT_LIMITS,
-        "subsystems": [
-            {"name": s.name, "NAME": s.name.upper(), "title": TITLES[s.name], "n": len(s.states),
-             "states": s.states, "state_names": s.state_names, "input": s.input,
-             "K": s.K, "L": s.L, "gamma": s.gamma, "gamma_limit": s.gamma_limit}
-            for s in d.subsystems
-        ],
-        "thrust_min": d.thrust_min,
-        "thrust_max": d.thrust_max,
-        "thrust_coefficient": d.thrust_coefficient,
-        "thrust_model_factor": d.thrust_model_factor,
-        "omega_max": math.sqrt(d.thrust_max / d.thrust_coefficient),
-        "pinv": d.allocation_pinv,
-        "channels0": [c - 1 for c in d.rotor_channels],
-        "momentum_signs": d.rotor_momentum_signs,
-        "rotors": [{"angle": f"{a:g}", "spin": sp, "channel": c}
-                   for a, sp, c in zip(d.rotor_angles_deg, d.rotor_spins, d.rotor_channels, strict=True)],
-    }
+    """What the templates receive: the Design's fields under their own names (so every number in
+    the C is a design.json field), the subsystems with their vocabulary title, and MATH_CONSTANTS."""
+    ctx = {f.name: getattr(d, f.name) for f in fields(d) if f.name != "subsystems"}
+    ctx.update(MATH_CONSTANTS)
+    ctx["subsystems"] = [
+        {"name": s.name, "NAME": s.name.upper(), "title": SUBSYSTEM_BY_NAME[s.name].title, "n": len(s.states),
+         "states": s.states, "state_names": s.state_names, "input": s.input,
+         "K": s.K, "L": s.L, "gamma": s.gamma, "gamma_limit": s.gamma_limit}
+        for s in d.subsystems
+    ]
+    ctx["rotors"] = [{"angle": a, "spin": sp, "channel": c}
+                     for a, sp, c in zip(d.rotor_angles_deg, d.rotor_spins, d.rotor_channels, strict=True)]
+    return ctx
 
 
 def render(d: Design) -> dict[str, str]:

@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from hexagen.codegen.design import Design
-
-TITLES = {"z": "z (altitude)", "psi": "psi (yaw)", "theta": "x-theta", "phi": "y-phi"}
+from hexagen.model.vocabulary import SUBSYSTEM_BY_NAME
 
 
 def _mat(M, indent: str = "    ") -> str:
@@ -28,15 +27,15 @@ def format_report(d: Design) -> str:
         "",
         "Allocation M ([T, tau_x, tau_y, tau_z] = M f, rotor order of the airframe file):",
         _mat(d.allocation),
-        f"Torque limits (any rotor thrusts in [{d.thrust_min:g}, {d.thrust_max:g}] N): |tau_x| "
-        f"{d.torque_limit[0]:.4g}, |tau_y| {d.torque_limit[1]:.4g}, |tau_z| {d.torque_limit[2]:.4g} N m",
+        f"Torque limits (any rotor thrusts in [{d.rotor_thrust_min_n:g}, {d.rotor_thrust_max_n:g}] N): |tau_x| "
+        f"{d.torque_limit_nm[0]:.4g}, |tau_y| {d.torque_limit_nm[1]:.4g}, |tau_z| {d.torque_limit_nm[2]:.4g} N m",
     ]
     for s in d.subsystems:
         gm = "inf" if s.gamma_max is None else f"{s.gamma_max:.9g}"
         th = s.theorem1
         out += [
             "",
-            f"== subsystem {TITLES[s.name]}: states {s.state_names}, input {s.input}",
+            f"== subsystem {SUBSYSTEM_BY_NAME[s.name].title}: states {s.state_names}, input {s.input}",
             "  A =", _mat(s.A), "  B =", _mat(s.B),
             "  Q =", _mat(s.Q), f"  R = {s.R[0][0]:.9g}",
             "  K (u = K e, DARE) =", _mat([s.K]),

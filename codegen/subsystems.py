@@ -6,10 +6,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hexagen.model.design_model import STATE_NAMES, VIRTUAL_INPUTS
-
-SUBSYSTEM_OF_INPUT = {"v": "z", "a_psi": "psi", "a_theta": "theta", "a_phi": "phi"}
-"""A subsystem is named after the one virtual input that drives it (paper: z, ψ, x-θ, y-φ)."""
+from hexagen.model.vocabulary import (
+    STATE_NAMES,
+    SUBSYSTEM_BY_NAME,
+    SUBSYSTEM_NAMES,
+    SUBSYSTEM_OF_INPUT,
+    VIRTUAL_INPUTS,
+)
 
 
 @dataclass(frozen=True)
@@ -23,8 +26,9 @@ def split_subsystems(A: np.ndarray, B: np.ndarray, tol: float = 0.0) -> list[Spl
     """Connected components of the graph of states and inputs joined by nonzero A, B entries.
 
     States i, j are joined when A[i, j] or A[j, i] is nonzero (|·| > tol); state i and
-    input k when B[i, k] is. Each component must hold exactly one input. Returned in the
-    order z, ψ, θ, φ.
+    input k when B[i, k] is. Each component must hold exactly one input; a component is named
+    after that input (vocabulary.SUBSYSTEM_OF_INPUT) and must have that subsystem's states.
+    Returned in the vocabulary's order z, ψ, θ, φ.
     """
     n, m = B.shape
     parent = list(range(n + m))
@@ -52,6 +56,9 @@ def split_subsystems(A: np.ndarray, B: np.ndarray, tol: float = 0.0) -> list[Spl
         if len(inputs) != 1:
             names = [STATE_NAMES[s] for s in states]
             raise ValueError(f"subsystem with states {names} has {len(inputs)} inputs; expected 1")
-        splits.append(Split(SUBSYSTEM_OF_INPUT[VIRTUAL_INPUTS[inputs[0]]], states, inputs[0]))
-    order = list(SUBSYSTEM_OF_INPUT.values())
-    return sorted(splits, key=lambda s: order.index(s.name))
+        name = SUBSYSTEM_OF_INPUT[VIRTUAL_INPUTS[inputs[0]]]
+        if states != SUBSYSTEM_BY_NAME[name].states:
+            raise ValueError(f"subsystem {name} has states {[STATE_NAMES[s] for s in states]}; "
+                             f"expected {SUBSYSTEM_BY_NAME[name].state_names}")
+        splits.append(Split(name, states, inputs[0]))
+    return sorted(splits, key=lambda s: SUBSYSTEM_NAMES.index(s.name))

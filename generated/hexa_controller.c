@@ -272,7 +272,7 @@ hexa_status_t hexa_controller_step(const hexa_controller_config_t *cfg, const he
     float tilt = cosf(state->phi) * cosf(state->theta);
     tilt = hexa_clamp(tilt, HEXA_COS_MAX_TILT, 1.0f, &clamped);
     out->wrench.thrust = hexa_clamp(HEXA_MASS_KG * (v + HEXA_GRAVITY_MPS2) / tilt,
-                                    HEXA_THRUST_MIN_N, HEXA_THRUST_MAX_N, &clamped);
+                                    HEXA_TOTAL_THRUST_MIN_N, HEXA_TOTAL_THRUST_MAX_N, &clamped);
 
     const float p = state->phi_dot;
     const float q = state->theta_dot;

@@ -105,7 +105,7 @@ hexa_status_t hexa_controller_set_gamma(hexa_controller_config_t *cfg, hexa_subs
  *  rotor_momentum: Omega = sum(ccw) - sum(cw) rotor speeds in rad/s (from the last mixer
  *  output or ESC telemetry; 0 if unknown), for the gyroscopic compensation.
  *
- *  Output limits: thrust in [HEXA_THRUST_MIN_N, HEXA_THRUST_MAX_N], |torque[i]| <=
+ *  Output limits: thrust in [HEXA_TOTAL_THRUST_MIN_N, HEXA_TOTAL_THRUST_MAX_N], |torque[i]| <=
  *  HEXA_TORQUE_LIMIT_NM[i]. Safe output on error (HEXA_ERR_NONFINITE, HEXA_ERR_RANGE):
  *  thrust = m g (hover), torques 0, virtual inputs 0. A gamma outside its range in cfg
  *  is clamped as by hexa_controller_set_gamma (NaN counts as 0). */
@@ -124,10 +124,10 @@ hexa_status_t hexa_controller_step(const hexa_controller_config_t *cfg, const he
 hexa_status_t hexa_state_from_px4(const float position_ned[3], const float velocity_ned[3], float roll,
                                   float pitch, float yaw, const float rates_frd[3], hexa_state_t *state);
 
-#define HEXA_PITCH_SINGULAR_RAD 1.0e-3f
+#define HEXA_PITCH_SINGULAR_RAD 0.00100000005f
 
-#define HEXA_THRUST_MIN_N 0.0f
-#define HEXA_THRUST_MAX_N 54.0f
+#define HEXA_TOTAL_THRUST_MIN_N 0.0f /* six rotors at HEXA_ROTOR_THRUST_MIN_N */
+#define HEXA_TOTAL_THRUST_MAX_N 54.0f /* six rotors at HEXA_ROTOR_THRUST_MAX_N */
 #define HEXA_HOVER_THRUST_N 16.7927589f
 extern const float HEXA_TORQUE_LIMIT_NM[3];
 

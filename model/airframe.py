@@ -14,10 +14,20 @@ from pathlib import Path
 
 import numpy as np
 
-SUBSYSTEMS = ("z", "psi", "theta", "phi")
-"""Subsystem names as the airframe file uses them (the paper's z, ψ, x-θ, y-φ)."""
+from hexagen.model.vocabulary import DISCRETISATIONS, SUBSYSTEMS
 
-SUBSYSTEM_SIZES = {"z": 2, "psi": 2, "theta": 4, "phi": 4}
+FLOAT32_MAX = float(np.finfo(np.float32).max)
+FLOAT32_TINY = float(np.finfo(np.float32).tiny)
+FLOAT32_RULE = f"must be 0 or a normal float32 ({FLOAT32_TINY:.9g} <= |x| <= {FLOAT32_MAX:.9g}), as the C holds it"
+"""The float32 rule. A normal float32 rounds any real number in its range with a relative error
+of at most 2^-24 (half an ulp); beyond FLOAT32_MAX the C holds infinity, and below FLOAT32_TINY
+only a subnormal, whose relative error grows to 100 % (1e-45 is held as 1.4e-45). So every
+number of the file, and every number the design puts into the C, must be 0 or normal."""
+
+
+def float32_ok(x: float) -> bool:
+    """x is 0 or in the normal float32 range (so float32 holds it within 2^-24 relative)."""
+    return x == 0 or FLOAT32_TINY <= abs(x) <= FLOAT32_MAX
 
 
 class AirframeError(ValueError):
@@ -101,10 +111,7 @@ _SCHEMA: dict[str, dict[str, str]] = {
         "h": "pos",
         "discretisation": "str",
         "max_tilt_deg": "pos",
-        "z": "table",
-        "psi": "table",
-        "theta": "table",
-        "phi": "table",
+        **{s.name: "table" for s in SUBSYSTEMS},
     },
 }
 _TUNING_KEYS = {"Q", "R", "gamma"}
@@ -133,6 +140,8 @@ class _Checker:
         value = float(value)
         if not math.isfinite(value):
             raise self.fail(field, "must be finite")
+        if not float32_ok(value):
+            raise self.fail(field, f"{FLOAT32_RULE}, got {value:.9g}")
         return value
 
     def kind(self, value: object, field: str, kind: str):
@@ -242,12 +251,25 @@ def _check_consistency(ck: _Checker, veh: dict, mot: dict, ctl: dict) -> None:
     if 6 * mot["thrust_min"] >= weight:
         raise ck.fail("motor.thrust_min",
                       "six rotors at minimum thrust already exceed the weight (6 thrust_min >= m g)")
-    if ctl["discretisation"] not in ("euler", "zoh"):
-        raise ck.fail("controller.discretisation", f"must be \"euler\" or \"zoh\", got {ctl['discretisation']!r}")
+    if ctl["discretisation"] not in DISCRETISATIONS:
+        raise ck.fail("controller.discretisation",
+                      f"must be one of {', '.join(map(repr, DISCRETISATIONS))}, got {ctl['discretisation']!r}")
     if not ctl["max_tilt_deg"] < 90:
         raise ck.fail("controller.max_tilt_deg", f"must be in (0, 90), got {ctl['max_tilt_deg']:g}")
     if ctl["h"] > 1.0:
         raise ck.fail("controller.h", f"must be <= 1 s (a sample period), got {ctl['h']:g}")
+    # What the C computes from them: ω_max² = f_max / k under the mixer's square root, the
+    # six-rotor thrust range, the hover thrust m g and the tilt floor cos(max_tilt).
+    derived = (
+        ("motor.thrust_coefficient", "thrust_max / thrust_coefficient (omega_max^2, under the mixer's sqrt)",
+         mot["thrust_max"] / mot["thrust_coefficient"]),
+        ("motor.thrust_max", "6 thrust_max (total thrust limit)", 6 * mot["thrust_max"]),
+        ("vehicle.mass", "mass * gravity (hover thrust)", weight),
+        ("controller.max_tilt_deg", "cos(max_tilt_deg)", math.cos(math.radians(ctl["max_tilt_deg"]))),
+    )
+    for field, what, value in derived:
+        if not float32_ok(value):
+            raise ck.fail(field, f"{what} = {value:.9g}: {FLOAT32_RULE}")
     Ix, Iy, Iz = veh["inertia"]
     if Ix + Iy < Iz or Iy + Iz < Ix or Ix + Iz < Iy:
         raise ck.fail("vehicle.inertia", "principal moments must satisfy the triangle inequality (Ix + Iy >= Iz, ...)")
@@ -255,10 +277,11 @@ def _check_consistency(ck: _Checker, veh: dict, mot: dict, ctl: dict) -> None:
 
 def _tunings(ck: _Checker, ctl: dict) -> dict[str, Tuning]:
     tunings = {}
-    for name in SUBSYSTEMS:
+    for sub in SUBSYSTEMS:
+        name = sub.name
         f = f"controller.{name}"
         t = ck.table(ctl[name], f, _TUNING_KEYS)
-        Q = ck.weight(t["Q"], f"{f}.Q", SUBSYSTEM_SIZES[name])
+        Q = ck.weight(t["Q"], f"{f}.Q", sub.size)
         r = ck.number(t["R"], f"{f}.R")
         if not r > 0:
             raise ck.fail(f"{f}.R", f"must be > 0 (positive definite), got {r:g}")

@@ -14,13 +14,7 @@ import casadi as ca
 
 from hexagen.model.airframe import Airframe
 from hexagen.model.rotation import rotation_zyx
-
-STATE_NAMES = ("x", "vx", "y", "vy", "z", "vz", "theta", "theta_dot",
-               "phi", "phi_dot", "psi", "psi_dot")
-"""The paper's x1..x12."""
-
-VIRTUAL_INPUTS = ("v", "a_theta", "a_phi", "a_psi")
-"""Inputs after feedback linearisation: vertical acceleration and angular accelerations."""
+from hexagen.model.vocabulary import STATE_NAMES, VIRTUAL_INPUTS  # noqa: F401  (re-exported)
 
 WRENCH_NAMES = ("thrust", "tau_x", "tau_y", "tau_z")
 

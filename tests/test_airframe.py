@@ -70,11 +70,26 @@ BROKEN = [
     ("unstabilisable", edit("Q = [57.31, 16.35]", "Q = [0.0, 16.35]"), "controller.z.Q",
      "does not stabilise"),
     ("discretisation", edit('discretisation = "euler"', 'discretisation = "tustin"'),
-     "controller.discretisation", 'must be "euler" or "zoh"'),
+     "controller.discretisation", "must be one of 'euler', 'zoh'"),
     ("tilt", edit("max_tilt_deg = 35.0", "max_tilt_deg = 90.0"), "controller.max_tilt_deg", "(0, 90)"),
     ("toml-syntax", edit("mass = 1.7118", "mass = = 1.7118"), "(syntax)", "invalid TOML"),
     ("not-a-table", edit("[controller.z]", "[controller.zz]\n[controller.z]"), "controller.zz",
      "unknown key"),
+    # numbers the float32 C cannot hold (beyond FLT_MAX, or subnormal: up to 100 % rounding error)
+    ("f32-overflow", edit("thrust_max = 9.0", "thrust_max = 1e39"), "motor.thrust_max", "normal float32"),
+    ("f32-subnormal-k", edit("thrust_coefficient = 1.07e-5", "thrust_coefficient = 1e-45"),
+     "motor.thrust_coefficient", "normal float32"),
+    ("f32-subnormal-inertia", edit("inertia = [0.0185, 0.0185, 0.0352]", "inertia = [1e-40, 1e-40, 1e-40]"),
+     "vehicle.inertia[0]", "normal float32"),
+    ("f32-just-subnormal", edit("rotor_inertia = 6.0e-5", "rotor_inertia = 1.1e-38"), "vehicle.rotor_inertia",
+     "normal float32"),
+    ("f32-q-tiny", edit("Q = [57.31, 16.35]", "Q = [57.31, 1e-300]"), "controller.z.Q[1]", "normal float32"),
+    # ... and numbers the C computes from them: f/k under the square root, the torques at the input limits
+    ("f32-omega-max", edit("thrust_coefficient = 1.07e-5", "thrust_coefficient = 2.6e-38"),
+     "motor.thrust_coefficient", "thrust_max / thrust_coefficient"),
+    ("f32-torque-range", edit("inertia = [0.0185, 0.0185, 0.0352]", "inertia = [1e34, 1e34, 1.5e34]"),
+     "vehicle.inertia", "roll torque reaches"),
+    ("f32-gyro-range", edit("rotor_inertia = 6.0e-5", "rotor_inertia = 1e30"), "vehicle.inertia", "reaches 1e+39"),
 ]
 
 
@@ -101,6 +116,59 @@ def test_broken_airframe_is_rejected(tmp_path, case):
     path = tmp_path / f"{name}.toml"
     path.write_text(transform(BASE))
     _check(path, field, rule)
+
+
+BORDERLINE = [
+    edit("thrust_coefficient = 1.07e-5", "thrust_coefficient = 2.7e-38"),  # f_max / k = 3.33e38 < FLT_MAX
+    edit("rotor_inertia = 6.0e-5", "rotor_inertia = 1.2e-38"),  # just above FLT_MIN = 1.17549435e-38
+    edit("rotor_inertia = 6.0e-5", "rotor_inertia = 1e29"),  # gyroscopic torque 1e29 * 1e3 * 1e6 = 1e38
+]
+
+
+@pytest.mark.parametrize("i", range(len(BORDERLINE)))
+def test_float32_borderline_passes_and_generates(tmp_path, i):
+    """Just inside the float32 rule: the design passes and every constant is a finite float32."""
+    import numpy as np
+
+    from hexagen.codegen.design import build_design
+    from hexagen.codegen.render import render
+
+    path = tmp_path / "edge.toml"
+    path.write_text(BORDERLINE[i](BASE))
+    files = render(build_design(load_airframe(path)))
+    for name in ("hexa_mixer.h", "hexa_controller.c"):
+        for lit in re.findall(r"(?<![\w.])(\d+\.\d*(?:e[-+]?\d+)?)f\b", files[name]):
+            x = np.float32(float(lit))
+            assert np.isfinite(x) and (x == 0 or abs(x) >= np.finfo(np.float32).tiny), (name, lit)
+
+
+def test_design_numbers_are_float32_checked(designs, airframes):
+    """What the design computes (gains, limits) obeys the same rule as the file's numbers."""
+    from dataclasses import replace
+
+    from hexagen.codegen.design import _check_float32
+
+    d, af = designs["s550"], airframes["s550"]
+    _check_float32(af, d)
+    for bad, field in [(replace(d, hover_thrust_n=1e39), "design.hover_thrust_n"),
+                       (replace(d, allocation_pinv=[[1.0, 1e-40, 0.0, 0.0]] * 6), "design.allocation_pinv[1]"),
+                       (replace(d, subsystems=[replace(d.subsystems[0], L=[1e-42, 1.0]), *d.subsystems[1:]]),
+                        "design.subsystems.z.L[0]")]:
+        with pytest.raises(AirframeError) as info:
+            _check_float32(af, bad)
+        assert str(info.value).startswith(f"{af.path}: {field}: must be 0 or a normal float32"), str(info.value)
+
+
+def test_generate_rejects_overflow_in_one_line(tmp_path):
+    bad = tmp_path / "big.toml"
+    bad.write_text(BASE.replace("thrust_max = 9.0", "thrust_max = 1e39"))
+    out = tmp_path / "out"
+    r = subprocess.run([sys.executable, "-m", "hexagen", "generate", "--airframe", str(bad), "--out", str(out)],
+                       cwd=ROOT, capture_output=True, text=True)
+    assert r.returncode == 2 and r.stdout == "" and "Traceback" not in r.stderr
+    assert r.stderr.startswith(f"error: {bad}: motor.thrust_max: must be 0 or a normal float32") and \
+        r.stderr.count("\n") == 1
+    assert not out.exists()
 
 
 def test_missing_file(tmp_path):

@@ -43,7 +43,7 @@ def random_case(rng, d):
     ref = {"position": f32(rng.uniform(-50, 50, 3)), "velocity": f32(rng.uniform(-10, 10, 3)),
            "acceleration": f32(rng.uniform(-5, 5, 3) * (rng.random() < 0.7)),
            "yaw": float(f32(rng.uniform(-math.pi, math.pi))), "yaw_rate": float(f32(rng.uniform(-2, 2)))}
-    om = float(f32(rng.uniform(-1, 1) * 2 * math.sqrt(d["thrust_max"] / d["thrust_coefficient"])))
+    om = float(f32(rng.uniform(-1, 1) * 2 * math.sqrt(d["rotor_thrust_max_n"] / d["thrust_coefficient"])))
     gmax = [s["gamma_max"] for s in d["subsystems"]]
     gamma = f32([rng.uniform(0, 1.2 * g) for g in gmax])  # also beyond γ_max: clamped
     return x, ref, om, gamma
@@ -79,23 +79,24 @@ def test_mixer_matches_float64_reference(built, designs, name):
     d = asdict(designs[name])
     g = built[name]
     rng = np.random.default_rng(20 + AIRFRAME_NAMES.index(name))
-    Tmax = 6 * d["thrust_max"]
-    lim = np.array(d["torque_limit"])
+    Tmax = 6 * d["rotor_thrust_max_n"]
+    lim = np.array(d["torque_limit_nm"])
     Mp = np.abs(np.array(d["allocation_pinv"]))
     for _ in range(N):
         w = f32([rng.uniform(-0.1, 1.2) * Tmax, *(rng.uniform(-1.5, 1.5, 3) * lim * rng.random())])
         status, out = g.mixer(w[0], w[1:])
         assert status in (0, 1)
         f, omega, cmd, om_sum, _flags = reference.mixer(d, w)
-        tol_f = 64 * EPS * (Mp @ np.abs(w) + d["thrust_max"])
+        tol_f = 64 * EPS * (Mp @ np.abs(w) + d["rotor_thrust_max_n"])
         np.testing.assert_array_less(np.abs(np.array(out.thrust) - f), tol_f + 1e-30)
         tol_w = np.sqrt(tol_f / d["thrust_coefficient"]) + 64 * EPS * omega
         np.testing.assert_array_less(np.abs(np.array(out.omega) - omega), tol_w + 1e-30)
-        tol_u = reference.thrust_curve_inverse(tol_f / d["thrust_max"], d["thrust_model_factor"]) + 64 * EPS
+        tol_u = reference.thrust_curve_inverse(tol_f / d["rotor_thrust_max_n"], d["thrust_model_factor"]) + 64 * EPS
         chan = np.array(d["rotor_channels"]) - 1
         np.testing.assert_array_less(np.abs(np.array(out.command)[chan] - cmd[chan]), tol_u + 1e-30)
         assert abs(out.rotor_momentum - om_sum) <= tol_w.sum() + 64 * EPS * np.abs(omega).sum()
-        assert np.all(np.array(out.thrust) >= d["thrust_min"]) and np.all(np.array(out.thrust) <= d["thrust_max"])
+        thrust = np.array(out.thrust)
+        assert np.all(thrust >= d["rotor_thrust_min_n"]) and np.all(thrust <= d["rotor_thrust_max_n"])
         assert np.all((np.array(out.command) >= 0) & (np.array(out.command) <= 1))
 
 
@@ -135,12 +136,12 @@ def test_pure_roll_torque_gives_eq3_pattern(built, designs):
 def test_saturation_priority_keeps_roll_gives_up_yaw(built, designs):
     d = designs["s550"]
     g = built["s550"]
-    status, mix = g.mixer(6 * d.thrust_max * 0.95, [1.0, 0.0, 0.3])
+    status, mix = g.mixer(6 * d.rotor_thrust_max_n * 0.95, [1.0, 0.0, 0.3])
     assert status == 1
     M = np.array(d.allocation)
     w = M @ np.array(mix.thrust)
     assert w[1] == pytest.approx(1.0, rel=1e-5)  # roll kept whole
-    assert w[0] < 6 * d.thrust_max * 0.95  # thrust moved down to make room
+    assert w[0] < 6 * d.rotor_thrust_max_n * 0.95  # thrust moved down to make room
     assert abs(w[3]) < 0.3 and mix.saturation & 0x4  # yaw given up
 
 
@@ -159,7 +160,7 @@ def test_nonfinite_inputs_give_safe_outputs(built, designs, bad):
     status, out = g.controller(g.config(), np.zeros(12), ref, bad)
     assert status == -2
     status, mix = g.mixer(bad, [0, 0, 0])
-    assert status == -2 and list(mix.thrust) == [d.thrust_min] * 6 and list(mix.command) == [0] * 6
+    assert status == -2 and list(mix.thrust) == [d.rotor_thrust_min_n] * 6 and list(mix.command) == [0] * 6
     status, mix = g.mixer(10.0, [0, bad, 0])
     assert status == -2
 

@@ -22,9 +22,9 @@ import zipfile
 from pathlib import Path
 
 import pytest
-from conftest import ROOT, require_tool
 
 import hexagen
+from conftest import ROOT, require_tool
 
 pytestmark = pytest.mark.verify
 

@@ -7,14 +7,14 @@ from pathlib import Path
 
 import numpy as np
 
+from hexagen.model.vocabulary import STATE_NAMES, SUBSYSTEMS
 from hexagen.verify.build import shared_library
 
 F = C.c_float
 
 
 class State(C.Structure):
-    _fields_ = [(n, F) for n in ("x", "vx", "y", "vy", "z", "vz", "theta", "theta_dot",
-                                  "phi", "phi_dot", "psi", "psi_dot")]
+    _fields_ = [(n, F) for n in STATE_NAMES]
 
 
 class Reference(C.Structure):
@@ -23,7 +23,7 @@ class Reference(C.Structure):
 
 
 class Config(C.Structure):
-    _fields_ = [("gamma", F * 4)]
+    _fields_ = [("gamma", F * len(SUBSYSTEMS))]
 
 
 class Wrench(C.Structure):

@@ -14,7 +14,7 @@ import math
 
 import numpy as np
 
-SUBSYSTEM_ORDER = ("z", "psi", "theta", "phi")
+from hexagen.model.vocabulary import SUBSYSTEM_NAMES as SUBSYSTEM_ORDER
 
 
 def _wrap(a):
@@ -57,7 +57,7 @@ def controller(d: dict, gamma, x, ref: dict, omega_sum: float):
         su[name] = float(np.abs(K) @ se[idx] + gm * (np.abs(L) @ se[idx]))
     v = u["z"] + az
     tilt = min(max(math.cos(PH) * math.cos(TH), math.cos(d["max_tilt_rad"])), 1.0)
-    T = min(max(m * (v + g) / tilt, 6 * d["thrust_min"]), 6 * d["thrust_max"])
+    T = min(max(m * (v + g) / tilt, 6 * d["rotor_thrust_min_n"]), 6 * d["rotor_thrust_max_n"])
     sT = m * (su["z"] + abs(az) + g) / tilt
     tau = np.array([Ix * u["phi"] - (Iy - Iz) * THD * PSD + Jp * THD * omega_sum,
                     Iy * u["theta"] - (Iz - Ix) * PHD * PSD - Jp * PHD * omega_sum,
@@ -65,7 +65,7 @@ def controller(d: dict, gamma, x, ref: dict, omega_sum: float):
     stau = np.array([Ix * su["phi"] + abs(Iy - Iz) * abs(THD * PSD) + Jp * abs(THD * omega_sum),
                      Iy * su["theta"] + abs(Iz - Ix) * abs(PHD * PSD) + Jp * abs(PHD * omega_sum),
                      Iz * su["psi"] + abs(Ix - Iy) * abs(PHD * THD)])
-    lim = np.array(d["torque_limit"])
+    lim = np.array(d["torque_limit_nm"])
     tau = np.clip(tau, -lim, lim)
     wrench = np.array([T, *tau])
     return wrench, np.array([u[n] for n in SUBSYSTEM_ORDER]), np.array([sT, *stau])
@@ -73,8 +73,8 @@ def controller(d: dict, gamma, x, ref: dict, omega_sum: float):
 
 def _interval(d, rp, s):
     dvec = np.array(d["allocation_pinv"])[:, 0]
-    lo = np.max((d["thrust_min"] - s * rp) / dvec)
-    hi = np.min((d["thrust_max"] - s * rp) / dvec)
+    lo = np.max((d["rotor_thrust_min_n"] - s * rp) / dvec)
+    hi = np.min((d["rotor_thrust_max_n"] - s * rp) / dvec)
     return lo, hi
 
 
@@ -110,16 +110,16 @@ def mixer(d: dict, wrench):
     f = t * Mp[:, 0] + s * rp
     room = [1.0]
     for fi, yi in zip(f, yaw, strict=True):
-        if yi > 0 and fi + yi > d["thrust_max"]:
-            room.append((d["thrust_max"] - fi) / yi)
-        elif yi < 0 and fi + yi < d["thrust_min"]:
-            room.append((d["thrust_min"] - fi) / yi)
+        if yi > 0 and fi + yi > d["rotor_thrust_max_n"]:
+            room.append((d["rotor_thrust_max_n"] - fi) / yi)
+        elif yi < 0 and fi + yi < d["rotor_thrust_min_n"]:
+            room.append((d["rotor_thrust_min_n"] - fi) / yi)
     y = max(min(room), 0.0)
     if y < 1:
         flags |= 4
-    f = np.clip(f + y * yaw, d["thrust_min"], d["thrust_max"])
+    f = np.clip(f + y * yaw, d["rotor_thrust_min_n"], d["rotor_thrust_max_n"])
     omega = np.sqrt(f / d["thrust_coefficient"])
-    cmd_rotor = thrust_curve_inverse(f / d["thrust_max"], d["thrust_model_factor"])
+    cmd_rotor = thrust_curve_inverse(f / d["rotor_thrust_max_n"], d["thrust_model_factor"])
     cmd = np.empty(6)
     cmd[np.array(d["rotor_channels"]) - 1] = cmd_rotor
     return f, omega, cmd, float(np.dot(d["rotor_momentum_signs"], omega)), flags

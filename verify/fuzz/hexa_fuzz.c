@@ -53,7 +53,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     hexa_controller_output_t out;
     const hexa_status_t st = hexa_controller_step(&cfg, &s, &r, v[23], &out);
     CHECK(st == HEXA_OK || st == HEXA_SATURATED || st == HEXA_ERR_NONFINITE || st == HEXA_ERR_RANGE);
-    CHECK(fin(out.wrench.thrust) && out.wrench.thrust >= HEXA_THRUST_MIN_N && out.wrench.thrust <= HEXA_THRUST_MAX_N);
+    CHECK(fin(out.wrench.thrust) && out.wrench.thrust >= HEXA_TOTAL_THRUST_MIN_N && out.wrench.thrust <= HEXA_TOTAL_THRUST_MAX_N);
     for (unsigned i = 0; i < 3u; ++i) {
         CHECK(fin(out.wrench.torque[i]) && out.wrench.torque[i] >= -HEXA_TORQUE_LIMIT_NM[i] &&
               out.wrench.torque[i] <= HEXA_TORQUE_LIMIT_NM[i]);

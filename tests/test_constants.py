@@ -1,0 +1,141 @@
+"""Every number in the generated C is a design.json field (issue: Design as the single source).
+
+The test reads the generated C as text, with no help from the templates: every ``#define`` with
+a numeric value, every numeric table and every other float literal must be found in
+design.json under the field its name maps to (HEXA_ + the field in capitals, the per-subsystem
+names, or the few older names in `design.C_NAMES`), with the value the C holds equal to the
+field rounded to float32. What is not a design number is listed here by name with its own
+independent value: mathematical constants, the C API's flag bits, the structural sizes, and the
+float literals of the formulas themselves (0, 1/2, 1, 2, 4).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+from conftest import AIRFRAME_NAMES
+from hexagen.codegen.design import C_NAMES
+
+C_FILES = ("hexa_common.h", "hexa_controller.h", "hexa_controller.c", "hexa_mixer.h", "hexa_mixer.c")
+NUMBER = r"[-+]?(?:0x[0-9a-fA-F]+|\d+\.?\d*(?:[eE][-+]?\d+)?)[fu]?"
+FORMULA_LITERALS = {0.0, 0.5, 1.0, 2.0, 4.0}
+"""Float literals of the control law's own formulas (v/2, 4 fac rel, clamps to [0, 1])."""
+
+NOT_DESIGN = {
+    "HEXA_FLOAT_MAX": float(np.finfo(np.float32).max),
+    "HEXA_PI": math.pi,
+    "HEXA_TWO_PI": 2 * math.pi,
+    "HEXA_MIXER_SAT_ROLL_PITCH": 1, "HEXA_MIXER_SAT_THRUST": 2, "HEXA_MIXER_SAT_YAW": 4,
+}
+
+
+def _strip_comments(text: str) -> str:
+    text = re.sub(r"/\*.*?\*/", " ", text, flags=re.S)
+    return re.sub(r"//[^\n]*", " ", text)
+
+
+def _value(lit: str):
+    lit = lit.rstrip("fu")
+    return int(lit, 16) if lit.lower().startswith("0x") else (float(lit) if re.search(r"[.eE]", lit) else int(lit))
+
+
+def _expected(name: str, d: dict):
+    """The design.json value a C name stands for, or raise KeyError."""
+    structural = {"HEXA_NUM_ROTORS": len(d["rotor_channels"]), "HEXA_NUM_STATES": len(d["A_continuous"])}
+    if name in NOT_DESIGN:
+        return NOT_DESIGN[name]
+    if name in structural:
+        return structural[name]
+    subs = {s["name"].upper(): s for s in d["subsystems"]}
+    m = re.fullmatch(r"HEXA_([KL])_([A-Z]+)", name)
+    if m and m.group(2) in subs:
+        return subs[m.group(2)][m.group(1)]
+    m = re.fullmatch(r"HEXA_GAMMA_([A-Z]+)_(DESIGN|LIMIT)", name)
+    if m and m.group(1) in subs:
+        return subs[m.group(1)]["gamma" if m.group(2) == "DESIGN" else "gamma_limit"]
+    for field, cname in C_NAMES.items():
+        if cname == name:
+            return d[field]
+        if isinstance(cname, tuple) and name in cname:
+            return d[field][cname.index(name)]
+    field = name.removeprefix("HEXA_").lower()
+    if field in d:
+        return int(d[field], 16) if field == "airframe_id" else d[field]
+    raise KeyError(name)
+
+
+def _same(c_value, expected) -> bool:
+    if isinstance(c_value, int) and isinstance(expected, int):
+        return c_value == expected
+    return np.float32(c_value) == np.float32(expected)
+
+
+def constants(text: str):
+    """(name, value or list of values) of every numeric #define and numeric table, and the
+    remaining text (code) with those removed."""
+    found = []
+    code = _strip_comments(text)
+    for m in re.finditer(rf"^#define\s+(HEXA_\w+)\s+({NUMBER})\s*$", code, flags=re.M):
+        found.append((m.group(1), _value(m.group(2))))
+    code = re.sub(rf"^#define\s+HEXA_\w+\s+{NUMBER}\s*$", " ", code, flags=re.M)
+    table = re.compile(r"(?:static\s+)?const\s+\w+\s+(\w+)((?:\[\w*\])+)\s*=\s*\{(.*?)\};", re.S)
+    numeric = []
+    for m in table.finditer(code):
+        items = [v.strip() for v in re.split(r"[,{}]", m.group(3)) if v.strip()]
+        if all(re.fullmatch(NUMBER, v) for v in items):  # else a table of names or expressions: code
+            found.append((m.group(1), [_value(v) for v in items]))
+            numeric.append(m.group(0))
+    for t in numeric:
+        code = code.replace(t, " ")
+    fac = re.search(rf"const float fac = ({NUMBER});", code)
+    if fac:
+        found.append(("fac", _value(fac.group(1))))
+        code = code.replace(fac.group(0), " ")
+    return found, code
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_every_c_constant_is_a_design_json_field(name, generated_dirs):
+    out = generated_dirs[name]
+    d = json.loads((out / "design.json").read_text())
+    seen = set()
+    for fname in C_FILES:
+        found, code = constants((out / fname).read_text())
+        for cname, value in found:
+            seen.add(cname)
+            if cname == "fac":
+                expected = d["thrust_model_factor"]
+            else:
+                try:
+                    expected = _expected(cname, d)
+                except KeyError:
+                    pytest.fail(f"{fname}: {cname} = {value}: no design.json field of that name")
+            flat_c = np.ravel(value).tolist()
+            flat_e = np.ravel(expected).tolist()
+            assert len(flat_c) == len(flat_e), (fname, cname)
+            assert all(_same(a, b) for a, b in zip(flat_c, flat_e, strict=True)), (fname, cname, value, expected)
+        floats = {float(v.rstrip("f")) for v in re.findall(r"(?<![\w.])\d+\.\d*(?:[eE][-+]?\d+)?f", code)}
+        assert floats <= FORMULA_LITERALS, f"{fname}: float literals not in design.json: {floats - FORMULA_LITERALS}"
+    # the names the issue called out are there, each under its one name
+    for must in ("HEXA_HOVER_THRUST_N", "HEXA_COS_MAX_TILT", "HEXA_ROTOR_OMEGA_MAX_RADPS", "HEXA_TOTAL_THRUST_MIN_N",
+                 "HEXA_TOTAL_THRUST_MAX_N", "HEXA_ROTOR_THRUST_MIN_N", "HEXA_ROTOR_THRUST_MAX_N",
+                 "HEXA_LIMIT_POSITION_M", "HEXA_MIXER_INPUT_LIMIT", "HEXA_BISECTION_STEPS", "HEXA_PINV",
+                 "HEXA_TORQUE_LIMIT_NM", "HEXA_K_Z", "HEXA_GAMMA_PHI_LIMIT"):
+        assert must in seen, must
+
+
+def test_design_values_follow_from_the_airframe(designs, airframes):
+    """The derived fields, recomputed here from the airframe's own numbers."""
+    for name, d in designs.items():
+        af = airframes[name]
+        assert d.hover_thrust_n == pytest.approx(af.mass * af.gravity, rel=1e-15)
+        assert d.total_thrust_max_n == pytest.approx(6 * af.thrust_max, rel=1e-15)
+        assert d.total_thrust_min_n == pytest.approx(6 * af.thrust_min, rel=1e-15)
+        assert d.rotor_omega_max_radps ** 2 * af.thrust_coefficient == pytest.approx(af.thrust_max, rel=1e-12)
+        assert d.cos_max_tilt == pytest.approx(math.cos(af.max_tilt_deg * math.pi / 180), rel=1e-15)
+        assert 0.5 ** d.bisection_steps == float(np.finfo(np.float32).eps) / 2
