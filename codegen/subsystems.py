@@ -49,13 +49,16 @@ def split_subsystems(A: np.ndarray, B: np.ndarray, tol: float = 0.0) -> list[Spl
     groups: dict[int, list[int]] = {}
     for node in range(n + m):
         groups.setdefault(find(node), []).append(node)
-    splits = []
+    components = []
     for nodes in groups.values():
         states = tuple(sorted(v for v in nodes if v < n))
         inputs = [v - n for v in nodes if v >= n]
         if len(inputs) != 1:
             names = [STATE_NAMES[s] for s in states]
             raise ValueError(f"subsystem with states {names} has {len(inputs)} inputs; expected 1")
+        components.append((states, inputs))
+    splits = []
+    for states, inputs in components:
         name = SUBSYSTEM_OF_INPUT[VIRTUAL_INPUTS[inputs[0]]]
         if states != SUBSYSTEM_BY_NAME[name].states:
             raise ValueError(f"subsystem {name} has states {[STATE_NAMES[s] for s in states]}; "

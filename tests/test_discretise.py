@@ -36,6 +36,16 @@ def test_split_rejects_a_component_without_input():
         split_subsystems(A, B)
 
 
+def test_split_rejects_states_the_vocabulary_does_not_give_that_subsystem(airframes):
+    """Swap x and z in the state order: each component still has one input, but the one driven
+    by v holds x and vz, not z and vz."""
+    A, B = linearise_at_hover(airframes["paper-sim"])
+    p = np.arange(12)
+    p[[0, 4]] = p[[4, 0]]
+    with pytest.raises(ValueError, match=r"subsystem z has states \['x', 'vz'\]; expected \['z', 'vz'\]"):
+        split_subsystems(A[np.ix_(p, p)], B[p])
+
+
 def test_euler_matches_paper_eqs_12_to_15(designs):
     d = designs["paper-sim"]
     ref = paper_matrices(d.h, d.gravity)
