@@ -9,7 +9,7 @@ AIRFRAME ?= model/airframes/s550.toml
 OUT      ?= generated
 SCENARIO ?= paper-circle
 
-.PHONY: all generate design test verify fly bench clean
+.PHONY: all generate design test verify fly bench px4-sitl clean
 
 all: generate
 
@@ -36,6 +36,10 @@ fly: $(VENV)/.installed
 
 bench: $(VENV)/.installed
 	$(HEXAGEN) bench
+
+# hexagen's module flown in PX4's SIH next to PX4's own controllers (needs a PX4 tree).
+px4-sitl: $(VENV)/.installed
+	$(HEXAGEN) px4 sitl --tree "$(HEXAGEN_PX4_DIR)" --record docs/px4-sitl.json
 
 clean:
 	rm -rf $(VENV) build .pytest_cache

@@ -16,6 +16,7 @@ import numpy as np
 from hexagen.codegen import GENERATOR, __version__
 from hexagen.codegen.discretise import discretise
 from hexagen.codegen.linearise import linearise_at_hover
+from hexagen.codegen.px4 import allocator_scales
 from hexagen.codegen.riccati import (
     dare_residual,
     dlqr,
@@ -33,6 +34,10 @@ from hexagen.model.design_model import STATE_NAMES, VIRTUAL_INPUTS
 
 RESIDUAL_TOL = 1e-9
 """Relative DARE / Lyapunov residual above which the design is rejected."""
+
+PX4_SETPOINT_TIMEOUT_US = 500_000
+"""A trajectory_setpoint older than 0.5 s is stale (PX4's offboard mode gives up after
+COM_OF_LOSS_T = 1 s; half of it leaves the commander's failsafe the last word)."""
 
 STABILITY_MARGIN = 1e-9
 """A closed loop counts as Schur when its spectral radius is below 1 - STABILITY_MARGIN."""
@@ -80,6 +85,10 @@ INPUT_LIMITS = {
 
 PITCH_SINGULAR_RAD = 1.0e-3
 """hexa_state_from_px4 refuses |cos(pitch)| below this (Euler-angle rates undefined)."""
+
+QUAT_NORM2_RANGE = (0.81, 1.21)
+"""hexa_state_from_px4_quat takes a quaternion of squared norm in this range (|q| within 10 % of
+1, normalised first; PX4 publishes unit quaternions) and refuses others as no attitude."""
 
 BISECTION_STEPS = np.finfo(np.float32).nmant + 1
 """Mixer roll/pitch bisection steps: 24 halvings of [0, 1] reach one float32 ulp of 1."""
@@ -146,7 +155,12 @@ class Design:
     limit_rotor_momentum_radps: float
     mixer_input_limit: float  # N, N m
     pitch_singular_rad: float
+    quat_norm2_min: float  # a quaternion input whose squared norm is outside (min, max) is no attitude
+    quat_norm2_max: float
     bisection_steps: int
+    px4_torque_scale: list[float]  # PX4 allocator: normalised torque setpoint = τ_FRD (N m) * scale
+    px4_thrust_scale: float  # PX4 allocator: normalised thrust setpoint z = -T (N) * scale
+    px4_setpoint_timeout_us: int  # a trajectory_setpoint older than this is stale (the reference holds)
     A_continuous: list[list[float]]
     B_continuous: list[list[float]]
     subsystems: list[SubsystemDesign]
@@ -303,6 +317,7 @@ def build_design(af: Airframe) -> Design:
     Mp = np.linalg.pinv(M)
     Mp[np.abs(Mp) < 1e-12 * np.abs(Mp).max()] = 0.0  # round-off of the SVD, not geometry
     _check_thrust_direction(af, Mp)
+    px4_scales = allocator_scales(M, af.thrust_max)
     Ac, Bc = linearise_at_hover(af)
     Ad, Bd = discretise(Ac, Bc, af.h, af.discretisation)
     subs = []
@@ -332,6 +347,9 @@ def build_design(af: Airframe) -> Design:
         allocation=M.tolist(), allocation_pinv=Mp.tolist(),
         torque_limit_nm=_torque_limit(af, M),
         **INPUT_LIMITS, pitch_singular_rad=PITCH_SINGULAR_RAD, bisection_steps=int(BISECTION_STEPS),
+        quat_norm2_min=QUAT_NORM2_RANGE[0], quat_norm2_max=QUAT_NORM2_RANGE[1],
+        px4_torque_scale=px4_scales[0], px4_thrust_scale=px4_scales[1],
+        px4_setpoint_timeout_us=PX4_SETPOINT_TIMEOUT_US,
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
     )
     _check_float32(af, d)

@@ -22,10 +22,19 @@ RENDER_LIST: tuple[tuple[str, str], ...] = (
     ("hexa_controller.c.j2", "hexa_controller.c"),
     ("hexa_mixer.h.j2", "hexa_mixer.h"),
     ("hexa_mixer.c.j2", "hexa_mixer.c"),
+    ("hexa_px4.h.j2", "hexa_px4.h"),
+    ("hexa_px4.c.j2", "hexa_px4.c"),
     ("CMakeLists.txt.j2", "CMakeLists.txt"),
     ("px4_CMakeLists.txt.j2", "px4/CMakeLists.txt"),
+    ("px4/CMakeLists.txt.j2", "px4/hexa_robust_control/CMakeLists.txt"),
+    ("px4/Kconfig.j2", "px4/hexa_robust_control/Kconfig"),
+    ("px4/module.yaml.j2", "px4/hexa_robust_control/module.yaml"),
+    ("px4/HexaRobustControl.hpp.j2", "px4/hexa_robust_control/HexaRobustControl.hpp"),
+    ("px4/HexaRobustControl.cpp.j2", "px4/hexa_robust_control/HexaRobustControl.cpp"),
+    ("px4/HexaControlStatus.msg.j2", "px4/msg/HexaControlStatus.msg"),
 )
 """Every generated file but design.json: (template, output name)."""
+
 
 def c_float(x: float) -> str:
     """A float32 C literal that round-trips: 9 significant digits and an ``f`` suffix."""

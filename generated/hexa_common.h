@@ -45,6 +45,15 @@ static inline bool hexa_finite(float v)
     return fabsf(v) <= HEXA_FLOAT_MAX;
 }
 
+#define HEXA_PI 3.14159274f
+#define HEXA_TWO_PI 6.28318548f
+
+/** An angle wrapped to [-pi, pi) (finite input). */
+static inline float hexa_wrap_pi(float a)
+{
+    return a - HEXA_TWO_PI * floorf((a + HEXA_PI) / HEXA_TWO_PI);
+}
+
 /** Collective thrust along body +z and body torques (FLU body frame). */
 typedef struct {
     float thrust;    /**< N, >= 0 */

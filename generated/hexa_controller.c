@@ -22,8 +22,6 @@
 #define HEXA_IZ 0.0351999998f /* kg m^2 */
 #define HEXA_JP 5.99999985e-05f /* kg m^2, rotor inertia */
 #define HEXA_COS_MAX_TILT 0.819152057f /* cos(35 deg), tilt compensation limit */
-#define HEXA_PI 3.14159274f
-#define HEXA_TWO_PI 6.28318548f
 
 const float HEXA_TORQUE_LIMIT_NM[3] = { 4.16991234f, 4.81500006f, 0.396899998f }; /* box-LP bound over rotor limits */
 
@@ -70,11 +68,6 @@ static float hexa_dot(const float *a, const float *b, size_t n)
 }
 
 /* Angle difference wrapped to [-pi, pi). */
-static float hexa_wrap_pi(float a)
-{
-    return a - HEXA_TWO_PI * floorf((a + HEXA_PI) / HEXA_TWO_PI);
-}
-
 /* HEXA_ERR_NONFINITE if any value is NaN or +-Inf, else HEXA_ERR_RANGE if any |value[i]| >
  * limit[i], else HEXA_OK. */
 static hexa_status_t hexa_check_values(const float *value, const float *limit, size_t n)
@@ -100,6 +93,12 @@ static float hexa_gamma(const hexa_controller_config_t *cfg, unsigned int i)
     return (g > HEXA_GAMMA_LIMIT[i]) ? HEXA_GAMMA_LIMIT[i] : g;
 }
 
+static void hexa_state_clear(hexa_state_t *state)
+{
+    state->x = state->vx = state->y = state->vy = state->z = state->vz = 0.0f;
+    state->theta = state->theta_dot = state->phi = state->phi_dot = state->psi = state->psi_dot = 0.0f;
+}
+
 hexa_status_t hexa_state_from_px4(const float position_ned[3], const float velocity_ned[3], float roll,
                                   float pitch, float yaw, const float rates_frd[3], hexa_state_t *state)
 {
@@ -121,8 +120,7 @@ hexa_status_t hexa_state_from_px4(const float position_ned[3], const float veloc
         status = HEXA_ERR_RANGE;
     }
     if (status != HEXA_OK) {
-        state->x = state->vx = state->y = state->vy = state->z = state->vz = 0.0f;
-        state->theta = state->theta_dot = state->phi = state->phi_dot = state->psi = state->psi_dot = 0.0f;
+        hexa_state_clear(state);
         return status;
     }
     /* FLU body rates from FRD: (p, -q, -r); ENU angles from NED: (roll, -pitch, pi/2 - yaw). */
@@ -148,6 +146,38 @@ hexa_status_t hexa_state_from_px4(const float position_ned[3], const float veloc
     state->theta_dot = cphi * q - sphi * r;
     state->psi_dot = (sphi * q + cphi * r) / ctheta;
     return HEXA_OK;
+}
+
+hexa_status_t hexa_state_from_px4_quat(const float position_ned[3], const float velocity_ned[3],
+                                       const float q[4], const float rates_frd[3], hexa_state_t *state)
+{
+    if (q == NULL || position_ned == NULL || velocity_ned == NULL || rates_frd == NULL || state == NULL) {
+        return HEXA_ERR_NULL;
+    }
+    float n = 0.0f;
+    for (size_t i = 0u; i < 4u; ++i) {
+        if (!hexa_finite(q[i])) {
+            hexa_state_clear(state);
+            return HEXA_ERR_NONFINITE;
+        }
+        n += q[i] * q[i];
+    }
+    if (!(n > HEXA_QUAT_NORM2_MIN && n < HEXA_QUAT_NORM2_MAX)) {
+        hexa_state_clear(state);  /* not a rotation */
+        return HEXA_ERR_RANGE;
+    }
+    const float inv = 1.0f / sqrtf(n);
+    const float w = q[0] * inv;
+    const float x = q[1] * inv;
+    const float y = q[2] * inv;
+    const float z = q[3] * inv;
+    /* ZYX Euler angles of the FRD body relative to NED (R = Rz(yaw) Ry(pitch) Rx(roll)). */
+    float sp = 2.0f * (w * y - x * z);
+    sp = (sp > 1.0f) ? 1.0f : ((sp < -1.0f) ? -1.0f : sp);
+    const float roll = atan2f(2.0f * (w * x + y * z), 1.0f - 2.0f * (x * x + y * y));
+    const float pitch = asinf(sp);
+    const float yaw = atan2f(2.0f * (w * z + x * y), 1.0f - 2.0f * (y * y + z * z));
+    return hexa_state_from_px4(position_ned, velocity_ned, roll, pitch, yaw, rates_frd, state);
 }
 
 hexa_status_t hexa_controller_config_init(hexa_controller_config_t *cfg)

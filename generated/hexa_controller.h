@@ -124,6 +124,16 @@ hexa_status_t hexa_controller_step(const hexa_controller_config_t *cfg, const he
 hexa_status_t hexa_state_from_px4(const float position_ned[3], const float velocity_ned[3], float roll,
                                   float pitch, float yaw, const float rates_frd[3], hexa_state_t *state);
 
+/** The same from the attitude quaternion as PX4 publishes it: vehicle_attitude.q, the rotation
+ *  of the FRD body to NED, Hamilton (w, x, y, z). The quaternion is normalised first; one whose
+ *  squared norm is outside (HEXA_QUAT_NORM2_MIN, HEXA_QUAT_NORM2_MAX) is not an attitude and
+ *  gives HEXA_ERR_RANGE. Within HEXA_PITCH_SINGULAR_RAD of +-90 deg pitch: HEXA_ERR_RANGE,
+ *  never NaN. The same status codes and zeroed state on error as hexa_state_from_px4. */
+hexa_status_t hexa_state_from_px4_quat(const float position_ned[3], const float velocity_ned[3],
+                                       const float q[4], const float rates_frd[3], hexa_state_t *state);
+
+#define HEXA_QUAT_NORM2_MIN 0.810000002f
+#define HEXA_QUAT_NORM2_MAX 1.21000004f
 #define HEXA_PITCH_SINGULAR_RAD 0.00100000005f
 
 #define HEXA_TOTAL_THRUST_MIN_N 0.0f /* six rotors at HEXA_ROTOR_THRUST_MIN_N */

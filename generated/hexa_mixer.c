@@ -66,6 +66,7 @@ static void hexa_mixer_outputs(const float *f, hexa_mixer_output_t *out)
         fi = (fi > HEXA_ROTOR_THRUST_MAX_N) ? HEXA_ROTOR_THRUST_MAX_N : fi;
         out->thrust[i] = fi;
         out->omega[i] = sqrtf(fi / HEXA_THRUST_COEFF);
+        out->thrust_normalised[HEXA_CHANNEL[i]] = fi / HEXA_ROTOR_THRUST_MAX_N;
         out->command[HEXA_CHANNEL[i]] = hexa_command(fi / HEXA_ROTOR_THRUST_MAX_N);
         out->rotor_momentum += HEXA_MOMENTUM_SIGN[i] * out->omega[i];
     }

@@ -49,8 +49,13 @@ extern "C" {
 typedef struct {
     float thrust[HEXA_NUM_ROTORS];  /**< N per rotor, rotor order, in [THRUST_MIN, THRUST_MAX] */
     float omega[HEXA_NUM_ROTORS];   /**< rad/s per rotor, rotor order: sqrt(thrust / k) */
-    float command[HEXA_NUM_ROTORS]; /**< normalised motor command in [0, 1], OUTPUT CHANNEL order
-                                         (command[c - 1] drives channel c), PX4 thrust curve */
+    float command[HEXA_NUM_ROTORS]; /**< motor command in [0, 1], OUTPUT CHANNEL order (command[c - 1]
+                                         drives channel c), with the thrust curve THR_MDL_FAC =
+                                         0.3 already inverted: for an ESC driven
+                                         directly, NOT for PX4's actuator_motors (PX4 inverts it again) */
+    float thrust_normalised[HEXA_NUM_ROTORS]; /**< f / HEXA_ROTOR_THRUST_MAX_N in [0, 1], OUTPUT CHANNEL
+                                         order: what PX4's actuator_motors.control[] carries (PX4's
+                                         output stage then applies its own THR_MDL_FAC) */
     float rotor_momentum;           /**< Omega = sum(ccw) - sum(cw) of omega, rad/s, for the controller */
     uint32_t saturation;            /**< HEXA_MIXER_SAT_* flags */
 } hexa_mixer_output_t;

@@ -22,7 +22,8 @@ def test_fuzz_controller_and_mixer(generated_dirs, tmp_path, name):
     build = subprocess.run(
         [clang, "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
          f"-I{folder}", str(ROOT / "verify/fuzz/hexa_fuzz.c"), str(folder / "hexa_controller.c"),
-         str(folder / "hexa_mixer.c"), "-lm", "-o", str(exe)], capture_output=True, text=True)
+         str(folder / "hexa_mixer.c"), str(folder / "hexa_px4.c"), "-lm", "-o", str(exe)],
+        capture_output=True, text=True)
     if build.returncode != 0 and "libclang_rt.fuzzer" in build.stderr + build.stdout:
         if os.environ.get("HEXAGEN_REQUIRE_TOOLCHAINS"):
             pytest.fail("libFuzzer runtime missing: apt-get install libclang-rt-14-dev")

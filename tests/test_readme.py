@@ -28,6 +28,6 @@ def test_readme_names_the_two_commands_and_real_files():
 
 
 def test_readme_documents_every_public_function():
-    headers = (ROOT / "generated/hexa_controller.h").read_text() + (ROOT / "generated/hexa_mixer.h").read_text()
-    for fn in re.findall(r"^hexa_status_t (hexa_\w+)\(", headers, flags=re.MULTILINE):
+    headers = "".join((ROOT / "generated" / h).read_text() for h in ("hexa_controller.h", "hexa_mixer.h", "hexa_px4.h"))
+    for fn in re.findall(r"^(?:hexa_status_t|void|uint32_t) (hexa_\w+)\(", headers, flags=re.MULTILINE):
         assert fn in README, fn

@@ -53,7 +53,7 @@ def main() -> int:
         print("Cortex-M4F figures skipped: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
         return 0
     with tempfile.TemporaryDirectory() as tmp:
-        for src in ("hexa_controller.c", "hexa_mixer.c"):
+        for src in ("hexa_controller.c", "hexa_mixer.c", "hexa_px4.c"):
             obj = Path(tmp) / f"{src}.o"
             subprocess.run([gcc, *STRICT_FLAGS, *ARM, "-fstack-usage", "-c", str(gen / src),
                             "-o", str(obj)], check=True, cwd=tmp)

@@ -35,8 +35,26 @@ class ControllerOutput(C.Structure):
 
 
 class MixerOutput(C.Structure):
-    _fields_ = [("thrust", F * 6), ("omega", F * 6), ("command", F * 6),
+    _fields_ = [("thrust", F * 6), ("omega", F * 6), ("command", F * 6), ("thrust_normalised", F * 6),
                 ("rotor_momentum", F), ("saturation", C.c_uint32)]
+
+
+class PX4Setpoint(C.Structure):
+    _fields_ = [("timestamp_us", C.c_uint64), ("position", F * 3), ("velocity", F * 3),
+                ("acceleration", F * 3), ("yaw", F), ("yawspeed", F)]
+
+
+class PX4Estimate(C.Structure):
+    _fields_ = [("xy_valid", C.c_bool), ("z_valid", C.c_bool), ("v_xy_valid", C.c_bool), ("v_z_valid", C.c_bool),
+                ("xy_reset_counter", C.c_uint8), ("z_reset_counter", C.c_uint8),
+                ("heading_reset_counter", C.c_uint8), ("delta_xy", F * 2), ("delta_z", F),
+                ("delta_heading", F)]
+
+
+class PX4Handoff(C.Structure):
+    _fields_ = [("engaged", C.c_bool), ("hold_position", F * 3), ("hold_yaw", F),
+                ("xy_reset_counter", C.c_uint8), ("z_reset_counter", C.c_uint8),
+                ("heading_reset_counter", C.c_uint8)]
 
 
 class Generated:
@@ -44,7 +62,7 @@ class Generated:
 
     def __init__(self, folder: str | Path, flags: tuple[str, ...] = ("-O2",)):
         folder = Path(folder)
-        lib = shared_library([folder / "hexa_controller.c", folder / "hexa_mixer.c"], [folder],
+        lib = shared_library([folder / "hexa_controller.c", folder / "hexa_mixer.c", folder / "hexa_px4.c"], [folder],
                              "hexa_generated", flags)
         self.lib = C.CDLL(str(lib))
         self.lib.hexa_controller_step.argtypes = [C.POINTER(Config), C.POINTER(State),
@@ -59,6 +77,21 @@ class Generated:
         self.lib.hexa_state_from_px4.argtypes = [C.POINTER(F), C.POINTER(F), F, F, F, C.POINTER(F),
                                                  C.POINTER(State)]
         self.lib.hexa_state_from_px4.restype = C.c_int
+        self.lib.hexa_state_from_px4_quat.argtypes = [C.POINTER(F)] * 4 + [C.POINTER(State)]
+        self.lib.hexa_state_from_px4_quat.restype = C.c_int
+        lib = self.lib
+        lib.hexa_px4_engage.argtypes = [C.POINTER(PX4Handoff), C.POINTER(F), F, C.POINTER(PX4Estimate)]
+        lib.hexa_px4_engage.restype = C.c_int
+        lib.hexa_px4_disengage.argtypes = [C.POINTER(PX4Handoff)]
+        lib.hexa_px4_disengage.restype = None
+        lib.hexa_px4_reference.argtypes = [C.POINTER(PX4Handoff), C.POINTER(PX4Setpoint), C.c_uint64,
+                                           C.POINTER(PX4Estimate), C.POINTER(F), C.POINTER(Reference),
+                                           C.POINTER(C.c_uint32)]
+        lib.hexa_px4_reference.restype = C.c_int
+        lib.hexa_px4_gate_estimate.argtypes = [C.POINTER(PX4Estimate), C.POINTER(State), C.POINTER(Reference)]
+        lib.hexa_px4_gate_estimate.restype = C.c_uint32
+        lib.hexa_px4_setpoints.argtypes = [C.POINTER(Wrench), C.POINTER(F), C.POINTER(F)]
+        lib.hexa_px4_setpoints.restype = C.c_int
 
     def config(self) -> Config:
         cfg = Config()
@@ -78,6 +111,18 @@ class Generated:
         w = Wrench(float(thrust), (F * 3)(*[float(t) for t in torque]))
         out = MixerOutput()
         return self.lib.hexa_mixer_step(C.byref(w), C.byref(out)), out
+
+    def state_from_px4_quat(self, pos_ned, vel_ned, q, rates_frd):
+        st = State()
+        arr = [(F * len(a))(*[float(v) for v in a]) for a in (pos_ned, vel_ned, q, rates_frd)]
+        status = self.lib.hexa_state_from_px4_quat(*arr, C.byref(st))
+        return status, np.array([getattr(st, n) for n, _ in State._fields_])
+
+    def px4_setpoints(self, thrust: float, torque):
+        w = Wrench(float(thrust), (F * 3)(*[float(t) for t in torque]))
+        th, tq = (F * 3)(), (F * 3)()
+        status = self.lib.hexa_px4_setpoints(C.byref(w), th, tq)
+        return status, np.array(th[:]), np.array(tq[:])
 
     def state_from_px4(self, pos_ned, vel_ned, roll, pitch, yaw, rates_frd):
         st = State()

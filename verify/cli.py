@@ -3,8 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import subprocess
 import sys
+from dataclasses import asdict
 from pathlib import Path
 
 import hexagen
@@ -31,6 +34,20 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     f.set_defaults(run=_fly)
     b = sub.add_parser("bench", help="print timing, code size and stack figures")
     b.set_defaults(run=_bench)
+    p = sub.add_parser("px4", help="put the generated module into a PX4 tree; fly it in PX4's SIH",
+                       description="install: copy the generated library, module and log message into a "
+                                   "PX4-Autopilot tree (main 2026-03-02) and register them. sitl: install, "
+                                   "build px4_sitl_default, fly hexagen's module (on ground truth and on EKF2) "
+                                   "and PX4's stock controllers in SIH, print the figures.")
+    p.add_argument("action", choices=["install", "sitl", "analyse"])
+    p.add_argument("--tree", default=os.environ.get("HEXAGEN_PX4_DIR"),
+                   help="PX4-Autopilot tree (default: $HEXAGEN_PX4_DIR)")
+    p.add_argument("--airframe", default="s550", help="airframe file or shipped name (default: s550)")
+    p.add_argument("--generated", help="generated folder for that airframe (default: a fresh generation)")
+    p.add_argument("--laps", type=float, default=1.0, help="circle laps per flight (sitl)")
+    p.add_argument("--ulog", help="analyse: the ULog of an earlier `hexagen px4 sitl` flight")
+    p.add_argument("--record", metavar="JSON", help="write the figures to this file (sitl; the README's table)")
+    p.set_defaults(run=_px4)
 
 
 def _scenarios(names=None, generated=None) -> int:
@@ -90,3 +107,41 @@ def _bench(args) -> int:
     from hexagen.verify.bench import main as bench
 
     return bench()
+
+
+def _px4(args) -> int:
+    from hexagen.model.airframe import AirframeError, load_airframe
+    from hexagen.verify.fly import generated_for
+    from hexagen.verify.px4 import SEGMENTS, PX4Error, analyse, format_results, install, judge, sitl_campaign
+
+    if args.action == "analyse" and not args.ulog:
+        print("error: --ulog: analyse needs the ULog of a `hexagen px4 sitl` flight", file=sys.stderr)
+        return 2
+    if not args.tree and args.action != "analyse":
+        print("error: --tree: name a PX4-Autopilot tree (or set HEXAGEN_PX4_DIR)", file=sys.stderr)
+        return 2
+    try:
+        af = load_airframe(args.airframe)
+        gen = generated_for(args.airframe, args.generated)
+        if args.action == "install":
+            for path in install(gen, Path(args.tree)):
+                print(f"installed {path}")
+            print("now build: make px4_sitl_default (or your board), with CONFIG_MODULES_HEXA_ROBUST_CONTROL=y")
+            return 0
+        if args.action == "analyse":
+            design = json.loads((gen / "design.json").read_text())
+            results = analyse(Path(args.ulog), SEGMENTS, design["px4_torque_scale"], design["px4_thrust_scale"])
+        else:
+            results = sitl_campaign(Path(args.tree), gen, af, laps=args.laps,
+                                    build_log=Path(args.tree) / "build" / "hexagen-px4-build.log")
+    except (AirframeError, ValueError, PX4Error) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(format_results(results))
+    if args.record:
+        Path(args.record).write_text(json.dumps([asdict(r) | {"ulog": Path(r.ulog).name} for r in results],
+                                                indent=2) + "\n")
+    failures = judge(results)
+    for f in failures:
+        print(f"FAIL: {f}")
+    return 1 if failures else 0

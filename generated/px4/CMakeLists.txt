@@ -6,11 +6,13 @@
 #
 # DO NOT EDIT: run `make generate` (or `hexagen generate`).
 
-# PX4 variant: copy the generated folder to src/lib/hexa_control/ of a PX4-Autopilot tree,
-# add `add_subdirectory(hexa_control)` to src/lib/CMakeLists.txt, then link `hexa_control`
-# from your module (DEPENDS hexa_control in px4_add_module).
+# The library for PX4: copy this whole generated folder to src/lib/hexa_control/ of a
+# PX4-Autopilot tree and add `add_subdirectory(hexa_control/px4 hexa_control)` to
+# src/lib/CMakeLists.txt (this file, not the plain CMakeLists.txt one level up). The module
+# in px4/hexa_robust_control/ (copied to src/modules/) links it with DEPENDS hexa_control.
 px4_add_library(hexa_control
     ${CMAKE_CURRENT_LIST_DIR}/../hexa_controller.c
     ${CMAKE_CURRENT_LIST_DIR}/../hexa_mixer.c
+    ${CMAKE_CURRENT_LIST_DIR}/../hexa_px4.c
 )
 target_include_directories(hexa_control PUBLIC ${CMAKE_CURRENT_LIST_DIR}/..)

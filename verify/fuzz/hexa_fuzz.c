@@ -3,7 +3,9 @@
  *
  * The input bytes are read as 32 floats (zero-padded): state (12), reference (11), rotor
  * momentum (1), gamma (4), and a raw wrench (4) for the mixer; the first 12 also feed
- * hexa_state_from_px4. Any output that is not
+ * hexa_state_from_px4, and v[6..9] as a quaternion for hexa_state_from_px4_quat; the PX4
+ * hand-off (hexa_px4.h) gets the reference words as a trajectory_setpoint, the state words as
+ * the estimate, and the wrench words for the setpoint normalisation. Any output that is not
  * finite or leaves its documented limits traps, and so does a status the header does not
  * document. Built with clang -fsanitize=fuzzer,address,undefined (see tests/test_fuzz.py).
  */
@@ -13,6 +15,7 @@
 
 #include "hexa_controller.h"
 #include "hexa_mixer.h"
+#include "hexa_px4.h"
 
 #define CHECK(cond) do { if (!(cond)) { __builtin_trap(); } } while (0)
 
@@ -75,5 +78,59 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     }
     const hexa_wrench_t raw = { v[28], { v[29], v[30], v[31] } };
     check_mixer(hexa_mixer_step(&raw, &m), &m);
+    for (unsigned i = 0; i < HEXA_NUM_ROTORS; ++i) {
+        CHECK(fin(m.thrust_normalised[i]) && m.thrust_normalised[i] >= 0.0f && m.thrust_normalised[i] <= 1.0f);
+    }
+
+    const hexa_status_t sq = hexa_state_from_px4_quat(v, v + 3, v + 6, v + 9, &conv);
+    CHECK(sq == HEXA_OK || sq == HEXA_ERR_NONFINITE || sq == HEXA_ERR_RANGE);
+    if (sq == HEXA_OK) {
+        CHECK(fin(conv.phi) && fin(conv.theta) && fin(conv.psi) && fin(conv.phi_dot) && fin(conv.theta_dot)
+              && fin(conv.psi_dot) && conv.psi >= -3.15f && conv.psi <= 3.15f);
+    } else {
+        CHECK(conv.x == 0.0f && conv.psi_dot == 0.0f);
+    }
+
+    /* PX4 hand-off: engage at the state's position, then one reference step */
+    hexa_px4_estimate_t est;
+    memset(&est, 0, sizeof est);
+    est.xy_valid = v[0] > 0.0f;
+    est.z_valid = v[1] > 0.0f;
+    est.v_xy_valid = v[2] > 0.0f;
+    est.v_z_valid = v[3] > 0.0f;
+    est.xy_reset_counter = (uint8_t)(size > 0 ? data[0] : 0u);
+    est.delta_xy[0] = v[4];
+    est.delta_xy[1] = v[5];
+    est.delta_z = v[10];
+    est.delta_heading = v[11];
+    hexa_px4_handoff_t h;
+    memset(&h, 0, sizeof h);
+    const hexa_status_t se = hexa_px4_engage(&h, v + 24, v[27], &est);
+    CHECK(se == HEXA_OK || se == HEXA_ERR_NONFINITE || se == HEXA_ERR_RANGE);
+    hexa_px4_setpoint_t sp;
+    sp.timestamp_us = (uint64_t)(size > 1 ? data[1] : 0u) * 10000u;
+    memcpy(sp.position, v + 12, sizeof sp.position);
+    memcpy(sp.velocity, v + 15, sizeof sp.velocity);
+    memcpy(sp.acceleration, v + 18, sizeof sp.acceleration);
+    sp.yaw = v[21];
+    sp.yawspeed = v[22];
+    uint32_t flags = 0u;
+    hexa_reference_t pr;
+    const hexa_status_t sr = hexa_px4_reference(&h, &sp, 1000000u, &est, v + 28, &pr, &flags);
+    CHECK(sr == HEXA_OK || sr == HEXA_ERR_NONFINITE || sr == HEXA_ERR_RANGE);
+    if (sr == HEXA_OK) {
+        for (unsigned i = 0; i < 3u; ++i) {
+            CHECK(fin(pr.position[i]) && fin(pr.velocity[i]) && fin(pr.acceleration[i]));
+        }
+        CHECK(fin(pr.yaw) && pr.yaw >= -3.15f && pr.yaw <= 3.15f && fin(pr.yaw_rate));
+    }
+    float thrust_body[3];
+    float torque_body[3];
+    const hexa_status_t sn = hexa_px4_setpoints(&raw, thrust_body, torque_body);
+    CHECK(sn == HEXA_OK || sn == HEXA_SATURATED || sn == HEXA_ERR_NONFINITE);
+    CHECK(thrust_body[2] >= -1.0f && thrust_body[2] <= 0.0f);
+    for (unsigned i = 0; i < 3u; ++i) {
+        CHECK(fin(torque_body[i]) && torque_body[i] >= -1.0f && torque_body[i] <= 1.0f);
+    }
     return 0;
 }

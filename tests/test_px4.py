@@ -1,0 +1,291 @@
+"""The PX4 hand-off: actuator semantics, the allocator's normalisation, the quaternion input and
+the module's conversion logic (hexa_px4.c), each against references of its own."""
+
+import ctypes as C
+import json
+import math
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from conftest import AIRFRAME_NAMES
+from frames import euler_zyx
+from hexagen.verify.cbind import Generated, PX4Estimate, PX4Handoff, PX4Setpoint, Reference, State
+
+F3 = C.c_float * 3
+
+
+@pytest.fixture(scope="module")
+def built(generated_dirs):
+    return {n: Generated(folder) for n, folder in generated_dirs.items()}
+
+
+def px4_output_stage(control, fac):
+    """PX4's motor output for a normalised thrust `control` with THR_MDL_FAC = fac, written from
+    PX4's parameter documentation: the motor's relative thrust is rel = fac x^2 + (1 - fac) x
+    in the output x, and PX4 outputs the x that gives rel = control."""
+    control = np.asarray(control, dtype=float)
+    if fac == 0:
+        return control
+    return (-(1 - fac) + np.sqrt((1 - fac) ** 2 + 4 * fac * control)) / (2 * fac)
+
+
+def motor_thrust(x, fac, f_max):
+    """A motor whose thrust curve is the one THR_MDL_FAC describes."""
+    return f_max * (fac * x**2 + (1 - fac) * x)
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_thrust_normalised_through_px4_gives_the_commanded_thrust(built, designs, name):
+    g, d = built[name], designs[name]
+    fac, fmax = d.thrust_model_factor, d.rotor_thrust_max_n
+    rng = np.random.default_rng(7)
+    chan = [c - 1 for c in d.rotor_channels]
+    for _ in range(300):
+        T = rng.uniform(0.2, 0.9) * 6 * fmax
+        tau = rng.uniform(-0.3, 0.3, 3) * np.array(d.torque_limit_nm)
+        status, out = g.mixer(T, tau)
+        assert status >= 0
+        f = np.array(out.thrust[:])  # rotor order
+        via_px4 = motor_thrust(px4_output_stage(np.array(out.thrust_normalised[:]), fac), fac, fmax)
+        np.testing.assert_allclose(via_px4[chan], f, atol=1e-5 * fmax)
+        # command[] drives an ESC directly: the motor alone gives the thrust
+        np.testing.assert_allclose(motor_thrust(np.array(out.command[:]), fac, fmax)[chan], f, atol=1e-5 * fmax)
+
+
+def test_command_through_px4_would_apply_the_curve_twice(built, designs):
+    """The pitfall the README warns about: command[] in actuator_motors gives +23 % at s550 hover."""
+    d = designs["s550"]
+    _, out = built["s550"].mixer(d.mass * d.gravity, [0, 0, 0])
+    f = motor_thrust(px4_output_stage(np.array(out.command[:]), d.thrust_model_factor), d.thrust_model_factor,
+                     d.rotor_thrust_max_n)
+    assert f[0] / out.thrust[0] == pytest.approx(1.229, abs=0.01)
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_allocator_scales_closed_form(designs, name):
+    """Regular hexagon of radius L, rotors alike: Σ y² = Σ x² = 3 L², so the roll/pitch column of the
+    pseudo-inverse has norm² 1 / (3 L² f_max²) over 4 (or 6) rotors; PX4's rule then gives torque 1 =
+    √6 L f_max; yaw 1 = 6 c f_max; thrust 1 = 6 f_max."""
+    d = designs[name]
+    from hexagen.model.airframe import load_airframe
+
+    af = load_airframe(name)
+    L, fmax, c = af.arm_length, af.thrust_max, af.yaw_coefficient
+    assert 1 / d.px4_torque_scale[0] == pytest.approx(math.sqrt(6) * L * fmax, rel=1e-9)
+    assert 1 / d.px4_torque_scale[1] == pytest.approx(math.sqrt(6) * L * fmax, rel=1e-9)
+    assert 1 / d.px4_torque_scale[2] == pytest.approx(6 * c * fmax, rel=1e-9)
+    assert 1 / d.px4_thrust_scale == pytest.approx(6 * fmax, rel=1e-9)
+
+
+def test_allocator_scales_from_px4_effectiveness_of_sih_hex():
+    """The same rule on PX4's own SIH hexacopter effectiveness (airframe 10044: CA_ROTORn_PX/PY,
+    KM ±0.05, unit CT): roll/pitch 1 = √6 · 1 · 1, yaw 1 = 6 · 0.05, independent of hexagen's M."""
+    from hexagen.codegen import px4
+
+    pos = [(0.866, 0.5), (0, 1), (-0.866, 0.5), (-0.866, -0.5), (0, -1), (0.866, -0.5)]
+    km = [0.05, -0.05, 0.05, -0.05, 0.05, -0.05]
+    E = np.zeros((6, 6))
+    for i, ((x, y), k) in enumerate(zip(pos, km, strict=True)):
+        axis = np.array([0, 0, -1.0])
+        E[0:3, i] = np.cross([x, y, 0], axis) - k * axis
+        E[3:6, i] = axis
+    M = np.array([-E[5], E[0], -E[1], -E[2]])  # hexagen's FLU [T, τx, τy, τz] rows
+    tq, th = px4.allocator_scales(M, 1.0)
+    assert 1 / tq[0] == pytest.approx(math.sqrt(6), rel=2e-4)
+    assert 1 / tq[2] == pytest.approx(0.3, rel=1e-9)
+    assert 1 / th == pytest.approx(6.0, rel=1e-9)
+
+
+def test_px4_setpoints_frames_scales_and_clamps(built, designs):
+    g, d = built["s550"], designs["s550"]
+    sc, st = np.array(d.px4_torque_scale), d.px4_thrust_scale
+    status, th, tq = g.px4_setpoints(20.0, [0.3, -0.2, 0.05])
+    assert status == 0
+    np.testing.assert_allclose(th, [0, 0, -20.0 * st], rtol=1e-6)
+    np.testing.assert_allclose(tq, np.array([0.3, 0.2, -0.05]) * sc, rtol=1e-6)  # FLU -> FRD
+    status, th, tq = g.px4_setpoints(1e3, [1e3, 0, 0])
+    assert status == 1 and th[2] == -1.0 and tq[0] == 1.0
+    status, th, tq = g.px4_setpoints(math.nan, [0, 0, 0])
+    assert status == -2 and th[2] == pytest.approx(-d.mass * d.gravity * st, rel=1e-6) and not np.any(tq)
+
+
+# --- quaternion input ---------------------------------------------------------------------------
+
+T_ENU_NED = np.array([[0, 1, 0], [1, 0, 0], [0, 0, -1.0]])
+F_FRD_FLU = np.diag([1, -1, -1.0])
+
+
+def _q_wxyz(R):
+    x, y, z, w = Rotation.from_matrix(R).as_quat()  # scipy: scalar last
+    return [w, x, y, z]
+
+
+def _expected(R_nb, rates_frd, pos, vel):
+    def euler(Rn):
+        return euler_zyx(T_ENU_NED @ Rn @ F_FRD_FLU)
+
+    dt = 1e-4
+    ang = euler(R_nb)
+    a_plus = euler(R_nb @ Rotation.from_rotvec(np.asarray(rates_frd) * dt).as_matrix())
+    a_minus = euler(R_nb @ Rotation.from_rotvec(-np.asarray(rates_frd) * dt).as_matrix())
+    rate = ((a_plus - a_minus + np.pi) % (2 * np.pi) - np.pi) / (2 * dt)
+    return np.array([pos[1], vel[1], pos[0], vel[0], -pos[2], -vel[2], ang[1], rate[1], ang[0], rate[0],
+                     ang[2], rate[2]])
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_state_from_quaternion_against_rotation_matrices(built, name):
+    """Random attitudes (scipy's uniform rotations, restricted to |pitch| < 80 deg), as the
+    quaternion PX4 publishes (FRD -> NED, w first); also scaled by ±5 % (PX4's q is normalised
+    only approximately) and with the sign flipped (q and -q are one rotation)."""
+    g = built[name]
+    rng = np.random.default_rng(11)
+    n = 0
+    for R in Rotation.random(3000, random_state=rng).as_matrix():
+        if abs(R[2, 0]) > math.sin(math.radians(80)):
+            continue
+        n += 1
+        pos, vel, rates = rng.uniform(-50, 50, 3), rng.uniform(-10, 10, 3), rng.uniform(-2, 2, 3)
+        pos, vel, rates = (np.float32(a).astype(float) for a in (pos, vel, rates))
+        q = np.array(_q_wxyz(R)) * rng.choice([-1.0, 1.0]) * rng.uniform(0.95, 1.05)
+        status, x = g.state_from_px4_quat(pos, vel, q, rates)
+        assert status == 0
+        want = _expected(R, rates, pos, vel)
+        err = np.abs(x - want)
+        err[10] = min(err[10], 2 * np.pi - err[10])
+        # float32 angles near 80 deg pitch: the Euler rates grow as 1/cos(pitch) (5.8x)
+        np.testing.assert_allclose(err, 0, atol=2e-4 * (1 + np.abs(want)).max())
+    assert n > 2000
+
+
+def test_quaternion_near_the_pitch_singularity_is_a_range_error(built):
+    g = built["s550"]
+    for off in (0.0, 1e-6, 1e-4, 5e-4):
+        for sign in (1, -1):
+            R = Rotation.from_euler("ZYX", [0.3, sign * (math.pi / 2 - off), 0.2]).as_matrix()
+            status, x = g.state_from_px4_quat([0, 0, 0], [0, 0, 0], _q_wxyz(R), [0.1, 0.2, 0.3])
+            assert status == -3 and not np.any(x) and np.all(np.isfinite(x)), off
+    R = Rotation.from_euler("ZYX", [0.3, math.pi / 2 - 0.01, 0.2]).as_matrix()  # 0.57 deg away: fine
+    status, x = g.state_from_px4_quat([0, 0, 0], [0, 0, 0], _q_wxyz(R), [0.1, 0.2, 0.3])
+    assert status == 0 and np.all(np.isfinite(x))
+
+
+@pytest.mark.parametrize("q, status", [([0.5, 0, 0, 0], -3), ([0, 0, 0, 0], -3), ([2, 0, 0, 0], -3),
+                                       ([math.nan, 0, 0, 1], -2), ([1, math.inf, 0, 0], -2)])
+def test_quaternion_that_is_not_an_attitude(built, q, status):
+    s, x = built["s550"].state_from_px4_quat([0, 0, 0], [0, 0, 0], q, [0, 0, 0])
+    assert s == status and not np.any(x)
+
+
+# --- the module's conversion logic ----------------------------------------------------------------
+
+NAN = math.nan
+
+
+def _est(**kw):
+    e = PX4Estimate(xy_valid=True, z_valid=True, v_xy_valid=True, v_z_valid=True)
+    for k, v in kw.items():
+        setattr(e, k, (C.c_float * len(v))(*v) if isinstance(v, list) else v)
+    return e
+
+
+def _sp(ts, pos=(NAN,) * 3, vel=(NAN,) * 3, acc=(NAN,) * 3, yaw=NAN, yawspeed=NAN):
+    return PX4Setpoint(ts, F3(*pos), F3(*vel), F3(*acc), yaw, yawspeed)
+
+
+class Handoff:
+    def __init__(self, g):
+        self.lib, self.h = g.lib, PX4Handoff()
+
+    def engage(self, pos, yaw, est):
+        return self.lib.hexa_px4_engage(C.byref(self.h), F3(*pos), yaw, C.byref(est))
+
+    def reference(self, sp, now, est, pos):
+        ref, flags = Reference(), C.c_uint32()
+        st = self.lib.hexa_px4_reference(C.byref(self.h), C.byref(sp), now, C.byref(est), F3(*pos), C.byref(ref),
+                                         C.byref(flags))
+        r = np.array([*ref.position, *ref.velocity, *ref.acceleration, ref.yaw, ref.yaw_rate])
+        return st, r, flags.value
+
+
+FLAG = {"STALE": 0x01, "HOLD_XY": 0x02, "HOLD_Z": 0x04, "HOLD_YAW": 0x08, "VEL_XY": 0x10, "VEL_Z": 0x20,
+        "RESET": 0x400}
+
+
+@pytest.fixture
+def handoff(built):
+    h = Handoff(built["s550"])
+    assert h.engage([1.0, 2.0, -3.0], 0.5, _est()) == 0
+    return h
+
+
+def test_fresh_setpoint_is_converted_ned_to_enu(handoff):
+    sp = _sp(1_000_000, (4.0, 5.0, -6.0), (0.1, 0.2, -0.3), (0.01, 0.02, 0.03), 0.25, 0.4)
+    st, r, flags = handoff.reference(sp, 1_100_000, _est(), [0, 0, 0])
+    assert st == 0 and flags == 0
+    want = [5, 4, 6, 0.2, 0.1, 0.3, 0.02, 0.01, -0.03, math.pi / 2 - 0.25, -0.4]
+    np.testing.assert_allclose(r, want, atol=1e-6)
+
+
+@pytest.mark.parametrize("ts, now", [(0, 5_000_000), (1_000_000, 1_600_000), (2_000_000, 1_000_000)])
+def test_missing_stale_or_future_setpoint_holds(handoff, ts, now):
+    st, r, flags = handoff.reference(_sp(ts, (9, 9, 9), (1, 1, 1), yaw=1.0), now, _est(), [0, 0, 0])
+    assert st == 0 and flags & FLAG["STALE"]
+    np.testing.assert_allclose(r, [2, 1, 3, 0, 0, 0, 0, 0, 0, math.pi / 2 - 0.5, 0], atol=1e-6)
+
+
+def test_nan_position_with_velocity_tracks_velocity_and_nan_everything_holds(handoff):
+    sp = _sp(1_000_000, (NAN, NAN, -6.0), (0.5, -0.5, NAN))
+    st, r, flags = handoff.reference(sp, 1_000_000, _est(), [7.0, 8.0, -2.0])
+    assert st == 0 and flags == FLAG["VEL_XY"] | FLAG["HOLD_YAW"]
+    np.testing.assert_allclose(r[:6], [8, 7, 6, -0.5, 0.5, 0], atol=1e-6)  # position follows the estimate
+    assert r[9] == pytest.approx(math.pi / 2 - 0.5)  # yaw held
+    st, r, flags = handoff.reference(_sp(1_100_000), 1_100_000, _est(), [0, 0, 0])
+    assert flags & FLAG["HOLD_XY"] and flags & FLAG["HOLD_Z"] and flags & FLAG["HOLD_YAW"]
+    np.testing.assert_allclose(r[:3], [8, 7, 6], atol=1e-6)  # the last one used is held
+
+
+def test_estimator_reset_moves_the_hold(handoff):
+    est = _est(xy_reset_counter=1, delta_xy=[0.5, -0.25], z_reset_counter=1, delta_z=0.1,
+               heading_reset_counter=1, delta_heading=0.2)
+    st, r, flags = handoff.reference(_sp(0), 1_000_000, est, [0, 0, 0])
+    assert st == 0 and flags & FLAG["RESET"]
+    np.testing.assert_allclose(r[:3], [2 - 0.25, 1 + 0.5, 3 - 0.1], atol=1e-6)
+    assert r[9] == pytest.approx(math.pi / 2 - 0.7, abs=1e-6)
+    st, r2, flags = handoff.reference(_sp(0), 1_010_000, est, [0, 0, 0])  # counted once
+    np.testing.assert_allclose(r2, r, atol=1e-7)
+    assert not flags & FLAG["RESET"]
+
+
+def test_not_engaged_and_nonfinite_estimate(built, handoff):
+    h = Handoff(built["s550"])
+    assert h.reference(_sp(0), 0, _est(), [0, 0, 0])[0] == -3
+    assert handoff.engage([NAN, 0, 0], 0.0, _est()) == -2 and not handoff.h.engaged
+    assert handoff.reference(_sp(0), 0, _est(), [0, 0, 0])[0] == -3
+    assert handoff.engage([0, 0, 0], 0.0, _est()) == 0
+    st, r, _ = handoff.reference(_sp(0), 0, _est(), [math.inf, 0, 0])
+    assert st == -2 and np.all(np.isfinite(r))
+    built["s550"].lib.hexa_px4_disengage(C.byref(handoff.h))
+    assert not handoff.h.engaged
+
+
+def test_invalid_estimate_zeroes_those_errors(built):
+    lib = built["s550"].lib
+    s = State(x=1, vx=2, y=3, vy=4, z=5, vz=6)
+    ref = Reference(F3(10, 20, 30), F3(0.1, 0.2, 0.3), F3(1, 1, 1), 0.0, 0.0)
+    flags = lib.hexa_px4_gate_estimate(C.byref(_est(xy_valid=False, v_z_valid=False)), C.byref(s), C.byref(ref))
+    assert flags == 0x40 | 0x200
+    assert list(ref.position) == [1, 3, 30] and list(ref.velocity)[2] == 6 and list(ref.acceleration) == [1, 1, 0]
+
+
+def test_design_json_holds_the_px4_constants(generated_dirs):
+    folder = generated_dirs["s550"]
+    d = json.loads((folder / "design.json").read_text())
+    text = (folder / "hexa_px4.h").read_text()
+    for name, v in (("ROLL", d["px4_torque_scale"][0]), ("YAW", d["px4_torque_scale"][2]),
+                    ("THRUST", d["px4_thrust_scale"])):
+        macro = f"HEXA_PX4_TORQUE_SCALE_{name}" if name != "THRUST" else "HEXA_PX4_THRUST_SCALE"
+        lit = text.split(f"#define {macro} ")[1].split("f")[0]
+        assert np.float32(float(lit)) == np.float32(v)

@@ -1,0 +1,37 @@
+"""hexagen's module flown inside PX4: SITL (px4_sitl_default) with PX4's SIH simulator, headless.
+
+The one test CI may skip: it needs a PX4-Autopilot tree (HEXAGEN_PX4_DIR), which CI cannot
+fetch. It installs the generated library and module, builds, flies hexagen's module on ground
+truth and on EKF2 and PX4's stock controllers on EKF2 (same SIH setup, same reference), and
+judges them (hexagen.verify.px4.judge). `hexagen px4 sitl --record docs/px4-sitl.json` is the
+same run from the command line; the README's table is that file.
+"""
+
+import json
+import os
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+
+PX4_DIR = os.environ.get("HEXAGEN_PX4_DIR")
+
+
+@pytest.mark.skipif(not PX4_DIR, reason="HEXAGEN_PX4_DIR unset: no PX4 tree (CI cannot fetch PX4's sources)")
+def test_module_flies_in_px4_sih(tmp_path):
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.px4 import format_results, judge, sitl_campaign
+
+    results = sitl_campaign(Path(PX4_DIR), ROOT / "generated", load_airframe("s550"),
+                            build_log=tmp_path / "build.log")
+    print("\n" + format_results(results))
+    assert not judge(results)
+
+
+def test_readme_px4_table_is_the_recorded_run():
+    """The README shows the figures of the last recorded SITL run, as `format_results` prints them."""
+    record = json.loads((ROOT / "docs/px4-sitl.json").read_text())
+    from hexagen.verify.px4 import format_results
+
+    assert format_results(record) in (ROOT / "README.md").read_text()

@@ -1,0 +1,352 @@
+"""hexagen inside PX4: put the generated library and module into a PX4 tree, build SITL, fly
+PX4's SIH simulator headless with hexagen's module and with PX4's own controllers, and judge
+both from the ULog (pyulog).
+
+The PX4 tree is the user's (``HEXAGEN_PX4_DIR`` or ``--tree``): a PX4-Autopilot checkout of
+main 2026-03-02 (02e73e3b) with its submodules, configured once for ``px4_sitl_default``.
+Nothing here downloads anything.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from hexagen import resource
+
+BOARD = "boards/px4/sitl/default.px4board"
+LIB_LINE = "add_subdirectory(hexa_control/px4 hexa_control)  # hexagen"
+LOG_LINE = "\tadd_topic(\"hexa_control_status\", 0);  // hexagen (optional topics must exist when the logger starts)"
+LOG_ANCHOR = '\tadd_topic_multi("vehicle_torque_setpoint", 20, 2);\n'
+MSG = "HexaControlStatus.msg"
+
+
+class PX4Error(RuntimeError):
+    pass
+
+
+def _add_line(path: Path, line: str, after: str | None = None) -> None:
+    text = path.read_text()
+    if line in text:
+        return
+    if after is None:
+        text = text.rstrip("\n") + "\n" + line + "\n"
+    else:
+        if after not in text:
+            raise PX4Error(f"{path}: cannot find {after.strip()!r}: not the PX4 version hexagen was written for")
+        text = text.replace(after, after + line + "\n", 1)
+    path.write_text(text)
+
+
+def install(generated: Path, tree: Path, test_reference: bool = False) -> list[str]:
+    """Copy the generated library and module into `tree` and register them; idempotent.
+
+    Library: ``src/lib/hexa_control`` (``add_subdirectory(hexa_control/px4 hexa_control)``);
+    module: ``src/modules/hexa_robust_control`` (``CONFIG_MODULES_HEXA_ROBUST_CONTROL=y``);
+    log message: ``msg/HexaControlStatus.msg``, listed in msg/CMakeLists.txt and logged by
+    default. `test_reference` adds the SITL test's trajectory generator module.
+    """
+    generated, tree = Path(generated), Path(tree)
+    if not (tree / BOARD).is_file():
+        raise PX4Error(f"{tree}: not a PX4-Autopilot tree (no {BOARD})")
+    done = []
+    lib = tree / "src/lib/hexa_control"
+    shutil.rmtree(lib, ignore_errors=True)
+    shutil.copytree(generated, lib, ignore=shutil.ignore_patterns("hexa_robust_control", "msg"))
+    _add_line(tree / "src/lib/CMakeLists.txt", LIB_LINE)
+    done.append(str(lib.relative_to(tree)))
+    mods = {"hexa_robust_control": generated / "px4" / "hexa_robust_control"}
+    if test_reference:
+        mods["hexa_sitl_reference"] = resource("verify", "px4", "hexa_sitl_reference")
+    for name, src in mods.items():
+        dst = tree / "src/modules" / name
+        shutil.rmtree(dst, ignore_errors=True)
+        shutil.copytree(src, dst)
+        _add_line(tree / BOARD, f"CONFIG_MODULES_{name.upper()}=y")
+        done.append(str(dst.relative_to(tree)))
+    shutil.copy2(generated / "px4" / "msg" / MSG, tree / "msg" / MSG)
+    _add_line(tree / "msg/CMakeLists.txt", f"\t{MSG}", after="set(msg_files\n")
+    _add_line(tree / "src/modules/logger/logged_topics.cpp", LOG_LINE, after=LOG_ANCHOR)
+    done.append(f"msg/{MSG}")
+    return done
+
+
+def build(tree: Path, log: Path | None = None) -> None:
+    """Configure (first time) and build px4_sitl_default with ninja."""
+    tree = Path(tree)
+    env = dict(os.environ, GIT_SUBMODULES_ARE_EVIL="1")
+    for venv in (tree / ".venv-px4" / "bin", tree / ".venv" / "bin"):
+        if venv.is_dir():  # a Python environment of the tree's own, with PX4's build requirements
+            env["PATH"] = f"{venv}{os.pathsep}{env['PATH']}"
+            break
+    bdir = tree / "build/px4_sitl_default"
+    log = Path(log) if log else tree / "build" / "hexagen-px4-build.log"
+    log.parent.mkdir(parents=True, exist_ok=True)
+    with open(log, "w") as out:
+        if not (bdir / "build.ninja").exists():
+            configure = ["cmake", "-S", ".", "-B", str(bdir), "-G", "Ninja", "-DCONFIG=px4_sitl_default"]
+        else:  # a changed board file or Kconfig needs a re-configure
+            configure = ["cmake", str(bdir)]
+        r = subprocess.run(configure, cwd=tree, env=env, stdout=out, stderr=subprocess.STDOUT)
+        if r.returncode == 0:
+            r = subprocess.run(["ninja", "-C", str(bdir), "px4"], cwd=tree, env=env, stdout=out,
+                               stderr=subprocess.STDOUT)
+    if r.returncode != 0:
+        raise PX4Error(f"PX4 build failed (see {log})")
+
+
+@dataclass
+class SIHSetup:
+    """PX4's SIH configured to an airframe; EKF2's noise matched to SIH's sensors."""
+
+    params: dict[str, float] = field(default_factory=dict)
+
+    @classmethod
+    def for_airframe(cls, af, circle_speed: float) -> SIHSetup:
+        drag = af.air_density * af.drag_area[0] * circle_speed  # dF/dv of 0.5 rho CdA v^2 at the circle speed
+        p = {
+            "SIH_MASS": af.mass, "SIH_IXX": af.inertia[0], "SIH_IYY": af.inertia[1], "SIH_IZZ": af.inertia[2],
+            "SIH_T_MAX": af.thrust_max, "SIH_Q_MAX": af.yaw_coefficient * af.thrust_max,
+            "SIH_L_ROLL": af.arm_length, "SIH_L_PITCH": af.arm_length, "SIH_T_TAU": af.time_constant,
+            "SIH_KDV": drag,
+            "THR_MDL_FAC": 0.0,  # SIH's thrust is linear in the command
+            "MPC_THR_HOVER": af.mass * af.gravity / (6 * af.thrust_max),
+            "MIS_TAKEOFF_ALT": 3.0,
+            "EKF2_ACC_NOISE": 1.0, "EKF2_GYR_NOISE": 0.1,  # SIH's armed sensor noise
+            "COM_DISARM_PRFLT": -1.0,
+        }
+        return cls(p)
+
+
+def _wait_for(logfile: Path, pattern: str, proc: subprocess.Popen, timeout: float) -> bool:
+    t = time.monotonic()
+    while time.monotonic() - t < timeout:
+        if pattern in logfile.read_text(errors="replace"):
+            return True
+        if proc.poll() is not None:
+            return False
+        time.sleep(0.5)
+    return False
+
+
+SEGMENTS = (("hexagen", True), ("stock", False), ("hexagen", False))
+"""The SITL flight: hexagen on ground truth, PX4's stock controllers on EKF2, hexagen on EKF2, one
+after the other in ONE boot, so that both controllers on EKF2 face the same estimator
+realisation (EKF2's position bias in SIH is set at boot and differs by tens of cm between boots:
+measured 0.1-0.9 m, before either controller is engaged)."""
+
+NAV_EXTERNAL1 = 23  # vehicle_status.nav_state of the first external mode
+NAV_OFFBOARD = 14
+
+
+def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 20.0, radius: float = 4.0,
+            rate: float = 0.09, altitude: float = 3.0, laps: float = 1.0,
+            console: Path | None = None) -> Path:
+    """One headless SIH boot: take off with PX4's own Takeoff mode, then per segment restart the
+    reference generator at the current position (hover, then the circle) and switch to hexagen's
+    mode (External 1) or to Offboard (PX4's stock controllers); return the ULog's path."""
+    root = Path(tree) / "build/px4_sitl_default/rootfs"
+    bindir = root.parent / "bin"
+    if not (bindir / "px4").exists():
+        raise PX4Error(f"{tree}: no SITL build (bin/px4); run the build first")
+    for f in ("parameters.bson", "parameters_backup.bson"):
+        (root / f).unlink(missing_ok=True)
+    console = console or Path(tempfile.mkstemp(prefix="px4-sih-", suffix=".log")[1])
+    env = dict(os.environ, PX4_SIM_MODEL="sihsim_hex", PX4_SIMULATOR="sihsim")
+    with open(console, "w") as out:
+        proc = subprocess.Popen([str(bindir / "px4"), "-d"], cwd=root, env=env, stdout=out,
+                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    try:
+        if not _wait_for(console, "Ready for takeoff", proc, 120):
+            raise PX4Error(f"PX4 did not get ready; see {console}")
+
+        def cmd(*words):
+            subprocess.run([str(bindir / f"px4-{words[0]}"), *map(str, words[1:])], cwd=root,
+                           capture_output=True, timeout=30)
+
+        for k, v in setup.params.items():
+            cmd("param", "set", k, f"{v:.6g}")
+        cmd("param", "set", "HEXA_GT", 0)
+        cmd("hexa_robust_control", "start")
+        time.sleep(2)
+        cmd("commander", "arm")
+        time.sleep(1)
+        cmd("commander", "takeoff")
+        time.sleep(12)
+        for controller, ground_truth in segments:
+            cmd("hexa_sitl_reference", "stop")
+            cmd("param", "set", "HEXA_GT", 1 if ground_truth else 0)
+            cmd("hexa_sitl_reference", "start", hover_s, radius, rate, altitude)
+            time.sleep(1)
+            cmd("commander", "mode", "ext1" if controller == "hexagen" else "offboard")
+            time.sleep(hover_s + laps * 2 * math.pi / rate + 1)
+        cmd("commander", "mode", "auto:loiter")
+        time.sleep(1)
+        cmd("shutdown")
+        proc.wait(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    text = console.read_text(errors="replace")
+    logs = re.findall(r"(log/\S+\.ulg)", text)
+    if not logs:
+        raise PX4Error(f"no ULog written; see {console}")
+    return root / logs[-1]
+
+
+@dataclass
+class SIHResult:
+    controller: str
+    ground_truth: bool
+    hover_rms_xy: float
+    hover_rms_z: float
+    circle_rms_xy: float
+    circle_rms_z: float
+    circle_rms_xy_estimate: float  # m: the same circle error measured on the estimate the controller sees
+    estimate_bias: list[float]  # m, NED: mean of EKF2's estimate minus the truth over the segment
+    thrust_std_n: float
+    torque_std_nm: list[float]
+    failsafe: bool
+    mean_period_s: float | None  # s: engaged time over steps (SITL's clock ticks at SIH's 4 ms: 8/12 ms steps)
+    ulog: str
+
+    def row(self) -> str:
+        src = "ground truth" if self.ground_truth else "EKF2"
+        per = f"{1e3 * self.mean_period_s:.2f} ms" if self.mean_period_s else "-"
+        bias = math.hypot(*self.estimate_bias)
+        return (f"{self.controller:<8} {src:<12} {100 * self.hover_rms_xy:8.2f} {100 * self.hover_rms_z:8.2f} "
+                f"{100 * self.circle_rms_xy:9.2f} {100 * self.circle_rms_z:9.2f} "
+                f"{100 * self.circle_rms_xy_estimate:9.2f} {100 * bias:9.1f} "
+                f"{self.thrust_std_n:9.3f} {'/'.join(f'{t:.3f}' for t in self.torque_std_nm):>20} {per:>9} "
+                f"{'FAILSAFE' if self.failsafe else 'ok'}")
+
+
+HEADER = (f"{'ctrl':<8} {'state':<12} {'hov xy':>8} {'hov z':>8} {'circ xy':>9} {'circ z':>9} {'(est.)':>9} "
+          f"{'EKF bias':>9} {'thrust σ':>9} {'torque σ x/y/z':>20} {'period':>9} status\n"
+          f"{'':<21}{'cm RMS (truth; est.: on the estimate)':^46}{'cm':>9} {'N':>9} {'N m':>20}")
+
+
+def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), thrust_scale: float = 1.0,
+            settle_s: float = 20.0, hover_skip_s: float = 5.0) -> list[SIHResult]:
+    """Per segment: the ground-truth position against the logged trajectory_setpoint, hover from
+    `hover_skip_s` after the switch to the circle's first sample, circle from `settle_s` after it
+    to the end of the segment; control effort (std of the setpoints in N, N m) over the hover."""
+    from pyulog import ULog
+
+    u = ULog(str(ulog_path))
+
+    def topic(name):
+        d = [x for x in u.data_list if x.name == name]
+        return d[0].data if d else None
+
+    gt, sp, st = topic("vehicle_local_position_groundtruth"), topic("trajectory_setpoint"), topic("vehicle_status")
+    lp, hs = topic("vehicle_local_position"), topic("hexa_control_status")
+    th, tq = topic("vehicle_thrust_setpoint"), topic("vehicle_torque_setpoint")
+    if gt is None or sp is None or st is None or lp is None:
+        raise PX4Error(f"{ulog_path}: missing ground truth, trajectory_setpoint, vehicle_status or local position")
+    t_st, nav = st["timestamp"], st["nav_state"].astype(int)
+    change = np.flatnonzero(np.diff(nav) != 0) + 1
+    starts = [(t_st[k], nav[k]) for k in change if nav[k] in (NAV_EXTERNAL1, NAV_OFFBOARD)]
+    if len(starts) < len(segments):
+        raise PX4Error(f"{ulog_path}: {len(starts)} switches to the test's modes, {len(segments)} expected")
+    tg = gt["timestamp"]
+    pos = np.stack([gt["x"], gt["y"], gt["z"]], axis=1)
+    ts = sp["timestamp"]
+    ref = np.stack([np.interp(tg, ts, sp[f"position[{i}]"]) for i in range(3)], axis=1)
+    err = pos - ref
+    results = []
+    for n, (controller, ground_truth) in enumerate(segments):
+        t_on, mode = starts[n]
+        want = NAV_EXTERNAL1 if controller == "hexagen" else NAV_OFFBOARD
+        if mode != want:
+            raise PX4Error(f"{ulog_path}: segment {n} flew nav_state {mode}, not {want}")
+        later = t_st[(t_st > t_on) & (nav != mode)]  # the segment ends when the mode changes
+        t_end = later[0] if later.size else min(ts[-1], tg[-1])
+        moving = (np.hypot(sp["velocity[0]"], sp["velocity[1]"]) > 1e-3) & (ts > t_on) & (ts < t_end)
+        t_circle = ts[np.argmax(moving)] if moving.any() else t_end
+
+        def rms(mask, cols):
+            e = err[mask][:, cols]
+            return float(np.sqrt(np.mean(np.sum(e ** 2, axis=1)))) if e.size else float("nan")
+
+        hov = (tg > t_on + hover_skip_s * 1e6) & (tg < t_circle)
+        cir = (tg > t_circle + settle_s * 1e6) & (tg < t_end)
+        seg = (lp["timestamp"] > t_on) & (lp["timestamp"] < t_end)
+        bias = [float(np.mean(lp[k][seg] - np.interp(lp["timestamp"][seg], tg, gt[k]))) for k in "xyz"]
+        tl = lp["timestamp"]
+        c_est = (tl > t_circle + settle_s * 1e6) & (tl < t_end)
+        e_est = np.stack([lp[k][c_est] - np.interp(tl[c_est], ts, sp[f"position[{i}]"]) for i, k in enumerate("xy")], 1)
+        circle_est = float(np.sqrt(np.mean(np.sum(e_est ** 2, axis=1)))) if e_est.size else float("nan")
+        wth = (th["timestamp"] > t_on + hover_skip_s * 1e6) & (th["timestamp"] < t_circle)
+        wtq = (tq["timestamp"] > t_on + hover_skip_s * 1e6) & (tq["timestamp"] < t_circle)
+        thrust_std = float(np.std(th["xyz[2]"][wth]) / thrust_scale)
+        torque_std = [float(np.std(tq[f"xyz[{i}]"][wtq]) / torque_scale[i]) for i in range(3)]
+        flight = (t_st >= t_on) & (t_st < t_end)
+        failsafe = bool(np.any(st["failsafe"][flight])) or bool(np.any(nav[flight] != want))
+        period = None
+        if hs is not None and controller == "hexagen":
+            w = (hs["timestamp"] > t_on) & (hs["timestamp"] < t_end) & (hs["engaged"] > 0)
+            tw = hs["timestamp"][w]
+            period = float((tw[-1] - tw[0]) / (tw.size - 1) * 1e-6) if tw.size > 1 else None
+        results.append(SIHResult(controller, ground_truth, rms(hov, [0, 1]), rms(hov, [2]), rms(cir, [0, 1]),
+                                 rms(cir, [2]), circle_est, bias, thrust_std, torque_std, failsafe, period,
+                                 str(ulog_path)))
+    return results
+
+
+def sitl_campaign(tree: Path, generated: Path, airframe, hover_s=20.0, radius=4.0, rate=0.09, altitude=3.0,
+                  laps=1.0, build_log: Path | None = None, segments=SEGMENTS) -> list[SIHResult]:
+    """Install, build, fly the segments in one boot; returns the judged results."""
+    install(generated, tree, test_reference=True)
+    build(tree, build_log)
+    design = json.loads((Path(generated) / "design.json").read_text())
+    setup = SIHSetup.for_airframe(airframe, radius * rate)
+    ulg = fly_sih(tree, setup, segments, hover_s, radius, rate, altitude, laps)
+    return analyse(ulg, segments, design["px4_torque_scale"], design["px4_thrust_scale"])
+
+
+GT_HOVER_MAX = 0.01  # m RMS: `make verify` holds hover to well under 1 cm
+GT_CIRCLE_XY_MAX = 0.05  # m RMS after settling: the flight-circle scenario's threshold
+GT_CIRCLE_Z_MAX = 0.01
+EKF_RATIO_MAX = 1.2  # on EKF2, no worse than 1.2 x PX4's stock controllers in the same boot
+
+
+def judge(results: list[SIHResult]) -> list[str]:
+    """The SITL criteria: on ground truth as `make verify`; on EKF2 within 1.2x of stock; no failsafe."""
+    out = []
+    by = {(r.controller, r.ground_truth): r for r in results}
+    gt, ekf, stock = by.get(("hexagen", True)), by.get(("hexagen", False)), by.get(("stock", False))
+    for r in results:
+        if r.failsafe:
+            out.append(f"{r.controller} ({'ground truth' if r.ground_truth else 'EKF2'}): failsafe or mode lost")
+    if gt:
+        for what, v, lim in (("hover xy", gt.hover_rms_xy, GT_HOVER_MAX), ("hover z", gt.hover_rms_z, GT_HOVER_MAX),
+                             ("circle xy", gt.circle_rms_xy, GT_CIRCLE_XY_MAX),
+                             ("circle z", gt.circle_rms_z, GT_CIRCLE_Z_MAX)):
+            if not v < lim:
+                out.append(f"hexagen on ground truth: {what} RMS {100 * v:.2f} cm >= {100 * lim:.0f} cm")
+    if ekf and stock:
+        for what, a, b in (("hover", math.hypot(ekf.hover_rms_xy, ekf.hover_rms_z),
+                            math.hypot(stock.hover_rms_xy, stock.hover_rms_z)),
+                           ("circle", math.hypot(ekf.circle_rms_xy, ekf.circle_rms_z),
+                            math.hypot(stock.circle_rms_xy, stock.circle_rms_z))):
+            if not a <= EKF_RATIO_MAX * b:
+                out.append(f"hexagen on EKF2: {what} RMS {100 * a:.1f} cm > {EKF_RATIO_MAX} x stock {100 * b:.1f} cm")
+    return out
+
+
+def format_results(results) -> str:
+    """The table `hexagen px4 sitl` prints and the README shows (results or their JSON dicts)."""
+    rows = [r if isinstance(r, SIHResult) else SIHResult(**r) for r in results]
+    return "\n".join([HEADER, *(r.row() for r in rows)])
