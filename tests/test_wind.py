@@ -51,3 +51,21 @@ def test_still_air_is_exactly_mean():
     w = wind_series(100, 1e-3, 2.0, 0.0, 0.0, 3.0, seed=1)
     np.testing.assert_array_equal(w, np.tile([2.0, 0.0, 0.0], (100, 1)))
     assert math.isclose(w[0, 0], 2.0)
+
+
+def test_filtered_gusts_equal_the_state_recursion():
+    # the gust generator runs the sampled filter as transfer functions (lfilter); the state
+    # recursion x+ = Ad x + ξ, y = C x written out here is the independent reference
+    from hexagen.verify.wind import _filter_output
+
+    rng = np.random.default_rng(7)
+    for axis in dryden_low_altitude(3.0, 5.9):
+        A, B, C = forming_filter(axis, 5.9)
+        Ad, L = sampled_filter(A, B, 1e-3)
+        x0 = rng.standard_normal(A.shape[0])
+        xi = rng.standard_normal((5000, A.shape[0])) @ L.T
+        y, x = np.empty(5000), x0.copy()
+        for k in range(5000):
+            y[k] = (C @ x)[0]
+            x = Ad @ x + xi[k]
+        np.testing.assert_allclose(_filter_output(Ad, C, x0, xi), y, rtol=0, atol=1e-9 * np.max(np.abs(y)))

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import expm, solve_continuous_lyapunov
+from scipy.signal import lfilter, ss2tf
 
 FT = 0.3048
 
@@ -72,6 +73,20 @@ def sampled_filter(A, B, dt: float):
     return Ad, np.linalg.cholesky(Qd + 1e-300 * np.eye(n))
 
 
+def _filter_output(Ad: np.ndarray, C: np.ndarray, x0: np.ndarray, xi: np.ndarray) -> np.ndarray:
+    """y_k = C x_k of x_{k+1} = Ad x_k + xi_k from x_0 = x0, k = 0..n-1, as linear filters
+    (scipy's lfilter, in C) rather than a Python loop: the input sequence (x0, xi_0, xi_1, ...)
+    drives the zero-state system C (zI - Ad)⁻¹ column by column, whose output one step later
+    is y_k."""
+    m = Ad.shape[0]
+    drive = np.vstack([x0, xi])
+    y = np.zeros(drive.shape[0])
+    for i in range(m):
+        num, den = ss2tf(Ad, np.eye(m)[:, [i]], C, np.zeros((1, 1)))
+        y += lfilter(num[0], den, drive[:, i])
+    return y[1:]
+
+
 def wind_series(n: int, dt: float, mean_speed: float, direction_deg: float, w20: float,
                 altitude_m: float, seed: int) -> np.ndarray:
     """(n, 3) wind velocity in world ENU (m/s): mean toward `direction_deg` (counter-clockwise
@@ -92,7 +107,5 @@ def wind_series(n: int, dt: float, mean_speed: float, direction_deg: float, w20:
         P = solve_continuous_lyapunov(A, -B @ B.T * NOISE_PSD)
         x = np.linalg.cholesky(P) @ rng.standard_normal(A.shape[0])
         xi = rng.standard_normal((n, A.shape[0])) @ L.T
-        for k in range(n):
-            gust[k, j] = (C @ x)[0]
-            x = Ad @ x + xi[k]
+        gust[:, j] = _filter_output(Ad, C, x, xi)
     return out + gust[:, :1] * along + gust[:, 1:2] * across + gust[:, 2:3] * np.array([0, 0, 1.0])
