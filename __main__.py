@@ -16,7 +16,10 @@ float32 C, and proves that C in closed loop against a compiled nonlinear truth p
   hexagen verify                           every check: golden, equivalence, plant, scenarios
   hexagen scenarios                        fly every scenario, one table
   hexagen fly      --scenario NAME         fly one scenario and print its metrics
-  hexagen bench                            timing, code size and stack figures
+  hexagen bench                            timing, code size, stack and campaign throughput
+  hexagen campaign FILE --runs N --seed S  a Monte-Carlo campaign on Dask: table and report
+  hexagen fly      --campaign F --run I    re-fly one run of a campaign alone
+  hexagen study    FILE --gamma z          sweep gamma (or a Q scale): the robustness trade-off
 
 `hexagen COMMAND --help` explains each."""
 

@@ -1,4 +1,5 @@
-"""The verification stage's subcommands: ``hexagen verify``, ``scenarios``, ``fly``, ``bench``."""
+"""The verification stage's subcommands: ``hexagen verify``, ``scenarios``, ``fly``, ``bench``, and
+(from campaign_cli) ``campaign`` and ``study``."""
 
 from __future__ import annotations
 
@@ -25,12 +26,21 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     f = sub.add_parser("fly", help="fly one scenario and print its metrics",
                        description="Fly one scenario of the truth plant against the generated C.")
     f.add_argument("--airframe", help="airframe file or shipped name (default: the scenario's)")
-    f.add_argument("--scenario", required=True, help="scenario name (see `hexagen scenarios`)")
+    f.add_argument("--scenario", help="scenario name (see `hexagen scenarios`)")
+    f.add_argument("--campaign", help="instead of --scenario: a campaign file (or shipped name), with --run")
+    f.add_argument("--run", type=int, dest="run_index",
+                   help="the campaign run to re-fly alone (the same figures as its row)")
+    f.add_argument("--seed", type=int, help="the campaign's seed (default: the file's `seed`, else 0)")
     f.add_argument("--generated", help="folder of generated C for this airframe (default: a fresh generation)")
     f.add_argument("--plot", metavar="DIR", help="write figures like the paper's 4-11 (needs matplotlib)")
     f.set_defaults(run=_fly)
-    b = sub.add_parser("bench", help="print timing, code size and stack figures")
+    b = sub.add_parser("bench", help="print timing, code size and stack figures, and campaign throughput")
+    b.add_argument("--flights", type=int, default=24,
+                   help="flights per core for the campaign throughput figures (default 24; 0 skips them)")
     b.set_defaults(run=_bench)
+    from hexagen.verify import campaign_cli
+
+    campaign_cli.add_commands(sub)
 
 
 def _scenarios(names=None, generated=None) -> int:
@@ -68,7 +78,14 @@ def _fly(args) -> int:
     from hexagen.verify.fly import fly, format_table
     from hexagen.verify.scenarios import load_scenarios
 
+    if args.campaign:
+        from hexagen.verify.campaign_cli import refly
+
+        return refly(args)
     known = load_scenarios()
+    if args.scenario is None:
+        print("error: give --scenario NAME, or --campaign FILE --run I", file=sys.stderr)
+        return 2
     if args.scenario not in known:
         print(f"error: unknown scenario {args.scenario!r}; known: {', '.join(known)}", file=sys.stderr)
         return 2
@@ -89,4 +106,4 @@ def _fly(args) -> int:
 def _bench(args) -> int:
     from hexagen.verify.bench import main as bench
 
-    return bench()
+    return bench(args.flights)
