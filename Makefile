@@ -8,8 +8,11 @@ HEXAGEN  := $(VENV)/bin/hexagen
 AIRFRAME ?= model/airframes/s550.toml
 OUT      ?= generated
 SCENARIO ?= paper-circle
+CAMPAIGN ?= circle-wind
+RUNS     ?= 1000
+SEED     ?= 1
 
-.PHONY: all generate design test verify fly bench clean
+.PHONY: all generate design test verify fly bench campaign study clean
 
 all: generate
 
@@ -36,6 +39,14 @@ fly: $(VENV)/.installed
 
 bench: $(VENV)/.installed
 	$(HEXAGEN) bench
+
+# A Monte-Carlo campaign on a local Dask cluster (rerun to resume): `make campaign RUNS=10000`
+campaign: $(VENV)/.installed
+	$(HEXAGEN) campaign $(CAMPAIGN) --runs $(RUNS) --seed $(SEED) --out build/campaign-$(CAMPAIGN)-seed$(SEED)
+
+# The README's gamma study
+study: $(VENV)/.installed
+	$(HEXAGEN) study gamma-study --gamma z --points 5 --runs 4 --seed 1 --out build/study
 
 clean:
 	rm -rf $(VENV) build .pytest_cache

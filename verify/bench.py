@@ -1,5 +1,6 @@
 """Benchmarks that print figures (never timed tests): design time, C controller and mixer
-per call on the host, closed-loop flight speed, and Cortex-M4F code size and stack depth."""
+per call on the host, closed-loop flight speed, campaign throughput (one core, a local Dask
+cluster, parallel efficiency), and Cortex-M4F code size and stack depth."""
 
 from __future__ import annotations
 
@@ -27,7 +28,35 @@ def _best(fn, repeat=5):
     return min(times)
 
 
-def main() -> int:
+def campaign_throughput(flights: int) -> None:
+    """Flights per second of the circle-wind campaign on one core (in this process, no Dask)
+    and on a local Dask cluster of one worker per core, and the parallel efficiency."""
+    import dataclasses
+    import os
+
+    from hexagen.verify.campaign import fly_batch, load_campaign, loop_for
+    from hexagen.verify.runner import Job, dask_client, execute
+
+    c = load_campaign("circle-wind")
+    loop_for(c)  # build once, outside the timing
+    t = time.perf_counter()
+    fly_batch(c, list(range(flights)))
+    one = flights / (time.perf_counter() - t)
+    cores = os.cpu_count() or 1
+    print(f"campaign circle-wind (69.8 s flights in wind, uncertain vehicle), one core, no Dask: "
+          f"{one:.2f} flights/s ({flights} flights)")
+    n = flights * cores
+    with tempfile.TemporaryDirectory() as tmp, dask_client(workers=cores) as client:
+        job = Job(dataclasses.replace(c, batch=max(1, flights // 4)), n, Path(tmp))
+        stats = execute([job], client, progress=False)
+    many = stats["flown"] / stats["seconds"]
+    print(f"campaign circle-wind on a local Dask cluster of {cores} workers: {many:.2f} flights/s ({n} flights); "
+          f"parallel efficiency {100 * many / (cores * one):.0f} %; 10,000 flights would take "
+          f"{10_000 / many / 60:.1f} min")
+    print("(throughput on this machine as it is now: other processes on its cores lower both figures)")
+
+
+def main(flights: int = 24) -> int:
     from hexagen.codegen.design import build_design
     from hexagen.model.airframe import load_airframe
     from hexagen.verify.fly import fly, generated_for
@@ -47,6 +76,9 @@ def main() -> int:
     t_fly = _best(lambda: fly("flight-circle"), 3)
     print(f"closed-loop flight, 69.8 s at 1 kHz plant / 100 Hz controller: {t_fly:.3f} s "
           f"({69.8131 / t_fly:.0f}x real time)")
+
+    if flights > 0:
+        campaign_throughput(flights)
 
     gcc = shutil.which("arm-none-eabi-gcc")
     if gcc is None:

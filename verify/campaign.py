@@ -170,6 +170,7 @@ class Campaign:
     gamma_design: tuple[float, ...]  # the design's γ per subsystem (order of SUBSYSTEMS)
     gamma_limit: tuple[float, ...]  # the C clamp (largest float32 below γ_max)
     overrides: dict = field(default_factory=dict)  # parameters fixed by a study point
+    q_scale: float = 1.0  # a study's factor on every subsystem's Q (R fixed): a redesign
 
     def with_parameters(self, fixed: dict[str, float], label: str) -> Campaign:
         """This campaign with some parameters replaced by constants (a study point)."""
@@ -481,12 +482,56 @@ EFFORT_NAMES = ("thrust_noise", "tau_x_noise", "tau_y_noise", "tau_z_noise")
 twin: the control effort that the sensor noise alone causes."""
 
 
+_LOOPS: dict = {}
+"""(airframe bytes, Q scale) -> the compiled closed loop of this process."""
+
+
+def scaled_design(af, q_scale: float):
+    """(airframe, design) with every subsystem's Q multiplied by `q_scale` and γ kept at the
+    same fraction of the new γ_max as the airframe's γ is of its γ_max (R unchanged)."""
+    from hexagen.codegen.design import build_design
+    from hexagen.model.airframe import Tuning
+
+    base = build_design(af)
+    zero = dataclasses.replace(af, tunings={n: Tuning(t.Q * q_scale, t.R, 0.0) for n, t in af.tunings.items()})
+    d0 = build_design(zero)
+    tunings = {}
+    for n, t in af.tunings.items():
+        b, z = base.subsystem(n), d0.subsystem(n)
+        frac = 0.0 if b.gamma_max is None or not t.gamma else t.gamma / b.gamma_max
+        g = t.gamma if z.gamma_max is None else frac * z.gamma_max
+        tunings[n] = Tuning(t.Q * q_scale, t.R, g)
+    af2 = dataclasses.replace(af, tunings=tunings)
+    return af2, build_design(af2)
+
+
+def loop_for(c: Campaign):
+    """The compiled closed loop of a campaign: the airframe's generated C, or for a Q-scaled
+    study point the C of that redesign (rendered into the build cache, keyed by content)."""
+    key = (c.airframe_text, c.q_scale)
+    if key in _LOOPS:  # the design, rendering and build happen once per process, not per flight
+        return _LOOPS[key]
+    if c.q_scale == 1.0:
+        from hexagen.verify.fly import closed_loop
+
+        _LOOPS[key] = closed_loop(str(c.airframe_file()))
+    else:
+        from hexagen.codegen.render import render, write_tree
+        from hexagen.verify.loop import ClosedLoop
+
+        af, design = scaled_design(load_airframe(c.airframe_file()), c.q_scale)
+        files = render(design)
+        folder = CACHE / f"gen-{hashlib.sha256(''.join(files[k] for k in sorted(files)).encode()).hexdigest()[:16]}"
+        if not (folder / "design.json").exists():
+            write_tree(files, folder)
+        _LOOPS[key] = ClosedLoop(af, folder)
+    return _LOOPS[key]
+
+
 def fly_run(c: Campaign, run: int, seed: int | None = None):
     """Fly run `run`: (row, trajectory). The row holds the drawn values, the metrics, the
     verdict against the campaign's success criteria, and, with effort_noise, the effort noise."""
-    from hexagen.verify.fly import closed_loop
-
-    loop = closed_loop(str(c.airframe_file()))
+    loop = loop_for(c)
     values = draw(c, run, seed)
     x = inputs(c, loop.af, values)
     traj = loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, x.noise, x.delay, x.gamma)

@@ -27,7 +27,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from hexagen import __version__
-from hexagen.verify.campaign import Campaign, columns, fly_batch
+from hexagen.verify.campaign import Campaign, columns, fly_batch, loop_for
 
 NO_WORKER_TIMEOUT_S = 60.0
 """s without a single worker after which a campaign gives up (tasks would wait forever)."""
@@ -157,33 +157,32 @@ def _progress(total: int, desc: str, enabled: bool):
                 dynamic_ncols=True, smoothing=0.1)
 
 
-def execute(jobs: list[Job], client=None, progress: bool = True, warm: bool = True) -> dict:
+def execute(jobs: list[Job], client=None, progress: bool = True, warm: bool = True, batch_fn=fly_batch) -> dict:
     """Fly every batch still missing in `jobs` on `client` (None: in this process, no Dask),
-    writing each part as its batch finishes. Returns {"flown": flights, "seconds": wall time}."""
-    from hexagen.verify.fly import closed_loop
-
+    writing each part as its batch finishes. Returns {"flown": flights, "seconds": wall time}.
+    `batch_fn(campaign, runs) -> rows` flies one batch (the tests swap in one whose worker dies)."""
     todo = [(j, i) for j in jobs for i in prepare(j)]
     total = sum(len(j.batches()[i]) for j, i in todo)
-    t0 = time.perf_counter()
     if not todo:
         return {"flown": 0, "seconds": 0.0}
-    if warm:  # compile the loops here once, so local workers find them in the build cache
-        for j in {id(j.campaign.airframe_text): j for j, _ in todo}.values():
-            closed_loop(str(j.campaign.airframe_file()))
+    if warm:  # build the loops here once, so local workers find them in the build cache
+        for j in {(j.campaign.airframe_text, j.campaign.q_scale): j for j, _ in todo}.values():
+            loop_for(j.campaign)
+    t0 = time.perf_counter()
     bar = _progress(total, jobs[0].campaign.name if len(jobs) == 1 else f"{len(jobs)} campaigns", progress)
     try:
         if client is None:
             for j, i in todo:
-                write_part(j, i, fly_batch(j.campaign, j.batches()[i]))
+                write_part(j, i, batch_fn(j.campaign, j.batches()[i]))
                 bar.update(len(j.batches()[i]))
         else:
-            _execute_dask(client, todo, bar)
+            _execute_dask(client, todo, bar, batch_fn)
     finally:
         bar.close()
     return {"flown": total, "seconds": time.perf_counter() - t0}
 
 
-def _execute_dask(client, todo, bar) -> None:
+def _execute_dask(client, todo, bar, batch_fn) -> None:
     from dask.distributed import wait
 
     try:
@@ -196,7 +195,7 @@ def _execute_dask(client, todo, bar) -> None:
         key = id(j.campaign)
         if key not in scattered:
             scattered[key] = client.scatter(j.campaign, broadcast=True, hash=False)
-        fut = client.submit(fly_batch, scattered[key], j.batches()[i], pure=False, key=f"hexagen-batch-{i}-{id(j)}-"
+        fut = client.submit(batch_fn, scattered[key], j.batches()[i], pure=False, key=f"hexagen-batch-{i}-{id(j)}-"
                                                                                         f"{os.getpid()}")
         futures[fut] = (j, i)
     pending = set(futures)
