@@ -7,8 +7,8 @@ from conftest import ROOT
 
 
 def test_bench_prints_figures():
-    r = subprocess.run([sys.executable, "-m", "hexagen", "bench"], cwd=ROOT, capture_output=True,
+    r = subprocess.run([sys.executable, "-m", "hexagen", "bench", "--flights", "2"], cwd=ROOT, capture_output=True,
                        text=True, check=False)
     assert r.returncode == 0, r.stderr
-    for needle in ("design (s550", "ns/call", "x real time"):
+    for needle in ("design (s550", "ns/call", "x real time", "flights/s", "parallel efficiency"):
         assert needle in r.stdout, r.stdout

@@ -141,7 +141,8 @@ def test_draws_depend_on_seed_run_and_name_only(tmp_path):
     assert draw(c, 7, seed=1) != draw(c, 7, seed=2)
     # adding a parameter leaves every other parameter's draw as it was (common random numbers)
     more = tmp_path / "more.toml"
-    more.write_text(SHORT.format(batch=3) + "\n[parameters.k]\ndist = 'uniform'\nlow = 0.9\nhigh = 1.0\n")
+    first = "[parameters.k]\ndist = 'uniform'\nlow = 0.9\nhigh = 1.0\n\n"  # declared before the others
+    more.write_text(SHORT.format(batch=3).replace("[parameters.mass]", first + "[parameters.mass]"))
     d1, d2 = draw(c, 3), draw(load_campaign(more), 3)
     assert "k" in d2 and all(d2[k] == v for k, v in d1.items())
 
@@ -258,7 +259,7 @@ def test_dead_workers_fail_clearly_and_keep_finished_batches(tmp_path):
     c = load_campaign(short_campaign(tmp_path, batch=2))
     job = Job(c, 8, tmp_path / "out")
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}), dask_client(workers=2) as client, \
-            pytest.raises(RunnerError, match="workers died while flying runs 2-3.*rerun the same command"):
+            pytest.raises(RunnerError, match=r"workers died while flying runs 2-3.*rerun the same command"):
         execute([job], client, progress=False, batch_fn=_dies_on_run_3)
     with pytest.raises(RunnerError, match="missing"):
         results(job)
@@ -272,5 +273,5 @@ def test_dead_workers_fail_clearly_and_keep_finished_batches(tmp_path):
 def test_a_rerun_with_another_seed_into_the_same_folder_is_refused(tmp_path):
     c = load_campaign(short_campaign(tmp_path))
     execute([Job(c, 2, tmp_path / "o")], None, progress=False)
-    with pytest.raises(RunnerError, match="manifest.json: holds a campaign with another seed"):
+    with pytest.raises(RunnerError, match=r"manifest\.json: holds a campaign with another seed"):
         execute([Job(dataclasses.replace(c, seed=99), 2, tmp_path / "o")], None, progress=False)

@@ -49,14 +49,16 @@ def generated_for(airframe_path: str, generated: str | Path | None = None) -> Pa
     return folder
 
 
-_LOOPS: dict[tuple[str, str], ClosedLoop] = {}
+_LOOPS: dict[tuple[str, str, str | None], ClosedLoop] = {}
 
 
 def closed_loop(airframe_path: str, generated: str | Path | None = None) -> ClosedLoop:
-    folder = generated_for(airframe_path, generated)
-    key = (airframe_path, str(folder))
+    """The compiled loop of this airframe, built once per process and airframe content (the
+    design and rendering behind `generated_for` cost far more than a flight)."""
+    af = load_airframe(airframe_path)
+    key = (airframe_path, af.sha256, None if generated is None else str(generated))
     if key not in _LOOPS:
-        _LOOPS[key] = ClosedLoop(load_airframe(airframe_path), folder)
+        _LOOPS[key] = ClosedLoop(af, generated_for(airframe_path, generated))
     return _LOOPS[key]
 
 

@@ -62,7 +62,7 @@ def plan(c: Campaign, subs: list[str], points: int, q_scales: list[float], runs:
                                sub.gamma_max if sub.gamma_max is not None else math.inf,
                                Job(pc, runs, out / f"gamma_{s}" / f"point-{i:02d}")))
     for i, q in enumerate(sorted({*q_scales, 1.0}) if q_scales else []):
-        af, d = scaled_design(load_airframe(c.airframe_file()), q)
+        d = scaled_design(load_airframe(c.airframe_file()), q)[1]
         gam = tuple(d.subsystem(s).gamma for s in SUBSYSTEMS)
         lim = tuple(d.subsystem(s).gamma_limit for s in SUBSYSTEMS)
         pc = dataclasses.replace(c, q_scale=q, gamma_design=gam, gamma_limit=lim, name=f"{c.name} [Q x {q:g}]",

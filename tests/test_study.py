@@ -1,0 +1,97 @@
+"""The γ / Q study: the spectral radius against γ, the Q-scaled redesign, a Q-scale point flown,
+and the README's study table, which a fresh run of its command must reproduce."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+
+import numpy as np
+import pytest
+
+from conftest import ROOT
+from hexagen.codegen.design import build_design
+from hexagen.model.airframe import load_airframe
+from hexagen.verify.campaign import load_campaign, scaled_design
+from hexagen.verify.study import gamma_grid, rho_of, run_study
+
+README = (ROOT / "README.md").read_text()
+README_STUDY = dict(file="gamma-study", subs=["z"], points=5, q_scales=[], runs=4, seed=1)
+"""The arguments of the README's command `hexagen study gamma-study --gamma z --points 5 --runs 4 --seed 1`."""
+
+
+def test_spectral_radius_against_gamma(designs):
+    for d in designs.values():
+        for sub in d.subsystems:
+            assert rho_of(sub, 0.0) == pytest.approx(sub.rho_lqr, rel=1e-12)
+            assert rho_of(sub, sub.gamma) == pytest.approx(sub.rho_robust, rel=1e-12)
+            if sub.gamma_max is not None:
+                assert rho_of(sub, sub.gamma_max * (1 - 1e-6)) < 1 <= rho_of(sub, sub.gamma_max * (1 + 1e-6))
+            grid = gamma_grid(sub.gamma, sub.gamma_max, 5)
+            assert grid[0] == 0 and len(grid) == 5 and (sub.gamma_max is None or max(grid) < sub.gamma_max)
+
+
+def test_q_scaled_design_keeps_gamma_fraction(airframes):
+    af = airframes["s550"]
+    base = build_design(af)
+    _, same = scaled_design(af, 1.0)
+    for s, t in zip(base.subsystems, same.subsystems, strict=True):
+        assert t.gamma == pytest.approx(s.gamma, rel=1e-9)
+        np.testing.assert_allclose(t.K, s.K, rtol=1e-9)
+    _, d4 = scaled_design(af, 4.0)
+    for s, t in zip(base.subsystems, d4.subsystems, strict=True):
+        np.testing.assert_allclose(t.Q, 4 * np.array(s.Q), rtol=1e-15)
+        assert not np.allclose(t.K, s.K)  # a heavier Q is a stiffer LQR gain
+        assert t.gamma / t.gamma_max == pytest.approx(s.gamma / s.gamma_max, rel=1e-9)
+
+
+def test_q_scale_point_flies_its_redesign(tmp_path):
+    from test_campaign import short_campaign
+
+    c = load_campaign(short_campaign(tmp_path))
+    report = run_study(c, [], 2, [4.0], 1, tmp_path / "study", None, progress=False)
+    text = report.read_text()
+    assert "## q_scale" in text and "| 4 |" in text and "| 1 (design) |" in text
+    rows = [line for line in text.splitlines() if line.startswith("| 4 |") or line.startswith("| 1 (design)")]
+    assert rows[0] != rows[1].replace("1 (design)", "4")  # the redesign flies other figures
+
+
+def _table(text: str, heading: str) -> list[list[str]]:
+    block = text.split(heading, 1)[1]
+    lines = [line for line in block.strip().splitlines() if line.startswith("|")]
+    rows = []
+    for line in lines:
+        if line.startswith("|---"):
+            continue
+        if rows and not line.startswith("|"):
+            break
+        rows.append([c.strip() for c in line.strip("|").split("|")])
+    return rows
+
+
+def _close(a: str, b: str) -> bool:
+    na, nb = re.sub(r"[^0-9.eE+-]", "", a), re.sub(r"[^0-9.eE+-]", "", b)
+    try:
+        x, y = float(na), float(nb)
+    except ValueError:
+        return a == b
+    # the table prints 3 significant digits: drift beyond 2 % (or 2e-4 near zero) is a change
+    return abs(x - y) <= max(0.02 * max(abs(x), abs(y)), 2e-4) and a.replace(na, "") == b.replace(nb, "")
+
+
+def test_readme_study_table_is_current(tmp_path):
+    c = dataclasses.replace(load_campaign(README_STUDY["file"]), seed=README_STUDY["seed"])
+    report = run_study(c, README_STUDY["subs"], README_STUDY["points"], README_STUDY["q_scales"],
+                       README_STUDY["runs"], tmp_path / "study", None, progress=False)
+    fresh = _table(report.read_text(), "## gamma_z")
+    assert "hexagen study gamma-study --gamma z --points 5 --runs 4 --seed 1" in README
+    readme = _table(README, "<!-- study gamma_z -->")
+    assert len(readme) == len(fresh) and readme[0] == fresh[0]
+    for r, f in zip(readme[1:], fresh[1:], strict=True):
+        assert all(_close(a, b) for a, b in zip(r, f, strict=True)), f"README {r} vs fresh {f}"
+
+
+def test_airframe_of_the_study_is_the_paper_flight_tuning():
+    c = load_campaign("gamma-study")
+    af = load_airframe(c.airframe_file())
+    assert af.tunings["z"].gamma == 38.9  # the paper's flight tuning, the γ the README discusses
