@@ -213,6 +213,20 @@ def test_campaign_on_a_local_cluster_is_deterministic_and_refly_matches(tmp_path
     assert re.search(rf"^  rms_xy +{re.escape(repr(rows[9]['rms_xy']))}$", r.stdout, flags=re.MULTILINE), r.stdout
 
 
+def test_campaign_on_an_existing_scheduler(tmp_path):
+    # --scheduler uses a cluster someone else started, unchanged; the airframe travels with the tasks
+    from dask.distributed import LocalCluster
+
+    camp = short_campaign(tmp_path)
+    with LocalCluster(n_workers=1, threads_per_worker=1, dashboard_address=None) as cluster:
+        r = hexagen("campaign", str(camp), "--runs", "4", "--seed", "5", "--scheduler", cluster.scheduler_address,
+                    "--out", str(tmp_path / "s"), "--no-progress")
+        assert r.returncode == 0, r.stderr
+        assert len(cluster.scheduler.workers) == 1  # still the cluster it was
+    c = dataclasses.replace(load_campaign(camp), seed=5)
+    assert _table(tmp_path / "s" / "results.parquet")[3] == fly_run(c, 3)[0]
+
+
 def test_resume_after_the_client_is_killed(tmp_path):
     camp = short_campaign(tmp_path, batch=1)
     out = tmp_path / "out"

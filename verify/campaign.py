@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
+import os
 import tomllib
 import zlib
 from dataclasses import dataclass, field
@@ -187,7 +188,7 @@ class Campaign:
         path = CACHE / f"airframe-{key}" / self.airframe_name
         if not path.exists():
             path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".tmp{id(self)}")
+            tmp = path.with_suffix(f".tmp{os.getpid()}")
             tmp.write_bytes(self.airframe_text)
             tmp.replace(path)
         return path

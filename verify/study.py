@@ -13,7 +13,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import pyarrow.parquet as pq
 
 from hexagen.codegen.design import build_design
 from hexagen.codegen.riccati import spectral_radius
@@ -161,7 +160,3 @@ def _figure(plt, c, sw, sp, rows, out: Path) -> Path:
     fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
-
-
-def read_point(path: Path):
-    return pq.read_table(path)
