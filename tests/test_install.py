@@ -72,7 +72,8 @@ def test_wheel_holds_one_package_and_its_data(installed):
     top = {n.split("/")[0] for n in names}
     assert top == {"hexagen", f"hexagen-{hexagen.__version__}.dist-info"}, top
     for data in ("hexagen/templates/hexa_controller.c.j2", "hexagen/model/airframes/s550.toml",
-                 "hexagen/verify/scenarios.toml", "hexagen/verify/driver/hexa_loop.c"):
+                 "hexagen/verify/scenarios.toml", "hexagen/verify/driver/hexa_loop.c",
+                 "hexagen/verify/campaigns/circle-wind.toml", "hexagen/verify/campaigns/gamma-study.toml"):
         assert data in names
     assert not any(n.startswith(("hexagen/tests/", "hexagen/generated/")) for n in names)
 

@@ -26,7 +26,8 @@ import numpy as np
 from scipy.special import ndtr, ndtri
 
 from hexagen import resource
-from hexagen.model.airframe import SUBSYSTEMS, load_airframe, resolve_airframe
+from hexagen.model.airframe import load_airframe, resolve_airframe
+from hexagen.model.vocabulary import SUBSYSTEM_NAMES
 from hexagen.verify import metrics as M
 from hexagen.verify import scenarios as S
 from hexagen.verify.build import CACHE
@@ -93,7 +94,7 @@ PARAMETERS: dict[str, Domain] = {
     "pitch0_deg": Domain(-60.0, 60.0, False, False, "deg", "initial pitch"),
     "yaw0_deg": Domain(-INF, INF, True, True, "deg", "initial yaw"),
     **{f"gamma_{s}": Domain(0.0, INF, False, True, "", f"robust gain of subsystem {s} (absolute; "
-                            "must stay below the design's gamma_max)") for s in SUBSYSTEMS},
+                            "must stay below the design's gamma_max)") for s in SUBSYSTEM_NAMES},
     "gamma_scale": Domain(0.0, INF, False, True, "x design", "every subsystem's robust gain, as a factor "
                           "on the design's (must stay below gamma_max)"),
 }
@@ -168,7 +169,7 @@ class Campaign:
     parameters: dict[str, Distribution]
     envelope: tuple[str, str] | None
     versus: str | None
-    gamma_design: tuple[float, ...]  # the design's γ per subsystem (order of SUBSYSTEMS)
+    gamma_design: tuple[float, ...]  # the design's γ per subsystem (order of SUBSYSTEM_NAMES)
     gamma_limit: tuple[float, ...]  # the C clamp (largest float32 below γ_max)
     overrides: dict = field(default_factory=dict)  # parameters fixed by a study point
     q_scale: float = 1.0  # a study's factor on every subsystem's Q (R fixed): a redesign
@@ -339,8 +340,8 @@ def load_campaign(spec: str | Path) -> Campaign:
     params_raw = data.get("parameters", {})
     if not isinstance(params_raw, dict):
         raise CampaignError(path, "parameters", "must be a table of [parameters.NAME] tables")
-    gamma_design = tuple(design.subsystem(s).gamma for s in SUBSYSTEMS)
-    gamma_limit = tuple(design.subsystem(s).gamma_limit for s in SUBSYSTEMS)
+    gamma_design = tuple(design.subsystem(s).gamma for s in SUBSYSTEM_NAMES)
+    gamma_limit = tuple(design.subsystem(s).gamma_limit for s in SUBSYSTEM_NAMES)
     params = {}
     for name, pspec in params_raw.items():
         f = f"parameters.{name}"
@@ -349,7 +350,7 @@ def load_campaign(spec: str | Path) -> Campaign:
         params[name] = _distribution(path, f, pspec, PARAMETERS[name])
         _check_gamma(path, f, name, params[name], gamma_design, gamma_limit)
     groups = [("inertia", ("Ix", "Iy", "Iz")), ("drag", ("CdA_x", "CdA_y", "CdA_z")),
-              ("gamma_scale", tuple(f"gamma_{s}" for s in SUBSYSTEMS)),
+              ("gamma_scale", tuple(f"gamma_{s}" for s in SUBSYSTEM_NAMES)),
               ("noise_scale", ("noise_pos", "noise_vel", "noise_angle", "noise_rate"))]
     for group, members in groups:
         for m in members:
@@ -398,7 +399,7 @@ def _check_gamma(path, f, name, d: Distribution, design, limit) -> None:
             raise CampaignError(path, f, f"support reaches {hi:g}: gamma_scale must keep every gamma below "
                                          f"gamma_max (largest allowed scale {hi / worst:.6g})")
     elif name.startswith("gamma_"):
-        lim = limit[SUBSYSTEMS.index(name[6:])]
+        lim = limit[SUBSYSTEM_NAMES.index(name[6:])]
         if hi > lim:
             raise CampaignError(path, f, f"support reaches {hi:g}: must stay below gamma_max ({lim:.6g})")
 
@@ -474,7 +475,7 @@ def inputs(c: Campaign, af, values: dict) -> RunInputs:
         std = np.array([pos, vel, pos, vel, pos, vel, ang, rate, ang, rate, ang, rate])
         noise = np.random.default_rng(v["noise_seed"]).standard_normal((n, 12)) * std
     gamma = np.array([v.get(f"gamma_{s}", g * v.get("gamma_scale", 1.0))
-                      for s, g in zip(SUBSYSTEMS, c.gamma_design, strict=True)])
+                      for s, g in zip(SUBSYSTEM_NAMES, c.gamma_design, strict=True)])
     return RunInputs(sc, p, s0, w0, ref, S.wind(sc, n, af.h), noise, sc.delay, gamma)
 
 

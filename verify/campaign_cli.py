@@ -115,7 +115,7 @@ def _campaign(args) -> int:
 
 
 def _study(args) -> int:
-    from hexagen.model.airframe import SUBSYSTEMS
+    from hexagen.model.vocabulary import SUBSYSTEM_NAMES
     from hexagen.verify.runner import RunnerError
     from hexagen.verify.study import StudyError, run_study
 
@@ -124,8 +124,8 @@ def _study(args) -> int:
         return EXIT_BAD_INPUT
     subs = [] if args.gamma in ("none", "") else args.gamma.split(",")
     for s in subs:
-        if s not in SUBSYSTEMS:
-            print(f"error: --gamma: unknown subsystem {s!r} (known: {', '.join(SUBSYSTEMS)})", file=sys.stderr)
+        if s not in SUBSYSTEM_NAMES:
+            print(f"error: --gamma: unknown subsystem {s!r} (known: {', '.join(SUBSYSTEM_NAMES)})", file=sys.stderr)
             return EXIT_BAD_INPUT
     try:
         qs = [float(q) for q in args.q_scale.split(",")] if args.q_scale else []

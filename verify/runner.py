@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from hexagen import __version__
@@ -110,7 +111,7 @@ def results(job: Job) -> pa.Table:
     """Every run 0..runs-1 from the parts, sorted by run; raises if any is missing or doubled."""
     tables = [pq.read_table(job.part(i)) for i in range(len(job.batches())) if job.part(i).exists()]
     table = pa.concat_tables(tables) if tables else to_table(job.campaign, [])
-    table = table.filter(pa.compute.less(table.column("run"), job.runs)).sort_by("run")
+    table = table.filter(pc.less(table.column("run"), job.runs)).sort_by("run")
     runs = table.column("run").to_pylist()
     if runs != list(range(job.runs)):
         raise RunnerError(f"{job.out}: parts hold {len(runs)} rows for {job.runs} runs (missing or duplicated runs)")

@@ -16,7 +16,8 @@ import numpy as np
 
 from hexagen.codegen.design import build_design
 from hexagen.codegen.riccati import spectral_radius
-from hexagen.model.airframe import SUBSYSTEMS, load_airframe
+from hexagen.model.airframe import load_airframe
+from hexagen.model.vocabulary import SUBSYSTEM_NAMES
 from hexagen.verify.campaign import Campaign, scaled_design
 from hexagen.verify.campaign_report import _plt, success_rate
 from hexagen.verify.runner import Job, execute, results, write_results
@@ -62,8 +63,8 @@ def plan(c: Campaign, subs: list[str], points: int, q_scales: list[float], runs:
                                Job(pc, runs, out / f"gamma_{s}" / f"point-{i:02d}")))
     for i, q in enumerate(sorted({*q_scales, 1.0}) if q_scales else []):
         d = scaled_design(load_airframe(c.airframe_file()), q)[1]
-        gam = tuple(d.subsystem(s).gamma for s in SUBSYSTEMS)
-        lim = tuple(d.subsystem(s).gamma_limit for s in SUBSYSTEMS)
+        gam = tuple(d.subsystem(s).gamma for s in SUBSYSTEM_NAMES)
+        lim = tuple(d.subsystem(s).gamma_limit for s in SUBSYSTEM_NAMES)
         pc = dataclasses.replace(c, q_scale=q, gamma_design=gam, gamma_limit=lim, name=f"{c.name} [Q x {q:g}]",
                                  overrides={**c.overrides, "q_scale": q})
         rho = max(s.rho_robust for s in d.subsystems)
