@@ -28,6 +28,12 @@ def _best(fn, repeat=5):
     return min(times)
 
 
+def _warm(c) -> None:
+    from hexagen.verify.campaign import loop_for
+
+    loop_for(c)
+
+
 def campaign_throughput(flights: int) -> None:
     """Flights per second of the circle-wind campaign on one core (in this process, no Dask)
     and on a local Dask cluster of one worker per core, and the parallel efficiency."""
@@ -47,6 +53,7 @@ def campaign_throughput(flights: int) -> None:
           f"{one:.2f} flights/s ({flights} flights)")
     n = flights * cores
     with tempfile.TemporaryDirectory() as tmp, dask_client(workers=cores) as client:
+        client.run(_warm, c)  # every worker imports hexagen and loads its loop before the timing
         job = Job(dataclasses.replace(c, batch=max(1, flights // 4)), n, Path(tmp))
         stats = execute([job], client, progress=False)
     many = stats["flown"] / stats["seconds"]
