@@ -84,7 +84,7 @@ def _client(args):
 
 def _campaign(args) -> int:
     from hexagen.verify.campaign_report import write_report
-    from hexagen.verify.runner import Job, RunnerError, execute, write_results
+    from hexagen.verify.runner import Job, RunnerError, execute, prepare, write_results
 
     c = _load(args)
     if c is None:
@@ -98,8 +98,11 @@ def _campaign(args) -> int:
     out = Path(args.out or f"campaign-{c.name}-seed{c.seed}")
     job = Job(c, args.runs, out)
     try:
-        with _client(args) as client:
-            stats = execute([job], client, progress=not args.no_progress)
+        if prepare(job):  # batches left to fly: start (or reach) the cluster
+            with _client(args) as client:
+                stats = execute([job], client, progress=not args.no_progress)
+        else:
+            stats = {"flown": 0, "seconds": 0.0}
         path = write_results(job)
     except RunnerError as exc:
         print(f"error: {exc}", file=sys.stderr)
