@@ -273,7 +273,9 @@ def test_dead_workers_fail_clearly_and_keep_finished_batches(tmp_path):
     c = load_campaign(short_campaign(tmp_path, batch=2))
     job = Job(c, 8, tmp_path / "out")
     with dask.config.set({"distributed.scheduler.allowed-failures": 0}), dask_client(workers=2) as client, \
-            pytest.raises(RunnerError, match=r"workers died while flying runs 2-3.*rerun the same command"):
+            pytest.raises(RunnerError, match=r"workers died while flying runs \d+-\d+ of .*rerun the same command"):
+        # runs 2-3 kill their worker; tasks queued on that worker die with it, so the first
+        # batch reported may be another
         execute([job], client, progress=False, batch_fn=_dies_on_run_3)
     with pytest.raises(RunnerError, match="missing"):
         results(job)
