@@ -8,8 +8,11 @@ HEXAGEN  := $(VENV)/bin/hexagen
 AIRFRAME ?= model/airframes/s550.toml
 OUT      ?= generated
 SCENARIO ?= paper-circle
+CAMPAIGN ?= circle-wind
+RUNS     ?= 1000
+SEED     ?= 1
 
-.PHONY: all generate design test verify fly bench px4-sitl clean
+.PHONY: all generate design test verify fly bench campaign study px4-sitl clean
 
 all: generate
 
@@ -40,6 +43,14 @@ bench: $(VENV)/.installed
 # hexagen's module flown in PX4's SIH next to PX4's own controllers (needs a PX4 tree).
 px4-sitl: $(VENV)/.installed
 	$(HEXAGEN) px4 sitl --tree "$(HEXAGEN_PX4_DIR)" --record docs/px4-sitl.json
+
+# A Monte-Carlo campaign on a local Dask cluster (rerun to resume): `make campaign RUNS=10000`
+campaign: $(VENV)/.installed
+	$(HEXAGEN) campaign $(CAMPAIGN) --runs $(RUNS) --seed $(SEED) --out build/campaign-$(CAMPAIGN)-seed$(SEED)
+
+# The README's gamma study
+study: $(VENV)/.installed
+	$(HEXAGEN) study gamma-study --gamma z --points 5 --runs 4 --seed 1 --out build/study
 
 clean:
 	rm -rf $(VENV) build .pytest_cache
