@@ -48,6 +48,20 @@ static inline bool hexa_finite(float v)
 #define HEXA_PI 3.14159274f
 #define HEXA_TWO_PI 6.28318548f
 
+/** v clamped to [lo, hi]; *clamped is set (never cleared) when a bound was active. */
+static inline float hexa_clamp(float v, float lo, float hi, bool *clamped)
+{
+    if (v < lo) {
+        *clamped = true;
+        return lo;
+    }
+    if (v > hi) {
+        *clamped = true;
+        return hi;
+    }
+    return v;
+}
+
 /** An angle wrapped to [-pi, pi) (finite input). */
 static inline float hexa_wrap_pi(float a)
 {

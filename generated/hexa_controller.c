@@ -45,19 +45,6 @@ static const float HEXA_GAMMA_LIMIT[HEXA_NUM_SUBSYSTEMS] = {
     HEXA_GAMMA_PHI_LIMIT,
 };
 
-static float hexa_clamp(float v, float lo, float hi, bool *clamped)
-{
-    if (v < lo) {
-        *clamped = true;
-        return lo;
-    }
-    if (v > hi) {
-        *clamped = true;
-        return hi;
-    }
-    return v;
-}
-
 static float hexa_dot(const float *a, const float *b, size_t n)
 {
     float acc = 0.0f;

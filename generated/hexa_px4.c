@@ -197,19 +197,6 @@ uint32_t hexa_px4_gate_estimate(const hexa_px4_estimate_t *est, const hexa_state
     return flags;
 }
 
-static float hexa_px4_clamp(float v, float lo, float hi, bool *clamped)
-{
-    if (v < lo) {
-        *clamped = true;
-        return lo;
-    }
-    if (v > hi) {
-        *clamped = true;
-        return hi;
-    }
-    return v;
-}
-
 hexa_status_t hexa_px4_setpoints(const hexa_wrench_t *w, float thrust_body[3], float torque_body[3])
 {
     if (w == NULL || thrust_body == NULL || torque_body == NULL) {
@@ -224,9 +211,9 @@ hexa_status_t hexa_px4_setpoints(const hexa_wrench_t *w, float thrust_body[3], f
         return HEXA_ERR_NONFINITE;
     }
     bool clamped = false;
-    thrust_body[2] = hexa_px4_clamp(-w->thrust * HEXA_PX4_THRUST_SCALE, -1.0f, 0.0f, &clamped);
-    torque_body[0] = hexa_px4_clamp(w->torque[0] * HEXA_PX4_TORQUE_SCALE_ROLL, -1.0f, 1.0f, &clamped);
-    torque_body[1] = hexa_px4_clamp(-w->torque[1] * HEXA_PX4_TORQUE_SCALE_PITCH, -1.0f, 1.0f, &clamped);
-    torque_body[2] = hexa_px4_clamp(-w->torque[2] * HEXA_PX4_TORQUE_SCALE_YAW, -1.0f, 1.0f, &clamped);
+    thrust_body[2] = hexa_clamp(-w->thrust * HEXA_PX4_THRUST_SCALE, -1.0f, 0.0f, &clamped);
+    torque_body[0] = hexa_clamp(w->torque[0] * HEXA_PX4_TORQUE_SCALE_ROLL, -1.0f, 1.0f, &clamped);
+    torque_body[1] = hexa_clamp(-w->torque[1] * HEXA_PX4_TORQUE_SCALE_PITCH, -1.0f, 1.0f, &clamped);
+    torque_body[2] = hexa_clamp(-w->torque[2] * HEXA_PX4_TORQUE_SCALE_YAW, -1.0f, 1.0f, &clamped);
     return clamped ? HEXA_SATURATED : HEXA_OK;
 }
