@@ -2,6 +2,11 @@
 
 airframe ─► linearise at hover ─► discretise ─► split ─► per subsystem: DARE K, Lyapunov P,
 L = BᵀPĀ, γ_max, Theorem 1 margin, residual checks ─► Design.
+
+With integral action on a subsystem (``integral`` in its tuning), the same steps run on the
+augmented system [e; ξ], ξ the integral of the tracked output (z, ψ, x or y): built from the
+continuous split (ξ̇ = e_out), discretised with the airframe's h and method, Q augmented by
+the integral weight. Without it, every number is computed exactly as before.
 """
 
 from __future__ import annotations
@@ -39,6 +44,9 @@ PX4_SETPOINT_TIMEOUT_US = 500_000
 """A trajectory_setpoint older than 0.5 s is stale (PX4's offboard mode gives up after
 COM_OF_LOSS_T = 1 s; half of it leaves the commander's failsafe the last word)."""
 
+RICCATI_MAX_STEPS = 20_000
+"""Steps of the backward Riccati difference equation the report runs before giving up."""
+
 STABILITY_MARGIN = 1e-9
 """A closed loop counts as Schur when its spectral radius is below 1 - STABILITY_MARGIN."""
 
@@ -67,9 +75,10 @@ class SubsystemDesign:
     rho_robust: float
     dare_residual: float
     lyapunov_residual: float
-    riccati_iterations: int
+    riccati_iterations: int | None  # None: not converged within RICCATI_MAX_STEPS
     P_min_eigenvalue: float
     theorem1: dict
+    integral: dict | None = None  # None: the paper's law; else the integrator (see `_integrator`)
 
 
 INPUT_LIMITS = {
@@ -107,7 +116,10 @@ C_NAMES = {
 """C names of the Design fields that predate the naming rule. Every other number the C holds is
 named HEXA_ + its Design field in capitals (rotor_thrust_min_n is HEXA_ROTOR_THRUST_MIN_N); per
 subsystem S, K, L, gamma, gamma_limit are HEXA_K_S, HEXA_L_S, HEXA_GAMMA_S_DESIGN,
-HEXA_GAMMA_S_LIMIT; thrust_model_factor is the `fac` of hexa_command."""
+HEXA_GAMMA_S_LIMIT; with integral action HEXA_INTEGRAL_S (0 or 1: whether it has), and
+HEXA_INTEGRAL_UPDATE_STATE_S, HEXA_INTEGRAL_UPDATE_INPUT_S, HEXA_INTEGRAL_LIMIT_S are
+subsystems.S.integral.update_state, .update_input, .limit; thrust_model_factor is the `fac` of
+hexa_command."""
 
 
 @dataclass(frozen=True)
@@ -192,12 +204,44 @@ def _float32_below(x: float) -> float:
     return float(f)
 
 
-def design_subsystem(af: Airframe, name: str, A, B, states, input_name) -> SubsystemDesign:
-    """K, P, L, γ range and checks for one subsystem; raises AirframeError on a bad tuning."""
+TRACKED_OUTPUT = {"z": "z", "psi": "psi", "theta": "x", "phi": "y"}
+"""The output each subsystem tracks, and integrates when integral action is on."""
+
+TILT_STATE = {"theta": "theta", "phi": "phi"}
+"""The angle through which the x-theta and y-phi integrators act in steady state."""
+
+
+def augment(Ac, Bc, Ad, Bd, h: float, method: str, out: int):
+    """Discrete augmented system of one subsystem: state [e; ξ] with ξ̇ = e[out].
+
+    The continuous augmented pair [[A, 0], [c, 0]], [[B], [0]] (c = unit row of the tracked
+    output) is discretised with the design's h and method; its integrator row is taken from
+    that, the plant block is the subsystem's own discrete (Ad, Bd), so the plant part is
+    unchanged by construction (for Euler the two are identical; for ZOH equal to round-off).
+    """
+    n = Ac.shape[0]
+    Aa = np.zeros((n + 1, n + 1))
+    Aa[:n, :n] = Ac
+    Aa[n, out] = 1.0
+    Ba = np.vstack([Bc, np.zeros((1, Bc.shape[1]))])
+    Ada, Bda = discretise(Aa, Ba, h, method)
+    A = np.zeros((n + 1, n + 1))
+    A[:n, :n] = Ad
+    A[n] = Ada[n]
+    B = np.vstack([Bd, Bda[n:]])
+    return A, B
+
+
+def design_subsystem(af: Airframe, name: str, A, B, states, input_name, Q=None,
+                     state_names=None) -> SubsystemDesign:
+    """K, P, L, γ range and checks for one subsystem; raises AirframeError on a bad tuning.
+
+    Q defaults to the tuning's Q; the augmented design passes blockdiag(Q, integral)."""
     t = af.tunings[name]
+    Q = t.Q if Q is None else Q
     field = f"controller.{name}"
     try:
-        K, X = dlqr(A, B, t.Q, t.R)
+        K, X = dlqr(A, B, Q, t.R)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise AirframeError(af.path, f"{field}.Q", f"DARE has no stabilising solution ({exc})") from None
     Abar = A + B @ K
@@ -206,10 +250,10 @@ def design_subsystem(af: Airframe, name: str, A, B, states, input_name) -> Subsy
         raise AirframeError(af.path, f"{field}.Q",
                             f"tuning does not stabilise the subsystem (spectral radius of A + BK "
                             f"= {rho:.12f}): a mode on the unit circle carries no weight in Q")
-    P = lyapunov(Abar, t.Q)
+    P = lyapunov(Abar, Q)
     L = B.T @ P @ Abar
-    res_dare = dare_residual(A, B, t.Q, t.R, X)
-    res_lyap = lyapunov_residual(Abar, t.Q, P)
+    res_dare = dare_residual(A, B, Q, t.R, X)
+    res_lyap = lyapunov_residual(Abar, Q, P)
     p_min = float(np.linalg.eigvalsh(P).min())
     for what, res in (("DARE", res_dare), ("Lyapunov", res_lyap)):
         if not res <= RESIDUAL_TOL:
@@ -223,11 +267,14 @@ def design_subsystem(af: Airframe, name: str, A, B, states, input_name) -> Subsy
                             f"must be < gamma_max = {gmax:.6g} (A + B(K - gamma L) is not Schur "
                             f"beyond it), got {t.gamma:g}")
     Arob = A + B @ (K - t.gamma * L)
-    iters = riccati_difference(A, B, t.Q, t.R, X)
-    th = theorem1(t.Q, B, P, L, t.gamma)
+    try:  # a diagnostic: slow modes (a light integral weight) may need more steps than it is worth
+        iters = riccati_difference(A, B, Q, t.R, X, max_iter=RICCATI_MAX_STEPS)
+    except RuntimeError:
+        iters = None
+    th = theorem1(Q, B, P, L, t.gamma)
     return SubsystemDesign(
-        name=name, states=list(states), state_names=[STATE_NAMES[i] for i in states],
-        input=input_name, A=A.tolist(), B=B.tolist(), Q=t.Q.tolist(), R=t.R.tolist(),
+        name=name, states=list(states), state_names=state_names or [STATE_NAMES[i] for i in states],
+        input=input_name, A=A.tolist(), B=B.tolist(), Q=Q.tolist(), R=t.R.tolist(),
         X=X.tolist(), K=K[0].tolist(), P=P.tolist(), L=L[0].tolist(), gamma=t.gamma,
         gamma_max=None if math.isinf(gmax) else gmax,
         gamma_limit=_float32_below(gmax) if math.isfinite(gmax) else float(np.finfo(np.float32).max),
@@ -236,6 +283,56 @@ def design_subsystem(af: Airframe, name: str, A, B, states, input_name) -> Subsy
         lyapunov_residual=res_lyap, riccati_iterations=iters, P_min_eigenvalue=p_min,
         theorem1=asdict(th),
     )
+
+
+def integrator_authority(af: Airframe, name: str, torque_limit: list[float]) -> tuple[float, str]:
+    """(authority, unit) behind the integrator limit of subsystem `name` (the documented rule).
+
+    The integrator holds the trim against a steady disturbance; its action is limited to the
+    largest steady disturbance the vehicle can balance, times the airframe's integral_limit:
+    z: the vertical acceleration the rotors can add or remove at hover, the smaller of
+    6 f_max / m - g and g - 6 f_min / m (m/s²); psi: the yaw torque limit over Iz (rad/s²);
+    x-theta, y-phi: the maximum tilt (rad): in steady state u = 0 with only the angle error
+    left, so the action that holds the vehicle at the tilt limit is |K - γL|_angle · max tilt
+    (rad/s², evaluated at the γ in use).
+    """
+    if name == "z":
+        up = 6 * af.thrust_max / af.mass - af.gravity
+        down = af.gravity - 6 * af.thrust_min / af.mass
+        return float(min(up, down)), "m/s^2"
+    if name == "psi":
+        return float(torque_limit[2] / af.inertia[2]), "rad/s^2"
+    return float(math.radians(af.max_tilt_deg)), "rad (tilt)"
+
+
+def _integral_subsystem(af: Airframe, name: str, Ac, Bc, Ad, Bd, idx, input_name,
+                        torque_limit) -> SubsystemDesign:
+    t = af.tunings[name]
+    names = [STATE_NAMES[i] for i in idx]
+    out = names.index(TRACKED_OUTPUT[name])
+    A, B = augment(Ac, Bc, Ad, Bd, af.h, af.discretisation, out)
+    n = len(idx)
+    Q = np.zeros((n + 1, n + 1))
+    Q[:n, :n] = t.Q
+    Q[n, n] = t.integral
+    sub = design_subsystem(af, name, A, B, idx, input_name, Q=Q,
+                           state_names=[*names, f"int_{TRACKED_OUTPUT[name]}"])
+    authority, unit = integrator_authority(af, name, torque_limit)
+    tilt = names.index(TILT_STATE[name]) if name in TILT_STATE else None
+    integ = {
+        "output": TRACKED_OUTPUT[name],
+        "weight": t.integral,
+        "update_state": A[n, :n].tolist(),  # ξ⁺ = ξ + update_state · e + update_input · u
+        "update_input": float(B[n, 0]),
+        "authority": authority,
+        "authority_unit": unit,
+        "limit_fraction": t.integral_limit,
+        "limit": t.integral_limit * authority,  # HEXA_INTEGRAL_LIMIT_S (x-theta, y-phi: times |K - γL|_angle)
+        "tilt_state": tilt,  # index into e of the angle (x-theta, y-phi), else None
+        "limit_at_design_gamma": t.integral_limit * authority * (
+            abs(sub.robust_gain[tilt]) if tilt is not None else 1.0),
+    }
+    return SubsystemDesign(**{**asdict(sub), "integral": integ})
 
 
 def _torque_limit(af: Airframe, M: np.ndarray) -> list[float]:
@@ -271,6 +368,9 @@ def _check_float32(af: Airframe, d: Design) -> None:
     values = [(f"design.{f.name}", getattr(d, f.name)) for f in fields(d) if f.name not in NOT_IN_C]
     for s in d.subsystems:
         values += [(f"design.subsystems.{s.name}.{k}", getattr(s, k)) for k in ("K", "L", "gamma", "gamma_limit")]
+        if s.integral is not None:
+            values += [(f"design.subsystems.{s.name}.integral.{k}", s.integral[k])
+                       for k in ("update_state", "update_input", "limit")]
     for field, value in values:
         for i, x in enumerate(np.ravel(value)):
             if not float32_ok(float(x)):
@@ -290,7 +390,10 @@ def _check_c_range(af: Airframe, d: Design) -> None:
     u = {}
     for s in d.subsystems:
         g = s.gamma_limit if s.gamma_max is not None else s.gamma
-        u[s.name] = float((np.abs(s.K) + g * np.abs(s.L)) @ e_max[s.states])
+        n = len(s.states)  # with integral action K, L end with the integrator's gains
+        u[s.name] = float((np.abs(s.K[:n]) + g * np.abs(s.L[:n])) @ e_max[s.states])
+        if s.integral is not None:  # + the action (|action| <= HEXA_LIMIT_ACCEL_MPS2, checked on input)
+            u[s.name] += a
     Ix, Iy, Iz = d.inertia
     Jp = d.rotor_inertia
     bounds = [(f"controller.{n}", f"virtual input u_{n}", b) for n, b in u.items()]
@@ -321,10 +424,15 @@ def build_design(af: Airframe) -> Design:
     Ac, Bc = linearise_at_hover(af)
     Ad, Bd = discretise(Ac, Bc, af.h, af.discretisation)
     subs = []
+    torque_limit = _torque_limit(af, M)
     for sp in split_subsystems(Ac, Bc):
         idx = list(sp.states)
-        subs.append(design_subsystem(af, sp.name, Ad[np.ix_(idx, idx)], Bd[np.ix_(idx, [sp.input])],
-                                     idx, VIRTUAL_INPUTS[sp.input]))
+        A, B = Ad[np.ix_(idx, idx)], Bd[np.ix_(idx, [sp.input])]
+        if af.tunings[sp.name].integral > 0:
+            subs.append(_integral_subsystem(af, sp.name, Ac[np.ix_(idx, idx)], Bc[np.ix_(idx, [sp.input])],
+                                            A, B, idx, VIRTUAL_INPUTS[sp.input], torque_limit))
+        else:
+            subs.append(design_subsystem(af, sp.name, A, B, idx, VIRTUAL_INPUTS[sp.input]))
     major, minor, patch = (int(p) for p in __version__.split("."))
     max_tilt_rad = math.radians(af.max_tilt_deg)
     d = Design(
@@ -345,7 +453,7 @@ def build_design(af: Airframe) -> Design:
         rotor_channel_index=[r.channel - 1 for r in af.rotors],
         rotor_momentum_signs=rotor_momentum_signs(af).tolist(),
         allocation=M.tolist(), allocation_pinv=Mp.tolist(),
-        torque_limit_nm=_torque_limit(af, M),
+        torque_limit_nm=torque_limit,
         **INPUT_LIMITS, pitch_singular_rad=PITCH_SINGULAR_RAD, bisection_steps=int(BISECTION_STEPS),
         quat_norm2_min=QUAT_NORM2_RANGE[0], quat_norm2_max=QUAT_NORM2_RANGE[1],
         px4_torque_scale=px4_scales[0], px4_thrust_scale=px4_scales[1],

@@ -81,14 +81,33 @@ def context(d: Design) -> dict:
     the C is a design.json field), the subsystems with their vocabulary title, and MATH_CONSTANTS."""
     ctx = {f.name: getattr(d, f.name) for f in fields(d) if f.name != "subsystems"}
     ctx.update(MATH_CONSTANTS)
-    ctx["subsystems"] = [
-        {"name": s.name, "NAME": s.name.upper(), "title": SUBSYSTEM_BY_NAME[s.name].title, "n": len(s.states),
-         "states": s.states, "state_names": s.state_names, "input": s.input,
-         "K": s.K, "L": s.L, "gamma": s.gamma, "gamma_limit": s.gamma_limit}
-        for s in d.subsystems
-    ]
+    ctx["subsystems"] = [_subsystem_context(s) for s in d.subsystems]
+    ctx["any_integral"] = any(s.integral is not None for s in d.subsystems)
+    ctx["integral_rule"] = INTEGRAL_RULE
     ctx["rotors"] = [{"angle": a, "spin": sp, "channel": c}
                      for a, sp, c in zip(d.rotor_angles_deg, d.rotor_spins, d.rotor_channels, strict=True)]
+    return ctx
+
+
+INTEGRAL_RULE = ("integral_limit (airframe) x the largest steady disturbance the vehicle can balance: z "
+                 "min(6 f_max / m - g, g - 6 f_min / m); psi yaw torque limit / Iz; x-theta, y-phi the "
+                 "maximum tilt, times |K - gamma L| of the angle at the gamma in use.")
+
+
+def _subsystem_context(s) -> dict:
+    """A subsystem for the templates. K and L are the design's whole gain rows: with integral
+    action their last entry is the integrator's (K_i, L_i), after the n plant-state entries."""
+    n = len(s.states)
+    ctx = {"name": s.name, "NAME": s.name.upper(), "title": SUBSYSTEM_BY_NAME[s.name].title, "n": n,
+           "states": s.states, "state_names": s.state_names[:n], "input": s.input,
+           "K": s.K, "L": s.L, "gamma": s.gamma, "gamma_limit": s.gamma_limit, "integral": None}
+    if s.integral is not None:
+        i = s.integral
+        tilt = i["tilt_state"]
+        doc = (f"{i['limit_fraction']:g} x max tilt {i['authority']:.6g} rad (x |K - gamma L| of "
+               f"{s.state_names[tilt]})" if tilt is not None
+               else f"{i['limit_fraction']:g} x {i['authority']:.6g} {i['authority_unit']}")
+        ctx["integral"] = {**i, "limit_doc": doc}
     return ctx
 
 

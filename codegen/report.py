@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from hexagen.codegen.design import Design
+from hexagen.codegen.design import RICCATI_MAX_STEPS, Design
 from hexagen.model.vocabulary import SUBSYSTEM_BY_NAME
 
 
@@ -47,9 +47,23 @@ def format_report(d: Design) -> str:
             f"  eig(A + B(K - gamma L)) = {_eigs(s.eig_robust)}   rho = {s.rho_robust:.9f}",
             f"  residuals: DARE {s.dare_residual:.2e}, Lyapunov {s.lyapunov_residual:.2e}; "
             f"min eig P {s.P_min_eigenvalue:.6g}; Riccati difference eq. converged in "
-            f"{s.riccati_iterations} steps",
+            + (f"{s.riccati_iterations} steps" if s.riccati_iterations is not None
+               else f"more than {RICCATI_MAX_STEPS} steps (not run further)"),
             f"  Theorem 1 (spectral norms, D = I): lambda_min(Q) {th['lambda_min_Q']:.6g}, "
             f"lambda_max(B'PB) {th['lambda_max_BPB']:.6g}, ||L|| {th['norm_L']:.6g}, "
             f"admissible uncertainty gamma_1 < {th['gamma1_max']:.6g}",
         ]
+        if s.integral is not None:
+            i = s.integral
+            n = len(s.states)
+            gain_int = s.K[n] - s.gamma * s.L[n]
+            out += [
+                f"  integral action on {i['output']} (augmented state {s.state_names[n]}, weight "
+                f"{i['weight']:.9g}): {s.state_names[n]}+ = {s.state_names[n]} + "
+                f"[{'  '.join(f'{v:.9g}' for v in i['update_state'])}] e + {i['update_input']:.9g} u",
+                f"  integrator gain K_i - gamma L_i = {gain_int:.9g}; action limit "
+                f"{i['limit_fraction']:g} x {i['authority']:.6g} {i['authority_unit']}"
+                + (f" x |K - gamma L|_{s.state_names[i['tilt_state']]}" if i["tilt_state"] is not None else "")
+                + f" = {i['limit_at_design_gamma']:.6g} at the design gamma",
+            ]
     return "\n".join(out) + "\n"

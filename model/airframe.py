@@ -57,6 +57,8 @@ class Tuning:
     Q: np.ndarray
     R: np.ndarray
     gamma: float
+    integral: float = 0.0  # weight of the integrated tracked output in the augmented Q; 0: off
+    integral_limit: float = 0.0  # fraction in (0, 1] of the derived integrator limit; 0 when off
 
 
 @dataclass(frozen=True)
@@ -78,6 +80,7 @@ class Airframe:
     thrust_model_factor: float
     drag_area: tuple[float, float, float]
     air_density: float
+    rotor_drag: float  # K_d: in-plane hub force -omega K_d v_perp per rotor (truth plant only)
     rotors: tuple[Rotor, ...]
     h: float
     discretisation: str
@@ -106,7 +109,7 @@ _SCHEMA: dict[str, dict[str, str]] = {
         "time_constant": "nonneg",
         "thrust_model_factor": "unit",
     },
-    "aerodynamics": {"drag_area": "vec3nonneg", "air_density": "nonneg"},
+    "aerodynamics": {"drag_area": "vec3nonneg", "air_density": "nonneg", "rotor_drag": "nonneg"},
     "controller": {
         "h": "pos",
         "discretisation": "str",
@@ -115,6 +118,8 @@ _SCHEMA: dict[str, dict[str, str]] = {
     },
 }
 _TUNING_KEYS = {"Q", "R", "gamma"}
+_INTEGRAL_KEYS = {"integral", "integral_limit"}
+"""Optional in a tuning table: both present (integral action on) or both absent (the paper's law)."""
 _ROTOR_KEYS = {"angle_deg", "spin", "channel"}
 
 
@@ -280,7 +285,14 @@ def _tunings(ck: _Checker, ctl: dict) -> dict[str, Tuning]:
     for sub in SUBSYSTEMS:
         name = sub.name
         f = f"controller.{name}"
-        t = ck.table(ctl[name], f, _TUNING_KEYS)
+        raw = ctl[name]
+        has = _INTEGRAL_KEYS & set(raw) if isinstance(raw, dict) else set()
+        if len(has) == 1:
+            given = next(iter(has))
+            raise ck.fail(f"{f}.{(_INTEGRAL_KEYS - has).pop()}",
+                          f"missing required key (integral action needs both integral and integral_limit; "
+                          f"{given} is given)")
+        t = ck.table(raw, f, _TUNING_KEYS | has)
         Q = ck.weight(t["Q"], f"{f}.Q", sub.size)
         r = ck.number(t["R"], f"{f}.R")
         if not r > 0:
@@ -288,7 +300,17 @@ def _tunings(ck: _Checker, ctl: dict) -> dict[str, Tuning]:
         gamma = ck.number(t["gamma"], f"{f}.gamma")
         if gamma < 0:
             raise ck.fail(f"{f}.gamma", f"must be >= 0, got {gamma:g}")
-        tunings[name] = Tuning(Q, np.array([[r]]), gamma)
+        integral = limit = 0.0
+        if has:
+            integral = ck.number(t["integral"], f"{f}.integral")
+            if not integral > 0:
+                raise ck.fail(f"{f}.integral", f"must be > 0 (omit integral and integral_limit for no "
+                                               f"integral action), got {integral:g}")
+            limit = ck.number(t["integral_limit"], f"{f}.integral_limit")
+            if not 0 < limit <= 1:
+                raise ck.fail(f"{f}.integral_limit",
+                              f"must be in (0, 1] (a fraction of the derived integrator limit), got {limit:g}")
+        tunings[name] = Tuning(Q, np.array([[r]]), gamma, integral, limit)
     return tunings
 
 
@@ -319,7 +341,8 @@ def load_airframe(path: str | Path) -> Airframe:
         thrust_coefficient=mot["thrust_coefficient"], yaw_coefficient=mot["yaw_coefficient"],
         thrust_min=mot["thrust_min"], thrust_max=mot["thrust_max"],
         time_constant=mot["time_constant"], thrust_model_factor=mot["thrust_model_factor"],
-        drag_area=aero["drag_area"], air_density=aero["air_density"], rotors=rotors,
+        drag_area=aero["drag_area"], air_density=aero["air_density"], rotor_drag=aero["rotor_drag"],
+        rotors=rotors,
         h=ctl["h"], discretisation=ctl["discretisation"], max_tilt_deg=ctl["max_tilt_deg"],
         tunings=_tunings(ck, ctl),
     )

@@ -2,14 +2,17 @@
 
 It is deliberately not the design model (DESIGN.md, "Two models, on purpose"): body rates
 with proper ZYX Euler kinematics, ω × Iω, gyroscopic Jp Ω, rotor thrust k ω² with a
-first-order motor lag and saturation, quadratic body drag against the relative wind, and
-parameters that may differ from the design values.
+first-order motor lag and saturation, quadratic body drag against the relative wind, rotor
+drag (the H-force of each rotor, linear in its speed and the in-plane air velocity at its
+hub), and parameters that may differ from the design values.
 
 Rigid-body state s = [px, py, pz, vx, vy, vz, φ, θ, ψ, p, q, r] (ENU world position and
 velocity, ZYX Euler angles, FLU body rates); rotor speeds ω (6) are the motor state.
 """
 
 from __future__ import annotations
+
+import math
 
 import casadi as ca
 import numpy as np
@@ -20,7 +23,7 @@ from hexagen.model.rotation import euler_rates, rotation_zyx
 
 BODY_STATE_NAMES = ("px", "py", "pz", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
 PARAM_NAMES = ("mass", "Ix", "Iy", "Iz", "Jp", "k", "c", "tau_motor", "omega_max",
-               "CdA_x", "CdA_y", "CdA_z", "rho", "g")
+               "CdA_x", "CdA_y", "CdA_z", "rho", "g", "K_d")
 """The plant's parameter vector: everything a scenario may change against the design."""
 
 
@@ -28,7 +31,7 @@ def default_params(af: Airframe) -> np.ndarray:
     """Plant parameters equal to the airframe's (design) values, in `PARAM_NAMES` order."""
     return np.array([af.mass, *af.inertia, af.rotor_inertia, af.thrust_coefficient,
                      af.yaw_coefficient, af.time_constant, af.omega_max, *af.drag_area,
-                     af.air_density, af.gravity], dtype=float)
+                     af.air_density, af.gravity, af.rotor_drag], dtype=float)
 
 
 def truth_dynamics(af: Airframe, s: ca.SX, omega: ca.SX, wind: ca.SX, prm: ca.SX) -> ca.SX:
@@ -36,7 +39,10 @@ def truth_dynamics(af: Airframe, s: ca.SX, omega: ca.SX, wind: ca.SX, prm: ca.SX
 
     m v̇ = R (0, 0, Σ k ωᵢ²) - m g ẑ + R F_d,  F_d,j = -½ ρ CdA_j |u_j| u_j,  u = Rᵀ(v - wind);
     I ω̇_b = τ - ω_b × I ω_b - ω_b × (0, 0, Jp Ω);  Euler rates from body rates (ZYX).
-    Rotor geometry (angles, arm, spin) is the airframe's; k and c are parameters.
+    Rotor drag (PX4 SITL Gazebo's motor model, after Martin & Salaün 2010): hub i at rᵢ (body)
+    moves through the air at uᵢ = u + ω_b × rᵢ; the rotor feels Fᵢ = -|ωᵢ| K_d (uᵢ,x, uᵢ,y, 0)
+    (the part of uᵢ in the rotor plane), applied at the hub: force Σ Fᵢ, moment Σ rᵢ × Fᵢ.
+    Rotor geometry (angles, arm, spin) is the airframe's; k, c and K_d are parameters.
     """
     P = dict(zip(PARAM_NAMES, (prm[i] for i in range(len(PARAM_NAMES))), strict=True))
     vel = s[3:6]
@@ -49,7 +55,16 @@ def truth_dynamics(af: Airframe, s: ca.SX, omega: ca.SX, wind: ca.SX, prm: ca.SX
     u = R.T @ (vel - wind)
     CdA = ca.vertcat(P["CdA_x"], P["CdA_y"], P["CdA_z"])
     F_drag = -0.5 * P["rho"] * CdA * ca.fabs(u) * u
-    acc = (R @ (ca.vertcat(0, 0, T) + F_drag)) / P["mass"] - ca.vertcat(0, 0, P["g"])
+    F_rotor, tau_rotor = ca.SX.zeros(3), ca.SX.zeros(3)
+    for i, rotor in enumerate(af.rotors):
+        a = math.radians(rotor.angle_deg)
+        r = ca.DM([af.arm_length * math.cos(a), af.arm_length * math.sin(a), 0.0])
+        u_hub = u + ca.cross(rates, r)
+        F_i = -ca.fabs(omega[i]) * P["K_d"] * ca.vertcat(u_hub[0], u_hub[1], 0)
+        F_rotor += F_i
+        tau_rotor += ca.cross(r, F_i)
+    tau = tau + tau_rotor
+    acc = (R @ (ca.vertcat(0, 0, T) + F_drag + F_rotor)) / P["mass"] - ca.vertcat(0, 0, P["g"])
     I = ca.diag(ca.vertcat(P["Ix"], P["Iy"], P["Iz"]))
     h_rotor = ca.vertcat(0, 0, P["Jp"] * Omega)
     rates_dot = ca.solve(I, tau - ca.cross(rates, I @ rates) - ca.cross(rates, h_rotor))

@@ -10,7 +10,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 AIRFRAMES = ROOT / "model" / "airframes"
-AIRFRAME_NAMES = ("paper-sim", "s550", "typhoon-h480")
+AIRFRAME_NAMES = ("paper-sim", "s550", "typhoon-h480", "s550-integral")
 
 
 @pytest.fixture(autouse=True, scope="session")

@@ -90,10 +90,25 @@ BROKEN = [
     ("f32-torque-range", edit("inertia = [0.0185, 0.0185, 0.0352]", "inertia = [1e34, 1e34, 1.5e34]"),
      "vehicle.inertia", "roll torque reaches"),
     ("f32-gyro-range", edit("rotor_inertia = 6.0e-5", "rotor_inertia = 1e30"), "vehicle.inertia", "reaches 1e+39"),
+    ("rotor-drag-negative", edit("rotor_drag = 1.75e-4", "rotor_drag = -1e-4"), "aerodynamics.rotor_drag",
+     "must be >= 0"),
+    ("rotor-drag-missing", edit("rotor_drag = 1.75e-4", "#"), "aerodynamics.rotor_drag", "missing required key"),
+    ("integral-without-limit", edit("gamma = 38.9", "gamma = 38.9\nintegral = 5.0"),
+     "controller.z.integral_limit", "missing required key"),
+    ("limit-without-integral", edit("gamma = 11.93", "gamma = 11.93\nintegral_limit = 0.5"),
+     "controller.psi.integral", "missing required key"),
+    ("integral-zero", edit("gamma = 38.9", "gamma = 38.9\nintegral = 0.0\nintegral_limit = 0.5"),
+     "controller.z.integral", "must be > 0"),
+    ("integral-nan", edit("gamma = 2.79", "gamma = 2.79\nintegral = nan\nintegral_limit = 0.5"),
+     "controller.theta.integral", "must be finite"),
+    ("integral-limit-range", edit("gamma = 4.321", "gamma = 4.321\nintegral = 0.2\nintegral_limit = 1.5"),
+     "controller.phi.integral_limit", "in (0, 1]"),
+    ("integral-gamma-too-big", edit("gamma = 11.93", "gamma = 46.0\nintegral = 10.0\nintegral_limit = 0.5"),
+     "controller.psi.gamma", "must be < gamma_max = 45.09"),
 ]
 
 
-@pytest.mark.parametrize("name", ["paper-sim", "s550", "typhoon-h480"])
+@pytest.mark.parametrize("name", ["paper-sim", "s550", "typhoon-h480", "s550-integral"])
 def test_shipped_airframes_load(name):
     af = load_airframe(AIRFRAMES / f"{name}.toml")
     assert len(af.rotors) == 6 and af.name == name

@@ -31,6 +31,9 @@ NOT_DESIGN = {
     "HEXA_PI": math.pi,
     "HEXA_TWO_PI": 2 * math.pi,
     "HEXA_MIXER_SAT_ROLL_PITCH": 1, "HEXA_MIXER_SAT_THRUST": 2, "HEXA_MIXER_SAT_YAW": 4,
+    "HEXA_SAT_THRUST_HIGH": 0x8, "HEXA_SAT_THRUST_LOW": 0x10, "HEXA_SAT_ROLL_POS": 0x20, "HEXA_SAT_ROLL_NEG": 0x40,
+    "HEXA_SAT_PITCH_POS": 0x80, "HEXA_SAT_PITCH_NEG": 0x100, "HEXA_SAT_YAW_POS": 0x200, "HEXA_SAT_YAW_NEG": 0x400,
+    "HEXA_ANTI_WINDUP": 1,  # the build switch's default (0 only for the windup scenario's comparison)
 }
 
 
@@ -40,8 +43,10 @@ def _strip_comments(text: str) -> str:
 
 
 def _value(lit: str):
+    if lit.lower().startswith("0x"):  # only a u suffix: f is a hex digit (0x...dfu is ...df)
+        return int(lit.removesuffix("u"), 16)
     lit = lit.rstrip("fu")
-    return int(lit, 16) if lit.lower().startswith("0x") else (float(lit) if re.search(r"[.eE]", lit) else int(lit))
+    return float(lit) if re.search(r"[.eE]", lit) else int(lit)
 
 
 def _expected(name: str, d: dict):
@@ -55,6 +60,12 @@ def _expected(name: str, d: dict):
     m = re.fullmatch(r"HEXA_([KL])_([A-Z]+)", name)
     if m and m.group(2) in subs:
         return subs[m.group(2)][m.group(1)]
+    m = re.fullmatch(r"HEXA_INTEGRAL_([A-Z]+)", name)
+    if m and m.group(1) in subs:
+        return int(subs[m.group(1)]["integral"] is not None)
+    m = re.fullmatch(r"HEXA_INTEGRAL_(UPDATE_STATE|UPDATE_INPUT|LIMIT)_([A-Z]+)", name)
+    if m and m.group(2) in subs and subs[m.group(2)]["integral"]:
+        return subs[m.group(2)]["integral"][m.group(1).lower()]
     m = re.fullmatch(r"HEXA_GAMMA_([A-Z]+)_(DESIGN|LIMIT)", name)
     if m and m.group(1) in subs:
         return subs[m.group(1)]["gamma" if m.group(2) == "DESIGN" else "gamma_limit"]

@@ -44,9 +44,9 @@ def test_subsystem_design_values(designs):
     for d in designs.values():
         assert [s.name for s in d.subsystems] == ["z", "psi", "theta", "phi"]
         for s in d.subsystems:
-            n = len(s.states)
+            n = len(s.states) + (s.integral is not None)  # the augmented state [e; ξ]
             assert np.array(s.A).shape == (n, n) and np.array(s.B).shape == (n, 1)
-            assert len(s.K) == len(s.L) == n
+            assert len(s.K) == len(s.L) == len(s.state_names) == n
             # u = K e: a positive position error must command a restoring (negative) input
             # for z and psi, and x-theta pitches nose down (theta > 0 accelerates +x): K_x < 0
             assert s.K[0] < 0 if s.name in ("z", "psi", "theta") else s.K[0] > 0
@@ -81,3 +81,15 @@ def test_both_discretisations_design(airframes, method):
 
     d = build_design(replace(airframes["s550"], discretisation=method))
     assert all(s.rho_robust < 1 for s in d.subsystems)
+
+
+def test_report_shows_the_integral_design(designs):
+    r = subprocess.run([sys.executable, "-m", "hexagen", "design", "--airframe", "model/airframes/s550-integral.toml"],
+                       cwd=ROOT, capture_output=True, text=True, check=False)
+    assert r.returncode == 0, r.stderr
+    for out in ("z", "psi", "x", "y"):
+        assert f"integral action on {out} (augmented state int_{out}" in r.stdout
+    assert r.stdout.count("integrator gain K_i - gamma L_i") == 4
+    z = designs["s550-integral"].subsystem("z")
+    assert f"{z.gamma_max:.9g}" in r.stdout and "states ['z', 'vz', 'int_z']" in r.stdout
+    assert "integral action" not in run_design().stdout  # the paper's law: none

@@ -138,6 +138,11 @@ def test_saturation_priority_keeps_roll_gives_up_yaw(built, designs):
     g = built["s550"]
     status, mix = g.mixer(6 * d.rotor_thrust_max_n * 0.95, [1.0, 0.0, 0.3])
     assert status == 1
+    # directional flags: thrust delivered below the command, positive yaw given up
+    assert mix.saturation & 0x8 and mix.saturation & 0x200
+    assert not mix.saturation & (0x10 | 0x400 | 0x20 | 0x40 | 0x80 | 0x100)
+    _, low = g.mixer(0.0, [-0.2, 0.0, -0.3])  # no thrust: rolling needs some of it
+    assert low.saturation & 0x10 and low.saturation & 0x400 and not low.saturation & 0x8
     M = np.array(d.allocation)
     w = M @ np.array(mix.thrust)
     assert w[1] == pytest.approx(1.0, rel=1e-5)  # roll kept whole
@@ -231,3 +236,172 @@ def test_state_from_px4_against_rotation_matrices(built):
     # found by the fuzzer: a yaw of 4e18 rad cannot be wrapped in float32; it is out of range
     status, x = g.state_from_px4([0, 0, 0], [0, 0, 0], 0.0, 0.0, 4.0058678e18, [0, 0, 0])
     assert status == -3 and not np.any(x)
+
+
+def integral_limits(d, gamma):
+    """The documented limit of each integral action at γ (None: no integral action)."""
+    out = []
+    for s, gm in zip(d["subsystems"], gamma, strict=True):
+        it = s["integral"]
+        if not it:
+            out.append(None)
+            continue
+        gm = 0.0 if not gm > 0 else min(float(gm), s["gamma_limit"])
+        lim = it["limit_fraction"] * it["authority"]
+        if it["tilt_state"] is not None:
+            lim *= abs(s["K"][it["tilt_state"]] - gm * s["L"][it["tilt_state"]])
+        out.append(lim)
+    return out
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_integrator_matches_float64_reference(built, designs, name):
+    """Random states, integrator actions (also beyond their limits) and mixer saturation flags:
+    the wrench with the integral action and the new action agree with the float64 reference
+    within 64 ε of their scales. Where the reference's anti-windup decision is within rounding
+    of its boundary (margin < 1e-4) float32 may take the other branch: those few cases are
+    counted, not compared."""
+    from dataclasses import asdict
+
+    d = asdict(designs[name])
+    g = built[name]
+    cfg = g.config()
+    rng = np.random.default_rng(40 + AIRFRAME_NAMES.index(name))
+    ambiguous = 0
+    n_cases = N // 2
+    for _ in range(n_cases):
+        x, ref, om, gamma = random_case(rng, d)
+        x[4] = ref["position"][2] + f32(rng.uniform(-3, 3))  # keep z errors moderate: thrust not always clamped
+        for i, gm in enumerate(gamma):
+            cfg.gamma[i] = gm
+        lims = integral_limits(d, gamma)
+        action = f32([rng.uniform(-1.3, 1.3) * (lim if lim else 1.0) for lim in lims])
+        flags = int(rng.integers(0, 0x800)) & int(rng.choice([0, 0x7F8]))
+        integ = g.integrator()
+        for i in range(4):
+            integ.action[i] = action[i]
+        status, out = g.controller(cfg, x, ref, om, integ, flags)
+        assert status in (0, 1)
+        r = reference.step(d, gamma, x, ref, om, action, flags)
+        got = np.array([out.wrench.thrust, *out.wrench.torque])
+        assert np.all(np.abs(got - r["wrench"]) <= 64 * EPS * r["scale"] + 1e-30), (x, ref, action, got, r)
+        new = np.array(integ.action)
+        for i, lim in enumerate(lims):
+            if lim is None:
+                assert new[i] == action[i]  # no integral action: the field is never touched
+            elif r["margin"][i] < 1e-4:
+                ambiguous += 1
+            else:
+                assert abs(new[i] - r["action"][i]) <= 64 * EPS * r["action_scale"][i], (i, x, ref, action, flags)
+    print(f"{name}: {ambiguous} of {n_cases * 4} integrator updates at a branch boundary")
+    assert ambiguous <= 0.01 * n_cases * 4
+
+
+def _hover(d, z=3.0):
+    x = np.zeros(12)
+    x[4] = z
+    ref = {"position": [0, 0, 3.0], "velocity": [0, 0, 0], "acceleration": [0, 0, 0], "yaw": 0.0, "yaw_rate": 0.0}
+    return x, ref
+
+
+def test_integrator_integrates_and_holds_back(built, designs):
+    """s550-integral: below the reference the z action grows by (K_i - γ L_i) h e per step
+    (Euler); with the mixer reporting thrust delivered below the command it does not grow,
+    while a flag of the other direction does not hold it; it stops at its limit."""
+    d = designs["s550-integral"]
+    g = built["s550-integral"]
+    z = d.subsystem("z")
+    cfg = g.config()
+    x, ref = _hover(d, z=2.9)  # 10 cm low: e_z = -0.1
+    integ = g.integrator()
+    status, _ = g.controller(cfg, x, ref, 0.0, integ)
+    gain = z.K[2] - z.gamma * z.L[2]
+    assert status == 0
+    assert integ.action[0] == pytest.approx(gain * d.h * -0.1, rel=1e-5) and integ.action[0] > 0
+    assert list(integ.action)[1:] == [0, 0, 0]
+    before = integ.action[0]
+    g.controller(cfg, x, ref, 0.0, integ, 0x8)  # HEXA_SAT_THRUST_HIGH: hold
+    assert integ.action[0] == before
+    g.controller(cfg, x, ref, 0.0, integ, 0x10)  # thrust low does not block pushing up
+    assert integ.action[0] > before
+    limit = z.integral["limit_fraction"] * z.integral["authority"]
+    for _ in range(20000):
+        g.controller(cfg, x, ref, 0.0, integ)
+    assert integ.action[0] == pytest.approx(limit, rel=1e-6)
+
+
+def test_integrator_untouched_on_errors(built, designs):
+    g = built["s550-integral"]
+    cfg = g.config()
+    x, ref = _hover(designs["s550-integral"], z=2.5)
+    integ = g.integrator()
+    for i in range(4):
+        integ.action[i] = 0.25 * (i + 1)
+    before = list(integ.action)
+    for bad, want in ((math.nan, -2), (math.inf, -2), (3e38, -3)):
+        xb = x.copy()
+        xb[0] = bad
+        status, _out = g.controller(cfg, xb, ref, 0.0, integ)
+        assert status == want and list(integ.action) == before
+    integ.action[2] = math.nan  # a corrupted integrator is an input error, and stays as it was
+    status, _ = g.controller(cfg, x, ref, 0.0, integ)
+    assert status == -2 and math.isnan(integ.action[2])
+
+
+def test_gamma_change_is_bumpless(built, designs):
+    """Changing γ keeps the accumulated action: the output changes only by the proportional
+    part, (L e) Δγ, and nothing integrated so far is rescaled."""
+    d = designs["s550-integral"]
+    g = built["s550-integral"]
+    cfg = g.config()
+    x, ref = _hover(d, z=2.95)
+    integ = g.integrator()
+    for _ in range(300):
+        g.controller(cfg, x, ref, 0.0, integ)
+    acc = integ.action[0]
+    probe = g.integrator()
+    probe.action[0] = acc
+    _, out_a = g.controller(cfg, x, ref, 0.0, probe)
+    import ctypes
+
+    assert g.lib.hexa_controller_set_gamma(ctypes.byref(cfg), 0, 10.0) == 0
+    probe = g.integrator()
+    probe.action[0] = acc
+    _, out_b = g.controller(cfg, x, ref, 0.0, probe)
+    z = d.subsystem("z")
+    e = np.array([-0.05, 0.0])
+    dp = -(10.0 - z.gamma) * float(np.array(z.L[:2]) @ e)  # change of (K - γL) e
+    assert out_b.virtual_input[0] - out_a.virtual_input[0] == pytest.approx(dp, rel=1e-4)
+
+
+def test_integrator_reset(built, designs):
+    import ctypes
+
+    d = designs["s550-integral"]
+    g = built["s550-integral"]
+    cfg = g.config()
+    integ = g.integrator()
+    lims = integral_limits(asdict_design(d), [s.gamma for s in d.subsystems])
+    want = (ctypes.c_float * 4)(0.5, -0.1, 0.2, -0.3)
+    assert g.lib.hexa_integrator_reset(ctypes.byref(integ), ctypes.byref(cfg), want) == 0
+    assert list(integ.action) == [np.float32(v) for v in (0.5, -0.1, 0.2, -0.3)]
+    big = (ctypes.c_float * 4)(1e3, -1e3, 1e3, -1e3)
+    assert g.lib.hexa_integrator_reset(ctypes.byref(integ), ctypes.byref(cfg), big) == 1
+    np.testing.assert_allclose(list(integ.action), [lims[0], -lims[1], lims[2], -lims[3]], rtol=1e-6)
+    nan = (ctypes.c_float * 4)(0, math.nan, 0, 0)
+    before = list(integ.action)
+    assert g.lib.hexa_integrator_reset(ctypes.byref(integ), ctypes.byref(cfg), nan) == -2
+    assert list(integ.action) == before
+    assert g.lib.hexa_integrator_reset(ctypes.byref(integ), ctypes.byref(cfg), None) == 0
+    assert list(integ.action) == [0, 0, 0, 0]
+    # without integral action (s550) a reset leaves every action 0
+    g0 = built["s550"]
+    integ0 = g0.integrator()
+    assert g0.lib.hexa_integrator_reset(ctypes.byref(integ0), ctypes.byref(g0.config()), want) == 0
+    assert list(integ0.action) == [0, 0, 0, 0]
+
+
+def asdict_design(d):
+    from dataclasses import asdict
+
+    return asdict(d)

@@ -31,7 +31,7 @@ def test_fuzz_controller_and_mixer(generated_dirs, tmp_path, name):
     assert build.returncode == 0, build.stderr
     corpus = tmp_path / "corpus"
     corpus.mkdir()
-    r = subprocess.run([str(exe), f"-runs={FUZZ_RUNS}", "-seed=1", "-max_len=128", str(corpus)],
+    r = subprocess.run([str(exe), f"-runs={FUZZ_RUNS}", "-seed=1", "-max_len=160", str(corpus)],
                        cwd=tmp_path, capture_output=True, text=True, timeout=900)
     assert r.returncode == 0, r.stderr[-4000:]
     assert f"Done {FUZZ_RUNS} runs" in r.stderr

@@ -94,6 +94,7 @@ def test_pure_yaw_torque_moves_no_position(plant):
     af, loop = plant
     p = default_params(af)
     p[P["tau_motor"]] = 0.0
+    p[P["K_d"]] = 0.0  # rotor drag damps the yaw rate (test_rotor_drag_damps_yaw)
     f0 = p[P["mass"]] * p[P["g"]] / 6
     spin = np.array([r.spin_sign for r in af.rotors])
     f = f0 + 0.2 * f0 * spin  # cw rotors up, ccw down: same thrust, no roll or pitch torque
@@ -151,6 +152,7 @@ def test_drag_against_relative_wind(plant):
     af, loop = plant
     p = default_params(af)
     p[P["tau_motor"]] = 0.0
+    p[P["K_d"]] = 0.0  # rotor drag alone: test_rotor_drag_in_wind
     s0 = np.zeros(12)
     s0[2] = 3.0
     w = np.full(6, hover_speed(p))
@@ -158,3 +160,72 @@ def test_drag_against_relative_wind(plant):
     sdot = loop.plant_deriv(s0, w, wind[0], p)
     a = 0.5 * p[P["rho"]] * p[P["CdA_x"]] * 36 / p[P["mass"]]
     np.testing.assert_allclose(sdot[3:6], [a, 0, 0], rtol=1e-12, atol=1e-12)
+
+
+def test_rotor_drag_in_wind(plant):
+    """Rotor drag alone (no body drag), level at rest in a 6 m/s wind toward 30 deg: every hub
+    sees the same in-plane air velocity, so a = 6 ω K_d V / m along the wind (the vehicle is
+    pushed downwind, sign), no vertical force, and no moment for a symmetric rotor layout.
+    A vertical wind is along the rotor axes and gives no rotor drag."""
+    af, loop = plant
+    p = default_params(af)
+    assert p[P["K_d"]] > 0
+    p[[P["CdA_x"], P["CdA_y"], P["CdA_z"]]] = 0
+    s0 = np.zeros(12)
+    s0[2] = 3.0
+    w = np.full(6, hover_speed(p))
+    d = np.radians(30.0)
+    wind = 6.0 * np.array([np.cos(d), np.sin(d), 0.0])
+    sdot = loop.plant_deriv(s0, w, wind, p)
+    a = 6 * w[0] * p[P["K_d"]] * 6.0 / p[P["mass"]]
+    np.testing.assert_allclose(sdot[3:6], [a * np.cos(d), a * np.sin(d), 0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(sdot[9:12], 0, atol=1e-12)
+    sdot = loop.plant_deriv(s0, w, [0, 0, 4.0], p)
+    np.testing.assert_allclose(sdot[3:5], 0, atol=1e-12)
+    # rotated body (yaw 50 deg, roll 10 deg): the force is still -ω K_d times the in-plane part
+    # of the air velocity, expressed in the world with R
+    s1 = s0.copy()
+    s1[6], s1[8] = np.radians(10.0), np.radians(50.0)
+    R = rot_zyx(s1[6], s1[7], s1[8])
+    u = R.T @ (-wind)
+    F_body = -6 * w[0] * p[P["K_d"]] * np.array([u[0], u[1], 0.0])
+    T = 6 * p[P["k"]] * w[0] ** 2
+    want = (R @ (np.array([0, 0, T]) + F_body)) / p[P["mass"]] - [0, 0, p[P["g"]]]
+    np.testing.assert_allclose(loop.plant_deriv(s1, w, wind, p)[3:6], want, rtol=1e-12, atol=1e-12)
+
+
+def test_rotor_drag_damps_yaw(plant):
+    """A yaw rate r in still air moves every hub at r l tangentially: rotor drag gives the
+    moment τz = -Σ ωᵢ K_d l² r (damping, sign) and no net force."""
+    af, loop = plant
+    p = default_params(af)
+    p[[P["CdA_x"], P["CdA_y"], P["CdA_z"]]] = 0
+    s0 = np.zeros(12)
+    s0[2] = 3.0
+    s0[11] = 2.0
+    spin = np.array([r.spin_sign for r in af.rotors])
+    w = np.sqrt(p[P["mass"]] * p[P["g"]] / 6 / p[P["k"]]) * (1 + 0.1 * spin)  # unequal speeds
+    sdot = loop.plant_deriv(s0, w, np.zeros(3), p)
+    yaw_reaction = p[P["c"]] * p[P["k"]] * np.sum(spin * w**2)
+    tau_z = yaw_reaction - np.sum(w) * p[P["K_d"]] * af.arm_length**2 * 2.0
+    np.testing.assert_allclose(sdot[11], tau_z / p[P["Iz"]], rtol=1e-12)
+    np.testing.assert_allclose(sdot[3:5], 0, atol=1e-12)
+
+
+def test_rotor_drag_only_dissipates(plant):
+    """Rotor drag never adds energy: with the rotors spinning but no thrust change, the power
+    Σ Fᵢ · (hub velocity relative to the air) <= 0 at random states (still air)."""
+    af, loop = plant
+    p = default_params(af)
+    rng = np.random.default_rng(8)
+    p_off = p.copy()
+    p_off[P["K_d"]] = 0.0
+    m = p[P["mass"]]
+    I = np.array([p[P["Ix"]], p[P["Iy"]], p[P["Iz"]]])
+    for _ in range(100):
+        s = np.concatenate([rng.uniform(-5, 5, 6), rng.uniform(-1, 1, 3), rng.uniform(-3, 3, 3)])
+        w = rng.uniform(200, 900, 6)
+        d_on, d_off = loop.plant_deriv(s, w, np.zeros(3), p), loop.plant_deriv(s, w, np.zeros(3), p_off)
+        # the rotor-drag part of the rate of kinetic energy: m v·Δv̇ + ω_b·I Δω̇_b
+        power = m * s[3:6] @ (d_on[3:6] - d_off[3:6]) + s[9:12] @ (I * (d_on[9:12] - d_off[9:12]))
+        assert power <= 1e-9

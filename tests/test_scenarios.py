@@ -1,6 +1,7 @@
 """The scenario suite of `make verify`: the generated C flown against the truth plant, each
 scenario judged by the thresholds argued in verify/scenarios.toml."""
 
+import re
 import subprocess
 import sys
 
@@ -8,18 +9,25 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from hexagen.verify.fly import fly
+from hexagen.verify.fly import all_results, fly, markdown_table
 from hexagen.verify.scenarios import load_scenarios
 
 SCENARIOS = load_scenarios()
 REQUIRED = {"paper-circle", "flight-circle", "hover", "wind", "mass-plus-20", "mass-minus-20",
             "inertia-plus-30", "inertia-minus-30", "motor-lag-50ms", "attitude-20deg",
-            "motor-constant-minus-10", "noise-delay"}
+            "thrust-coeff-minus-10", "noise-delay", "wind-steady", "wind-gusts", "windup"}
+CASES = [(n, a) for n, sc in SCENARIOS.items() for a in sc.airframes()]
 
 
 @pytest.fixture(scope="module")
-def flights():
-    return {}
+def results():
+    """Every scenario on every airframe it names: what `hexagen scenarios` flies."""
+    return {(r.scenario.name, r.airframe): r for r in all_results()}
+
+
+@pytest.fixture(scope="module")
+def flights(results):
+    return {n: r.flights[0] for (n, a), r in results.items() if a == SCENARIOS[n].airframe}
 
 
 def get(flights, name):
@@ -36,14 +44,69 @@ def test_suite_has_the_required_scenarios():
     assert SCENARIOS["wind"].wind_mean == 5.9 and SCENARIOS["wind"].turbulence_w20 > 0
 
 
-@pytest.mark.parametrize("name", list(SCENARIOS))
-def test_scenario(flights, name):
-    f = get(flights, name)
-    m = f.metrics
-    print(f"{name}: rms xy {m.rms_xy:.4f} m, rms z {m.rms[2]:.4f} m, tilt {m.max_tilt_deg:.2f} deg, "
-          f"saturated {100 * m.saturated_fraction:.2f} %")
-    assert f.trajectory.completed and not m.diverged
-    assert f.passed, f.failures
+@pytest.mark.parametrize(("name", "airframe"), CASES, ids=[f"{n}-{a}" for n, a in CASES])
+def test_scenario(results, name, airframe):
+    r = results[(name, airframe)]
+    for f in r.flights:
+        m = f.metrics
+        print(f"{name} ({airframe}, {f.direction_deg:g} deg, seed {f.seed}): rms xy {m.rms_xy:.4f} m, "
+              f"rms z {m.rms[2]:.4f} m, tilt {m.max_tilt_deg:.2f} deg, saturated {100 * m.saturated_fraction:.2f} %")
+        assert f.trajectory.completed and not m.diverged
+    assert r.passed, r.failures
+
+
+def test_contract_scenarios_as_the_issue_asks():
+    """wind-steady from >= 4 directions, wind-gusts >= 5 seeds judged on the mean, rotor drag on
+    in every wind scenario; the integral airframe flies the plant-error scenarios; windup
+    compares against no anti-windup."""
+    ws, wg, wu = SCENARIOS["wind-steady"], SCENARIOS["wind-gusts"], SCENARIOS["windup"]
+    assert len(set(ws.directions_deg)) >= 4 and ws.wind_mean == 5.9 and ws.turbulence_w20 == 0
+    assert len(set(wg.seeds)) >= 5 and wg.judge == "mean" and wg.turbulence_w20 > 0 and wg.wind_mean == 5.9
+    assert all(sc.rotor_drag for sc in SCENARIOS.values() if sc.wind_mean > 0)
+    for name in ("mass-plus-20", "mass-minus-20", "thrust-coeff-minus-10", "wind-steady", "wind-gusts",
+                 "flight-circle"):
+        assert "s550-integral" in SCENARIOS[name].airframes(), name
+    assert SCENARIOS["windup"].thresholds["overshoot_ratio"] == 0.5 and wu.airframe == "s550-integral"
+    th = {n: SCENARIOS[n].thresholds_for("s550-integral") for n in SCENARIOS}
+    assert th["wind-steady"]["rms_xy"] <= 0.05
+    assert th["mass-plus-20"]["offset_z"] <= 0.002 and th["mass-minus-20"]["offset_z"] <= 0.002
+    assert th["flight-circle"]["no_worse_than"] == "s550"
+
+
+def test_anti_windup_halves_the_overshoot(results):
+    r = results[("windup", "s550-integral")]
+    on, off = r.flights[0].metrics, r.without_anti_windup.metrics
+    print(f"windup: overshoot {on.overshoot:.3f} m, recovery {on.recovery_s:.2f} s with anti-windup; "
+          f"{off.overshoot:.3f} m, {off.recovery_s:.2f} s without")
+    assert off.overshoot > 1.0  # the step really winds a plain integrator up
+    assert on.overshoot <= 0.5 * off.overshoot and on.recovery_s < off.recovery_s
+    # the thrust really sat at its limits for seconds (the controller's clamps: 0 and 6 f_max)
+    tr = r.flights[0].trajectory
+    T = tr.wrench[:, 0]
+    at_limit = np.mean((T >= 6 * 9.0 * (1 - 1e-6)) | (T <= 0.0)) * tr.t[-1]
+    print(f"thrust at a limit for {at_limit:.2f} s")
+    assert at_limit > 1.5
+
+
+def test_integral_removes_the_wind_and_mass_offsets(results):
+    paper = results[("wind-steady", "s550")].summary()["rms_xy_worst"]
+    integ = results[("wind-steady", "s550-integral")].summary()["rms_xy_worst"]
+    assert integ < paper / 20
+    for name in ("mass-plus-20", "mass-minus-20", "thrust-coeff-minus-10"):
+        assert abs(results[(name, "s550-integral")].flights[0].metrics.offset_z) < 0.002
+        assert abs(results[(name, "s550")].flights[0].metrics.offset_z) > 0.01
+
+
+README_TABLE = re.compile(r"<!-- scenarios:begin.*?-->\n(.*?)\n<!-- scenarios:end -->", re.DOTALL)
+
+
+def test_readme_table_is_the_command_output(results):
+    """The README's scenario table is `hexagen scenarios --markdown`, byte for byte."""
+    readme = (ROOT / "README.md").read_text()
+    m = README_TABLE.search(readme)
+    assert m, "README.md has no <!-- scenarios:begin --> ... <!-- scenarios:end --> block"
+    want = markdown_table(list(results.values()))
+    assert m.group(1) == want, "README scenario table is stale: run `hexagen scenarios --markdown`"
 
 
 def test_paper_circle_starts_with_4m_error(flights):
@@ -68,7 +131,7 @@ def test_mass_error_gives_predicted_altitude_offset(flights, designs):
     z = designs["s550"].subsystem("z")
     gain = abs(z.K[0] - z.gamma * z.L[0])
     # a thrust coefficient k' = 0.9 k acts as a mass ratio 1/0.9
-    for name, scale in (("mass-plus-20", 1.2), ("mass-minus-20", 0.8), ("motor-constant-minus-10", 1 / 0.9)):
+    for name, scale in (("mass-plus-20", 1.2), ("mass-minus-20", 0.8), ("thrust-coeff-minus-10", 1 / 0.9)):
         tr = get(flights, name).trajectory
         offset = float(np.mean(tr.s[-500:, 2] - 3.0))
         want = -9.81 * (scale - 1) / gain

@@ -32,11 +32,20 @@ def sympy_truth(af):
     u = R.T * (sp.Matrix(s[3:6]) - wind)
     CdA = [P["CdA_x"], P["CdA_y"], P["CdA_z"]]
     Fd = sp.Matrix([-P["rho"] * CdA[j] * sp.Abs(u[j]) * u[j] / 2 for j in range(3)])
-    acc = R * (sp.Matrix([0, 0, sum(f)]) + Fd) / P["mass"] - sp.Matrix([0, 0, P["g"]])
+    # rotor drag: the hub's air velocity u + ω_b × r projected on the rotor plane (I - ẑẑᵀ)
+    wb = sp.Matrix(s[9:12])
+    Pz = sp.diag(1, 1, 0)
+    Fr = sp.zeros(3, 1)
+    for i, rotor in enumerate(af.rotors):
+        a = sp.rad(sp.Float(rotor.angle_deg, 17))
+        r = sp.Matrix([af.arm_length * sp.cos(a), af.arm_length * sp.sin(a), 0])
+        Fi = -sp.Abs(om[i]) * P["K_d"] * Pz * (u + wb.cross(r))
+        Fr += Fi
+        torque += r.cross(Fi)
+    acc = R * (sp.Matrix([0, 0, sum(f)]) + Fd + Fr) / P["mass"] - sp.Matrix([0, 0, P["g"]])
     W = sp.Matrix([[1, 0, -sp.sin(th)],
                    [0, sp.cos(phi), sp.sin(phi) * sp.cos(th)],
                    [0, -sp.sin(phi), sp.cos(phi) * sp.cos(th)]])
-    wb = sp.Matrix(s[9:12])
     eul_dot = W.inv() * wb
     I = sp.diag(P["Ix"], P["Iy"], P["Iz"])
     wdot = I.inv() * (torque - wb.cross(I * wb) - wb.cross(sp.Matrix([0, 0, P["Jp"] * Omega])))

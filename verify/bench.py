@@ -71,14 +71,6 @@ def main(flights: int = 24) -> int:
     af = load_airframe("s550")
     print(f"design (s550, all four subsystems): {_best(lambda: build_design(af), 3) * 1e3:.1f} ms")
 
-    gen = generated_for("s550")
-    lib = C.CDLL(str(shared_library([BENCH, gen / "hexa_controller.c", gen / "hexa_mixer.c"], [gen],
-                                    "hexa_bench", ("-O2",))))
-    lib.hexa_bench_ns.argtypes = [C.c_int]
-    lib.hexa_bench_ns.restype = C.c_double
-    ns = min(lib.hexa_bench_ns(1_000_000) for _ in range(5))
-    print(f"controller + mixer step on this host (C, -O2, best of 5 x 1e6 calls): {ns:.0f} ns/call")
-
     fly("flight-circle")  # build and warm up
     t_fly = _best(lambda: fly("flight-circle"), 3)
     print(f"closed-loop flight, 69.8 s at 1 kHz plant / 100 Hz controller: {t_fly:.3f} s "
@@ -88,20 +80,28 @@ def main(flights: int = 24) -> int:
         campaign_throughput(flights)
 
     gcc = shutil.which("arm-none-eabi-gcc")
-    if gcc is None:
-        print("Cortex-M4F figures skipped: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
-        return 0
-    with tempfile.TemporaryDirectory() as tmp:
-        for src in ("hexa_controller.c", "hexa_mixer.c", "hexa_px4.c"):
-            obj = Path(tmp) / f"{src}.o"
-            subprocess.run([gcc, *STRICT_FLAGS, *ARM, "-fstack-usage", "-c", str(gen / src),
-                            "-o", str(obj)], check=True, cwd=tmp)
-            size = subprocess.run([gcc.replace("gcc", "size"), str(obj)], capture_output=True, text=True,
-                                  check=True).stdout.splitlines()[1].split()
-            su = (Path(tmp) / f"{src}.su")
-            if not su.exists():
-                su = obj.with_suffix(".su")
-            stack = max(int(line.split("\t")[1]) for line in su.read_text().splitlines())
-            print(f"{src} on Cortex-M4F -Os: text {size[0]} B, data {size[1]} B, bss {size[2]} B; "
-                  f"deepest frame {stack} B")
+    for name in ("s550", "s550-integral"):  # the paper's law, and with integral action
+        gen = generated_for(name)
+        lib = C.CDLL(str(shared_library([BENCH, gen / "hexa_controller.c", gen / "hexa_mixer.c"], [gen],
+                                        "hexa_bench", ("-O2",))))
+        lib.hexa_bench_ns.argtypes = [C.c_int]
+        lib.hexa_bench_ns.restype = C.c_double
+        ns = min(lib.hexa_bench_ns(1_000_000) for _ in range(5))
+        print(f"{name}: controller + mixer step on this host (C, -O2, best of 5 x 1e6 calls): {ns:.0f} ns/call")
+        if gcc is None:
+            print("Cortex-M4F figures skipped: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
+            continue
+        with tempfile.TemporaryDirectory() as tmp:
+            for src in ("hexa_controller.c", "hexa_mixer.c", "hexa_px4.c"):
+                obj = Path(tmp) / f"{src}.o"
+                subprocess.run([gcc, *STRICT_FLAGS, *ARM, "-fstack-usage", "-c", str(gen / src),
+                                "-o", str(obj)], check=True, cwd=tmp)
+                size = subprocess.run([gcc.replace("gcc", "size"), str(obj)], capture_output=True, text=True,
+                                      check=True).stdout.splitlines()[1].split()
+                su = (Path(tmp) / f"{src}.su")
+                if not su.exists():
+                    su = obj.with_suffix(".su")
+                stack = max(int(line.split("\t")[1]) for line in su.read_text().splitlines())
+                print(f"{name}: {src} on Cortex-M4F -Os: text {size[0]} B, data {size[1]} B, bss {size[2]} B; "
+                      f"deepest frame {stack} B")
     return 0

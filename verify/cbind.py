@@ -26,6 +26,10 @@ class Config(C.Structure):
     _fields_ = [("gamma", F * len(SUBSYSTEMS))]
 
 
+class Integrator(C.Structure):
+    _fields_ = [("action", F * 4)]
+
+
 class Wrench(C.Structure):
     _fields_ = [("thrust", F), ("torque", F * 3)]
 
@@ -65,13 +69,18 @@ class Generated:
         lib = shared_library([folder / "hexa_controller.c", folder / "hexa_mixer.c", folder / "hexa_px4.c"], [folder],
                              "hexa_generated", flags)
         self.lib = C.CDLL(str(lib))
-        self.lib.hexa_controller_step.argtypes = [C.POINTER(Config), C.POINTER(State),
-                                                  C.POINTER(Reference), F, C.POINTER(ControllerOutput)]
+        self.lib.hexa_controller_step.argtypes = [C.POINTER(Config), C.POINTER(Integrator), C.POINTER(State),
+                                                  C.POINTER(Reference), F, C.c_uint32,
+                                                  C.POINTER(ControllerOutput)]
         self.lib.hexa_controller_step.restype = C.c_int
         self.lib.hexa_controller_config_init.argtypes = [C.POINTER(Config)]
         self.lib.hexa_controller_config_init.restype = C.c_int
         self.lib.hexa_controller_set_gamma.argtypes = [C.POINTER(Config), C.c_int, F]
         self.lib.hexa_controller_set_gamma.restype = C.c_int
+        self.lib.hexa_integrator_init.argtypes = [C.POINTER(Integrator)]
+        self.lib.hexa_integrator_init.restype = C.c_int
+        self.lib.hexa_integrator_reset.argtypes = [C.POINTER(Integrator), C.POINTER(Config), C.POINTER(F)]
+        self.lib.hexa_integrator_reset.restype = C.c_int
         self.lib.hexa_mixer_step.argtypes = [C.POINTER(Wrench), C.POINTER(MixerOutput)]
         self.lib.hexa_mixer_step.restype = C.c_int
         self.lib.hexa_state_from_px4.argtypes = [C.POINTER(F), C.POINTER(F), F, F, F, C.POINTER(F),
@@ -98,13 +107,21 @@ class Generated:
         assert self.lib.hexa_controller_config_init(C.byref(cfg)) == 0
         return cfg
 
-    def controller(self, cfg: Config, x: np.ndarray, ref: dict, omega_sum: float):
+    def integrator(self) -> Integrator:
+        integ = Integrator()
+        assert self.lib.hexa_integrator_init(C.byref(integ)) == 0
+        return integ
+
+    def controller(self, cfg: Config, x: np.ndarray, ref: dict, omega_sum: float,
+                   integ: Integrator | None = None, mixer_saturation: int = 0):
+        """One step; `integ` is updated in place (a fresh zero integrator when None)."""
         st = State(*[float(v) for v in x])
         rf = Reference((F * 3)(*ref["position"]), (F * 3)(*ref["velocity"]),
                        (F * 3)(*ref["acceleration"]), ref["yaw"], ref["yaw_rate"])
         out = ControllerOutput()
-        status = self.lib.hexa_controller_step(C.byref(cfg), C.byref(st), C.byref(rf),
-                                               float(omega_sum), C.byref(out))
+        integ = self.integrator() if integ is None else integ
+        status = self.lib.hexa_controller_step(C.byref(cfg), C.byref(integ), C.byref(st), C.byref(rf),
+                                               float(omega_sum), int(mixer_saturation), C.byref(out))
         return status, out
 
     def mixer(self, thrust: float, torque) -> tuple[int, MixerOutput]:

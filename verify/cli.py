@@ -25,6 +25,8 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     v.set_defaults(run=_verify)
     sc = sub.add_parser("scenarios", help="fly every scenario, one table (non-zero exit on a failure)")
     sc.add_argument("--generated", help="folder of generated C (default: a fresh generation)")
+    sc.add_argument("--markdown", action="store_true",
+                    help="print the summary table of the README (Markdown) instead of the full table")
     sc.set_defaults(run=_scenarios_cmd)
     f = sub.add_parser("fly", help="fly one scenario and print its metrics",
                        description="Fly one scenario of the truth plant against the generated C.")
@@ -61,19 +63,20 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     campaign_cli.add_commands(sub)
 
 
-def _scenarios(names=None, generated=None) -> int:
-    from hexagen.verify.fly import fly, format_table
-    from hexagen.verify.scenarios import load_scenarios
+def _scenarios(names=None, generated=None, markdown=False) -> int:
+    from hexagen.verify.fly import all_results, format_table, markdown_table
 
-    flights = [fly(n, generated=generated) for n in (names or load_scenarios())]
-    print(format_table(flights))
-    failed = [f.scenario.name for f in flights if not f.passed]
-    print(f"{len(flights) - len(failed)} passed, {len(failed)} failed")
+    results = all_results(names, generated)
+    print(markdown_table(results) if markdown else format_table(results))
+    failed = [f"{r.scenario.name} ({r.airframe})" for r in results if not r.passed]
+    if not markdown:
+        tail = f": {', '.join(failed)}" if failed else ""
+        print(f"{len(results) - len(failed)} passed, {len(failed)} failed{tail}")
     return 1 if failed else 0
 
 
 def _scenarios_cmd(args) -> int:
-    return _scenarios(generated=args.generated)
+    return _scenarios(generated=args.generated, markdown=args.markdown)
 
 
 def _verify(args) -> int:
@@ -93,7 +96,7 @@ def _verify(args) -> int:
 
 def _fly(args) -> int:
     from hexagen.model.airframe import AirframeError
-    from hexagen.verify.fly import fly, format_table
+    from hexagen.verify.fly import format_table, run_scenario
     from hexagen.verify.scenarios import load_scenarios
 
     if args.campaign:
@@ -108,7 +111,7 @@ def _fly(args) -> int:
         print(f"error: unknown scenario {args.scenario!r}; known: {', '.join(known)}", file=sys.stderr)
         return 2
     try:
-        flight = fly(args.scenario, airframe=args.airframe, generated=args.generated)
+        flight = run_scenario(args.scenario, airframe=args.airframe, generated=args.generated)
     except (AirframeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -116,7 +119,7 @@ def _fly(args) -> int:
     if args.plot:
         from hexagen.verify.plots import plot_flight
 
-        for path in plot_flight(flight, args.plot):
+        for path in plot_flight(flight.flights[0], args.plot):
             print(f"wrote {path}")
     return 0 if flight.passed else 1
 

@@ -7,6 +7,8 @@ import json
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from hexagen.codegen.design import build_design
 from hexagen.codegen.render import render, write_tree
 from hexagen.model.airframe import load_airframe
@@ -16,24 +18,21 @@ from hexagen.verify.build import CACHE
 from hexagen.verify.loop import ClosedLoop, Trajectory
 
 
-@dataclass
-class Flight:
-    scenario: S.Scenario
-    airframe: str
-    trajectory: Trajectory
-    metrics: M.Metrics
-    failures: list[str]
-
-    @property
-    def passed(self) -> bool:
-        return not self.failures
-
-
 def generated_for(airframe_path: str, generated: str | Path | None = None) -> Path:
     """The folder of generated C for this airframe: `generated` if given (it must have been
     generated from this very file), else a fresh generation in the build cache, keyed by its
     content (the tests check that the committed generated/ is byte for byte such a generation)."""
     af = load_airframe(airframe_path)
+    key = (airframe_path, af.sha256, str(generated))
+    if key not in _GENERATED:
+        _GENERATED[key] = _generated_for(af, airframe_path, generated)
+    return _GENERATED[key]
+
+
+_GENERATED: dict[tuple[str, str, str], Path] = {}
+
+
+def _generated_for(af, airframe_path: str, generated: str | Path | None) -> Path:
     if generated:
         meta = Path(generated) / "design.json"
         if not meta.exists():
@@ -49,44 +48,255 @@ def generated_for(airframe_path: str, generated: str | Path | None = None) -> Pa
     return folder
 
 
-_LOOPS: dict[tuple[str, str, str | None], ClosedLoop] = {}
+_LOOPS: dict[tuple[str, str, str | None, bool], ClosedLoop] = {}
 
 
-def closed_loop(airframe_path: str, generated: str | Path | None = None) -> ClosedLoop:
+def closed_loop(airframe_path: str, generated: str | Path | None = None, anti_windup: bool = True) -> ClosedLoop:
     """The compiled loop of this airframe, built once per process and airframe content (the
-    design and rendering behind `generated_for` cost far more than a flight)."""
+    design and rendering behind `generated_for` cost far more than a flight); `anti_windup`
+    False builds the same C with -DHEXA_ANTI_WINDUP=0 (a plain integrator, for the windup
+    scenario's comparison)."""
     af = load_airframe(airframe_path)
-    key = (airframe_path, af.sha256, None if generated is None else str(generated))
+    key = (airframe_path, af.sha256, None if generated is None else str(generated), anti_windup)
     if key not in _LOOPS:
-        _LOOPS[key] = ClosedLoop(af, generated_for(airframe_path, generated))
+        _LOOPS[key] = ClosedLoop(af, generated_for(airframe_path, generated), anti_windup=anti_windup)
     return _LOOPS[key]
 
 
-def fly(scenario: S.Scenario | str, airframe: str | None = None,
-        generated: str | Path | None = None) -> Flight:
+@dataclass
+class Flight:
+    scenario: S.Scenario
+    airframe: str
+    trajectory: Trajectory
+    metrics: M.Metrics
+    failures: list[str]
+    direction_deg: float = 0.0
+    seed: int = 1
+    anti_windup: bool = True
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures
+
+
+def fly(scenario: S.Scenario | str, airframe: str | None = None, generated: str | Path | None = None,
+        direction_deg: float | None = None, seed: int | None = None, anti_windup: bool = True) -> Flight:
+    """One flight of a scenario (its first wind direction and seed unless given), judged by the
+    thresholds for that airframe."""
     sc = S.load_scenarios()[scenario] if isinstance(scenario, str) else scenario
     af_path = airframe or sc.airframe
-    loop = closed_loop(af_path, generated)
+    d0, s0_ = sc.runs()[0]
+    direction_deg = d0 if direction_deg is None else direction_deg
+    seed = s0_ if seed is None else seed
+    loop = closed_loop(af_path, generated, anti_windup)
     af = loop.af
     p = S.plant_params(af, sc)
     ref = S.reference(sc, af.h)
     s0, w0 = S.initial_state(af, sc, p)
-    traj = loop.fly(p, s0, w0, ref, S.wind(sc, ref.shape[0], af.h), S.noise(sc, ref.shape[0]), sc.delay)
-    m = M.compute(traj, sc.settle_time)
-    return Flight(sc, af_path, traj, m, M.judge(m, sc.thresholds, sc.report_only))
+    wind = S.wind(sc, ref.shape[0], af.h, direction_deg, seed)
+    traj = loop.fly(p, s0, w0, ref, wind, S.noise(sc, ref.shape[0]), sc.delay)
+    m = M.compute(traj, sc.settle_time, sc.step, sc.step_time)
+    th = sc.thresholds_for(af_path)
+    return Flight(sc, af_path, traj, m, M.judge(m, th, sc.report_only_for(af_path)), direction_deg, seed,
+                  anti_windup)
 
 
-def format_table(flights: list[Flight]) -> str:
-    head = (f"{'scenario':<18} {'airframe':<14} {'rms x':>7} {'rms y':>7} {'rms z':>7} {'max x':>7} "
+@dataclass
+class Result:
+    """A scenario on one airframe: every flight it asks for, and the verdict."""
+
+    scenario: S.Scenario
+    airframe: str
+    flights: list[Flight]
+    failures: list[str]
+    without_anti_windup: Flight | None = None  # windup scenarios: the same flight, plain integrator
+    reference_rms_xy: float | None = None  # no_worse_than: the other airframe's rms_xy
+
+    @property
+    def passed(self) -> bool:
+        return not self.failures
+
+    def summary(self) -> dict:
+        """Mean and worst of the flights' rms_xy, rms_z, max tilt."""
+        ms = [f.metrics for f in self.flights]
+        xy = [m.rms_xy for m in ms]
+        z = [m.rms[2] for m in ms]
+        return {"rms_xy_mean": float(np.mean(xy)), "rms_xy_worst": float(np.max(xy)),
+                "rms_z_mean": float(np.mean(z)), "rms_z_worst": float(np.max(z)),
+                "tilt_worst": float(max(m.max_tilt_deg for m in ms))}
+
+
+def run_scenario(scenario: S.Scenario | str, airframe: str | None = None,
+                 generated: str | Path | None = None) -> Result:
+    """Fly a scenario on one airframe (every wind direction and seed it names) and judge it:
+    judge = "every": each flight by the thresholds; "mean": the mean rms_xy and rms_z over the
+    flights (each must still stay bounded). Windup scenarios (overshoot_ratio) fly the same
+    step without anti-windup; no_worse_than flies the named airframe for comparison."""
+    sc = S.load_scenarios()[scenario] if isinstance(scenario, str) else scenario
+    af_path = airframe or sc.airframe
+    th = sc.thresholds_for(af_path)
+    flights = [fly(sc, af_path, generated, d, s) for d, s in sc.runs()]
+    multi = len(flights) > 1
+    fails = []
+    if sc.judge == "every" or not multi:
+        for f in flights:
+            tag = f"{f.direction_deg:g} deg: " if len(sc.directions_deg) > 1 else (
+                f"seed {f.seed}: " if len(sc.seeds) > 1 else "")
+            fails += [tag + x for x in f.failures]
+    else:
+        for f in flights:
+            fails += [f"seed {f.seed}: {x}" for x in M.judge(f.metrics, th, True)]  # bounded
+        res = Result(sc, af_path, flights, [])
+        sm = res.summary()
+        if not sc.report_only_for(af_path):
+            if sm["rms_xy_mean"] >= th["rms_xy"]:
+                fails.append(f"mean rms_xy {sm['rms_xy_mean']:.4f} m >= {th['rms_xy']} m")
+            if sm["rms_z_mean"] >= th["rms_z"]:
+                fails.append(f"mean rms_z {sm['rms_z_mean']:.4f} m >= {th['rms_z']} m")
+            if sm["tilt_worst"] >= th["tilt_deg"]:
+                fails.append(f"tilt {sm['tilt_worst']:.1f} deg >= {th['tilt_deg']} deg")
+    result = Result(sc, af_path, flights, fails)
+    if "overshoot_ratio" in th:
+        plain = fly(sc, af_path, generated, anti_windup=False)
+        result.without_anti_windup = plain
+        on, off = flights[0].metrics.overshoot, plain.metrics.overshoot
+        if not on <= th["overshoot_ratio"] * off:
+            fails.append(f"overshoot {on:.3f} m with anti-windup > {th['overshoot_ratio']} x {off:.3f} m without")
+        rec_on, rec_off = flights[0].metrics.recovery_s, plain.metrics.recovery_s
+        if not rec_on <= rec_off:
+            fails.append(f"recovery {rec_on:.2f} s with anti-windup > {rec_off:.2f} s without")
+    if "no_worse_than" in th:
+        other = run_scenario(sc, th["no_worse_than"])
+        result.reference_rms_xy = other.summary()["rms_xy_worst"]
+        mine = result.summary()["rms_xy_worst"]
+        if mine > result.reference_rms_xy:
+            fails.append(f"rms_xy {mine:.4f} m worse than {th['no_worse_than']}'s {result.reference_rms_xy:.4f} m")
+    return result
+
+
+def _row(name: str, airframe: str, m: M.Metrics, verdict: str) -> str:
+    return (f"{name:<24} {Path(airframe).stem:<14} {m.rms[0]:7.4f} {m.rms[1]:7.4f} {m.rms[2]:7.4f} "
+            f"{m.max_abs[0]:7.4f} {m.max_abs[1]:7.4f} {m.max_abs[2]:7.4f} {m.rms_xy:7.4f} "
+            f"{m.max_tilt_deg:6.2f} {100 * m.saturated_fraction:6.2f}  {verdict}")
+
+
+def _verdict(passed: bool, failures: list[str], report_only: bool) -> str:
+    verdict = "PASS" if passed else "FAIL: " + "; ".join(failures)
+    if passed and report_only:
+        verdict = "PASS (bounded; tracking reported as measured)"
+    return verdict
+
+
+def flight_rows(r: Result) -> list[str]:
+    sc = r.scenario
+    rows = []
+    for f in r.flights:
+        name = sc.name
+        if len(sc.directions_deg) > 1:
+            name += f" {f.direction_deg:g}deg"
+        elif len(sc.seeds) > 1:
+            name += f" seed {f.seed}"
+        rows.append(_row(name, r.airframe, f.metrics, ""))
+    if r.without_anti_windup is not None:
+        rows.append(_row(sc.name + " no-aw", r.airframe, r.without_anti_windup.metrics, ""))
+    return rows
+
+
+def format_table(results: list) -> str:
+    """One row per flight; a scenario's verdict on its last row (mean and worst for several)."""
+    head = (f"{'scenario':<24} {'airframe':<14} {'rms x':>7} {'rms y':>7} {'rms z':>7} {'max x':>7} "
             f"{'max y':>7} {'max z':>7} {'rms xy':>7} {'tilt':>6} {'sat %':>6}  result")
     lines = [head, "-" * len(head)]
-    for f in flights:
-        m = f.metrics
-        verdict = ("PASS" if f.passed else "FAIL: " + "; ".join(f.failures))
-        if f.passed and f.scenario.report_only:
-            verdict = "PASS (bounded; tracking reported as measured)"
-        lines.append(f"{f.scenario.name:<18} {Path(f.airframe).stem:<14} {m.rms[0]:7.4f} {m.rms[1]:7.4f} "
-                     f"{m.rms[2]:7.4f} {m.max_abs[0]:7.4f} {m.max_abs[1]:7.4f} {m.max_abs[2]:7.4f} "
-                     f"{m.rms_xy:7.4f} {m.max_tilt_deg:6.2f} {100 * m.saturated_fraction:6.2f}  {verdict}")
+    for r in results:
+        if isinstance(r, Flight):
+            r = Result(r.scenario, r.airframe, [r], r.failures)
+        rows = flight_rows(r)
+        extra = []
+        if len(r.flights) > 1:
+            sm = r.summary()
+            extra.append(f"rms xy mean {sm['rms_xy_mean']:.4f} worst {sm['rms_xy_worst']:.4f}")
+        if r.without_anti_windup is not None:
+            extra.append(f"overshoot {r.flights[0].metrics.overshoot:.3f} m (recovery "
+                         f"{r.flights[0].metrics.recovery_s:.2f} s) vs {r.without_anti_windup.metrics.overshoot:.3f} m "
+                         f"({r.without_anti_windup.metrics.recovery_s:.2f} s) without anti-windup")
+        if "offset_z" in r.scenario.thresholds_for(r.airframe):
+            extra.append(f"offset z {1000 * r.flights[0].metrics.offset_z:.2f} mm")
+        if r.reference_rms_xy is not None:
+            extra.append(f"{r.scenario.thresholds_for(r.airframe)['no_worse_than']} {r.reference_rms_xy:.4f}")
+        rows[-1] += ("; ".join(extra) + "  " if extra else "") + _verdict(
+            r.passed, r.failures, r.scenario.report_only_for(r.airframe))
+        lines += rows
     lines.append("errors in m after each scenario's settle time; tilt in deg over the whole flight")
+    return "\n".join(lines)
+
+
+def _matches(generated: str | Path | None, airframe: str) -> bool:
+    if not generated:
+        return False
+    meta = Path(generated) / "design.json"
+    return meta.exists() and json.loads(meta.read_text())["airframe"]["sha256"] == load_airframe(airframe).sha256
+
+
+def all_results(names=None, generated: str | Path | None = None) -> list[Result]:
+    """Every scenario (or those named) on each of its airframes. `generated` flies for the
+    airframe it was generated from; the others get a fresh generation."""
+    scenarios = S.load_scenarios()
+    out = []
+    for name in names or scenarios:
+        sc = scenarios[name]
+        for af in sc.airframes():
+            out.append(run_scenario(sc, af, generated if _matches(generated, af) else None))
+    return out
+
+
+def _cm(x: float) -> str:
+    return f"{100 * x:.2f} cm"
+
+
+def _threshold_text(r: Result) -> str:
+    th = r.scenario.thresholds_for(r.airframe)
+    if r.scenario.report_only_for(r.airframe):
+        return "bounded (reported)"
+    parts = [f"{100 * th['rms_xy']:g} cm", f"{100 * th['rms_z']:g} cm", f"{th['tilt_deg']:g}°"]
+    if "offset_z" in th:
+        parts.append(f"offset {1000 * th['offset_z']:g} mm")
+    if "overshoot_ratio" in th:
+        parts.append(f"overshoot ≤ {th['overshoot_ratio']:g} × and recovery ≤ without anti-windup")
+    if "no_worse_than" in th:
+        parts.append(f"≤ {th['no_worse_than']}")
+    if r.scenario.judge == "mean" and len(r.flights) > 1:
+        parts[0] = "mean " + parts[0]
+    return ", ".join(parts)
+
+
+def markdown_table(results: list[Result]) -> str:
+    """The README's scenario table (`hexagen scenarios --markdown`): one row per scenario and
+    airframe; several flights give mean / worst; windup gives the overshoot with and without
+    anti-windup."""
+    lines = ["| scenario | airframe | rms xy | rms z | max tilt | other | threshold | result |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        sm = r.summary()
+        if len(r.flights) > 1:
+            xy = f"{_cm(sm['rms_xy_mean'])} mean, {_cm(sm['rms_xy_worst'])} worst"
+            z = _cm(sm["rms_z_worst"])
+        else:
+            xy, z = _cm(r.flights[0].metrics.rms_xy), _cm(r.flights[0].metrics.rms[2])
+        m = r.flights[0].metrics
+        other = []
+        th = r.scenario.thresholds_for(r.airframe)
+        if "offset_z" in th:
+            other.append(f"offset z {1000 * m.offset_z:.2f} mm")
+        if r.without_anti_windup is not None:
+            off = r.without_anti_windup.metrics
+            other.append(f"overshoot {m.overshoot:.2f} m, recovery {m.recovery_s:.1f} s "
+                         f"(no anti-windup: {off.overshoot:.2f} m, {off.recovery_s:.1f} s)")
+        if r.reference_rms_xy is not None:
+            other.append(f"{th['no_worse_than']}: {_cm(r.reference_rms_xy)}")
+        if len(r.scenario.directions_deg) > 1:
+            other.append(f"{len(r.flights)} directions")
+        elif len(r.scenario.seeds) > 1:
+            other.append(f"{len(r.flights)} seeds")
+        lines.append(f"| `{r.scenario.name}` | `{Path(r.airframe).stem}` | {xy} | {z} | {sm['tilt_worst']:.1f}° | "
+                     f"{'; '.join(other)} | {_threshold_text(r)} | {'pass' if r.passed else 'FAIL'} |")
     return "\n".join(lines)

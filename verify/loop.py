@@ -39,6 +39,7 @@ class Trajectory:
     rotor_speed: np.ndarray  # (n, 6) plant rotor speeds at the end of each period
     status: np.ndarray  # (n, 2) controller, mixer status
     saturation: np.ndarray  # (n,) mixer flags
+    integral: np.ndarray  # (n, 4) integral action after each step, z, ψ, θ, φ (0 without)
     completed: bool  # False when the plant state became non-finite
     thrust_min: float
     thrust_max: float
@@ -61,16 +62,17 @@ def plant_source_dir(af: Airframe) -> Path:
 class ClosedLoop:
     """The exact C of `generated_dir` flying the truth plant of airframe `af`."""
 
-    def __init__(self, af: Airframe, generated_dir: str | Path):
+    def __init__(self, af: Airframe, generated_dir: str | Path, anti_windup: bool = True):
         self.af = af
         gen = Path(generated_dir)
         plant = plant_source_dir(af)
+        flags = ("-O2",) if anti_windup else ("-O2", "-DHEXA_ANTI_WINDUP=0")
         lib = shared_library([DRIVER, plant / "hexa_plant.c", gen / "hexa_controller.c",
-                              gen / "hexa_mixer.c"], [gen, plant], "hexa_loop", ("-O2",))
+                              gen / "hexa_mixer.c"], [gen, plant], "hexa_loop", flags)
         self.lib = C.CDLL(str(lib))
         d, f, i, u = C.POINTER(C.c_double), C.POINTER(C.c_float), C.POINTER(C.c_int), C.POINTER(C.c_uint32)
         self.lib.hexa_loop_run.argtypes = [C.c_int, C.c_int, d, d, d, f, d, f, C.c_int, f, i,
-                                           C.c_double, C.c_double, d, f, f, f, f, f, d, i, u]
+                                           C.c_double, C.c_double, d, f, f, f, f, f, d, i, u, f]
         self.lib.hexa_loop_run.restype = C.c_int
         self.lib.hexa_plant_step_once.argtypes = [d] * 7
         self.lib.hexa_plant_deriv_once.argtypes = [d] * 5
@@ -114,7 +116,8 @@ class ClosedLoop:
                    wrench=np.zeros((n, 4), np.float32), rotor_thrust=np.zeros((n, 6), np.float32),
                    command=np.zeros((n, 6), np.float32), virtual_input=np.zeros((n, 4), np.float32),
                    rotor_speed=np.zeros((n, 6)),
-                   status=np.zeros((n, 2), np.int32), saturation=np.zeros(n, np.uint32))
+                   status=np.zeros((n, 2), np.int32), saturation=np.zeros(n, np.uint32),
+                   integral=np.zeros((n, 4), np.float32))
         channels = np.array([r.channel for r in af.rotors], dtype=np.int32)
         p = np.ascontiguousarray(p, dtype=float)
         # The ESC maps a command to a rotor speed; full command is the motor's top speed, a
@@ -131,7 +134,7 @@ class ClosedLoop:
             _ptr(out["rotor_thrust"], C.c_float), _ptr(out["command"], C.c_float),
             _ptr(out["virtual_input"], C.c_float),
             _ptr(out["rotor_speed"], C.c_double), _ptr(out["status"], C.c_int),
-            _ptr(out["saturation"], C.c_uint32))
+            _ptr(out["saturation"], C.c_uint32), _ptr(out["integral"], C.c_float))
         if done < 0:
             raise RuntimeError("closed-loop driver failed to allocate its work arrays")
         cut = {k: (v[: done + 1] if k == "s" else v[:done]) for k, v in out.items()}

@@ -10,6 +10,9 @@ from hexagen.verify.loop import Trajectory
 
 DIVERGENCE_ERROR_M = 50.0
 DIVERGENCE_TILT_DEG = 90.0
+OFFSET_WINDOW_S = 10.0
+RECOVERY_BAND = 0.05
+"""Fraction of the step size within which a step counts as recovered."""
 
 
 @dataclass(frozen=True)
@@ -20,6 +23,9 @@ class Metrics:
     max_tilt_deg: float  # whole flight
     saturated_fraction: float  # controller periods with any rotor at a thrust limit
     diverged: bool
+    offset_z: float = 0.0  # m, mean altitude error over the last OFFSET_WINDOW_S of the flight
+    overshoot: float = 0.0  # m, step trajectories: largest travel beyond the target along the step
+    recovery_s: float = 0.0  # s, step trajectories: from the step until the error stays < RECOVERY_BAND
 
     def as_row(self) -> dict:
         return {"rms_x": self.rms[0], "rms_y": self.rms[1], "rms_z": self.rms[2],
@@ -33,7 +39,23 @@ def tilt_deg(s: np.ndarray) -> np.ndarray:
     return np.degrees(np.arccos(np.clip(np.cos(s[:, 6]) * np.cos(s[:, 7]), -1, 1)))
 
 
-def compute(traj: Trajectory, settle_time: float) -> Metrics:
+def step_response(traj: Trajectory, step, step_time: float) -> tuple[float, float]:
+    """(overshoot m, recovery time s) of a position step: the error projected on the step
+    direction, after the step."""
+    step = np.asarray(step, dtype=float)
+    size = float(np.linalg.norm(step))
+    if size == 0:
+        return 0.0, 0.0
+    after = traj.t >= step_time
+    err = (traj.s[:-1, 0:3] - traj.ref[:, 0:3])[after] @ (step / size)
+    overshoot = max(float(np.max(err)), 0.0)
+    outside = np.nonzero(np.abs(err) > RECOVERY_BAND * size)[0]
+    t_after = traj.t[after]
+    recovery = float(t_after[outside[-1]] - step_time + (t_after[1] - t_after[0])) if outside.size else 0.0
+    return overshoot, recovery
+
+
+def compute(traj: Trajectory, settle_time: float, step=(), step_time: float = 0.0) -> Metrics:
     pos = traj.s[:-1, 0:3]  # state at the start of each period, when ref[k] applies
     err = pos - traj.ref[:, 0:3]
     after = traj.t >= settle_time
@@ -46,7 +68,10 @@ def compute(traj: Trajectory, settle_time: float) -> Metrics:
     finite = np.all(np.isfinite(traj.s))
     diverged = (not traj.completed or not finite or np.nanmax(np.abs(err)) > DIVERGENCE_ERROR_M
                 or np.nanmax(tilt) > DIVERGENCE_TILT_DEG)
-    return Metrics(rms=tuple(float(v) for v in rms),
+    last = traj.t >= traj.t[-1] - OFFSET_WINDOW_S
+    overshoot, recovery = step_response(traj, step, step_time) if len(step) else (0.0, 0.0)
+    return Metrics(offset_z=float(np.mean(err[last, 2])), overshoot=overshoot, recovery_s=recovery,
+                   rms=tuple(float(v) for v in rms),
                    max_abs=tuple(float(v) for v in np.max(np.abs(e), axis=0)),
                    rms_xy=float(np.sqrt(np.mean(np.sum(e[:, :2] ** 2, axis=1)))),
                    max_tilt_deg=float(np.nanmax(tilt)), saturated_fraction=float(np.mean(sat)),
@@ -68,4 +93,6 @@ def judge(m: Metrics, thresholds: dict, report_only: bool) -> list[str]:
         fails.append(f"rms_z {m.rms[2]:.4f} m >= {thresholds['rms_z']} m")
     if m.max_tilt_deg >= thresholds["tilt_deg"]:
         fails.append(f"tilt {m.max_tilt_deg:.1f} deg >= {thresholds['tilt_deg']} deg")
+    if "offset_z" in thresholds and abs(m.offset_z) >= thresholds["offset_z"]:
+        fails.append(f"offset_z {1000 * m.offset_z:.2f} mm, |.| >= {1000 * thresholds['offset_z']:g} mm")
     return fails

@@ -1,9 +1,10 @@
 """Float64 NumPy reference of the generated control law, written from the `Design` numbers.
 
-It re-implements, independently of the templates, what DESIGN.md and the headers specify:
-the four subsystem laws u = (K - γL) e with heading-frame horizontal errors, the feedback
-linearisation with its tilt and thrust limits, and the mixer with PX4-priority
-desaturation and the THR_MDL_FAC thrust curve. Alongside each value it propagates a
+It re-implements, independently of the templates, what the headers specify: the four
+subsystem laws u = (K - γL) e (+ the integral action) with heading-frame horizontal errors,
+the feedback linearisation with its tilt and thrust limits, the integrator update with its
+conditional integration and limit, and the mixer with PX4-priority desaturation, its
+directional saturation flags and the THR_MDL_FAC thrust curve. Alongside each value it propagates a
 magnitude `scale` (the same expression with every term replaced by its absolute value),
 which bounds float32 rounding in the C (Higham's running error analysis).
 """
@@ -21,8 +22,25 @@ def _wrap(a):
     return a - 2 * math.pi * math.floor((a + math.pi) / (2 * math.pi))
 
 
+SAT = {"thrust_high": 0x8, "thrust_low": 0x10, "roll_pos": 0x20, "roll_neg": 0x40, "pitch_pos": 0x80,
+       "pitch_neg": 0x100, "yaw_pos": 0x200, "yaw_neg": 0x400}
+"""The directional saturation flags (hexa_common.h)."""
+
+AXIS = {"phi": ("roll", 0), "theta": ("pitch", 1), "psi": ("yaw", 2)}
+
+
 def controller(d: dict, gamma, x, ref: dict, omega_sum: float):
-    """(wrench [T, τx, τy, τz], virtual inputs (z, ψ, θ, φ), scale of the wrench) in float64."""
+    """(wrench [T, τx, τy, τz], virtual inputs (z, ψ, θ, φ), scale of the wrench) in float64,
+    with a zero integrator."""
+    r = step(d, gamma, x, ref, omega_sum, np.zeros(4), 0)
+    return r["wrench"], r["u"], r["scale"]
+
+
+def step(d: dict, gamma, x, ref: dict, omega_sum: float, action, mixer_saturation: int) -> dict:
+    """One controller step with integrator `action` (z, ψ, θ, φ): wrench, u, scale, the new
+    action, its scale, and `margin`: per subsystem the smallest distance (relative to its
+    scale) of a quantity whose sign decides the anti-windup branch; a float32 result may take
+    the other branch only where that margin is within rounding."""
     g, m = d["gravity"], d["mass"]
     Ix, Iy, Iz = d["inertia"]
     Jp = d["rotor_inertia"]
@@ -46,18 +64,23 @@ def controller(d: dict, gamma, x, ref: dict, omega_sum: float):
         abs(PH) + (abs(ax_w) + abs(ay_w)) / g, abs(PHD),
         abs(PS) + abs(ref["yaw"]) + 2 * math.pi, abs(PSD) + abs(ref["yaw_rate"]),
     ])
-    u, su = {}, {}
-    for name in SUBSYSTEM_ORDER:
+    u, su, gms = {}, {}, {}
+    for j, name in enumerate(SUBSYSTEM_ORDER):
         sub = next(q for q in d["subsystems"] if q["name"] == name)
-        gm = float(gamma[SUBSYSTEM_ORDER.index(name)])
+        gm = float(gamma[j])
         gm = 0.0 if not gm > 0 else min(gm, sub["gamma_limit"])
+        gms[name] = gm
         idx = sub["states"]
-        K, L = np.array(sub["K"]), np.array(sub["L"])
-        u[name] = float(K @ e[idx] - gm * (L @ e[idx]))
-        su[name] = float(np.abs(K) @ se[idx] + gm * (np.abs(L) @ se[idx]))
+        n = len(idx)
+        K, L = np.array(sub["K"][:n]), np.array(sub["L"][:n])  # the plant part of [e; ξ]
+        a = float(action[j]) if sub["integral"] else 0.0
+        u[name] = float(K @ e[idx] - gm * (L @ e[idx])) + a
+        su[name] = float(np.abs(K) @ se[idx] + gm * (np.abs(L) @ se[idx])) + abs(a)
     v = u["z"] + az
-    tilt = min(max(math.cos(PH) * math.cos(TH), math.cos(d["max_tilt_rad"])), 1.0)
-    T = min(max(m * (v + g) / tilt, 6 * d["rotor_thrust_min_n"]), 6 * d["rotor_thrust_max_n"])
+    c = math.cos(PH) * math.cos(TH)
+    tilt = min(max(c, math.cos(d["max_tilt_rad"])), 1.0)
+    T_raw = m * (v + g) / tilt
+    T = min(max(T_raw, 6 * d["rotor_thrust_min_n"]), 6 * d["rotor_thrust_max_n"])
     sT = m * (su["z"] + abs(az) + g) / tilt
     tau = np.array([Ix * u["phi"] - (Iy - Iz) * THD * PSD + Jp * THD * omega_sum,
                     Iy * u["theta"] - (Iz - Ix) * PHD * PSD - Jp * PHD * omega_sum,
@@ -66,9 +89,50 @@ def controller(d: dict, gamma, x, ref: dict, omega_sum: float):
                      Iy * su["theta"] + abs(Iz - Ix) * abs(PHD * PSD) + Jp * abs(PHD * omega_sum),
                      Iz * su["psi"] + abs(Ix - Iy) * abs(PHD * THD)])
     lim = np.array(d["torque_limit_nm"])
+    tau_raw = tau
     tau = np.clip(tau, -lim, lim)
     wrench = np.array([T, *tau])
-    return wrench, np.array([u[n] for n in SUBSYSTEM_ORDER]), np.array([sT, *stau])
+    # integral action: delta = (K_i - γ L_i)(a·e + b u), held back toward a saturated output
+    new, snew, margin = np.array(action, dtype=float), np.zeros(4), np.full(4, np.inf)
+    for j, name in enumerate(SUBSYSTEM_ORDER):
+        sub = next(q for q in d["subsystems"] if q["name"] == name)
+        it = sub["integral"]
+        if not it:
+            continue
+        idx, n, gm = sub["states"], len(sub["states"]), gms[name]
+        gain = sub["K"][n] - gm * sub["L"][n]
+        upd = np.array(it["update_state"])
+        delta = gain * (float(upd @ e[idx]) + it["update_input"] * u[name])
+        sdelta = abs(gain) * (float(np.abs(upd) @ se[idx]) + abs(it["update_input"]) * su[name])
+        if name == "z":
+            pos = [(T_raw - 6 * d["rotor_thrust_max_n"], sT), (math.cos(d["max_tilt_rad"]) - c, 1.0)]
+            neg = [(6 * d["rotor_thrust_min_n"] - T_raw, sT)]
+            pos_sat = T_raw > 6 * d["rotor_thrust_max_n"] or c < math.cos(d["max_tilt_rad"]) or \
+                bool(mixer_saturation & SAT["thrust_high"])
+            neg_sat = T_raw < 6 * d["rotor_thrust_min_n"] or bool(mixer_saturation & SAT["thrust_low"])
+        else:
+            ax, i = AXIS[name]
+            pos = [(tau_raw[i] - lim[i], stau[i])]
+            neg = [(-lim[i] - tau_raw[i], stau[i])]
+            pos_sat = tau_raw[i] > lim[i] or bool(mixer_saturation & SAT[f"{ax}_pos"])
+            neg_sat = tau_raw[i] < -lim[i] or bool(mixer_saturation & SAT[f"{ax}_neg"])
+        limit = it["limit_fraction"] * it["authority"]
+        if it["tilt_state"] is not None:
+            t_ = it["tilt_state"]
+            limit *= abs(sub["K"][t_] - gm * sub["L"][t_])
+        a0 = float(action[j])
+        if (delta > 0 and pos_sat) or (delta < 0 and neg_sat):
+            nxt = a0
+        else:
+            nxt = min(max(a0 + delta, min(-limit, a0)), max(limit, a0))
+        new[j] = nxt
+        snew[j] = abs(a0) + sdelta + limit
+        rel = [abs(delta) / max(sdelta, 1e-300)]
+        rel += [abs(q) / max(sc, 1e-300) for q, sc in pos + neg]
+        rel += [abs(abs(a0 + delta) - limit) / max(snew[j], 1e-300)]
+        margin[j] = min(rel)
+    return {"wrench": wrench, "u": np.array([u[n] for n in SUBSYSTEM_ORDER]), "scale": np.array([sT, *stau]),
+            "action": new, "action_scale": snew, "margin": margin}
 
 
 def _interval(d, rp, s):
@@ -104,9 +168,12 @@ def mixer(d: dict, wrench):
         s = a
         lo, hi = _interval(d, rp, s)
         flags |= 1
+    if flags & 1:
+        flags |= SAT["roll_pos"] if tx > 0 else SAT["roll_neg"] if tx < 0 else 0
+        flags |= SAT["pitch_pos"] if ty > 0 else SAT["pitch_neg"] if ty < 0 else 0
     t = min(max(T, lo), hi)
     if t != T:
-        flags |= 2
+        flags |= 2 | (SAT["thrust_low"] if lo > T else SAT["thrust_high"])
     f = t * Mp[:, 0] + s * rp
     room = [1.0]
     for fi, yi in zip(f, yaw, strict=True):
@@ -116,7 +183,7 @@ def mixer(d: dict, wrench):
             room.append((d["rotor_thrust_min_n"] - fi) / yi)
     y = max(min(room), 0.0)
     if y < 1:
-        flags |= 4
+        flags |= 4 | (SAT["yaw_pos"] if tz > 0 else SAT["yaw_neg"])
     f = np.clip(f + y * yaw, d["rotor_thrust_min_n"], d["rotor_thrust_max_n"])
     omega = np.sqrt(f / d["thrust_coefficient"])
     cmd_rotor = thrust_curve_inverse(f / d["rotor_thrust_max_n"], d["thrust_model_factor"])

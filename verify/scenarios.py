@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import math
 import tomllib
 from dataclasses import dataclass, field
@@ -19,7 +20,13 @@ SCENARIO_FILE = resource("verify", "scenarios.toml")
 _KEYS = {"airframe", "description", "trajectory", "radius", "angular_rate", "altitude", "duration",
          "settle_time", "feedforward", "initial_attitude_deg", "wind_mean", "wind_direction_deg",
          "turbulence_w20", "noise_std", "delay", "seed", "report_only", "plant", "absolute",
-         "thresholds"}
+         "thresholds", "directions_deg", "seeds", "step", "step_time", "variants", "judge", "rotor_drag"}
+THRESHOLD_KEYS = {"rms_xy", "rms_z", "tilt_deg", "offset_z", "overshoot_ratio", "no_worse_than"}
+"""rms_xy, rms_z, tilt_deg always; offset_z (|mean z error| over the last 10 s),
+overshoot_ratio (windup: overshoot with / without anti-windup), no_worse_than (an airframe
+whose rms_xy in the same scenario this one must not exceed) where a scenario names them."""
+JUDGES = ("every", "mean")
+"""How a scenario flown several times (directions, seeds) is judged: every flight, or the mean."""
 
 
 @dataclass(frozen=True)
@@ -45,6 +52,34 @@ class Scenario:
     plant: dict = field(default_factory=dict)
     absolute: list[str] = field(default_factory=list)
     thresholds: dict = field(default_factory=dict)
+    directions_deg: list[float] = field(default_factory=list)  # fly once per wind direction
+    seeds: list[int] = field(default_factory=list)  # fly once per gust seed
+    step: list[float] = field(default_factory=list)  # "step" trajectory: position step, m
+    step_time: float = 0.0  # s
+    variants: dict = field(default_factory=dict)  # airframe -> thresholds, flown as well
+    judge: str = "every"
+    rotor_drag: bool = False  # the airframe's rotor drag in the plant (the wind scenarios); else 0
+
+    def airframes(self) -> list[str]:
+        """The airframes this scenario is flown on: its own, then its variants'."""
+        return [self.airframe, *self.variants]
+
+    def thresholds_for(self, airframe: str) -> dict:
+        from pathlib import Path
+
+        return self.variants.get(Path(airframe).stem, self.thresholds)
+
+    def report_only_for(self, airframe: str) -> bool:
+        """`report_only` is the scenario's own airframe's; a variant is always judged."""
+        from pathlib import Path
+
+        return self.report_only and Path(airframe).stem not in self.variants
+
+    def runs(self) -> list[tuple[float, int]]:
+        """(wind direction, seed) of each flight."""
+        dirs = self.directions_deg or [self.wind_direction_deg]
+        seeds = self.seeds or [self.seed]
+        return [(d, s) for d in dirs for s in seeds]
 
 
 def load_scenarios(path: Path = SCENARIO_FILE) -> dict[str, Scenario]:
@@ -59,6 +94,13 @@ def load_scenarios(path: Path = SCENARIO_FILE) -> dict[str, Scenario]:
         for k in merged.get("plant", {}):
             if k not in PARAM_NAMES:
                 raise ValueError(f"{path}: scenario.{name}.plant.{k}: not a plant parameter {PARAM_NAMES}")
+        for where, th in [("thresholds", merged["thresholds"]),
+                          *((f"variants.{a}", t) for a, t in merged.get("variants", {}).items())]:
+            if set(th) - THRESHOLD_KEYS or not {"rms_xy", "rms_z", "tilt_deg"} <= set(th):
+                raise ValueError(f"{path}: scenario.{name}.{where}: needs rms_xy, rms_z, tilt_deg; "
+                                 f"may have {sorted(THRESHOLD_KEYS)}")
+        if merged.get("judge", "every") not in JUDGES:
+            raise ValueError(f"{path}: scenario.{name}.judge: must be one of {JUDGES}")
         out[name] = Scenario(name=name, **merged)
     return out
 
@@ -66,6 +108,8 @@ def load_scenarios(path: Path = SCENARIO_FILE) -> dict[str, Scenario]:
 def plant_params(af: Airframe, sc: Scenario) -> np.ndarray:
     """Design values, each scaled by scenario.plant[name] (or set, for names in `absolute`)."""
     p = default_params(af)
+    if not sc.rotor_drag:
+        p[PARAM_NAMES.index("K_d")] = 0.0
     for k, v in sc.plant.items():
         i = PARAM_NAMES.index(k)
         p[i] = v if k in sc.absolute else p[i] * v
@@ -84,6 +128,8 @@ def reference(sc: Scenario, h: float) -> np.ndarray:
         ref[:, 3], ref[:, 4] = -r * w * np.sin(w * t), r * w * np.cos(w * t)
         if sc.feedforward:
             ref[:, 6], ref[:, 7] = -r * w * w * np.cos(w * t), -r * w * w * np.sin(w * t)
+    elif sc.trajectory == "step":
+        ref[t >= sc.step_time, 0:3] += np.array(sc.step, dtype=float)
     elif sc.trajectory != "hover":
         raise ValueError(f"scenario {sc.name}: unknown trajectory {sc.trajectory!r}")
     return ref
@@ -99,10 +145,19 @@ def initial_state(af: Airframe, sc: Scenario, p: np.ndarray) -> tuple[np.ndarray
     return s0, w0
 
 
-def wind(sc: Scenario, n_ctrl: int, h: float) -> np.ndarray:
+def wind(sc: Scenario, n_ctrl: int, h: float, direction_deg: float | None = None,
+         seed: int | None = None) -> np.ndarray:
     sub = round(h / PLANT_DT)
-    return wind_series(n_ctrl * sub, PLANT_DT, sc.wind_mean, sc.wind_direction_deg,
-                       sc.turbulence_w20, sc.altitude, sc.seed)
+    return _wind(n_ctrl * sub, sc.wind_mean, sc.wind_direction_deg if direction_deg is None else direction_deg,
+                 sc.turbulence_w20, sc.altitude, sc.seed if seed is None else seed)
+
+
+@functools.lru_cache(maxsize=32)
+def _wind(n: int, mean: float, direction: float, w20: float, altitude: float, seed: int) -> np.ndarray:
+    """The same wind for every airframe that flies it (read-only: it is shared)."""
+    w = wind_series(n, PLANT_DT, mean, direction, w20, altitude, seed)
+    w.setflags(write=False)
+    return w
 
 
 def noise(sc: Scenario, n_ctrl: int) -> np.ndarray | None:

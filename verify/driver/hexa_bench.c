@@ -12,13 +12,16 @@
 double hexa_bench_ns(int n)
 {
     hexa_controller_config_t cfg;
+    hexa_integrator_t integ;
     hexa_controller_output_t u;
     hexa_mixer_output_t m;
+    uint32_t sat = 0u;
     hexa_state_t x = {0};
     hexa_reference_t r = {{4.0f, 0.0f, 3.0f}, {0.0f, 0.36f, 0.0f}, {0.0f, 0.0f, 0.0f}, 0.0f, 0.0f};
     struct timespec t0, t1;
     volatile float sink = 0.0f;
     hexa_controller_config_init(&cfg);
+    hexa_integrator_init(&integ);
     clock_gettime(CLOCK_MONOTONIC, &t0);
     for (int k = 0; k < n; ++k) {
         const float a = (float)(k % 1000) * 0.001f;
@@ -26,8 +29,9 @@ double hexa_bench_ns(int n)
         x.theta = 0.1f * a;
         x.phi = -0.05f * a;
         x.psi_dot = 0.01f * a;
-        hexa_controller_step(&cfg, &x, &r, 0.0f, &u);
+        hexa_controller_step(&cfg, &integ, &x, &r, 0.0f, sat, &u);
         hexa_mixer_step(&u.wrench, &m);
+        sat = m.saturation;
         sink += m.command[0];
     }
     clock_gettime(CLOCK_MONOTONIC, &t1);

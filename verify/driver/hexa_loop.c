@@ -114,7 +114,9 @@ static int finite_state(const double *s)
  * Fly n_ctrl controller periods. Per period k: measure (paper state from the plant, plus
  * noise[k], optionally the previous period's measurement: delay = 1), controller, mixer,
  * then `substeps` plant steps with the commands held. Commands reach the plant through
- * the ESC characteristic: omega_cmd = omega_max * sqrt(fac u^2 + (1 - fac) u).
+ * the ESC characteristic: omega_cmd = omega_max * sqrt(fac u^2 + (1 - fac) u). The
+ * integrator starts at zero (hexa_integrator_init); the mixer's Omega and saturation flags
+ * of one period feed the controller of the next.
  * Returns the number of periods flown (< n_ctrl when the state became non-finite), or -1.
  */
 int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, const double *w0,
@@ -122,12 +124,13 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
                   const float *gamma, const int *rotor_channel, double fac, double omega_max,
                   double *out_s, float *out_x, float *out_wrench, float *out_thrust,
                   float *out_cmd, float *out_virtual, double *out_rotor, int *out_status,
-                  uint32_t *out_sat)
+                  uint32_t *out_sat, float *out_integral)
 {
     fn_t step, meas;
     double s[12], w[6], sn[12], wn[6], xm[12], omega_cmd[6];
     float x_prev[12];
     hexa_controller_config_t cfg;
+    hexa_integrator_t integ;
     hexa_controller_output_t u;
     hexa_mixer_output_t m;
     int k = 0;
@@ -137,6 +140,7 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
         return -1;
     }
     hexa_controller_config_init(&cfg);
+    hexa_integrator_init(&integ);
     if (gamma != NULL) {
         for (int i = 0; i < HEXA_NUM_SUBSYSTEMS; ++i) {
             hexa_controller_set_gamma(&cfg, (hexa_subsystem_t)i, gamma[i]);
@@ -146,6 +150,7 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
     memcpy(w, w0, sizeof w);
     memcpy(out_s, s, sizeof s);
     float omega_sum = 0.0f;
+    uint32_t mixer_sat = 0u;
 
     for (k = 0; k < n_ctrl; ++k) {
         meas.arg[0] = s;
@@ -167,9 +172,11 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
         r.yaw = rk[9];
         r.yaw_rate = rk[10];
 
-        out_status[2 * k] = hexa_controller_step(&cfg, &st, &r, omega_sum, &u);
+        out_status[2 * k] = hexa_controller_step(&cfg, &integ, &st, &r, omega_sum, mixer_sat, &u);
         out_status[2 * k + 1] = hexa_mixer_step(&u.wrench, &m);
         omega_sum = m.rotor_momentum;
+        mixer_sat = m.saturation;
+        memcpy(out_integral + 4 * k, integ.action, 4 * sizeof(float));
         memcpy(out_x + 12 * k, x_used, 12 * sizeof(float));
         out_wrench[4 * k] = u.wrench.thrust;
         memcpy(out_wrench + 4 * k + 1, u.wrench.torque, 3 * sizeof(float));

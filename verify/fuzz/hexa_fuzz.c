@@ -1,14 +1,18 @@
 /*
  * libFuzzer target over the whole input of the generated controller and mixer.
  *
- * The input bytes are read as 32 floats (zero-padded): state (12), reference (11), rotor
- * momentum (1), gamma (4), and a raw wrench (4) for the mixer; the first 12 also feed
- * hexa_state_from_px4, and v[6..9] as a quaternion for hexa_state_from_px4_quat; the PX4
- * hand-off (hexa_px4.h) gets the reference words as a trajectory_setpoint, the state words as
- * the estimate, and the wrench words for the setpoint normalisation. Any output that is not
+ * The input bytes are read as 40 floats (zero-padded): state (12), reference (11), rotor
+ * momentum (1), gamma (4), a raw wrench (4) for the mixer, a raw integrator (4) and a reset
+ * action (4); the first 12 also feed hexa_state_from_px4, and v[6..9] as a quaternion for
+ * hexa_state_from_px4_quat; the bits of the 32nd float are the mixer saturation handed to
+ * the controller, which runs three steps with the integrator, from the raw one and from a
+ * reset; the PX4 hand-off (hexa_px4.h) gets the reference words as a trajectory_setpoint,
+ * the state words as the estimate, and the wrench words for the setpoint normalisation. Any
+ * output that is not
  * finite or leaves its documented limits traps, and so does a status the header does not
  * document. Built with clang -fsanitize=fuzzer,address,undefined (see tests/test_fuzz.py).
  */
+#include <math.h>
 #include <stddef.h>
 #include <stdint.h>
 #include <string.h>
@@ -20,6 +24,28 @@
 #define CHECK(cond) do { if (!(cond)) { __builtin_trap(); } } while (0)
 
 static int fin(float v) { return v - v == 0.0f; }
+
+/* |action| within the limit the header documents (x-theta, y-phi: scaled by |K - gamma L|,
+ * bounded here by the step's own range check), or unchanged. */
+static void check_integrator(hexa_status_t st, const hexa_integrator_t *before, const hexa_integrator_t *after)
+{
+    for (unsigned i = 0; i < HEXA_NUM_SUBSYSTEMS; ++i) {
+        if (st < 0) {
+            CHECK(memcmp(&before->action[i], &after->action[i], sizeof(float)) == 0); /* untouched */
+        } else {
+            CHECK(fin(after->action[i]));
+        }
+    }
+#if !HEXA_INTEGRAL_Z
+    if (st >= 0) {
+        CHECK(memcmp(&before->action[HEXA_SUBSYSTEM_Z], &after->action[HEXA_SUBSYSTEM_Z], sizeof(float)) == 0);
+    }
+#else
+    if (st >= 0 && fabsf(before->action[HEXA_SUBSYSTEM_Z]) <= HEXA_INTEGRAL_LIMIT_Z) {
+        CHECK(fabsf(after->action[HEXA_SUBSYSTEM_Z]) <= HEXA_INTEGRAL_LIMIT_Z);
+    }
+#endif
+}
 
 static void check_mixer(hexa_status_t st, const hexa_mixer_output_t *m)
 {
@@ -34,7 +60,7 @@ static void check_mixer(hexa_status_t st, const hexa_mixer_output_t *m)
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
-    float v[32] = {0};
+    float v[40] = {0};
     memcpy(v, data, size < sizeof v ? size : sizeof v);
 
     hexa_state_t s;
@@ -54,8 +80,22 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     cfg.gamma[3] = v[27]; /* the step must also survive a raw, unclamped config */
 
     hexa_controller_output_t out;
-    const hexa_status_t st = hexa_controller_step(&cfg, &s, &r, v[23], &out);
+    uint32_t mixer_sat;
+    memcpy(&mixer_sat, &v[31], sizeof mixer_sat);
+    hexa_integrator_t integ;
+    memcpy(integ.action, v + 32, sizeof integ.action); /* a raw, unchecked integrator */
+    hexa_integrator_t before = integ;
+    hexa_status_t st = hexa_controller_step(&cfg, &integ, &s, &r, v[23], mixer_sat, &out);
     CHECK(st == HEXA_OK || st == HEXA_SATURATED || st == HEXA_ERR_NONFINITE || st == HEXA_ERR_RANGE);
+    check_integrator(st, &before, &integ);
+    const hexa_status_t s_reset = hexa_integrator_reset(&integ, &cfg, v + 36);
+    CHECK(s_reset == HEXA_OK || s_reset == HEXA_SATURATED || s_reset == HEXA_ERR_NONFINITE);
+    for (unsigned k = 0; k < 2u; ++k) {
+        before = integ;
+        st = hexa_controller_step(&cfg, &integ, &s, &r, v[23], mixer_sat, &out);
+        CHECK(st == HEXA_OK || st == HEXA_SATURATED || st == HEXA_ERR_NONFINITE || st == HEXA_ERR_RANGE);
+        check_integrator(st, &before, &integ);
+    }
     CHECK(fin(out.wrench.thrust) && out.wrench.thrust >= HEXA_TOTAL_THRUST_MIN_N && out.wrench.thrust <= HEXA_TOTAL_THRUST_MAX_N);
     for (unsigned i = 0; i < 3u; ++i) {
         CHECK(fin(out.wrench.torque[i]) && out.wrench.torque[i] >= -HEXA_TORQUE_LIMIT_NM[i] &&
