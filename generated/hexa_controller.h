@@ -77,7 +77,6 @@ typedef struct {
 #define HEXA_INTEGRAL_PSI 0
 #define HEXA_INTEGRAL_THETA 0
 #define HEXA_INTEGRAL_PHI 0
-/* Integrator action limit: integral_limit (airframe) x the largest steady disturbance the vehicle can balance: z min(6 f_max / m - g, g - 6 f_min / m); psi yaw torque limit / Iz; x-theta, y-phi the maximum tilt, times |K - gamma L| of the angle at the gamma in use. */
 
 /** Caller-owned integrator state, one per controller instance (the generated code keeps no
  *  state of its own). action[] is the integral action added to each virtual input, in its
