@@ -35,6 +35,10 @@ RENDER_LIST: tuple[tuple[str, str], ...] = (
 )
 """Every generated file but design.json: (template, output name)."""
 
+AIRFRAME_INDEPENDENT = ("px4/msg/HexaControlStatus.msg",)
+"""Generated files that name the generator but no airframe: the uORB message's layout does not
+depend on it, and a PX4 tree rebuilds every message when one changes."""
+
 
 def c_float(x: float) -> str:
     """A float32 C literal that round-trips: 9 significant digits and an ``f`` suffix."""

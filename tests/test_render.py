@@ -9,7 +9,16 @@ import numpy as np
 import pytest
 
 from conftest import ROOT
-from hexagen.codegen.render import MANIFEST, RENDER_LIST, OutputError, c_float, generate, render, write_tree
+from hexagen.codegen.render import (
+    AIRFRAME_INDEPENDENT,
+    MANIFEST,
+    RENDER_LIST,
+    OutputError,
+    c_float,
+    generate,
+    render,
+    write_tree,
+)
 
 
 def tree(folder):
@@ -45,11 +54,16 @@ def test_no_timestamps_or_absolute_paths(generated_dirs):
 
 
 def test_every_file_has_provenance(generated_dirs, designs):
+    texts = {}
     for name, folder in generated_dirs.items():
         sha = designs[name].airframe["sha256"]
         for _, out in RENDER_LIST:
             text = (folder / out).read_text()
-            assert f"sha256: {sha}" in text and "hexagen 0.1.0" in text and "DO NOT EDIT" in text, out
+            assert "hexagen 0.1.0" in text and "DO NOT EDIT" in text, out
+            if out in AIRFRAME_INDEPENDENT:
+                assert "sha256" not in text and texts.setdefault(out, text) == text, out  # one text for all
+            else:
+                assert f"sha256: {sha}" in text, out
         meta = json.loads((folder / "design.json").read_text())
         assert meta["airframe"]["sha256"] == sha and meta["version"] == "0.1.0"
 
