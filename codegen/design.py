@@ -173,6 +173,7 @@ class Design:
     px4_torque_scale: list[float]  # PX4 allocator: normalised torque setpoint = τ_FRD (N m) * scale
     px4_thrust_scale: float  # PX4 allocator: normalised thrust setpoint z = -T (N) * scale
     px4_setpoint_timeout_us: int  # a trajectory_setpoint older than this is stale (the reference holds)
+    px4_unallocated_eps: float  # |unallocated| (normalised) below this is not saturation (PX4: FLT_EPSILON)
     A_continuous: list[list[float]]
     B_continuous: list[list[float]]
     subsystems: list[SubsystemDesign]
@@ -457,7 +458,7 @@ def build_design(af: Airframe) -> Design:
         **INPUT_LIMITS, pitch_singular_rad=PITCH_SINGULAR_RAD, bisection_steps=int(BISECTION_STEPS),
         quat_norm2_min=QUAT_NORM2_RANGE[0], quat_norm2_max=QUAT_NORM2_RANGE[1],
         px4_torque_scale=px4_scales[0], px4_thrust_scale=px4_scales[1],
-        px4_setpoint_timeout_us=PX4_SETPOINT_TIMEOUT_US,
+        px4_setpoint_timeout_us=PX4_SETPOINT_TIMEOUT_US, px4_unallocated_eps=float(np.finfo(np.float32).eps),
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
     )
     _check_float32(af, d)

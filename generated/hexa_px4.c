@@ -197,6 +197,34 @@ uint32_t hexa_px4_gate_estimate(const hexa_px4_estimate_t *est, const hexa_state
     return flags;
 }
 
+uint32_t hexa_px4_allocator_saturation(bool torque_achieved, const float unallocated_torque[3],
+                                       bool thrust_achieved, const float unallocated_thrust[3])
+{
+    uint32_t flags = 0u;
+    if (!torque_achieved && unallocated_torque != NULL) {
+        /* FLU sign of each FRD axis: roll +, pitch -, yaw - */
+        static const float sign[3] = { 1.0f, -1.0f, -1.0f };
+        static const uint32_t pos[3] = { HEXA_SAT_ROLL_POS, HEXA_SAT_PITCH_POS, HEXA_SAT_YAW_POS };
+        static const uint32_t neg[3] = { HEXA_SAT_ROLL_NEG, HEXA_SAT_PITCH_NEG, HEXA_SAT_YAW_NEG };
+        for (size_t i = 0u; i < 3u; ++i) {
+            const float u = sign[i] * unallocated_torque[i];
+            if (hexa_finite(u) && u > HEXA_PX4_UNALLOCATED_EPS) {
+                flags |= pos[i];
+            } else if (hexa_finite(u) && u < -HEXA_PX4_UNALLOCATED_EPS) {
+                flags |= neg[i];
+            }
+        }
+    }
+    if (!thrust_achieved && unallocated_thrust != NULL && hexa_finite(unallocated_thrust[2])) {
+        if (unallocated_thrust[2] < -HEXA_PX4_UNALLOCATED_EPS) {
+            flags |= HEXA_SAT_THRUST_HIGH;
+        } else if (unallocated_thrust[2] > HEXA_PX4_UNALLOCATED_EPS) {
+            flags |= HEXA_SAT_THRUST_LOW;
+        }
+    }
+    return flags;
+}
+
 hexa_status_t hexa_px4_setpoints(const hexa_wrench_t *w, float thrust_body[3], float torque_body[3])
 {
     if (w == NULL || thrust_body == NULL || torque_body == NULL) {

@@ -110,6 +110,17 @@ hexa_status_t hexa_px4_reference(hexa_px4_handoff_t *h, const hexa_px4_setpoint_
  *  continues). Returns the HEXA_PX4_EST_* flags set. */
 uint32_t hexa_px4_gate_estimate(const hexa_px4_estimate_t *est, const hexa_state_t *state, hexa_reference_t *ref);
 
+/** PX4's control_allocator_status as hexagen's directional HEXA_SAT_* flags (FLU), for the
+ *  anti-windup on the allocator route: unallocated = setpoint - allocated, so a positive
+ *  unallocated roll torque is a positive roll torque reduced; FRD pitch and yaw are FLU's
+ *  negated; an unallocated thrust z < 0 (FRD, thrust along -z) is thrust delivered below the
+ *  command. Entries within HEXA_PX4_UNALLOCATED_EPS of 0, or an axis reported achieved,
+ *  give no flag; a non-finite entry gives none either. */
+uint32_t hexa_px4_allocator_saturation(bool torque_achieved, const float unallocated_torque[3],
+                                       bool thrust_achieved, const float unallocated_thrust[3]);
+
+#define HEXA_PX4_UNALLOCATED_EPS 1.1920929e-07f
+
 /** The wrench as PX4's normalised setpoints (FRD): thrust_body = (0, 0, -T * scale), torque =
  *  (tau_x, -tau_y, -tau_z) * scales, each clamped to [-1, 1] (thrust z to [-1, 0]).
  *  Returns HEXA_SATURATED when a clamp was active, HEXA_ERR_NONFINITE for a non-finite

@@ -289,3 +289,24 @@ def test_design_json_holds_the_px4_constants(generated_dirs):
         macro = f"HEXA_PX4_TORQUE_SCALE_{name}" if name != "THRUST" else "HEXA_PX4_THRUST_SCALE"
         lit = text.split(f"#define {macro} ")[1].split("f")[0]
         assert np.float32(float(lit)) == np.float32(v)
+
+
+def test_allocator_saturation_as_directional_flags(built):
+    """control_allocator_status (FRD, unallocated = setpoint - allocated) as the FLU flags the
+    anti-windup reads: roll keeps its sign, pitch and yaw flip; thrust z < 0 unallocated (FRD up)
+    is thrust delivered below the command."""
+    lib = built["s550"].lib
+    lib.hexa_px4_allocator_saturation.argtypes = [C.c_bool, C.POINTER(C.c_float), C.c_bool, C.POINTER(C.c_float)]
+    lib.hexa_px4_allocator_saturation.restype = C.c_uint32
+    sat = {"THRUST_HIGH": 0x8, "THRUST_LOW": 0x10, "ROLL_POS": 0x20, "ROLL_NEG": 0x40, "PITCH_POS": 0x80,
+           "PITCH_NEG": 0x100, "YAW_POS": 0x200, "YAW_NEG": 0x400}
+
+    def flags(t_ok, tq, f_ok, th):
+        return lib.hexa_px4_allocator_saturation(t_ok, F3(*tq), f_ok, F3(*th))
+
+    assert flags(False, [0.1, 0.1, 0.1], False, [0, 0, -0.1]) == (sat["ROLL_POS"] | sat["PITCH_NEG"] | sat["YAW_NEG"]
+                                                                 | sat["THRUST_HIGH"])
+    assert flags(False, [-0.1, -0.1, -0.1], False, [0, 0, 0.1]) == (sat["ROLL_NEG"] | sat["PITCH_POS"]
+                                                                   | sat["YAW_POS"] | sat["THRUST_LOW"])
+    assert flags(True, [0.1, 0.1, 0.1], True, [0, 0, -0.1]) == 0  # achieved: nothing reduced
+    assert flags(False, [1e-9, math.nan, 0], False, [0, 0, math.inf]) == 0

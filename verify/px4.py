@@ -153,7 +153,8 @@ def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 20.
             rate: float = 0.09, altitude: float = 3.0, laps: float = 1.0,
             console: Path | None = None) -> Path:
     """One headless SIH boot: take off with PX4's own Takeoff mode, then per segment restart the
-    reference generator at the current position (hover, then the circle) and switch to hexagen's
+    reference generator (hover at the origin, 3 m up, then the circle from there: every segment flies the
+    same reference, and a lap ends where it began) and switch to hexagen's
     mode (External 1) or to Offboard (PX4's stock controllers); return the ULog's path."""
     root = Path(tree) / "build/px4_sitl_default/rootfs"
     bindir = root.parent / "bin"
@@ -186,7 +187,7 @@ def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 20.
         for controller, ground_truth in segments:
             cmd("hexa_sitl_reference", "stop")
             cmd("param", "set", "HEXA_GT", 1 if ground_truth else 0)
-            cmd("hexa_sitl_reference", "start", hover_s, radius, rate, altitude)
+            cmd("hexa_sitl_reference", "start", hover_s, radius, rate, altitude, 0, 0)  # same for every segment
             time.sleep(1)
             cmd("commander", "mode", "ext1" if controller == "hexagen" else "offboard")
             time.sleep(hover_s + laps * 2 * math.pi / rate + 1)
@@ -271,8 +272,8 @@ def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), th
         want = NAV_EXTERNAL1 if controller == "hexagen" else NAV_OFFBOARD
         if mode != want:
             raise PX4Error(f"{ulog_path}: segment {n} flew nav_state {mode}, not {want}")
-        later = t_st[(t_st > t_on) & (nav != mode)]  # the segment ends when the mode changes
-        t_end = later[0] if later.size else min(ts[-1], tg[-1])
+        later = t_st[(t_st > t_on) & (nav != mode)]  # the segment ends when the mode changes,
+        t_end = (later[0] if later.size else min(ts[-1], tg[-1])) - 1.5e6  # less the reference's restart
         moving = (np.hypot(sp["velocity[0]"], sp["velocity[1]"]) > 1e-3) & (ts > t_on) & (ts < t_end)
         t_circle = ts[np.argmax(moving)] if moving.any() else t_end
 

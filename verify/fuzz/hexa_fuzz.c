@@ -164,6 +164,8 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         }
         CHECK(fin(pr.yaw) && pr.yaw >= -3.15f && pr.yaw <= 3.15f && fin(pr.yaw_rate));
     }
+    const uint32_t sat = hexa_px4_allocator_saturation(v[0] > 0.0f, v + 12, v[1] > 0.0f, v + 15);
+    CHECK((sat & ~(uint32_t)0x7F8u) == 0u); /* only the directional HEXA_SAT_* bits */
     float thrust_body[3];
     float torque_body[3];
     const hexa_status_t sn = hexa_px4_setpoints(&raw, thrust_body, torque_body);

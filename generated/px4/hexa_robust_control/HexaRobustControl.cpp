@@ -273,7 +273,15 @@ void HexaRobustControl::step()
 		torque_sp.timestamp = hrt_absolute_time();
 		_torque_setpoint_pub.publish(torque_sp);
 		_rotor_momentum = 0.0f; /* the allocator's rotor speeds are not known here */
-		_mixer_saturation = 0u; /* nor its saturation: the controller's own clamps still hold the integrator */
+		/* the allocator's saturation of the previous step holds the integrator, as the mixer's would */
+		control_allocator_status_s cas;
+
+		if (_allocator_status_sub.update(&cas)) {
+			_mixer_saturation = hexa_px4_allocator_saturation(cas.torque_setpoint_achieved, cas.unallocated_torque,
+					    cas.thrust_setpoint_achieved, cas.unallocated_thrust);
+		}
+
+		s.mixer_saturation = _mixer_saturation;
 
 	} else {
 		hexa_mixer_output_t mix;

@@ -1,9 +1,10 @@
 /* hexagen SITL test: a trajectory_setpoint generator, so that hexagen's module and PX4's own
  * controllers (in Offboard mode) fly the same reference in the same simulator.
  *
- *   hexa_sitl_reference start HOVER_S RADIUS_M RATE_RADPS [ALT_M]
+ *   hexa_sitl_reference start HOVER_S RADIUS_M RATE_RADPS [ALT_M [NORTH_M EAST_M]]
  *
- * From `start` it holds the position it finds (at ALT_M above the origin when given) for
+ * From `start` it holds the position it finds (at ALT_M above the origin when given; at
+ * NORTH_M, EAST_M when given, so that every segment of a test flies the same reference) for
  * HOVER_S seconds, then flies a circle of RADIUS_M at RATE_RADPS that begins at that point
  * (centre RADIUS_M to the west, so the reference starts with a velocity but no position
  * step), heading fixed. Published at 50 Hz with offboard_control_mode (position). */
@@ -38,6 +39,12 @@ public:
 		const float alt = (argc > 4) ? static_cast<float>(atof(argv[4])) : NAN;
 		HexaSitlReference *r = new HexaSitlReference(static_cast<float>(atof(argv[1])),
 				static_cast<float>(atof(argv[2])), static_cast<float>(atof(argv[3])), alt);
+
+		if (argc > 6) {
+			r->_north = static_cast<float>(atof(argv[5]));
+			r->_east = static_cast<float>(atof(argv[6]));
+		}
+
 		desc.object.store(r);
 		desc.task_id = task_id_is_work_queue;
 		r->ScheduleOnInterval(20000);
@@ -86,8 +93,8 @@ private:
 			_t0 = now;
 			_yaw = lp.heading;
 			/* the circle starts at the hover point: centre RADIUS to the west (ENU -x = NED -y) */
-			_start[0] = lp.x;
-			_start[1] = lp.y;
+			_start[0] = PX4_ISFINITE(_north) ? _north : lp.x;
+			_start[1] = PX4_ISFINITE(_east) ? _east : lp.y;
 			_start[2] = PX4_ISFINITE(_alt) ? -_alt : lp.z;
 			_centre[0] = _start[0];
 			_centre[1] = _start[1] - _radius;
@@ -138,6 +145,8 @@ private:
 	uORB::Publication<trajectory_setpoint_s> _sp_pub{ORB_ID(trajectory_setpoint)};
 	uORB::Publication<offboard_control_mode_s> _ocm_pub{ORB_ID(offboard_control_mode)};
 	float _hover, _radius, _rate, _alt;
+	float _north{NAN};
+	float _east{NAN};
 	float _start[3] {};
 	float _centre[3] {};
 	float _yaw{0.f};
