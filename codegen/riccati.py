@@ -1,6 +1,6 @@
 """Offline solutions for one subsystem: DARE gain, Lyapunov P, Chen's robust term, γ range.
 
-Sign convention (DESIGN.md): u = K e, so K = -(R + BᵀXB)⁻¹ BᵀXA, the negative of scipy's
+Sign convention (docs/design.md, conventions): u = K e, so K = -(R + BᵀXB)⁻¹ BᵀXA, the negative of scipy's
 and python-control's gain.
 """
 
@@ -36,7 +36,7 @@ def dare_residual(A, B, Q, R, X) -> float:
 
 
 def lyapunov(Abar, Q) -> np.ndarray:
-    """P solving Āᵀ P Ā - P + Q = 0 (paper eq 19 with erratum 4).
+    """P solving Āᵀ P Ā - P + Q = 0 (paper eq 19 with docs/design.md erratum 4).
 
     scipy's ``solve_discrete_lyapunov(a, q)`` solves a X aᴴ - X + q = 0, hence a = Āᵀ.
     """
@@ -97,7 +97,7 @@ def gamma_max(A, B, K, L, upper=1e9) -> float:
 
 @dataclass(frozen=True)
 class Theorem1:
-    """Theorem 1 with spectral norms (erratum 9), for matched uncertainty C = B D, D = I.
+    """Theorem 1 with spectral norms (docs/design.md erratum 9), for matched uncertainty C = B D, D = I.
 
     ΔV ≤ -(λmin(Q) - η₂ - δ₂)‖x‖², η₂ = λmax(BᵀPB)(γ‖L‖ + γ₁‖D‖)², δ₂ = γ₁²‖D‖²/(2γ).
     ``gamma1_max`` is the largest uncertainty bound γ₁ (‖v‖ ≤ γ₁‖x‖) for which the

@@ -1,7 +1,7 @@
 """Rotor allocation: six rotor thrusts to collective thrust and body torques.
 
 Rotor i at angle αᵢ (counter-clockwise from the nose), arm l: rᵢ = l (cos αᵢ, sin αᵢ, 0).
-τ = Σ rᵢ × (0, 0, fᵢ) + Σ sᵢ c fᵢ ẑ, sᵢ = +1 clockwise, -1 counter-clockwise (DESIGN.md).
+τ = Σ rᵢ × (0, 0, fᵢ) + Σ sᵢ c fᵢ ẑ, sᵢ = +1 clockwise, -1 counter-clockwise (docs/design.md, conventions).
 With the paper's geometry this is its eq (3).
 """
 

@@ -3,7 +3,7 @@
 State (paper order) x = [x, ẋ, y, ẏ, z, ż, θ, θ̇, φ, φ̇, ψ, ψ̇].
 The paper's simplification is kept: Euler-angle rates are used as body rates.
 
-Errata applied (DESIGN.md): translational dynamics from R = Rz(ψ)Ry(θ)Rx(φ) with thrust
+Corrections to the paper applied (docs/design.md): translational dynamics from R = Rz(ψ)Ry(θ)Rx(φ) with thrust
 along body +z (erratum 1), rotational dynamics and their inverse derived from first
 principles (erratum 3).
 """
@@ -24,7 +24,7 @@ def _unpack(x):
 
 
 def design_dynamics(af: Airframe, x: ca.SX, wrench: ca.SX, Omega: ca.SX) -> ca.SX:
-    """ẋ of the design model (paper eq 5 with errata 1 and 3).
+    """ẋ of the design model (paper eq 5 with docs/design.md errata 1 and 3).
 
     ẍ, ÿ, z̈ = R (0, 0, T)/m - g ẑ;  with p = φ̇, q = θ̇, r = ψ̇ (paper's simplification):
     Ix φ̈ = (Iy - Iz) θ̇ ψ̇ - Jp θ̇ Ω + τx,  Iy θ̈ = (Iz - Ix) φ̇ ψ̇ + Jp φ̇ Ω + τy,
@@ -46,7 +46,7 @@ def feedback_linearisation(af: Airframe, x: ca.SX, w: ca.SX, Omega: ca.SX) -> ca
     """Wrench that makes the design model's z, φ, θ, ψ channels pure double integrators.
 
     T = m (v + g) / (cos φ cos θ)  (paper eq 7);  torques invert the rotational dynamics of
-    `design_dynamics` for commanded angular accelerations (a_θ, a_φ, a_ψ) (erratum 3).
+    `design_dynamics` for commanded angular accelerations (a_θ, a_φ, a_ψ) (docs/design.md erratum 3).
     """
     m, g, Jp = af.mass, af.gravity, af.rotor_inertia
     Ix, Iy, Iz = af.inertia

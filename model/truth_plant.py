@@ -1,6 +1,6 @@
 """The truth plant: the rigid body the controller is verified against (CasADi SX).
 
-It is deliberately not the design model (DESIGN.md, "Two models, on purpose"): body rates
+It is deliberately not the design model (docs/design.md, "Two models, on purpose"): body rates
 with proper ZYX Euler kinematics, ω × Iω, gyroscopic Jp Ω, rotor thrust k ω² with a
 first-order motor lag and saturation, quadratic body drag against the relative wind, rotor
 drag (the H-force of each rotor, linear in its speed and the in-plane air velocity at its

@@ -63,7 +63,7 @@ def test_jacobian_matches_sympy(airframes, name):
 
 
 def test_continuous_linearisation_at_hover(airframes):
-    """At hover: double integrators, ẍ = g θ and ÿ = -g φ (DESIGN.md conventions)."""
+    """At hover: double integrators, ẍ = g θ and ÿ = -g φ (docs/design.md conventions)."""
     af = airframes["s550"]
     A, B = linearise_at_hover(af)
     A_ref = np.zeros((12, 12))

@@ -1,4 +1,4 @@
-"""Discrete subsystem matrices against the paper's printed eqs (12)-(15), with erratum 2."""
+"""Discrete subsystem matrices against the paper's printed eqs (12)-(15), with docs/design.md erratum 2."""
 
 import numpy as np
 import pytest
@@ -10,7 +10,7 @@ from hexagen.codegen.subsystems import split_subsystems
 
 
 def paper_matrices(h: float, g: float) -> dict:
-    """Eqs (12)-(15) typed from the paper; eq (15) as corrected by erratum 2."""
+    """Eqs (12)-(15) typed from the paper; eq (15) as corrected by docs/design.md erratum 2."""
     return {
         "z": ([[1, h], [0, 1]], [[0], [h]]),  # eq (12)
         "psi": ([[1, h], [0, 1]], [[0], [h]]),  # eq (13)

@@ -33,7 +33,7 @@ def test_gains_residuals_and_stability(designs, name):
         assert s.dare_residual <= 1e-9 and s.lyapunov_residual <= 1e-9
         Abar = A + B @ np.array([s.K])
         P = np.array(s.P)
-        # Lyapunov equation with Ā (erratum 4), recomputed here: relative 1e-9.
+        # Lyapunov equation with Ā (docs/design.md erratum 4), recomputed here: relative 1e-9.
         res = Abar.T @ P @ Abar - P + Q
         assert np.linalg.norm(res) <= 1e-9 * np.linalg.norm(P)
         assert np.linalg.eigvalsh(P).min() > 0

@@ -40,7 +40,7 @@ def test_suite_has_the_required_scenarios():
     assert set(SCENARIOS) >= REQUIRED
     paper = SCENARIOS["paper-circle"]
     assert (paper.radius, paper.angular_rate, paper.altitude) == (4.0, 0.09, 3.0)
-    assert paper.duration == pytest.approx(2 * np.pi / 0.09, abs=1e-4)  # 69.8131 s, erratum 5
+    assert paper.duration == pytest.approx(2 * np.pi / 0.09, abs=1e-4)  # 69.8131 s, docs/design.md erratum 5
     assert SCENARIOS["wind"].wind_mean == 5.9 and SCENARIOS["wind"].turbulence_w20 > 0
 
 
@@ -111,7 +111,7 @@ def test_readme_table_is_the_command_output(results):
 
 
 def test_paper_circle_starts_with_4m_error(flights):
-    """Erratum 11: x(0) = 0 with x_d(0) = 4 m; the loop closes the error."""
+    """docs/design.md erratum 11: x(0) = 0 with x_d(0) = 4 m; the loop closes the error."""
     tr = get(flights, "paper-circle").trajectory
     assert tr.s[0, 0] == 0 and tr.ref[0, 0] == pytest.approx(4.0)
     assert abs(tr.s[-1, 0] - tr.ref[-1, 0]) < 0.05

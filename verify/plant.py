@@ -18,7 +18,7 @@ from hexagen.model.rotation import euler_rates
 from hexagen.model.truth_plant import plant_step_function, truth_function
 
 PLANT_DT = 1e-3
-"""Plant integration step (1 kHz, DESIGN.md)."""
+"""Plant integration step (1 kHz, docs/design.md section 3)."""
 
 
 def measure_function() -> ca.Function:
