@@ -40,14 +40,30 @@ def designs(airframes):
     return {n: build_design(af) for n, af in airframes.items()}
 
 
+def unavailable(what: str, install: str):
+    """The only way a test may skip: skip with the install line locally, fail in CI
+    (HEXAGEN_REQUIRE_TOOLCHAINS set), where nothing may skip."""
+    if os.environ.get("HEXAGEN_REQUIRE_TOOLCHAINS"):
+        pytest.fail(f"{what} is required in CI (HEXAGEN_REQUIRE_TOOLCHAINS): {install}")
+    pytest.skip(f"{what} not available: {install}")
+
+
 def require_tool(tool: str, install: str) -> str:
-    """Path of `tool`, or skip with the install line; in CI (HEXAGEN_REQUIRE_TOOLCHAINS) fail."""
+    """Path of `tool`, or `unavailable` (skip locally, fail in CI)."""
     path = shutil.which(tool)
     if path is None:
-        if os.environ.get("HEXAGEN_REQUIRE_TOOLCHAINS"):
-            pytest.fail(f"{tool} is required in CI: {install}")
-        pytest.skip(f"{tool} not found: {install}")
+        unavailable(tool, install)
     return path
+
+
+def require_module(name: str, install: str):
+    """The imported module `name`, or `unavailable` (skip locally, fail in CI)."""
+    import importlib
+
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        unavailable(f"Python module {name}", install)
 
 
 @pytest.fixture(scope="session")

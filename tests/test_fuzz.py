@@ -9,7 +9,7 @@ import subprocess
 
 import pytest
 
-from conftest import AIRFRAME_NAMES, ROOT, require_tool
+from conftest import AIRFRAME_NAMES, ROOT, require_tool, unavailable
 
 FUZZ_RUNS = int(os.environ.get("HEXAGEN_FUZZ_RUNS", "400000"))
 
@@ -25,9 +25,7 @@ def test_fuzz_controller_and_mixer(generated_dirs, tmp_path, name):
          str(folder / "hexa_mixer.c"), str(folder / "hexa_px4.c"), "-lm", "-o", str(exe)],
         capture_output=True, text=True)
     if build.returncode != 0 and "libclang_rt.fuzzer" in build.stderr + build.stdout:
-        if os.environ.get("HEXAGEN_REQUIRE_TOOLCHAINS"):
-            pytest.fail("libFuzzer runtime missing: apt-get install libclang-rt-14-dev")
-        pytest.skip("libFuzzer runtime missing: apt-get install libclang-rt-14-dev")
+        unavailable("libFuzzer runtime", "apt-get install libclang-rt-14-dev")
     assert build.returncode == 0, build.stderr
     corpus = tmp_path / "corpus"
     corpus.mkdir()

@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, require_module
 from hexagen.verify.fly import all_results, fly, markdown_table
 from hexagen.verify.scenarios import load_scenarios
 
@@ -155,7 +155,7 @@ def test_verify_cli_prints_table():
 
 
 def test_plots_like_the_papers_figures(tmp_path):
-    pytest.importorskip("matplotlib", reason="pip install 'hexagen[plot]' (make installs it)")
+    require_module("matplotlib", "pip install 'hexagen[plot]' (make installs it)")
     r = subprocess.run([sys.executable, "-m", "hexagen", "fly", "--scenario", "paper-circle",
                         "--plot", str(tmp_path)], cwd=ROOT, capture_output=True, text=True)
     assert r.returncode == 0, r.stderr

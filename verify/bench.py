@@ -5,8 +5,10 @@ cluster, parallel efficiency), and Cortex-M4F code size and stack depth."""
 from __future__ import annotations
 
 import ctypes as C
+import os
 import shutil
 import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -17,6 +19,16 @@ from hexagen.verify.build import STRICT_FLAGS, shared_library
 BENCH = resource("verify", "driver", "hexa_bench.c")
 
 ARM = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os"]
+
+
+def _missing(tool: str, install: str) -> int:
+    """A figure that cannot be measured: said on stdout; an error (exit 1) where
+    HEXAGEN_REQUIRE_TOOLCHAINS is set (CI), which must never skip."""
+    if os.environ.get("HEXAGEN_REQUIRE_TOOLCHAINS"):
+        print(f"error: {tool} is required (HEXAGEN_REQUIRE_TOOLCHAINS): {install}", file=sys.stderr)
+        return 1
+    print(f"NOT MEASURED ({tool} missing): {install}")
+    return 0
 
 
 def _best(fn, repeat=5):
@@ -89,8 +101,7 @@ def main(flights: int = 24) -> int:
         ns = min(lib.hexa_bench_ns(1_000_000) for _ in range(5))
         print(f"{name}: controller + mixer step on this host (C, -O2, best of 5 x 1e6 calls): {ns:.0f} ns/call")
         if gcc is None:
-            print("Cortex-M4F figures skipped: apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
-            continue
+            return _missing("arm-none-eabi-gcc", "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
         with tempfile.TemporaryDirectory() as tmp:
             for src in ("hexa_controller.c", "hexa_mixer.c", "hexa_px4.c"):
                 obj = Path(tmp) / f"{src}.o"
