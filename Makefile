@@ -12,7 +12,7 @@ CAMPAIGN ?= circle-wind
 RUNS     ?= 1000
 SEED     ?= 1
 
-.PHONY: all generate design test verify fly bench campaign study px4-sitl clean
+.PHONY: all generate design test verify fly bench mutation campaign study px4-sitl clean
 
 all: generate
 
@@ -51,6 +51,9 @@ campaign: $(VENV)/.installed
 # The README's gamma study
 study: $(VENV)/.installed
 	$(HEXAGEN) study gamma-study --gamma z --points 5 --runs 4 --seed 1 --out build/study
+
+mutation: $(VENV)/.installed
+	$(HEXAGEN) mutation
 
 clean:
 	rm -rf $(VENV) build .pytest_cache

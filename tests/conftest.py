@@ -77,3 +77,43 @@ def generated_dirs(designs, tmp_path_factory):
         generate(d, folder / "out")
         out[name] = folder / "out"
     return out
+
+
+EQUIV_NAMES = (*AIRFRAME_NAMES, "s550-permuted")
+"""The shipped airframes and tests/airframes/s550-permuted.toml (rotors on permuted channels)."""
+
+
+@pytest.fixture(scope="session")
+def equiv(airframes, designs, generated_dirs, tmp_path_factory):
+    """(airframes, designs, generated folders) of EQUIV_NAMES."""
+    from hexagen.codegen.design import build_design
+    from hexagen.codegen.render import generate
+    from hexagen.model.airframe import load_airframe
+
+    afs, ds, dirs = dict(airframes), dict(designs), dict(generated_dirs)
+    for n in EQUIV_NAMES:
+        if n not in afs:
+            afs[n] = load_airframe(f"tests/airframes/{n}.toml")
+            ds[n] = build_design(afs[n])
+            dirs[n] = tmp_path_factory.mktemp(f"gen-{n}") / "out"
+            generate(ds[n], dirs[n])
+    return afs, ds, dirs
+
+
+@pytest.fixture(scope="session")
+def built(equiv):
+    """The generated C of EQUIV_NAMES, compiled for the host and loaded (ctypes)."""
+    from hexagen.verify.cbind import Generated
+
+    return {n: Generated(folder) for n, folder in equiv[2].items()}
+
+
+@pytest.fixture(scope="session")
+def laws(equiv):
+    """The float64 reference's constants (hexagen.verify.reference.law) of EQUIV_NAMES."""
+    from dataclasses import asdict
+
+    from hexagen.verify import reference as R
+
+    afs, ds, _ = equiv
+    return {n: R.law(afs[n], asdict(ds[n])) for n in EQUIV_NAMES}

@@ -1,103 +1,401 @@
-"""The C controller and mixer against the float64 NumPy reference of verify/reference.py.
+"""The C controller, mixer and PX4 conversion against the independent float64 reference of
+verify/reference.py (written from the mathematics: gain matrix, the design model's CasADi
+feedback linearisation, linear programs for the mixer, rotation matrices).
 
-Tolerance (float32 rounding): every output must satisfy |c - ref| <= 64 ε · scale with
-ε = 2⁻²⁴, where `scale` is the running-error magnitude the reference propagates (the same
-expression with absolute values). Each output is a chain of at most 12-term sums and ~6
-further operations and one cosf/sinf (≤ 2 ulp), each contributing at most one ε of its own
-magnitude (Higham, γ_n = nε/(1 - nε)), and constants rounded once to float32: < 32 ε·scale.
-The factor 64 leaves a factor two. Rotor speeds and commands inherit the thrust bound
-through √ and the concave thrust-curve inverse u(·): |√a - √b| ≤ √|a - b|,
-|u(a) - u(b)| ≤ u(|a - b|).
+Everything the C outputs is compared: status codes, the wrench, the virtual inputs, rotor
+thrusts, speeds, commands (channel order), rotor momentum and saturation flags.
+
+Tolerance (float32 rounding): |c - ref| <= 64 ε · magnitude, ε = 2⁻²⁴. The magnitude is the
+first-order error propagation of the C's arithmetic: for the laws Σ (|K| + γ|L|) |e| over
+the magnitudes of the error terms; for the feedback linearisation |y| + Σ |∂y/∂inᵢ| |inᵢ| with
+the design model's own Jacobian. Each output is a chain of at most 12-term sums and ~6 further
+operations and one cosf/sinf (≤ 2 ulp), each contributing at most one ε of its magnitude
+(Higham, γ_n = nε/(1 - nε)), constants rounded once to float32: < 32 ε · magnitude; 64 leaves
+a factor two. Rotor speeds and commands inherit the thrust bound through √ and the concave
+thrust-curve inverse u(·): |√a - √b| ≤ √|a - b|, |u(a) - u(b)| ≤ u(|a - b|). A flag or status
+whose deciding quantity lies within the tolerance of its threshold is not compared (the
+reference says which); where the yaw error is within rounding of ±π both wraps are accepted.
+
+Sampling is stratified so that every branch is exercised on its own (the quotas below are
+asserted, so the counts are true): per airframe, for the controller
+CONTROLLER_STRATA (linear region first), then each non-finite and out-of-range input; for the
+mixer MIXER_STRATA; for hexa_state_from_px4 PX4_STRATA.
 """
 
 import math
+from collections import Counter
 
 import numpy as np
 import pytest
 
-from conftest import AIRFRAME_NAMES
-from frames import euler_zyx, rot_zyx
-from hexagen.verify import reference
-from hexagen.verify.cbind import Generated
+from conftest import AIRFRAME_NAMES, EQUIV_NAMES
+from hexagen.verify import reference as R
+from hexagen.verify import reference_integrator
 
 pytestmark = pytest.mark.verify  # part of `hexagen verify`
 
 EPS = 2.0**-24
-N = 10_000
+
+CONTROLLER_STRATA = {
+    "linear": 3000,  # no clamp active, γ inside its range, |ψ - ψ_ref| < π
+    "tilt": 200,  # tilt compensation at its limit
+    "thrust_high": 200,
+    "thrust_low": 200,
+    "torque_x": 150,
+    "torque_y": 150,
+    "torque_z": 150,
+    "gamma_clamp": 200,  # some γ beyond γ_limit, negative or NaN
+    "yaw_wrap": 200,  # |ψ - ψ_ref| > π: the error wraps
+    "gyroscopic": 200,  # |Ω| and the body rates large, no torque clamp
+}
+MIXER_STRATA = {
+    "inside": 400,  # M⁺ w inside the rotor box: no flag
+    "roll_pitch": 150,  # roll/pitch scaled down
+    "thrust_high": 150,
+    "thrust_low": 150,
+    "yaw": 150,  # only yaw given up
+}
+PX4_STRATA = {"normal": 400, "yaw_wrap": 100, "near_singular": 100}
 
 
 def f32(x):
     return np.float32(x).astype(np.float64)
 
 
-@pytest.fixture(scope="module")
-def built(generated_dirs):
-    return {n: Generated(folder) for n, folder in generated_dirs.items()}
+# ----------------------------------------------------------------- controller cases
 
 
-def random_case(rng, d):
-    x = f32(np.concatenate([[rng.uniform(-50, 50), rng.uniform(-10, 10), rng.uniform(-50, 50),
-                              rng.uniform(-10, 10), rng.uniform(-5, 60), rng.uniform(-10, 10)],
-                             [rng.uniform(-0.9, 0.9), rng.uniform(-4, 4), rng.uniform(-0.9, 0.9),
-                              rng.uniform(-4, 4), rng.uniform(-math.pi, math.pi), rng.uniform(-4, 4)]]))
-    ref = {"position": f32(rng.uniform(-50, 50, 3)), "velocity": f32(rng.uniform(-10, 10, 3)),
-           "acceleration": f32(rng.uniform(-5, 5, 3) * (rng.random() < 0.7)),
-           "yaw": float(f32(rng.uniform(-math.pi, math.pi))), "yaw_rate": float(f32(rng.uniform(-2, 2)))}
-    om = float(f32(rng.uniform(-1, 1) * 2 * math.sqrt(d["rotor_thrust_max_n"] / d["thrust_coefficient"])))
-    gmax = [s["gamma_max"] for s in d["subsystems"]]
-    gamma = f32([rng.uniform(0, 1.2 * g) for g in gmax])  # also beyond γ_max: clamped
-    return x, ref, om, gamma
+# error scales per stratum: position, velocity, attitude (rad), rate error, yaw error, γ / γ_design
+_SCALES = {
+    "linear": (0.3, 0.3, 0.3, 0.3, 0.05, 1.5),
+    "tilt": (0.1, 0.1, 1.2, 0.1, 0.02, 1.0),
+    "thrust_high": (0.2, 0.2, 0.3, 0.1, 0.02, 1.0),
+    "thrust_low": (0.2, 0.2, 0.3, 0.1, 0.02, 1.0),
+    "torque_x": (1.0, 1.0, 0.8, 8.0, 0.02, -0.95),  # γ up to 0.95 γ_limit
+    "torque_y": (1.0, 1.0, 0.8, 8.0, 0.02, -0.95),
+    "torque_z": (0.1, 0.1, 0.2, 8.0, 3.0, -0.95),
+    "gamma_clamp": (0.3, 0.3, 0.3, 0.3, 0.05, 1.0),
+    "yaw_wrap": (0.3, 0.3, 0.3, 0.3, 0.05, 1.0),
+    "gyroscopic": (0.1, 0.1, 0.2, 0.2, 0.02, 1.0),
+}
 
 
-@pytest.mark.parametrize("name", AIRFRAME_NAMES)
-def test_controller_matches_float64_reference(built, designs, name):
-    from dataclasses import asdict
+def _controller_proposal(rng, lw, stratum):
+    """A random case aimed at `stratum`; it is accepted only if the reference classifies it so."""
+    af = lw.af
+    sp, sv, sa, sr, sy, sg = _SCALES[stratum]
+    ref = {"position": rng.uniform(-50, 50, 3), "velocity": rng.uniform(-10, 10, 3),
+           "acceleration": rng.uniform(-3, 3, 3) * (rng.random() < 0.7)}
+    x = np.empty(12)
+    x[[0, 2, 4]] = ref["position"] + rng.uniform(-sp, sp, 3)
+    x[[1, 3, 5]] = ref["velocity"] + rng.uniform(-sv, sv, 3)
+    x[[6, 8]] = rng.uniform(-sa, sa, 2)
+    x[[7, 9]] = rng.uniform(-sr, sr, 2)
+    x[10] = rng.uniform(-math.pi, math.pi)
+    ref["yaw"] = x[10] + rng.uniform(-sy, sy)
+    ref["yaw_rate"] = rng.uniform(-2, 2)
+    x[11] = ref["yaw_rate"] + rng.uniform(-sr, sr)
+    if stratum == "yaw_wrap":  # ψ and ψ_ref on either side of ±π
+        side = rng.choice([-1, 1])
+        x[10] = side * rng.uniform(math.pi - 0.05, math.pi)
+        ref["yaw"] = -side * rng.uniform(math.pi - 0.05, math.pi)
+    if stratum == "thrust_high":
+        x[5] = ref["velocity"][2] - rng.uniform(1, 10)
+        x[4] = ref["position"][2] - rng.uniform(0.5, 10)
+    if stratum == "thrust_low":
+        x[5] = ref["velocity"][2] + rng.uniform(1, 10)
+        x[4] = ref["position"][2] + rng.uniform(0.5, 10)
+    om_max = 2 * math.sqrt(af.thrust_max / af.thrust_coefficient)
+    om = rng.uniform(-0.2, 0.2) * om_max
+    if stratum == "gyroscopic":
+        om = rng.choice([-1, 1]) * rng.uniform(0.3, 1.0) * om_max
+        x[[7, 9]] = rng.choice([-1, 1], 2) * rng.uniform(2, 6, 2)
+        x[11] = ref["yaw_rate"] = rng.uniform(-3, 3)
+    design_gamma = {n: s for n, s in zip(R.SUBSYSTEM_ORDER, _design_gammas(lw), strict=True)}
+    top = {n: (sg * design_gamma[n] if sg > 0 else -sg * lw.gains[n][3]) for n in R.SUBSYSTEM_ORDER}
+    gamma = np.array([rng.uniform(0, top[n]) for n in R.SUBSYSTEM_ORDER])
+    if stratum.startswith("torque"):  # no vertical error: the thrust stays inside its range
+        x[4], x[5] = ref["position"][2], ref["velocity"][2]
+    if stratum == "gamma_clamp":
+        i = rng.integers(4)
+        gamma[i] = rng.choice([-1.0, math.nan, 1.5 * lw.gains[R.SUBSYSTEM_ORDER[i]][3], 1e30])
+    for k in ("position", "velocity", "acceleration"):
+        ref[k] = f32(ref[k])
+    ref["yaw"], ref["yaw_rate"] = float(f32(ref["yaw"])), float(f32(ref["yaw_rate"]))
+    return f32(x), ref, float(f32(om)), f32(gamma)
 
-    d = asdict(designs[name])
-    g = built[name]
+
+def _design_gammas(lw):
+    return [lw.af.tunings[n].gamma for n in R.SUBSYSTEM_ORDER]
+
+
+def _controller_stratum(lw, res, x, ref, om, gamma):
+    """The stratum a case belongs to by the reference's own classification (None: discard)."""
+    c = res.clamps
+    if res.status_ambiguous or res.alternatives:
+        return None
+    limits = [lw.gains[n][3] for n in R.SUBSYSTEM_ORDER]
+    gamma_out = any(not (0 <= g <= lim) for g, lim in zip(gamma, limits, strict=True))
+    wrap = abs(x[10] - ref["yaw"]) > math.pi
+    any_clamp = c["tilt"] or c["thrust_high"] or c["thrust_low"] or any(c["torque"])
+    if gamma_out:
+        return "gamma_clamp"
+    if wrap:
+        return "yaw_wrap"
+    for axis, hit in zip("xyz", c["torque"], strict=True):
+        if hit:
+            return f"torque_{axis}"
+    if c["thrust_high"]:
+        return "thrust_high"
+    if c["thrust_low"]:
+        return "thrust_low"
+    if c["tilt"]:
+        return "tilt"
+    if not any_clamp:
+        om_max = 2 * math.sqrt(lw.af.thrust_max / lw.af.thrust_coefficient)
+        gyro = abs(om) > 0.25 * om_max and np.abs(x[[7, 9]]).max() > 2.0
+        return "gyroscopic" if gyro else "linear"
+    return None
+
+
+def controller_cases(lw, seed):
+    """Yields (stratum, x, ref, Ω, γ) until every quota of CONTROLLER_STRATA is filled, then the
+    non-finite and out-of-range cases of every input."""
+    rng = np.random.default_rng(seed)
+    need = dict(CONTROLLER_STRATA)
+    for stratum in CONTROLLER_STRATA:
+        tries = 0
+        while need[stratum] > 0:
+            tries += 1
+            assert tries < 200 * CONTROLLER_STRATA[stratum], f"stratum {stratum} cannot be filled"
+            x, ref, om, gamma = _controller_proposal(rng, lw, stratum)
+            res = R.controller(lw, gamma, x, ref, om)
+            got = _controller_stratum(lw, res, x, ref, om, gamma)
+            if got == stratum:
+                need[stratum] -= 1
+                yield stratum, x, ref, om, gamma, res
+    base_x = np.zeros(12)
+    base_x[4] = 3.0
+    base = R.controller_inputs(base_x, {"position": [0, 0, 3.0], "velocity": [0, 0, 0],
+                                        "acceleration": [0, 0, 0], "yaw": 0.0, "yaw_rate": 0.0}, 0.0)
+    gamma = f32([lw.gains[n][3] * 0.5 for n in R.SUBSYSTEM_ORDER])
+    specials = []
+    for i, kind in enumerate(R.CONTROLLER_INPUT_KINDS):
+        for bad in (math.nan, math.inf, -math.inf):
+            specials.append(("nonfinite", {i: bad}))
+        for sign in (1, -1):
+            specials.append(("range", {i: sign * 1.5 * lw.limits[kind]}))
+        specials.append(("nonfinite_and_range", {i: math.nan, (i + 7) % 24: 3e38}))
+    for stratum, change in specials:
+        v = base.copy()
+        for i, val in change.items():
+            v[i] = val
+        x, ref, om = _unpack_inputs(v)
+        yield stratum, x, ref, om, gamma, R.controller(lw, gamma, x, ref, om)
+
+
+def _unpack_inputs(v):
+    ref = {"position": v[12:15], "velocity": v[15:18], "acceleration": v[18:21], "yaw": float(v[21]),
+           "yaw_rate": float(v[22])}
+    return v[:12].copy(), ref, float(v[23])
+
+
+def _matches(got_w, got_u, res):
+    return (np.all(np.abs(got_w - res.wrench) <= res.tol_wrench + 1e-30)
+            and np.all(np.abs(got_u - res.virtual) <= res.tol_virtual + 1e-30))
+
+
+def check_controller(lw, res, status, got_w, got_u, case) -> float:
+    """Assert one controller output against the reference; returns the error as a fraction of the bound."""
+    if res.status < 0:
+        assert status == res.status, case
+        assert got_w.tolist() == [np.float32(lw.af.mass * lw.af.gravity), 0, 0, 0] and not got_u.any(), case
+        return 0.0
+    candidates = [res, *res.alternatives]
+    assert any(_matches(got_w, got_u, c) for c in candidates), (case, got_w, res.wrench, got_u, res.virtual)
+    if not res.status_ambiguous:
+        assert status == res.status, (case, res.clamps)
+    return float(np.max(np.abs(got_w - res.wrench) / (res.tol_wrench + 1e-30)))
+
+
+@pytest.mark.parametrize("name", EQUIV_NAMES)
+def test_controller_matches_reference_per_stratum(built, laws, name):
+    g, lw = built[name], laws[name]
     cfg = g.config()
-    rng = np.random.default_rng(10 + AIRFRAME_NAMES.index(name))
-    worst = 0.0
-    for _ in range(N):
-        x, ref, om, gamma = random_case(rng, d)
+    counts, worst = Counter(), 0.0
+    for stratum, x, ref, om, gamma, res in controller_cases(lw, 10 + EQUIV_NAMES.index(name)):
         for i, gm in enumerate(gamma):
             cfg.gamma[i] = gm
         status, out = g.controller(cfg, x, ref, om)
-        assert status in (0, 1)
-        want, _, scale = reference.controller(d, gamma, x, ref, om)
-        got = np.array([out.wrench.thrust, *out.wrench.torque])
-        err = np.abs(got - want) / (64 * EPS * scale + 1e-30)
-        worst = max(worst, float(err.max()))
-        assert np.all(err <= 1), (x, ref, om, gamma, got, want)
-    print(f"{name}: worst controller error {worst:.3f} of the bound")
+        got_w = np.array([out.wrench.thrust, *out.wrench.torque])
+        got_u = np.array(out.virtual_input)
+        worst = max(worst, check_controller(lw, res, status, got_w, got_u, (stratum, x.tolist(), ref, om, gamma)))
+        counts[stratum] += 1
+    for stratum, n in CONTROLLER_STRATA.items():
+        assert counts[stratum] == n
+    assert counts["nonfinite"] == 72 and counts["range"] == 48 and counts["nonfinite_and_range"] == 24
+    print(f"{name}: controller cases per stratum {dict(counts)}; worst wrench error {worst:.3f} of the bound")
 
 
-@pytest.mark.parametrize("name", AIRFRAME_NAMES)
-def test_mixer_matches_float64_reference(built, designs, name):
-    from dataclasses import asdict
+# ----------------------------------------------------------------- mixer cases
 
-    d = asdict(designs[name])
-    g = built[name]
-    rng = np.random.default_rng(20 + AIRFRAME_NAMES.index(name))
-    Tmax = 6 * d["rotor_thrust_max_n"]
-    lim = np.array(d["torque_limit_nm"])
-    Mp = np.abs(np.array(d["allocation_pinv"]))
-    for _ in range(N):
-        w = f32([rng.uniform(-0.1, 1.2) * Tmax, *(rng.uniform(-1.5, 1.5, 3) * lim * rng.random())])
+
+def _mixer_proposal(rng, lw, stratum):
+    af = lw.af
+    fmin, fmax = af.thrust_min, af.thrust_max
+    if stratum == "inside":
+        f = rng.uniform(fmin + 0.02 * (fmax - fmin), fmax - 0.02 * (fmax - fmin), 6)
+        return f32(lw.M @ f)
+    tmin, tmax = lw.thrust_range
+    lim = lw.torque_limit
+    T = rng.uniform(tmin + 0.2 * (tmax - tmin), tmax - 0.2 * (tmax - tmin))
+    tau = rng.uniform(-0.2, 0.2, 3) * lim
+    if stratum == "roll_pitch":
+        tau[:2] = rng.uniform(-2.0, 2.0, 2) * lim[:2]
+    elif stratum == "thrust_high":
+        T = rng.uniform(0.9, 1.5) * tmax
+    elif stratum == "thrust_low":
+        T = tmin - rng.uniform(0.0, 0.5) * tmax
+    elif stratum == "yaw":
+        tau[2] = rng.choice([-1, 1]) * rng.uniform(0.5, 3.0) * lim[2]
+    return f32([T, *tau])
+
+
+def _mixer_stratum(res):
+    if res.ambiguous:
+        return None
+    f = res.saturation
+    if f == 0:
+        return "inside"
+    if f & R.SAT_ROLL_PITCH:
+        return "roll_pitch"
+    if f & R.SAT_THRUST:
+        return "thrust"
+    return "yaw" if (f & 0x7) == R.SAT_YAW else None
+
+
+def mixer_cases(lw, seed):
+    rng = np.random.default_rng(seed)
+    tmin, tmax = lw.thrust_range
+    for stratum, quota in MIXER_STRATA.items():
+        n = tries = 0
+        while n < quota:
+            tries += 1
+            assert tries < 200 * quota, f"stratum {stratum} cannot be filled"
+            w = _mixer_proposal(rng, lw, stratum)
+            res = R.mixer(lw, w)
+            got = _mixer_stratum(res)
+            if got == "thrust":
+                got = "thrust_high" if w[0] > 0.5 * (tmin + tmax) else "thrust_low"
+            if got == stratum:
+                n += 1
+                yield stratum, w, res
+    for j in range(4):
+        for bad in (math.nan, math.inf, -math.inf):
+            w = np.array([10.0, 0.1, 0.1, 0.01])
+            w[j] = bad
+            yield "nonfinite", w, R.mixer(lw, w)
+        for sign in (1, -1):
+            w = np.array([10.0, 0.1, 0.1, 0.01])
+            w[j] = sign * 2 * lw.limits["mixer_input"]
+            yield "range", w, R.mixer(lw, w)
+
+
+def check_mixer(lw, res, status, saturation, thrust, omega, cmd, momentum, case) -> float:
+    """Assert one mixer output against the reference; returns the rotor-thrust error as a fraction of the bound."""
+    if res.status < 0:
+        assert status == res.status and saturation == 0, case
+    elif not res.ambiguous:
+        assert status == res.status, case
+    assert (saturation & ~res.ambiguous) == (res.saturation & ~res.ambiguous), (case, saturation, res)
+    assert np.all(np.abs(thrust - res.thrust) <= res.tol_thrust), (case, thrust, res.thrust)
+    assert np.all(np.abs(omega - res.omega) <= res.tol_omega), (case, omega, res.omega)
+    assert np.all(np.abs(cmd - res.command) <= res.tol_command), (case, cmd, res.command)
+    assert abs(momentum - res.rotor_momentum) <= res.tol_momentum, case
+    assert np.all((thrust >= f32(lw.af.thrust_min)) & (thrust <= f32(lw.af.thrust_max))), case  # float32 limits
+    assert np.all((cmd >= 0) & (cmd <= 1)), case
+    return float(np.max(np.abs(thrust - res.thrust) / res.tol_thrust))
+
+
+@pytest.mark.parametrize("name", EQUIV_NAMES)
+def test_mixer_matches_reference_per_stratum(built, laws, name):
+    g, lw = built[name], laws[name]
+    counts, worst = Counter(), 0.0
+    for stratum, w, res in mixer_cases(lw, 20 + EQUIV_NAMES.index(name)):
         status, out = g.mixer(w[0], w[1:])
-        assert status in (0, 1)
-        f, omega, cmd, om_sum, _flags = reference.mixer(d, w)
-        tol_f = 64 * EPS * (Mp @ np.abs(w) + d["rotor_thrust_max_n"])
-        np.testing.assert_array_less(np.abs(np.array(out.thrust) - f), tol_f + 1e-30)
-        tol_w = np.sqrt(tol_f / d["thrust_coefficient"]) + 64 * EPS * omega
-        np.testing.assert_array_less(np.abs(np.array(out.omega) - omega), tol_w + 1e-30)
-        tol_u = reference.thrust_curve_inverse(tol_f / d["rotor_thrust_max_n"], d["thrust_model_factor"]) + 64 * EPS
-        chan = np.array(d["rotor_channels"]) - 1
-        np.testing.assert_array_less(np.abs(np.array(out.command)[chan] - cmd[chan]), tol_u + 1e-30)
-        assert abs(out.rotor_momentum - om_sum) <= tol_w.sum() + 64 * EPS * np.abs(omega).sum()
-        thrust = np.array(out.thrust)
-        assert np.all(thrust >= d["rotor_thrust_min_n"]) and np.all(thrust <= d["rotor_thrust_max_n"])
-        assert np.all((np.array(out.command) >= 0) & (np.array(out.command) <= 1))
+        err = check_mixer(lw, res, status, out.saturation, np.array(out.thrust), np.array(out.omega),
+                          np.array(out.command), out.rotor_momentum, (stratum, w.tolist()))
+        worst = max(worst, err)
+        counts[stratum] += 1
+    for stratum, n in MIXER_STRATA.items():
+        assert counts[stratum] == n
+    assert counts["nonfinite"] == 12 and counts["range"] == 8
+    print(f"{name}: mixer cases per stratum {dict(counts)}; worst rotor-thrust error {worst:.3f} of the bound")
+
+
+# ----------------------------------------------------------------- PX4 conversion cases
+
+
+def px4_cases(lw, seed):
+    rng = np.random.default_rng(seed)
+    for stratum, n in PX4_STRATA.items():
+        for _ in range(n):
+            pos, vel = f32(rng.uniform(-50, 50, 3)), f32(rng.uniform(-10, 10, 3))
+            roll, pitch, yaw = rng.uniform(-1, 1), rng.uniform(-1.2, 1.2), rng.uniform(-3, 3)
+            if stratum == "yaw_wrap":
+                yaw = rng.uniform(-1000, 1000)
+            if stratum == "near_singular":  # |cos pitch| around the 1e-3 threshold
+                c = lw.pitch_singular * math.exp(rng.uniform(math.log(0.3), math.log(10)))
+                pitch = rng.choice([-1, 1]) * math.acos(c)
+            rates = f32(rng.uniform(-2, 2, 3))
+            yield stratum, pos, vel, *(float(f32(v)) for v in (roll, pitch, yaw)), rates
+    base = np.zeros(12)
+    kinds = ["position"] * 3 + ["velocity"] * 3 + ["angle"] * 3 + ["rate"] * 3
+    for i, kind in enumerate(kinds):
+        for bad in (math.nan, math.inf, -math.inf, 1.5 * lw.limits[kind], -1.5 * lw.limits[kind]):
+            v = base.copy()
+            v[i] = bad
+            yield ("nonfinite" if not math.isfinite(bad) else "range"), v[0:3], v[3:6], v[6], v[7], v[8], v[9:12]
+
+
+def check_px4(lw, case, status, x) -> str:
+    """Assert one hexa_state_from_px4 output against the reference; returns the case's stratum
+    (near_singular_refused for a refused near-singular case, threshold where the two sides of
+    the pitch threshold cannot be told apart in float32)."""
+    stratum, pos, vel, roll, pitch, yaw, rates = case
+    want_status, want = R.state_from_px4(lw, pos, vel, roll, pitch, yaw, rates)
+    c = abs(math.cos(pitch)) if math.isfinite(pitch) else 1.0
+    if abs(c - lw.pitch_singular) > 4 * EPS:
+        assert status == want_status, case
+    if status != 0:
+        assert not np.any(x), case
+        if stratum == "near_singular":
+            stratum = "near_singular_refused"
+        return stratum if status == want_status else "threshold"
+    err = np.abs(x - want)
+    err[10] = min(err[10], 2 * np.pi - err[10])  # yaw wraps
+    mag = np.ones(12) + np.abs(want)
+    mag[[7, 9, 11]] += np.abs(rates).sum() / c**2  # Euler rates scale with tan θ / cos θ
+    mag[10] += abs(yaw)
+    assert np.all(err <= 64 * EPS * mag), (case, x, want)
+    return stratum
+
+
+@pytest.mark.parametrize("name", EQUIV_NAMES)
+def test_state_from_px4_matches_rotation_matrices(built, laws, name):
+    """hexa_state_from_px4 against `reference.state_from_px4` (rotation matrices and the
+    Euler-rate kinematics solved as a linear system). Tolerance: float32 with the 1/cos θ
+    amplification of the Euler rates (θ̇, φ̇, ψ̇ scale with tan θ / cos θ near ±90°)."""
+    g = built[name]
+    counts = Counter()
+    for case in px4_cases(laws[name], 30 + EQUIV_NAMES.index(name)):
+        status, x = g.state_from_px4(*case[1:])
+        counts[check_px4(laws[name], case, status, x)] += 1
+    assert counts["nonfinite"] == 36 and counts["range"] == 24
+    total = sum(counts[s] for s in (*PX4_STRATA, "near_singular_refused", "threshold"))
+    assert total == sum(PX4_STRATA.values())
+    assert counts["near_singular"] > 10 and counts["near_singular_refused"] > 10  # both sides of the threshold
+    print(f"{name}: hexa_state_from_px4 cases per stratum {dict(counts)}")
 
 
 @pytest.mark.parametrize("name", AIRFRAME_NAMES)
@@ -138,11 +436,6 @@ def test_saturation_priority_keeps_roll_gives_up_yaw(built, designs):
     g = built["s550"]
     status, mix = g.mixer(6 * d.rotor_thrust_max_n * 0.95, [1.0, 0.0, 0.3])
     assert status == 1
-    # directional flags: thrust delivered below the command, positive yaw given up
-    assert mix.saturation & 0x8 and mix.saturation & 0x200
-    assert not mix.saturation & (0x10 | 0x400 | 0x20 | 0x40 | 0x80 | 0x100)
-    _, low = g.mixer(0.0, [-0.2, 0.0, -0.3])  # no thrust: rolling needs some of it
-    assert low.saturation & 0x10 and low.saturation & 0x400 and not low.saturation & 0x8
     M = np.array(d.allocation)
     w = M @ np.array(mix.thrust)
     assert w[1] == pytest.approx(1.0, rel=1e-5)  # roll kept whole
@@ -196,46 +489,24 @@ def test_gamma_runtime_clamp(built, designs):
     assert g.lib.hexa_controller_set_gamma(ctypes.byref(cfg), 1, 3.0) == 0 and cfg.gamma[1] == 3.0
 
 
-def test_state_from_px4_against_rotation_matrices(built):
-    """Independent reference: build R_NED←FRD, change frames with the permutation matrices
-    (ENU←NED, FRD←FLU), read the ZYX angles back; Euler rates by a central difference of the
-    angles along the attitude propagated with the FRD body rates (Rodrigues).
-    Tolerance: float32 (angles ~1e-6 rad) plus the O(dt²) difference error (dt = 1e-4 s)."""
-    g = built["s550"]
-    T = np.array([[0, 1, 0], [1, 0, 0], [0, 0, -1.0]])
-    Fm = np.diag([1, -1, -1.0])
-    rng = np.random.default_rng(30)
+# ----------------------------------------------------------------- the integrator (running-error reference)
 
-    def expm_so3(w, dt):
-        th = np.linalg.norm(w) * dt
-        k = w / np.linalg.norm(w)
-        Kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        return np.eye(3) + np.sin(th) * Kx + (1 - np.cos(th)) * Kx @ Kx
 
-    for _ in range(500):
-        pos, vel = f32(rng.uniform(-50, 50, 3)), f32(rng.uniform(-10, 10, 3))
-        roll, pitch, yaw = (float(f32(v)) for v in (rng.uniform(-1, 1), rng.uniform(-1.2, 1.2), rng.uniform(-3, 3)))
-        rates = f32(rng.uniform(-2, 2, 3))
-        status, x = g.state_from_px4(pos, vel, roll, pitch, yaw, rates)
-        assert status == 0
-        Rn = rot_zyx(roll, pitch, yaw)
-        ang = euler_zyx(T @ Rn @ Fm)
-        dt = 1e-4
-        a_plus = euler_zyx(T @ Rn @ expm_so3(rates, dt) @ Fm)
-        a_minus = euler_zyx(T @ Rn @ expm_so3(rates, -dt) @ Fm)
-        d = (a_plus - a_minus + np.pi) % (2 * np.pi) - np.pi
-        rate = d / (2 * dt)
-        want = np.array([pos[1], vel[1], pos[0], vel[0], -pos[2], -vel[2], ang[1], rate[1], ang[0], rate[0],
-                         ang[2], rate[2]])
-        err = np.abs(x - want)
-        err[10] = min(err[10], 2 * np.pi - err[10])  # yaw wraps
-        np.testing.assert_allclose(err, 0, atol=2e-5 * (1 + np.abs(want)).max())
-    assert g.state_from_px4([0, 0, 0], [0, 0, 0], 0.0, math.pi / 2, 0.0, [0, 0, 0])[0] == -3
-    status, x = g.state_from_px4([math.nan, 0, 0], [0, 0, 0], 0.0, 0.0, 0.0, [0, 0, 0])
-    assert status == -2 and not np.any(x)
-    # found by the fuzzer: a yaw of 4e18 rad cannot be wrapped in float32; it is out of range
-    status, x = g.state_from_px4([0, 0, 0], [0, 0, 0], 0.0, 0.0, 4.0058678e18, [0, 0, 0])
-    assert status == -3 and not np.any(x)
+N = 10_000
+
+
+def random_case(rng, d):
+    x = f32(np.concatenate([[rng.uniform(-50, 50), rng.uniform(-10, 10), rng.uniform(-50, 50),
+                              rng.uniform(-10, 10), rng.uniform(-5, 60), rng.uniform(-10, 10)],
+                             [rng.uniform(-0.9, 0.9), rng.uniform(-4, 4), rng.uniform(-0.9, 0.9),
+                              rng.uniform(-4, 4), rng.uniform(-math.pi, math.pi), rng.uniform(-4, 4)]]))
+    ref = {"position": f32(rng.uniform(-50, 50, 3)), "velocity": f32(rng.uniform(-10, 10, 3)),
+           "acceleration": f32(rng.uniform(-5, 5, 3) * (rng.random() < 0.7)),
+           "yaw": float(f32(rng.uniform(-math.pi, math.pi))), "yaw_rate": float(f32(rng.uniform(-2, 2)))}
+    om = float(f32(rng.uniform(-1, 1) * 2 * math.sqrt(d["rotor_thrust_max_n"] / d["thrust_coefficient"])))
+    gmax = [s["gamma_max"] for s in d["subsystems"]]
+    gamma = f32([rng.uniform(0, 1.2 * g) for g in gmax])  # also beyond γ_max: clamped
+    return x, ref, om, gamma
 
 
 def integral_limits(d, gamma):
@@ -282,7 +553,7 @@ def test_integrator_matches_float64_reference(built, designs, name):
             integ.action[i] = action[i]
         status, out = g.controller(cfg, x, ref, om, integ, flags)
         assert status in (0, 1)
-        r = reference.step(d, gamma, x, ref, om, action, flags)
+        r = reference_integrator.step(d, gamma, x, ref, om, action, flags)
         got = np.array([out.wrench.thrust, *out.wrench.torque])
         assert np.all(np.abs(got - r["wrench"]) <= 64 * EPS * r["scale"] + 1e-30), (x, ref, action, got, r)
         new = np.array(integ.action)

@@ -31,3 +31,21 @@ def test_readme_documents_every_public_function():
     headers = "".join((ROOT / "generated" / h).read_text() for h in ("hexa_controller.h", "hexa_mixer.h", "hexa_px4.h"))
     for fn in re.findall(r"^(?:hexa_status_t|void|uint32_t) (hexa_\w+)\(", headers, flags=re.MULTILINE):
         assert fn in README, fn
+
+
+def _block(begin: str) -> str:
+    from hexagen.verify.report import END
+
+    start = README.index(begin)
+    return README[start:README.index(END, start) + len(END)]
+
+
+def test_readme_target_figures_are_what_hexagen_report_prints():
+    """Code size and instructions per step on the Cortex-M4F (QEMU -icount) are deterministic:
+    the README's sentence must be `hexagen report`'s."""
+    require_tool("arm-none-eabi-gcc", "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
+    require_tool("qemu-system-arm", "apt-get install qemu-system-arm")
+    from hexagen.verify.fly import generated_for
+    from hexagen.verify.report import TARGET_BEGIN, target_figures
+
+    assert _block(TARGET_BEGIN) == target_figures(generated_for("s550"))

@@ -15,7 +15,9 @@ from hexagen.verify.scenarios import load_scenarios
 SCENARIOS = load_scenarios()
 REQUIRED = {"paper-circle", "flight-circle", "hover", "wind", "mass-plus-20", "mass-minus-20",
             "inertia-plus-30", "inertia-minus-30", "motor-lag-50ms", "attitude-20deg",
-            "thrust-coeff-minus-10", "noise-delay", "wind-steady", "wind-gusts", "windup"}
+            "thrust-coeff-minus-10", "noise-delay", "wind-steady", "wind-gusts", "windup", "tangent-circle", "helix",
+            "figure-eight",
+            "typhoon-tangent"}
 CASES = [(n, a) for n, sc in SCENARIOS.items() for a in sc.airframes()]
 
 
@@ -183,3 +185,51 @@ def test_controller_is_handed_the_plant_state(flights):
         phd, thd, psd = np.linalg.solve(W, s[9:12])
         want = [s[0], s[3], s[1], s[4], s[2], s[5], th, thd, phi, phd, s[8], psd]
         np.testing.assert_allclose(tr.x[k], np.float32(want), rtol=1e-6, atol=1e-6)
+
+
+def test_new_flights_exercise_the_paths_they_claim(flights):
+    """tangent-circle: the yaw reference wraps through ±π and the yaw rate is nonzero; helix:
+    vertical motion with vertical feed-forward after take-off; figure-eight: tilt in use after
+    settling."""
+    tr = get(flights, "tangent-circle").trajectory
+    yaw = tr.ref[:, 9]
+    assert np.any(np.abs(np.diff(yaw)) > np.pi) and np.all(np.abs(tr.ref[:, 10] - 0.09) < 1e-9)
+    assert np.max(np.abs(np.angle(np.exp(1j * (tr.s[:-1, 8] - yaw))))) < np.radians(2)  # flew through the wrap
+    hx = get(flights, "helix").trajectory
+    assert np.ptp(hx.ref[hx.t > 20, 2]) > 1.9 and np.max(np.abs(hx.ref[:, 8])) > 0.03
+    assert np.ptp(hx.s[:-1][hx.t > 20, 2]) > 1.9
+    assert get(flights, "figure-eight").metrics.mean_tilt_deg > 5.0
+
+
+def test_permuted_wiring_flies_exactly_as_the_s550(flights):
+    """tests/airframes/s550-permuted.toml is the s550 with its rotors on other output channels; the
+    driver maps channels back to rotors through the airframe, so the flight must be the s550's
+    to the last bit of the state (a mixer writing rotor order would scramble the motors)."""
+    ref = get(flights, "tangent-circle").trajectory
+    perm = fly("tangent-circle", airframe="tests/airframes/s550-permuted.toml").trajectory
+    np.testing.assert_array_equal(perm.s, ref.s)
+
+
+def test_gyroscopic_compensation_matters():
+    """Rotor inertia 50 times the s550's (tests/airframes/s550-heavy-rotors.toml) on the
+    figure-eight with the heading swept ±0.3 rad at 0.5 rad/s: the yaw torque demands leave the
+    rotor momentum Ω far from zero while the roll and pitch rates are large, so Jp Ω × ω_b is a
+    real torque. Compensated (the design knows Jp), the flight meets the figure-eight's bounds;
+    designed with Jp = 0 against the same plant (…-uncompensated.toml), it must do at least ten
+    times worse horizontally (measured: it diverges)."""
+    import dataclasses
+
+    base = SCENARIOS["figure-eight"]
+    sc = dataclasses.replace(base, name="gyroscopic", heading="sweep", yaw_amplitude=0.3, yaw_frequency=0.5,
+                             plant={"Jp": 3.0e-3}, absolute=["Jp"],
+                             thresholds={**base.thresholds, "rms_yaw_deg": 0.5})
+    comp = fly(sc, airframe="tests/airframes/s550-heavy-rotors.toml")
+    assert comp.passed, comp.failures
+    from hexagen.model.airframe import load_airframe
+    from hexagen.model.allocation import rotor_momentum_signs
+
+    sigma = rotor_momentum_signs(load_airframe("tests/airframes/s550-heavy-rotors.toml"))
+    Omega = comp.trajectory.rotor_speed @ sigma
+    assert np.max(np.abs(Omega)) > 50  # rad/s: the gyroscopic terms are exercised
+    plain = fly(sc, airframe="tests/airframes/s550-heavy-rotors-uncompensated.toml")
+    assert plain.metrics.diverged or plain.metrics.rms_xy > 10 * comp.metrics.rms_xy

@@ -1,6 +1,8 @@
 """Benchmarks that print figures (never timed tests): design time, C controller and mixer
 per call on the host, closed-loop flight speed, campaign throughput (one core, a local Dask
-cluster, parallel efficiency), and Cortex-M4F code size and stack depth."""
+cluster, parallel efficiency), Cortex-M4F code size and stack depth, and instructions per step
+on the Cortex-M4F (QEMU -icount) next to the same law emitted by CasADi's Function.generate in
+double and in float."""
 
 from __future__ import annotations
 
@@ -19,6 +21,9 @@ from hexagen.verify.build import STRICT_FLAGS, shared_library
 BENCH = resource("verify", "driver", "hexa_bench.c")
 
 ARM = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os"]
+
+INSTRUCTION_TARGET = 1000
+"""Design goal for controller + mixer on the Cortex-M4F, instructions per step (a figure, not a test)."""
 
 
 def _missing(tool: str, install: str) -> int:
@@ -115,4 +120,34 @@ def main(flights: int = 24) -> int:
                 stack = max(int(line.split("\t")[1]) for line in su.read_text().splitlines())
                 print(f"{name}: {src} on Cortex-M4F -Os: text {size[0]} B, data {size[1]} B, bss {size[2]} B; "
                       f"deepest frame {stack} B")
+    return _instructions(generated_for("s550"))
+
+
+def _instructions(gen: Path) -> int:
+    """Instructions per step of the generated C and of CasADi's C for the same law, on the
+    Cortex-M4F under qemu-system-arm -icount, compiled alike (PX4's -Os and math flags)."""
+    from dataclasses import asdict
+
+    from hexagen.codegen.design import build_design
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify import casadi_law, target
+
+    _, qemu = target.tools()
+    if qemu is None:
+        return _missing("qemu-system-arm", "apt-get install qemu-system-arm")
+    d = asdict(build_design(load_airframe("s550")))
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        srcs = [casadi_law.generate(d, out, real) for real in ("double", "float")]
+        elf = target.build(gen, "bench.c", out, extra_sources=srcs, defines=["HEXA_BENCH_CASADI"])
+        n = target.instructions_per_call(target.run(elf, icount=True))
+    mixer = n["controller+mixer"] - n["controller"]
+    flags = " ".join(target.TARGET_FLAGS)
+    print(f"Cortex-M4F under qemu-system-arm (mps2-an386, -icount; {flags}), instructions per step: "
+          f"controller {n['controller']:.0f}, mixer {mixer:.0f}, controller + mixer {n['controller+mixer']:.0f} "
+          f"(goal <= {INSTRUCTION_TARGET})")
+    print(f"same law by CasADi Function.generate, same flags: double {n['casadi-double']:.0f}, "
+          f"float {n['casadi-float']:.0f} instructions per step; hexagen / CasADi = "
+          f"{n['controller+mixer'] / n['casadi-double']:.3f} (double), "
+          f"{n['controller+mixer'] / n['casadi-float']:.3f} (float)")
     return 0

@@ -61,6 +61,14 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     from hexagen.verify import campaign_cli
 
     campaign_cli.add_commands(sub)
+    rp = sub.add_parser("report", help="print the README's Cortex-M4F figures (size, instructions per step, CasADi)")
+    rp.set_defaults(run=_report)
+    m = sub.add_parser("mutation", help="the mutation gate: every seeded fault must be caught",
+                       description="Apply each fault of verify/mutations.toml to a temporary copy of the "
+                                   "project and run the tests meant to catch it; print a table; non-zero "
+                                   "exit if any fault survives.")
+    m.add_argument("--jobs", type=int, help="faults run in parallel (default: one per core)")
+    m.set_defaults(run=_mutation)
 
 
 def _scenarios(names=None, generated=None, markdown=False) -> int:
@@ -166,3 +174,15 @@ def _px4(args) -> int:
     for f in failures:
         print(f"FAIL: {f}")
     return 1 if failures else 0
+
+
+def _mutation(args) -> int:
+    from hexagen.verify.mutation import main as mutation
+
+    return mutation(args.jobs)
+
+
+def _report(args) -> int:
+    from hexagen.verify.report import main as report
+
+    return report()

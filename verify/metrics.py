@@ -21,6 +21,8 @@ class Metrics:
     max_abs: tuple[float, float, float]  # m
     rms_xy: float  # m, RMS of the horizontal error norm after settle
     max_tilt_deg: float  # whole flight
+    rms_yaw_deg: float  # yaw error (wrapped) after settle
+    mean_tilt_deg: float  # after settle: how much the tilt compensation 1/(cos φ cos θ) is in use
     saturated_fraction: float  # controller periods with any rotor at a thrust limit
     diverged: bool
     offset_z: float = 0.0  # m, mean altitude error over the last OFFSET_WINDOW_S of the flight
@@ -30,7 +32,8 @@ class Metrics:
     def as_row(self) -> dict:
         return {"rms_x": self.rms[0], "rms_y": self.rms[1], "rms_z": self.rms[2],
                 "max_x": self.max_abs[0], "max_y": self.max_abs[1], "max_z": self.max_abs[2],
-                "rms_xy": self.rms_xy, "tilt_deg": self.max_tilt_deg,
+                "rms_xy": self.rms_xy, "tilt_deg": self.max_tilt_deg, "rms_yaw_deg": self.rms_yaw_deg,
+                "mean_tilt_deg": self.mean_tilt_deg,
                 "saturated": self.saturated_fraction, "diverged": self.diverged}
 
 
@@ -61,6 +64,7 @@ def compute(traj: Trajectory, settle_time: float, step=(), step_time: float = 0.
     after = traj.t >= settle_time
     e = err[after] if after.any() else err[-1:]
     rms = np.sqrt(np.mean(e**2, axis=0))
+    yaw_err = np.angle(np.exp(1j * (traj.s[:-1, 8] - traj.ref[:, 9])))[after] if after.any() else np.zeros(1)
     tilt = tilt_deg(traj.s)
     f = traj.rotor_thrust
     eps = 1e-6 * traj.thrust_max
@@ -74,7 +78,10 @@ def compute(traj: Trajectory, settle_time: float, step=(), step_time: float = 0.
                    rms=tuple(float(v) for v in rms),
                    max_abs=tuple(float(v) for v in np.max(np.abs(e), axis=0)),
                    rms_xy=float(np.sqrt(np.mean(np.sum(e[:, :2] ** 2, axis=1)))),
-                   max_tilt_deg=float(np.nanmax(tilt)), saturated_fraction=float(np.mean(sat)),
+                   max_tilt_deg=float(np.nanmax(tilt)),
+                   rms_yaw_deg=float(np.degrees(np.sqrt(np.mean(yaw_err**2)))),
+                   mean_tilt_deg=float(np.mean(tilt[:-1][after])) if after.any() else float(tilt[-1]),
+                   saturated_fraction=float(np.mean(sat)),
                    diverged=bool(diverged))
 
 
@@ -95,4 +102,9 @@ def judge(m: Metrics, thresholds: dict, report_only: bool) -> list[str]:
         fails.append(f"tilt {m.max_tilt_deg:.1f} deg >= {thresholds['tilt_deg']} deg")
     if "offset_z" in thresholds and abs(m.offset_z) >= thresholds["offset_z"]:
         fails.append(f"offset_z {1000 * m.offset_z:.2f} mm, |.| >= {1000 * thresholds['offset_z']:g} mm")
+    if "min_mean_tilt_deg" in thresholds and m.mean_tilt_deg < thresholds["min_mean_tilt_deg"]:
+        fails.append(f"mean tilt after settling {m.mean_tilt_deg:.1f} deg < {thresholds['min_mean_tilt_deg']} deg "
+                     "(the scenario must keep the tilt compensation in use)")
+    if "rms_yaw_deg" in thresholds and m.rms_yaw_deg >= thresholds["rms_yaw_deg"]:
+        fails.append(f"rms yaw {m.rms_yaw_deg:.3f} deg >= {thresholds['rms_yaw_deg']} deg")
     return fails

@@ -1,192 +1,454 @@
-"""Float64 NumPy reference of the generated control law, written from the `Design` numbers.
+"""Float64 reference of the generated controller and mixer, written from the mathematics.
 
-It re-implements, independently of the templates, what the headers specify: the four
-subsystem laws u = (K - γL) e (+ the integral action) with heading-frame horizontal errors,
-the feedback linearisation with its tilt and thrust limits, the integrator update with its
-conditional integration and limit, and the mixer with PX4-priority desaturation, its
-directional saturation flags and the THR_MDL_FAC thrust curve. Alongside each value it propagates a
-magnitude `scale` (the same expression with every term replaced by its absolute value),
-which bounds float32 rounding in the C (Higham's running error analysis).
+Nothing here is transcribed from the templates; each stage uses another formulation or
+another library than the C:
+
+- the four subsystem laws are one 4 x 12 gain matrix G (row s holds K_s - γ_s L_s on the
+  states of subsystem s, built from the `Design` matrices) applied to the state error
+  e = T(ψ)(x - x_ref), where T(ψ) rotates the horizontal world-frame errors into the heading
+  frame by a rotation matrix (scipy's `Rotation`), the attitude reference of the
+  acceleration feed-forward comes from the hover linearisation (ẍ = g θ, ÿ = -g φ in that
+  frame) and the yaw error is wrapped through the unit circle (the angle of e^{iΔψ});
+- the feedback linearisation is the design model's own CasADi expression
+  (`hexagen.model.design_model.feedback_linearisation`) evaluated numerically; the tilt limit
+  is applied geometrically (cos tilt = R₃₃ of scipy's rotation; beyond the limit the
+  expression is evaluated at an attitude tilted exactly by the limit);
+- thrust and torque limits are linear programs over the rotor box (scipy's `linprog`);
+- the allocation is rebuilt from the rotor geometry in NumPy (rᵢ × fᵢ ẑ and the spin
+  torques) and inverted with scipy's pseudo-inverse;
+- the mixer's priority desaturation is a sequence of linear programs: the largest
+  roll/pitch fraction that some collective thrust can hold, then the collective thrust
+  closest to the command, then the largest yaw fraction; the C uses bisection and closed
+  forms, so agreement is evidence for both;
+- the motor command inverts the thrust curve with the conjugate form of the quadratic's
+  root, the rotor momentum signs come from the spin directions.
+
+Each result carries a float32 tolerance (first-order error propagation: 64 ε times the
+magnitudes the C's arithmetic works with; see tests/test_equivalence.py) and says which of its
+flags are too close to a threshold for float32 to decide.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass, field
 
+import casadi as ca
 import numpy as np
+from scipy.linalg import pinv
+from scipy.optimize import linprog
+from scipy.spatial.transform import Rotation
 
-from hexagen.model.vocabulary import SUBSYSTEM_NAMES as SUBSYSTEM_ORDER
+from hexagen.model.airframe import Airframe
+from hexagen.model.design_model import VIRTUAL_INPUTS, feedback_linearisation
 
+EPS = 2.0**-24
+"""float32 unit roundoff."""
 
-def _wrap(a):
-    return a - 2 * math.pi * math.floor((a + math.pi) / (2 * math.pi))
+TOL_FACTOR = 64
+"""Tolerance = TOL_FACTOR ε times the magnitudes (the argument is in tests/test_equivalence.py)."""
 
+SUBSYSTEM_ORDER = ("z", "psi", "theta", "phi")
+"""Order of `virtual_input` and of the gains in the C (hexa_subsystem_t)."""
 
-SAT = {"thrust_high": 0x8, "thrust_low": 0x10, "roll_pos": 0x20, "roll_neg": 0x40, "pitch_pos": 0x80,
-       "pitch_neg": 0x100, "yaw_pos": 0x200, "yaw_neg": 0x400}
-"""The directional saturation flags (hexa_common.h)."""
+OK, SATURATED, ERR_NULL, ERR_NONFINITE, ERR_RANGE = 0, 1, -1, -2, -3
+"""hexa_status_t (docs/design.md, C contract)."""
 
-AXIS = {"phi": ("roll", 0), "theta": ("pitch", 1), "psi": ("yaw", 2)}
+SAT_ROLL_PITCH, SAT_THRUST, SAT_YAW = 0x1, 0x2, 0x4
+"""hexa_mixer_output_t.saturation summary flags (hexa_mixer.h)."""
 
-
-def controller(d: dict, gamma, x, ref: dict, omega_sum: float):
-    """(wrench [T, τx, τy, τz], virtual inputs (z, ψ, θ, φ), scale of the wrench) in float64,
-    with a zero integrator."""
-    r = step(d, gamma, x, ref, omega_sum, np.zeros(4), 0)
-    return r["wrench"], r["u"], r["scale"]
-
-
-def step(d: dict, gamma, x, ref: dict, omega_sum: float, action, mixer_saturation: int) -> dict:
-    """One controller step with integrator `action` (z, ψ, θ, φ): wrench, u, scale, the new
-    action, its scale, and `margin`: per subsystem the smallest distance (relative to its
-    scale) of a quantity whose sign decides the anti-windup branch; a float32 result may take
-    the other branch only where that margin is within rounding."""
-    g, m = d["gravity"], d["mass"]
-    Ix, Iy, Iz = d["inertia"]
-    Jp = d["rotor_inertia"]
-    X, VX, Y, VY, Z, VZ, TH, THD, PH, PHD, PS, PSD = (float(v) for v in x)
-    c, s = math.cos(PS), math.sin(PS)
-    ex, ey = X - ref["position"][0], Y - ref["position"][1]
-    evx, evy = VX - ref["velocity"][0], VY - ref["velocity"][1]
-    ax_w, ay_w, az = ref["acceleration"]
-    ax, ay = c * ax_w + s * ay_w, -s * ax_w + c * ay_w
-    e = np.array([c * ex + s * ey, c * evx + s * evy, -s * ex + c * ey, -s * evx + c * evy,
-                  Z - ref["position"][2], VZ - ref["velocity"][2], TH - ax / g, THD,
-                  PH + ay / g, PHD, _wrap(PS - ref["yaw"]), PSD - ref["yaw_rate"]])
-    # magnitudes of the inputs each error is computed from
-    se = np.array([
-        abs(c) * (abs(X) + abs(ref["position"][0])) + abs(s) * (abs(Y) + abs(ref["position"][1])),
-        abs(c) * (abs(VX) + abs(ref["velocity"][0])) + abs(s) * (abs(VY) + abs(ref["velocity"][1])),
-        abs(s) * (abs(X) + abs(ref["position"][0])) + abs(c) * (abs(Y) + abs(ref["position"][1])),
-        abs(s) * (abs(VX) + abs(ref["velocity"][0])) + abs(c) * (abs(VY) + abs(ref["velocity"][1])),
-        abs(Z) + abs(ref["position"][2]), abs(VZ) + abs(ref["velocity"][2]),
-        abs(TH) + (abs(ax_w) + abs(ay_w)) / g, abs(THD),
-        abs(PH) + (abs(ax_w) + abs(ay_w)) / g, abs(PHD),
-        abs(PS) + abs(ref["yaw"]) + 2 * math.pi, abs(PSD) + abs(ref["yaw_rate"]),
-    ])
-    u, su, gms = {}, {}, {}
-    for j, name in enumerate(SUBSYSTEM_ORDER):
-        sub = next(q for q in d["subsystems"] if q["name"] == name)
-        gm = float(gamma[j])
-        gm = 0.0 if not gm > 0 else min(gm, sub["gamma_limit"])
-        gms[name] = gm
-        idx = sub["states"]
-        n = len(idx)
-        K, L = np.array(sub["K"][:n]), np.array(sub["L"][:n])  # the plant part of [e; ξ]
-        a = float(action[j]) if sub["integral"] else 0.0
-        u[name] = float(K @ e[idx] - gm * (L @ e[idx])) + a
-        su[name] = float(np.abs(K) @ se[idx] + gm * (np.abs(L) @ se[idx])) + abs(a)
-    v = u["z"] + az
-    c = math.cos(PH) * math.cos(TH)
-    tilt = min(max(c, math.cos(d["max_tilt_rad"])), 1.0)
-    T_raw = m * (v + g) / tilt
-    T = min(max(T_raw, 6 * d["rotor_thrust_min_n"]), 6 * d["rotor_thrust_max_n"])
-    sT = m * (su["z"] + abs(az) + g) / tilt
-    tau = np.array([Ix * u["phi"] - (Iy - Iz) * THD * PSD + Jp * THD * omega_sum,
-                    Iy * u["theta"] - (Iz - Ix) * PHD * PSD - Jp * PHD * omega_sum,
-                    Iz * u["psi"] - (Ix - Iy) * PHD * THD])
-    stau = np.array([Ix * su["phi"] + abs(Iy - Iz) * abs(THD * PSD) + Jp * abs(THD * omega_sum),
-                     Iy * su["theta"] + abs(Iz - Ix) * abs(PHD * PSD) + Jp * abs(PHD * omega_sum),
-                     Iz * su["psi"] + abs(Ix - Iy) * abs(PHD * THD)])
-    lim = np.array(d["torque_limit_nm"])
-    tau_raw = tau
-    tau = np.clip(tau, -lim, lim)
-    wrench = np.array([T, *tau])
-    # integral action: delta = (K_i - γ L_i)(a·e + b u), held back toward a saturated output
-    new, snew, margin = np.array(action, dtype=float), np.zeros(4), np.full(4, np.inf)
-    for j, name in enumerate(SUBSYSTEM_ORDER):
-        sub = next(q for q in d["subsystems"] if q["name"] == name)
-        it = sub["integral"]
-        if not it:
-            continue
-        idx, n, gm = sub["states"], len(sub["states"]), gms[name]
-        gain = sub["K"][n] - gm * sub["L"][n]
-        upd = np.array(it["update_state"])
-        delta = gain * (float(upd @ e[idx]) + it["update_input"] * u[name])
-        sdelta = abs(gain) * (float(np.abs(upd) @ se[idx]) + abs(it["update_input"]) * su[name])
-        if name == "z":
-            pos = [(T_raw - 6 * d["rotor_thrust_max_n"], sT), (math.cos(d["max_tilt_rad"]) - c, 1.0)]
-            neg = [(6 * d["rotor_thrust_min_n"] - T_raw, sT)]
-            pos_sat = T_raw > 6 * d["rotor_thrust_max_n"] or c < math.cos(d["max_tilt_rad"]) or \
-                bool(mixer_saturation & SAT["thrust_high"])
-            neg_sat = T_raw < 6 * d["rotor_thrust_min_n"] or bool(mixer_saturation & SAT["thrust_low"])
-        else:
-            ax, i = AXIS[name]
-            pos = [(tau_raw[i] - lim[i], stau[i])]
-            neg = [(-lim[i] - tau_raw[i], stau[i])]
-            pos_sat = tau_raw[i] > lim[i] or bool(mixer_saturation & SAT[f"{ax}_pos"])
-            neg_sat = tau_raw[i] < -lim[i] or bool(mixer_saturation & SAT[f"{ax}_neg"])
-        limit = it["limit_fraction"] * it["authority"]
-        if it["tilt_state"] is not None:
-            t_ = it["tilt_state"]
-            limit *= abs(sub["K"][t_] - gm * sub["L"][t_])
-        a0 = float(action[j])
-        if (delta > 0 and pos_sat) or (delta < 0 and neg_sat):
-            nxt = a0
-        else:
-            nxt = min(max(a0 + delta, min(-limit, a0)), max(limit, a0))
-        new[j] = nxt
-        snew[j] = abs(a0) + sdelta + limit
-        rel = [abs(delta) / max(sdelta, 1e-300)]
-        rel += [abs(q) / max(sc, 1e-300) for q, sc in pos + neg]
-        rel += [abs(abs(a0 + delta) - limit) / max(snew[j], 1e-300)]
-        margin[j] = min(rel)
-    return {"wrench": wrench, "u": np.array([u[n] for n in SUBSYSTEM_ORDER]), "scale": np.array([sT, *stau]),
-            "action": new, "action_scale": snew, "margin": margin}
+SAT_THRUST_HIGH, SAT_THRUST_LOW = 0x8, 0x10
+SAT_ROLL_POS, SAT_ROLL_NEG, SAT_PITCH_POS, SAT_PITCH_NEG = 0x20, 0x40, 0x80, 0x100
+SAT_YAW_POS, SAT_YAW_NEG = 0x200, 0x400
+"""Directional flags (hexa_common.h): which output, in which direction, was not delivered."""
 
 
-def _interval(d, rp, s):
-    dvec = np.array(d["allocation_pinv"])[:, 0]
-    lo = np.max((d["rotor_thrust_min_n"] - s * rp) / dvec)
-    hi = np.min((d["rotor_thrust_max_n"] - s * rp) / dvec)
-    return lo, hi
+STATE_KINDS = ("position", "velocity") * 3 + ("angle", "rate") * 3
+"""Kind of each state in the paper's order x1..x12."""
+
+CONTROLLER_INPUTS = (
+    [f"state.{n}" for n in ("x", "vx", "y", "vy", "z", "vz", "theta", "theta_dot", "phi", "phi_dot",
+                            "psi", "psi_dot")]
+    + [f"ref.position[{i}]" for i in range(3)] + [f"ref.velocity[{i}]" for i in range(3)]
+    + [f"ref.acceleration[{i}]" for i in range(3)] + ["ref.yaw", "ref.yaw_rate", "rotor_momentum"]
+)
+"""The 24 scalar inputs of hexa_controller_step, in the order of `controller_inputs`."""
+
+CONTROLLER_INPUT_KINDS = (*STATE_KINDS, *["position"] * 3, *["velocity"] * 3, *["accel"] * 3,
+                          "angle", "rate", "rotor_momentum")
+
+_LP_OPTIONS = {"primal_feasibility_tolerance": 1e-10, "dual_feasibility_tolerance": 1e-10}
 
 
-def thrust_curve_inverse(rel: np.ndarray, fac: float) -> np.ndarray:
-    """u with rel = fac u² + (1 - fac) u (PX4 THR_MDL_FAC), u in [0, 1]."""
-    if fac == 0:
-        return rel
-    lin = 1 - fac
-    return np.clip((-lin + np.sqrt(lin * lin + 4 * fac * rel)) / (2 * fac), 0, 1)
+def _lp(c, A_ub, b_ub, bounds):
+    r = linprog(c, A_ub=A_ub, b_ub=b_ub, bounds=bounds, method="highs", options=_LP_OPTIONS)
+    if r.status != 0:
+        raise RuntimeError(f"reference LP failed: {r.message}")
+    return r.x
 
 
-def mixer(d: dict, wrench):
-    """(rotor thrusts, ω, commands in channel order, Ω, saturation flags) in float64."""
-    Mp = np.array(d["allocation_pinv"])
-    T, tx, ty, tz = (float(v) for v in wrench)
-    rp = Mp[:, 1] * tx + Mp[:, 2] * ty
-    yaw = Mp[:, 3] * tz
-    flags = 0
-    s = 1.0
-    lo, hi = _interval(d, rp, s)
-    if lo > hi:  # largest feasible fraction of roll/pitch, by bisection to double precision
-        a, b = 0.0, 1.0
-        for _ in range(60):
-            mid = (a + b) / 2
-            lo_m, hi_m = _interval(d, rp, mid)
-            a, b = (mid, b) if lo_m <= hi_m else (a, mid)
-        s = a
-        lo, hi = _interval(d, rp, s)
-        flags |= 1
-    if flags & 1:
-        flags |= SAT["roll_pos"] if tx > 0 else SAT["roll_neg"] if tx < 0 else 0
-        flags |= SAT["pitch_pos"] if ty > 0 else SAT["pitch_neg"] if ty < 0 else 0
-    t = min(max(T, lo), hi)
-    if t != T:
-        flags |= 2 | (SAT["thrust_low"] if lo > T else SAT["thrust_high"])
-    f = t * Mp[:, 0] + s * rp
-    room = [1.0]
-    for fi, yi in zip(f, yaw, strict=True):
-        if yi > 0 and fi + yi > d["rotor_thrust_max_n"]:
-            room.append((d["rotor_thrust_max_n"] - fi) / yi)
-        elif yi < 0 and fi + yi < d["rotor_thrust_min_n"]:
-            room.append((d["rotor_thrust_min_n"] - fi) / yi)
-    y = max(min(room), 0.0)
-    if y < 1:
-        flags |= 4 | (SAT["yaw_pos"] if tz > 0 else SAT["yaw_neg"])
-    f = np.clip(f + y * yaw, d["rotor_thrust_min_n"], d["rotor_thrust_max_n"])
-    omega = np.sqrt(f / d["thrust_coefficient"])
-    cmd_rotor = thrust_curve_inverse(f / d["rotor_thrust_max_n"], d["thrust_model_factor"])
+def _input_status(values, limits) -> int:
+    values = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(values)):
+        return ERR_NONFINITE
+    return ERR_RANGE if np.any(np.abs(values) > np.asarray(limits)) else OK
+
+
+# ---------------------------------------------------------------- per-airframe constants
+
+
+@dataclass(frozen=True)
+class Law:
+    """Everything the reference needs for one airframe, computed once."""
+
+    af: Airframe
+    gains: dict  # name -> (states, K, L, gamma_limit)
+    fl: ca.Function  # design model's feedback linearisation (x, w, Omega) -> wrench
+    fl_jac: ca.Function  # its Jacobian with respect to [x; w; Omega]
+    M: np.ndarray  # 4 x 6 allocation from the geometry
+    M_pinv: np.ndarray  # 6 x 4
+    sigma: np.ndarray  # rotor momentum signs from the spins
+    channel: np.ndarray  # 0-based output channel of each rotor
+    thrust_range: tuple[float, float]  # collective thrust over the rotor box (LP)
+    torque_limit: np.ndarray  # max |torque| per axis over the rotor box (LP)
+    cos_max_tilt: float
+    limits: dict  # documented input ranges by kind (HEXA_LIMIT_*, HEXA_MIXER_INPUT_LIMIT)
+    pitch_singular: float  # hexa_state_from_px4 refuses |cos pitch| below this
+
+
+def allocation_from_geometry(af: Airframe) -> np.ndarray:
+    """M with [T, τx, τy, τz] = M f: column i is (1, rᵢ × ẑ, sᵢ c) for rᵢ = l (cos αᵢ, sin αᵢ, 0)."""
+    cols = []
+    for rotor in af.rotors:
+        a = math.radians(rotor.angle_deg)
+        r = af.arm_length * np.array([math.cos(a), math.sin(a), 0.0])
+        spin = 1.0 if rotor.spin == "cw" else -1.0  # a clockwise rotor's drag turns the body +z
+        torque = np.cross(r, [0.0, 0.0, 1.0]) + np.array([0.0, 0.0, spin * af.yaw_coefficient])
+        cols.append([1.0, *torque])
+    return np.array(cols).T
+
+
+def _box_range(af: Airframe, row: np.ndarray) -> tuple[float, float]:
+    """min and max of row · f over the rotor box, each by linprog."""
+    bounds = [(af.thrust_min, af.thrust_max)] * 6
+    lo = row @ _lp(row, None, None, bounds)
+    hi = row @ _lp(-row, None, None, bounds)
+    return float(lo), float(hi)
+
+
+def law(af: Airframe, design: dict) -> Law:
+    """The reference's constants for `af` and its `Design` (as a dict: dataclasses.asdict)."""
+    gains = {}
+    for s in design["subsystems"]:
+        n = len(s["states"])  # with integral action K and L carry the integral state's gain last
+        gains[s["name"]] = (list(s["states"]), np.array(s["K"][:n]), np.array(s["L"][:n]), float(s["gamma_limit"]),
+                            VIRTUAL_INPUTS.index(s["input"]))
+    x = ca.SX.sym("x", 12)
+    w = ca.SX.sym("w", 4)
+    om = ca.SX.sym("Omega")
+    expr = feedback_linearisation(af, x, w, om)
+    fl = ca.Function("fl", [x, w, om], [expr])
+    fl_jac = ca.Function("fl_jac", [x, w, om], [ca.jacobian(expr, ca.vertcat(x, w, om))])
+    M = allocation_from_geometry(af)
+    M_pinv = pinv(M)
+    torque_limit = np.array([max(abs(v) for v in _box_range(af, M[a])) for a in (1, 2, 3)])
+    return Law(
+        af=af, gains=gains, fl=fl, fl_jac=fl_jac, M=M, M_pinv=M_pinv,
+        sigma=np.array([1.0 if r.spin == "ccw" else -1.0 for r in af.rotors]),
+        channel=np.array([r.channel - 1 for r in af.rotors]),
+        thrust_range=_box_range(af, M[0]), torque_limit=torque_limit,
+        cos_max_tilt=math.cos(math.radians(af.max_tilt_deg)),
+        limits={"position": design["limit_position_m"], "velocity": design["limit_velocity_mps"],
+                "accel": design["limit_accel_mps2"], "angle": design["limit_angle_rad"],
+                "rate": design["limit_rate_radps"], "rotor_momentum": design["limit_rotor_momentum_radps"],
+                "mixer_input": design["mixer_input_limit"]},
+        pitch_singular=design["pitch_singular_rad"],
+    )
+
+
+# ---------------------------------------------------------------- controller
+
+
+@dataclass
+class ControllerResult:
+    status: int
+    wrench: np.ndarray  # [T, τx, τy, τz]
+    virtual: np.ndarray  # u per subsystem, SUBSYSTEM_ORDER
+    tol_wrench: np.ndarray
+    tol_virtual: np.ndarray
+    status_ambiguous: bool = False  # a clamp is within float32 rounding of its threshold
+    clamps: dict = field(default_factory=dict)  # tilt, thrust_high, thrust_low, torque (3 bools)
+    alternatives: list = field(default_factory=list)  # other admissible results (yaw error at ±π)
+
+
+def controller_inputs(x, ref: dict, omega: float) -> np.ndarray:
+    """The 24 inputs of hexa_controller_step as one vector (`CONTROLLER_INPUTS` order)."""
+    return np.array([*x, *ref["position"], *ref["velocity"], *ref["acceleration"], ref["yaw"],
+                     ref["yaw_rate"], omega], dtype=float)
+
+
+def gain_matrix(lw: Law, gamma) -> np.ndarray:
+    """G (4 x 12): row s = K_s - γ_s L_s on the states of subsystem s (γ clamped to
+    [0, γ_limit], NaN as 0, as hexa_controller_set_gamma documents)."""
+    G = np.zeros((4, 12))
+    for row, name in enumerate(SUBSYSTEM_ORDER):
+        states, K, L, limit, _ = lw.gains[name]
+        g = float(gamma[row])
+        g = 0.0 if not g > 0 else min(g, limit)
+        G[row, states] = K - g * L
+    return G
+
+
+def _heading_transform(psi: float) -> np.ndarray:
+    """12 x 12: the world-frame horizontal position and velocity errors into the heading frame."""
+    Rt = Rotation.from_euler("z", psi).inv().as_matrix()[:2, :2]
+    T = np.eye(12)
+    for idx in ((0, 2), (1, 3)):  # (x, y) and (vx, vy)
+        T[np.ix_(idx, idx)] = Rt
+    return T
+
+
+def _safe_controller(lw: Law, status: int) -> ControllerResult:
+    af = lw.af
+    w = np.array([af.mass * af.gravity, 0.0, 0.0, 0.0])
+    return ControllerResult(status, w, np.zeros(4), np.abs(w) * TOL_FACTOR * EPS, np.zeros(4))
+
+
+def controller(lw: Law, gamma, x, ref: dict, omega: float, action=(0.0, 0.0, 0.0, 0.0)) -> ControllerResult:
+    """What hexa_controller_step must output for integrator `action` (added to u of the
+    subsystems with integral action; its update is `reference_integrator.step`'s), with its
+    float32 tolerance."""
+    inputs = controller_inputs(x, ref, omega)
+    limits = [lw.limits[k] for k in CONTROLLER_INPUT_KINDS]
+    status = _input_status(inputs, limits)
+    if status != OK:
+        return _safe_controller(lw, status)
+    x = np.asarray(x, dtype=float)
+    dpsi = x[10] - ref["yaw"]
+    e_psi = float(np.angle(np.exp(1j * dpsi)))
+    res = _controller_at(lw, gamma, x, ref, omega, e_psi, action)
+    # float32 may put a yaw error of almost ±π on the other side: both are admissible
+    m_psi = abs(x[10]) + abs(ref["yaw"]) + 2 * math.pi
+    if math.pi - abs(e_psi) <= 4 * TOL_FACTOR * EPS * m_psi:
+        res.alternatives.append(_controller_at(lw, gamma, x, ref, omega, e_psi - math.copysign(2 * math.pi, e_psi),
+                                               action))
+    return res
+
+
+def _controller_at(lw: Law, gamma, x, ref, omega, e_psi, action) -> ControllerResult:
+    af = lw.af
+    g = af.gravity
+    psi = x[10]
+    Rt = Rotation.from_euler("z", psi).inv().as_matrix()
+    a_h = Rt @ np.asarray(ref["acceleration"], dtype=float)  # feed-forward in the heading frame
+    x_ref = np.array([ref["position"][0], ref["velocity"][0], ref["position"][1], ref["velocity"][1],
+                      ref["position"][2], ref["velocity"][2],
+                      a_h[0] / g, 0.0,  # ẍ = g θ
+                      -a_h[1] / g, 0.0,  # ÿ = -g φ
+                      0.0, ref["yaw_rate"]])
+    e = _heading_transform(psi) @ (x - x_ref)
+    e[10] = e_psi
+    G = gain_matrix(lw, gamma)
+    u = G @ e + np.asarray(action, dtype=float)
+
+    # magnitudes the float32 arithmetic works with (for the tolerance only)
+    mag_x = np.abs(x) + np.abs(x_ref)
+    mag_x[6] = abs(x[6]) + np.abs(ref["acceleration"][:2]).sum() / g
+    mag_x[8] = abs(x[8]) + np.abs(ref["acceleration"][:2]).sum() / g
+    mag_e = np.abs(_heading_transform(psi)) @ mag_x
+    mag_e[10] = abs(x[10]) + abs(ref["yaw"]) + 2 * math.pi
+    Gmag = np.zeros((4, 12))
+    for row, name in enumerate(SUBSYSTEM_ORDER):
+        states, K, L, limit, _ = lw.gains[name]
+        gm = float(gamma[row])
+        gm = 0.0 if not gm > 0 else min(gm, limit)
+        Gmag[row, states] = np.abs(K) + gm * np.abs(L)
+    mag_u = Gmag @ mag_e + np.abs(np.asarray(action, dtype=float))
+    tol_u = TOL_FACTOR * EPS * mag_u
+
+    # virtual inputs of the design model's feedback linearisation
+    w = np.zeros(4)
+    mag_w = np.zeros(4)
+    for row, name in enumerate(SUBSYSTEM_ORDER):
+        slot = lw.gains[name][4]
+        w[slot] = u[row]
+        mag_w[slot] = mag_u[row]
+    w[0] += ref["acceleration"][2]
+    mag_w[0] += abs(ref["acceleration"][2])
+
+    R33 = Rotation.from_euler("ZYX", [psi, x[6], x[8]]).as_matrix()[2, 2]  # cos of the tilt
+    clamps = {"tilt": bool(lw.cos_max_tilt > R33)}
+    xe = x.copy()
+    if clamps["tilt"]:  # evaluate at an attitude tilted by exactly the limit
+        xe[6], xe[8] = math.acos(lw.cos_max_tilt), 0.0
+    wrench = np.array(lw.fl(xe, w, omega)).ravel()
+    J = np.array(lw.fl_jac(xe, w, omega))
+    mag_in = np.concatenate([np.abs(xe), mag_w, [abs(omega)]])
+    mag_wrench = np.abs(wrench) + np.abs(J) @ mag_in
+    mag_wrench[0] += af.mass * g / max(R33, lw.cos_max_tilt)  # g's own rounding in v + g
+    tol = TOL_FACTOR * EPS * mag_wrench
+    ambiguous = abs(R33 - lw.cos_max_tilt) <= TOL_FACTOR * EPS * 4
+
+    tmin, tmax = lw.thrust_range
+    clamps["thrust_high"] = bool(wrench[0] > tmax)
+    clamps["thrust_low"] = bool(wrench[0] < tmin)
+    ambiguous |= min(abs(wrench[0] - tmax), abs(wrench[0] - tmin)) <= tol[0]
+    out = wrench.copy()
+    out[0] = min(max(wrench[0], tmin), tmax)
+    lim = lw.torque_limit
+    clamps["torque"] = [bool(abs(wrench[1 + i]) > lim[i]) for i in range(3)]
+    ambiguous |= bool(np.any(np.abs(np.abs(wrench[1:]) - lim) <= tol[1:]))
+    out[1:] = np.clip(wrench[1:], -lim, lim)
+    for i, hit in enumerate([clamps["thrust_high"] or clamps["thrust_low"], *clamps["torque"]]):
+        if hit:
+            tol[i] = TOL_FACTOR * EPS * abs(out[i]) + tol[i] * (abs(abs(wrench[i]) - abs(out[i])) <= tol[i])
+    saturated = clamps["tilt"] or clamps["thrust_high"] or clamps["thrust_low"] or any(clamps["torque"])
+    return ControllerResult(SATURATED if saturated else OK, out, u, tol, tol_u, bool(ambiguous), clamps)
+
+
+# ---------------------------------------------------------------- mixer
+
+
+@dataclass
+class MixerResult:
+    status: int
+    thrust: np.ndarray  # rotor order
+    omega: np.ndarray
+    command: np.ndarray  # channel order
+    rotor_momentum: float
+    saturation: int
+    ambiguous: int  # flags float32 cannot decide (bit mask of SAT_*)
+    tol_thrust: np.ndarray
+    tol_omega: np.ndarray
+    tol_command: np.ndarray
+    tol_momentum: float
+    fractions: tuple = (1.0, 1.0)  # roll/pitch and yaw fractions kept
+
+
+def command_of(lw: Law, rel) -> np.ndarray:
+    """u in [0, 1] with rel = fac u² + (1 - fac) u, by the conjugate root 2 rel / (b + √(b² + 4 fac rel))."""
+    fac = lw.af.thrust_model_factor
+    b = 1.0 - fac
+    rel = np.asarray(rel, dtype=float)
+    den = b + np.sqrt(b * b + 4 * fac * rel)  # 0 only for fac = 1 and rel = 0, where u = 0
+    return np.clip(2 * rel / np.where(den > 0, den, 1.0), 0.0, 1.0)
+
+
+def _mixer_outputs(lw: Law, f: np.ndarray, tol_f: np.ndarray):
+    af = lw.af
+    omega = np.sqrt(f / af.thrust_coefficient)
     cmd = np.empty(6)
-    cmd[np.array(d["rotor_channels"]) - 1] = cmd_rotor
-    return f, omega, cmd, float(np.dot(d["rotor_momentum_signs"], omega)), flags
+    cmd[lw.channel] = command_of(lw, f / af.thrust_max)
+    tol_w = np.sqrt(tol_f / af.thrust_coefficient) + TOL_FACTOR * EPS * omega
+    tol_u = np.empty(6)
+    tol_u[lw.channel] = command_of(lw, tol_f / af.thrust_max) + TOL_FACTOR * EPS
+    return omega, cmd, tol_w, tol_u, float(lw.sigma @ omega), float(tol_w.sum() + TOL_FACTOR * EPS * omega.sum())
+
+
+def mixer(lw: Law, wrench) -> MixerResult:
+    """What hexa_mixer_step must output for `wrench` = [T, τx, τy, τz], with tolerances."""
+    af = lw.af
+    w = np.asarray(wrench, dtype=float)
+    status = _input_status(w, [lw.limits["mixer_input"]] * 4)
+    fmin, fmax = af.thrust_min, af.thrust_max
+    if status != OK:
+        f = np.full(6, fmin)
+        tol_f = np.full(6, TOL_FACTOR * EPS * fmax)
+        omega, cmd, tol_w, tol_u, mom, tol_m = _mixer_outputs(lw, f, tol_f)
+        return MixerResult(status, f, omega, cmd, mom, 0, 0, tol_f, tol_w, tol_u, tol_m)
+    P = lw.M_pinv
+    d = P[:, 0]
+    rp = P[:, 1:3] @ w[1:3]
+    yv = P[:, 3] * w[3]
+    tol_f = TOL_FACTOR * EPS * (np.abs(P) @ np.abs(w) + fmax)
+    tol_t = float(np.max(tol_f / d))
+    box_A = lambda cols: np.vstack([cols, -cols])  # noqa: E731
+    box_b = np.concatenate([np.full(6, fmax), np.full(6, -fmin)])
+
+    # LP 1: the largest roll/pitch fraction s in [0, 1] that some collective thrust t holds
+    _, s = _lp([0.0, -1.0], box_A(np.c_[d, rp]), box_b, [(None, None), (0.0, 1.0)])
+    ambiguous = flags = 0
+    if s < 1.0 - 1e-9:
+        flags |= SAT_ROLL_PITCH
+    # the margin of s = 1 in thrust units decides whether float32 can tell
+    if s > 1.0 - 1e-3:
+        A = np.vstack([np.c_[d, np.ones(6)], np.c_[-d, np.ones(6)]])
+        b = np.concatenate([fmax - rp, rp - fmin])
+        _, mu = _lp([0.0, -1.0], A, b, [(None, None), (None, None)])
+        if abs(mu) <= 2 * tol_f.max():
+            ambiguous |= SAT_ROLL_PITCH
+    s = min(s, 1.0)
+
+    # LP 2: with s fixed, the collective thrust closest to the command: min |t - T|
+    A = np.vstack([np.c_[d, np.zeros(6)], np.c_[-d, np.zeros(6)], [[1.0, -1.0], [-1.0, -1.0]]])
+    b = np.concatenate([fmax - s * rp + 1e-9, s * rp - fmin + 1e-9, [w[0], -w[0]]])
+    t, _ = _lp([0.0, 1.0], A, b, [(None, None), (0.0, None)])
+    f2 = t * d + s * rp
+    if abs(t - w[0]) > tol_t:
+        flags |= SAT_THRUST
+    else:
+        margin = np.min(np.minimum(f2 - fmin, fmax - f2) / d)
+        if abs(t - w[0]) > 1e-9 * (1 + abs(w[0])) or margin <= tol_t:
+            ambiguous |= SAT_THRUST
+
+    # LP 3: with s and t fixed, the largest yaw fraction y in [0, 1] that fits
+    (y,) = _lp([-1.0], np.concatenate([yv, -yv])[:, None], np.concatenate([fmax - f2, f2 - fmin]) + 1e-9,
+               [(0.0, 1.0)])
+    f = f2 + y * yv
+    if (1.0 - y) * np.max(np.abs(yv)) > 2 * tol_f.max():
+        flags |= SAT_YAW
+    elif y < 1.0 - 1e-9 or np.min(np.minimum(f - fmin, fmax - f)) <= 2 * tol_f.max():
+        ambiguous |= SAT_YAW
+    if flags & SAT_ROLL_PITCH:  # roll/pitch at its limit: thrust and yaw are pinned, no margin
+        ambiguous |= (SAT_THRUST | SAT_YAW) & ~flags
+    # directions: roll/pitch scaled toward zero (the sign of each command), thrust moved up
+    # (LOW: delivered above the command) or down (HIGH), yaw reduced (the sign of the command)
+    if flags & SAT_ROLL_PITCH:
+        flags |= (SAT_ROLL_POS if w[1] > 0 else SAT_ROLL_NEG if w[1] < 0 else 0)
+        flags |= (SAT_PITCH_POS if w[2] > 0 else SAT_PITCH_NEG if w[2] < 0 else 0)
+    if flags & SAT_THRUST:
+        flags |= SAT_THRUST_LOW if t > w[0] else SAT_THRUST_HIGH
+    if flags & SAT_YAW:
+        flags |= SAT_YAW_POS if w[3] > 0 else SAT_YAW_NEG
+    if ambiguous & SAT_ROLL_PITCH:
+        ambiguous |= SAT_ROLL_POS | SAT_ROLL_NEG | SAT_PITCH_POS | SAT_PITCH_NEG
+    if ambiguous & SAT_THRUST:
+        ambiguous |= SAT_THRUST_HIGH | SAT_THRUST_LOW
+    if ambiguous & SAT_YAW:
+        ambiguous |= SAT_YAW_POS | SAT_YAW_NEG
+    f = np.clip(f, fmin, fmax)
+    omega, cmd, tol_w, tol_u, mom, tol_m = _mixer_outputs(lw, f, tol_f)
+    status = SATURATED if flags else OK
+    return MixerResult(status, f, omega, cmd, mom, flags, ambiguous, tol_f, tol_w, tol_u, tol_m, (s, y))
+
+
+# ---------------------------------------------------------------- PX4 state conversion
+
+
+def state_from_px4(lw: Law, pos_ned, vel_ned, roll, pitch, yaw, rates_frd):
+    """(status, state x1..x12) of hexa_state_from_px4 from rotation matrices.
+
+    R_ENU←FLU = T R_NED←FRD F with the axis permutations T (ENU←NED) and F (FRD←FLU); the ZYX
+    angles are read back from that matrix; the Euler-angle rates solve W(φ, θ) η̇ = ω_FLU, the
+    kinematic relation between body rates and Euler-angle rates.
+    """
+    vals = np.array([*pos_ned, *vel_ned, roll, pitch, yaw, *rates_frd], dtype=float)
+    kinds = ["position"] * 3 + ["velocity"] * 3 + ["angle"] * 3 + ["rate"] * 3
+    status = _input_status(vals, [lw.limits[k] for k in kinds])
+    if status == OK and abs(math.cos(pitch)) < lw.pitch_singular:
+        status = ERR_RANGE
+    if status != OK:
+        return status, np.zeros(12)
+    T = np.array([[0, 1, 0], [1, 0, 0], [0, 0, -1.0]])
+    F = np.diag([1.0, -1.0, -1.0])
+    R_ned = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
+    R = T @ R_ned @ F
+    psi, theta, phi = Rotation.from_matrix(R).as_euler("ZYX")
+    w_flu = F @ np.asarray(rates_frd, dtype=float)
+    W = np.array([[1, 0, -math.sin(theta)],
+                  [0, math.cos(phi), math.sin(phi) * math.cos(theta)],
+                  [0, -math.sin(phi), math.cos(phi) * math.cos(theta)]])
+    phd, thd, psd = np.linalg.solve(W, w_flu)
+    psi = float(np.angle(np.exp(1j * psi)))
+    p, v = np.asarray(pos_ned, dtype=float), np.asarray(vel_ned, dtype=float)
+    return OK, np.array([p[1], v[1], p[0], v[0], -p[2], -v[2], theta, thd, phi, phd, psi, psd])

@@ -20,8 +20,10 @@ SCENARIO_FILE = resource("verify", "scenarios.toml")
 _KEYS = {"airframe", "description", "trajectory", "radius", "angular_rate", "altitude", "duration",
          "settle_time", "feedforward", "initial_attitude_deg", "wind_mean", "wind_direction_deg",
          "turbulence_w20", "noise_std", "delay", "seed", "report_only", "plant", "absolute",
-         "thresholds", "directions_deg", "seeds", "step", "step_time", "variants", "judge", "rotor_drag"}
-THRESHOLD_KEYS = {"rms_xy", "rms_z", "tilt_deg", "offset_z", "overshoot_ratio", "no_worse_than"}
+         "thresholds", "directions_deg", "seeds", "step", "step_time", "variants", "judge", "rotor_drag",
+         "heading", "climb_amplitude", "climb_rate", "yaw_amplitude", "yaw_frequency"}
+THRESHOLD_KEYS = {"rms_xy", "rms_z", "tilt_deg", "offset_z", "overshoot_ratio", "no_worse_than",
+                  "rms_yaw_deg", "min_mean_tilt_deg"}
 """rms_xy, rms_z, tilt_deg always; offset_z (|mean z error| over the last 10 s),
 overshoot_ratio (windup: overshoot with / without anti-windup), no_worse_than (an airframe
 whose rms_xy in the same scenario this one must not exceed) where a scenario names them."""
@@ -49,6 +51,11 @@ class Scenario:
     delay: int
     seed: int
     report_only: bool
+    heading: str = "fixed"  # "fixed" (yaw 0) or "tangent" (yaw along the horizontal velocity)
+    climb_amplitude: float = 0.0  # m: altitude reference altitude + A (1 - cos(climb_rate t))
+    climb_rate: float = 0.0  # rad/s
+    yaw_amplitude: float = 0.0  # rad, heading "sweep": yaw = A sin(yaw_frequency t)
+    yaw_frequency: float = 0.0  # rad/s
     plant: dict = field(default_factory=dict)
     absolute: list[str] = field(default_factory=list)
     thresholds: dict = field(default_factory=dict)
@@ -117,21 +124,45 @@ def plant_params(af: Airframe, sc: Scenario) -> np.ndarray:
 
 
 def reference(sc: Scenario, h: float) -> np.ndarray:
-    """(n, 11) reference at the controller rate: position, velocity, acceleration, yaw, yaw rate."""
+    """(n, 11) reference at the controller rate: position, velocity, acceleration, yaw, yaw rate.
+
+    circle: (r cos wt, r sin wt); figure8: (r sin wt, r/2 sin 2wt) (a lemniscate of Gerono);
+    hover; step (a position step at step_time). Altitude: `altitude` + A (1 - cos(climb_rate t))
+    (a climb and descent; with the circle, a helix up and down). Acceleration is filled only with `feedforward`. Heading
+    "tangent": yaw = atan2(ẏ, ẋ) wrapped to [-π, π), yaw rate = (ẋ ÿ - ẏ ẍ) / (ẋ² + ẏ²);
+    "sweep": yaw = yaw_amplitude sin(yaw_frequency t).
+    """
     n = round(sc.duration / h)
     t = np.arange(n) * h
     ref = np.zeros((n, 11))
-    ref[:, 2] = sc.altitude
+    r, w = sc.radius, sc.angular_rate
     if sc.trajectory == "circle":
-        r, w = sc.radius, sc.angular_rate
-        ref[:, 0], ref[:, 1] = r * np.cos(w * t), r * np.sin(w * t)
-        ref[:, 3], ref[:, 4] = -r * w * np.sin(w * t), r * w * np.cos(w * t)
-        if sc.feedforward:
-            ref[:, 6], ref[:, 7] = -r * w * w * np.cos(w * t), -r * w * w * np.sin(w * t)
-    elif sc.trajectory == "step":
-        ref[t >= sc.step_time, 0:3] += np.array(sc.step, dtype=float)
-    elif sc.trajectory != "hover":
+        pos = [r * np.cos(w * t), r * np.sin(w * t)]
+        vel = [-r * w * np.sin(w * t), r * w * np.cos(w * t)]
+        acc = [-r * w * w * np.cos(w * t), -r * w * w * np.sin(w * t)]
+    elif sc.trajectory == "figure8":
+        pos = [r * np.sin(w * t), r / 2 * np.sin(2 * w * t)]
+        vel = [r * w * np.cos(w * t), r * w * np.cos(2 * w * t)]
+        acc = [-r * w * w * np.sin(w * t), -2 * r * w * w * np.sin(2 * w * t)]
+    elif sc.trajectory in ("hover", "step"):
+        pos = vel = acc = [np.zeros(n), np.zeros(n)]
+    else:
         raise ValueError(f"scenario {sc.name}: unknown trajectory {sc.trajectory!r}")
+    A, wz = sc.climb_amplitude, sc.climb_rate
+    ref[:, 0], ref[:, 1], ref[:, 2] = pos[0], pos[1], sc.altitude + A * (1 - np.cos(wz * t))
+    ref[:, 3], ref[:, 4], ref[:, 5] = vel[0], vel[1], A * wz * np.sin(wz * t)
+    if sc.feedforward:
+        ref[:, 6], ref[:, 7], ref[:, 8] = acc[0], acc[1], A * wz * wz * np.cos(wz * t)
+    if sc.trajectory == "step":
+        ref[t >= sc.step_time, 0:3] += np.array(sc.step, dtype=float)
+    if sc.heading == "tangent":
+        ref[:, 9] = np.angle(np.exp(1j * np.arctan2(vel[1], vel[0])))
+        ref[:, 10] = (vel[0] * acc[1] - vel[1] * acc[0]) / (vel[0] ** 2 + vel[1] ** 2)
+    elif sc.heading == "sweep":
+        Ay, wy = sc.yaw_amplitude, sc.yaw_frequency
+        ref[:, 9], ref[:, 10] = Ay * np.sin(wy * t), Ay * wy * np.cos(wy * t)
+    elif sc.heading != "fixed":
+        raise ValueError(f"scenario {sc.name}: unknown heading {sc.heading!r}")
     return ref
 
 
@@ -140,6 +171,8 @@ def initial_state(af: Airframe, sc: Scenario, p: np.ndarray) -> tuple[np.ndarray
     s0 = np.zeros(12)
     s0[2] = sc.altitude
     s0[6:9] = np.radians(sc.initial_attitude_deg)
+    if sc.heading == "tangent":  # start on the reference heading
+        s0[8] += reference(sc, 1.0)[0, 9] if sc.duration >= 1.0 else 0.0
     m, k, g = p[PARAM_NAMES.index("mass")], p[PARAM_NAMES.index("k")], p[PARAM_NAMES.index("g")]
     w0 = np.full(6, math.sqrt(m * g / (6 * k)))
     return s0, w0

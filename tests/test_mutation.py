@@ -1,0 +1,21 @@
+"""The mutation gate's catalogue stays applicable to the code as it is (the gate itself is
+`make mutation`, a CI step: it runs each fault's test selection on a temporary copy)."""
+
+from hexagen.verify.mutation import check_applies, load_catalogue
+
+
+def test_catalogue_applies_to_the_current_code():
+    faults = load_catalogue()
+    assert len(faults) >= 25
+    assert len({f.name for f in faults}) == len(faults)
+    for f in faults:
+        assert check_applies(f) is None, (f.name, check_applies(f))
+        assert f.old != f.new and f.tests
+
+
+def test_catalogue_covers_every_stage():
+    prefixes = {f.file.split("/")[0] for f in load_catalogue()}
+    assert {"templates", "model", "codegen", "verify"} <= prefixes
+    files = {f.file for f in load_catalogue()}
+    assert {"templates/hexa_controller.c.j2", "templates/hexa_mixer.c.j2", "verify/reference.py",
+            "model/truth_plant.py", "model/design_model.py"} <= files

@@ -1,0 +1,57 @@
+"""The README's deterministic Cortex-M4F figures (code size and instructions per step under QEMU
+-icount, next to CasADi's Function.generate), printed by `hexagen report` so they are never typed
+in; tests/test_readme.py fails when the README's copy drifts. (The scenario table comes from
+`hexagen scenarios --markdown`; host timings are machine-dependent and stay in `hexagen bench`.)"""
+
+from __future__ import annotations
+
+import subprocess
+import tempfile
+from pathlib import Path
+
+TARGET_BEGIN = "<!-- hexagen report: target -->"
+END = "<!-- end of hexagen report -->"
+
+
+def target_figures(generated: Path) -> str:
+    """Code size of the generated C and instructions per step on the Cortex-M4F (QEMU -icount),
+    with the same law from CasADi's Function.generate; deterministic for the pinned toolchain."""
+    from dataclasses import asdict
+
+    from hexagen.codegen.design import build_design
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify import casadi_law, target
+
+    gcc, _ = target.tools()
+    sizes = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        for src in ("hexa_controller.c", "hexa_mixer.c"):
+            obj = out / f"{src}.o"
+            subprocess.run([gcc, "-std=c99", *target.TARGET_FLAGS, "-c", str(generated / src), "-o", str(obj)],
+                           check=True)
+            size = subprocess.run([gcc.replace("gcc", "size"), str(obj)], capture_output=True, text=True,
+                                  check=True).stdout.splitlines()[1].split()
+            sizes[src] = int(size[0])
+        d = asdict(build_design(load_airframe("s550")))
+        srcs = [casadi_law.generate(d, out, real) for real in ("double", "float")]
+        elf = target.build(generated, "bench.c", out, extra_sources=srcs, defines=["HEXA_BENCH_CASADI"])
+        n = target.instructions_per_call(target.run(elf, icount=True))
+    both = n["controller+mixer"]
+    return "\n".join([
+        TARGET_BEGIN,
+        f"On the Cortex-M4F (`{' '.join(target.TARGET_FLAGS)}`) the s550's controller is "
+        f"{sizes['hexa_controller.c']} B of text and its mixer {sizes['hexa_mixer.c']} B; under "
+        f"`qemu-system-arm -icount` one step takes {n['controller']:.0f} instructions for the controller "
+        f"and {both - n['controller']:.0f} for the mixer, {both:.0f} together (the goal is 1,000), "
+        f"against {n['casadi-double']:.0f} (double) and {n['casadi-float']:.0f} (float) for the same law "
+        f"emitted by CasADi's `Function.generate` with the same flags: "
+        f"{both / n['casadi-double']:.3f} and {both / n['casadi-float']:.3f} of CasADi's.",
+        END])
+
+
+def main() -> int:
+    from hexagen.verify.fly import generated_for
+
+    print(target_figures(generated_for("s550")))
+    return 0
