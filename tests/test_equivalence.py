@@ -56,6 +56,7 @@ MIXER_STRATA = {
     "yaw": 150,  # only yaw given up
 }
 PX4_STRATA = {"normal": 400, "yaw_wrap": 100, "near_singular": 100}
+QUAT_STRATA = {"unit": 300, "scaled": 100, "near_singular": 100, "not_a_rotation": 50}
 
 
 def f32(x):
@@ -301,7 +302,7 @@ def mixer_cases(lw, seed):
             yield "range", w, R.mixer(lw, w)
 
 
-def check_mixer(lw, res, status, saturation, thrust, omega, cmd, momentum, case) -> float:
+def check_mixer(lw, res, status, saturation, thrust, omega, cmd, normalised, momentum, case) -> float:
     """Assert one mixer output against the reference; returns the rotor-thrust error as a fraction of the bound."""
     if res.status < 0:
         assert status == res.status and saturation == 0, case
@@ -311,6 +312,7 @@ def check_mixer(lw, res, status, saturation, thrust, omega, cmd, momentum, case)
     assert np.all(np.abs(thrust - res.thrust) <= res.tol_thrust), (case, thrust, res.thrust)
     assert np.all(np.abs(omega - res.omega) <= res.tol_omega), (case, omega, res.omega)
     assert np.all(np.abs(cmd - res.command) <= res.tol_command), (case, cmd, res.command)
+    assert np.all(np.abs(normalised - res.thrust_normalised) <= res.tol_normalised), (case, normalised, res)
     assert abs(momentum - res.rotor_momentum) <= res.tol_momentum, case
     assert np.all((thrust >= f32(lw.af.thrust_min)) & (thrust <= f32(lw.af.thrust_max))), case  # float32 limits
     assert np.all((cmd >= 0) & (cmd <= 1)), case
@@ -324,7 +326,8 @@ def test_mixer_matches_reference_per_stratum(built, laws, name):
     for stratum, w, res in mixer_cases(lw, 20 + EQUIV_NAMES.index(name)):
         status, out = g.mixer(w[0], w[1:])
         err = check_mixer(lw, res, status, out.saturation, np.array(out.thrust), np.array(out.omega),
-                          np.array(out.command), out.rotor_momentum, (stratum, w.tolist()))
+                          np.array(out.command), np.array(out.thrust_normalised), out.rotor_momentum,
+                          (stratum, w.tolist()))
         worst = max(worst, err)
         counts[stratum] += 1
     for stratum, n in MIXER_STRATA.items():
@@ -396,6 +399,79 @@ def test_state_from_px4_matches_rotation_matrices(built, laws, name):
     assert total == sum(PX4_STRATA.values())
     assert counts["near_singular"] > 10 and counts["near_singular_refused"] > 10  # both sides of the threshold
     print(f"{name}: hexa_state_from_px4 cases per stratum {dict(counts)}")
+
+
+def quat_cases(lw, seed):
+    """(stratum, position, velocity, q (w, x, y, z), rates): random attitudes, the same scaled by up
+    to ±5 % (PX4 normalises its estimate only approximately), pitch near ±90°, squared norms
+    outside the documented range, and every entry non-finite."""
+    from scipy.spatial.transform import Rotation
+
+    rng = np.random.default_rng(seed)
+    lo, hi = lw.quat_norm2
+    for stratum, n in QUAT_STRATA.items():
+        for _ in range(n):
+            if stratum == "near_singular":
+                c = lw.pitch_singular * math.exp(rng.uniform(math.log(0.3), math.log(10)))
+                angles = [rng.uniform(-3, 3), rng.choice([-1, 1]) * math.acos(c), rng.uniform(-1, 1)]
+                x, y, z, w = Rotation.from_euler("ZYX", angles).as_quat()
+            else:
+                x, y, z, w = Rotation.random(random_state=rng).as_quat()
+            q = np.array([w, x, y, z])
+            if stratum == "scaled":
+                q *= rng.uniform(0.95, 1.05)
+            if stratum == "not_a_rotation":
+                q *= math.sqrt(rng.choice([rng.uniform(0, 0.9 * lo), rng.uniform(1.1 * hi, 4 * hi)]))
+            pos, vel, rates = f32(rng.uniform(-50, 50, 3)), f32(rng.uniform(-10, 10, 3)), f32(rng.uniform(-2, 2, 3))
+            yield stratum, pos, vel, f32(q), rates
+    for i in range(4):
+        for bad in (math.nan, math.inf, -math.inf):
+            q = np.array([1.0, 0, 0, 0])
+            q[i] = bad
+            yield "nonfinite", np.zeros(3), np.zeros(3), q, np.zeros(3)
+
+
+@pytest.mark.parametrize("name", ("s550", "typhoon-h480"))
+def test_state_from_px4_quat_matches_scipy_rotation(built, laws, name):
+    """hexa_state_from_px4_quat against `reference.state_from_px4_quat` (scipy's quaternion
+    rotation, its ZYX angles, then the rotation-matrix reference); stratified, counts asserted.
+    Tolerance as for hexa_state_from_px4, with the quaternion's own rounding (a few ε of the
+    angles, amplified by 1/cos θ near the singularity) in the angle magnitudes."""
+    g, lw = built[name], laws[name]
+    counts = Counter()
+    for stratum, pos, vel, q, rates in quat_cases(lw, 50 + EQUIV_NAMES.index(name)):
+        status, x = g.state_from_px4_quat(pos, vel, q, rates)
+        want_status, want = R.state_from_px4_quat(lw, pos, vel, q, rates)
+        case = (stratum, pos, vel, q, rates)
+        n2 = float(q @ q) if np.all(np.isfinite(q)) else 1.0
+        pitch = -want[6] if want_status == 0 else 0.0
+        c = abs(math.cos(pitch))
+        # float32 rounding of sin(pitch) = 2(wy - xz) moves cos(pitch) by ~ε / cos(pitch) near ±90°
+        near = (abs(c - lw.pitch_singular) <= 64 * EPS / max(c, 1e-6)
+                or min(abs(n2 - lw.quat_norm2[0]), abs(n2 - lw.quat_norm2[1])) < 1e-6)
+        if not near:
+            assert status == want_status, case
+        if status != 0:
+            assert not np.any(x), case
+            counts[f"{stratum} (refused)" if stratum == "near_singular" else stratum] += 1
+            continue
+        if want_status != 0:
+            continue  # at a threshold float32 cannot decide
+        err = np.abs(x - want)
+        err[10] = min(err[10], 2 * np.pi - err[10])
+        mag = np.ones(12) + np.abs(want)
+        mag[[6, 8, 10]] += 8 / c  # the angles from a float32 quaternion: δθ ~ ε / cos θ
+        mag[[7, 9, 11]] += np.abs(rates).sum() / c**2
+        # the Euler rates scale with 1/cos θ and their sensitivity to θ with 1/cos² θ: the
+        # quaternion's δθ ~ 4ε / cos θ moves them by up to |ω| 4ε / cos³ θ
+        tol = 64 * EPS * mag
+        tol[[7, 9, 11]] += np.abs(rates).sum() * 4 * EPS / c**3
+        assert np.all(err <= tol), (case, x, want)
+        counts[stratum] += 1
+    assert counts["unit"] == QUAT_STRATA["unit"] and counts["scaled"] == QUAT_STRATA["scaled"]
+    assert counts["not_a_rotation"] == QUAT_STRATA["not_a_rotation"] and counts["nonfinite"] == 12
+    assert counts["near_singular"] > 10 and counts["near_singular (refused)"] > 10
+    print(f"{name}: hexa_state_from_px4_quat cases per stratum {dict(counts)}")
 
 
 @pytest.mark.parametrize("name", AIRFRAME_NAMES)

@@ -57,7 +57,8 @@ def test_cortex_m4f_under_qemu_matches_reference(equiv, laws, tmp_path, name):
         check_controller(lw, res, status, vals[:4], vals[4:], ("target", stratum, x.tolist(), ref, om, gamma))
         counts["controller " + stratum] += 1
     for (stratum, w, res), (status, sat, vals) in zip(mix, out["M"], strict=True):
-        check_mixer(lw, res, status, sat, vals[0:6], vals[6:12], vals[12:18], vals[18], ("target", stratum, w))
+        check_mixer(lw, res, status, sat, vals[0:6], vals[6:12], vals[12:18], vals[18:24], vals[24],
+                    ("target", stratum, w))
         counts["mixer " + stratum] += 1
     for case, (status, vals) in zip(px4, out["P"], strict=True):
         counts["px4 " + check_px4(lw, case, status, vals)] += 1

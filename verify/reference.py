@@ -114,6 +114,7 @@ class Law:
     cos_max_tilt: float
     limits: dict  # documented input ranges by kind (HEXA_LIMIT_*, HEXA_MIXER_INPUT_LIMIT)
     pitch_singular: float  # hexa_state_from_px4 refuses |cos pitch| below this
+    quat_norm2: tuple[float, float]  # hexa_state_from_px4_quat: open range of the squared norm
 
 
 def allocation_from_geometry(af: Airframe) -> np.ndarray:
@@ -163,6 +164,7 @@ def law(af: Airframe, design: dict) -> Law:
                 "rate": design["limit_rate_radps"], "rotor_momentum": design["limit_rotor_momentum_radps"],
                 "mixer_input": design["mixer_input_limit"]},
         pitch_singular=design["pitch_singular_rad"],
+        quat_norm2=(design["quat_norm2_min"], design["quat_norm2_max"]),
     )
 
 
@@ -315,12 +317,14 @@ class MixerResult:
     thrust: np.ndarray  # rotor order
     omega: np.ndarray
     command: np.ndarray  # channel order
+    thrust_normalised: np.ndarray  # f / f_max, channel order
     rotor_momentum: float
     saturation: int
     ambiguous: int  # flags float32 cannot decide (bit mask of SAT_*)
     tol_thrust: np.ndarray
     tol_omega: np.ndarray
     tol_command: np.ndarray
+    tol_normalised: np.ndarray
     tol_momentum: float
     fractions: tuple = (1.0, 1.0)  # roll/pitch and yaw fractions kept
 
@@ -342,7 +346,12 @@ def _mixer_outputs(lw: Law, f: np.ndarray, tol_f: np.ndarray):
     tol_w = np.sqrt(tol_f / af.thrust_coefficient) + TOL_FACTOR * EPS * omega
     tol_u = np.empty(6)
     tol_u[lw.channel] = command_of(lw, tol_f / af.thrust_max) + TOL_FACTOR * EPS
-    return omega, cmd, tol_w, tol_u, float(lw.sigma @ omega), float(tol_w.sum() + TOL_FACTOR * EPS * omega.sum())
+    rel = np.empty(6)
+    rel[lw.channel] = f / af.thrust_max
+    tol_rel = np.empty(6)
+    tol_rel[lw.channel] = tol_f / af.thrust_max + TOL_FACTOR * EPS
+    return (omega, cmd, tol_w, tol_u, float(lw.sigma @ omega), float(tol_w.sum() + TOL_FACTOR * EPS * omega.sum()),
+            rel, tol_rel)
 
 
 def mixer(lw: Law, wrench) -> MixerResult:
@@ -354,8 +363,8 @@ def mixer(lw: Law, wrench) -> MixerResult:
     if status != OK:
         f = np.full(6, fmin)
         tol_f = np.full(6, TOL_FACTOR * EPS * fmax)
-        omega, cmd, tol_w, tol_u, mom, tol_m = _mixer_outputs(lw, f, tol_f)
-        return MixerResult(status, f, omega, cmd, mom, 0, 0, tol_f, tol_w, tol_u, tol_m)
+        omega, cmd, tol_w, tol_u, mom, tol_m, rel, tol_rel = _mixer_outputs(lw, f, tol_f)
+        return MixerResult(status, f, omega, cmd, rel, mom, 0, 0, tol_f, tol_w, tol_u, tol_rel, tol_m)
     P = lw.M_pinv
     d = P[:, 0]
     rp = P[:, 1:3] @ w[1:3]
@@ -417,9 +426,9 @@ def mixer(lw: Law, wrench) -> MixerResult:
     if ambiguous & SAT_YAW:
         ambiguous |= SAT_YAW_POS | SAT_YAW_NEG
     f = np.clip(f, fmin, fmax)
-    omega, cmd, tol_w, tol_u, mom, tol_m = _mixer_outputs(lw, f, tol_f)
+    omega, cmd, tol_w, tol_u, mom, tol_m, rel, tol_rel = _mixer_outputs(lw, f, tol_f)
     status = SATURATED if flags else OK
-    return MixerResult(status, f, omega, cmd, mom, flags, ambiguous, tol_f, tol_w, tol_u, tol_m, (s, y))
+    return MixerResult(status, f, omega, cmd, rel, mom, flags, ambiguous, tol_f, tol_w, tol_u, tol_rel, tol_m, (s, y))
 
 
 # ---------------------------------------------------------------- PX4 state conversion
@@ -452,3 +461,20 @@ def state_from_px4(lw: Law, pos_ned, vel_ned, roll, pitch, yaw, rates_frd):
     psi = float(np.angle(np.exp(1j * psi)))
     p, v = np.asarray(pos_ned, dtype=float), np.asarray(vel_ned, dtype=float)
     return OK, np.array([p[1], v[1], p[0], v[0], -p[2], -v[2], theta, thd, phi, phd, psi, psd])
+
+
+def state_from_px4_quat(lw: Law, pos_ned, vel_ned, q, rates_frd):
+    """(status, state) of hexa_state_from_px4_quat: q = (w, x, y, z), FRD body to NED (Hamilton).
+
+    The rotation comes from scipy (`Rotation.from_quat`, which normalises), its ZYX angles are
+    read back, and the rest is `state_from_px4`. A quaternion with a non-finite entry gives
+    HEXA_ERR_NONFINITE, one whose squared norm is outside the documented open range
+    HEXA_ERR_RANGE."""
+    q = np.asarray(q, dtype=float)
+    if not np.all(np.isfinite(q)):
+        return ERR_NONFINITE, np.zeros(12)
+    n2 = float(q @ q)
+    if not lw.quat_norm2[0] < n2 < lw.quat_norm2[1]:
+        return ERR_RANGE, np.zeros(12)
+    yaw, pitch, roll = Rotation.from_quat([q[1], q[2], q[3], q[0]]).as_euler("ZYX")
+    return state_from_px4(lw, pos_ned, vel_ned, roll, pitch, yaw, rates_frd)

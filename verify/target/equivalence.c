@@ -3,7 +3,7 @@
  * case of vectors.h (written by hexagen.verify.target from the reference's stratified cases)
  * and prints each output as the bit patterns of its float32 values, one case per line:
  *   C status thrust tau_x tau_y tau_z u_z u_psi u_theta u_phi
- *   M status saturation f1..f6 omega1..omega6 command1..command6 rotor_momentum
+ *   M status saturation f1..f6 omega1..omega6 command1..command6 normalised1..6 rotor_momentum
  *   P status x vx y vy z vz theta theta_dot phi phi_dot psi psi_dot
  */
 #include <stdint.h>
@@ -83,6 +83,9 @@ int hexa_target_main(void)
         }
         for (unsigned int i = 0u; i < 6u; ++i) {
             put_f(m.command[i]);
+        }
+        for (unsigned int i = 0u; i < 6u; ++i) {
+            put_f(m.thrust_normalised[i]);
         }
         put_f(m.rotor_momentum);
         hexa_target_puts("\n");
