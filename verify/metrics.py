@@ -32,8 +32,7 @@ class Metrics:
     def as_row(self) -> dict:
         return {"rms_x": self.rms[0], "rms_y": self.rms[1], "rms_z": self.rms[2],
                 "max_x": self.max_abs[0], "max_y": self.max_abs[1], "max_z": self.max_abs[2],
-                "rms_xy": self.rms_xy, "tilt_deg": self.max_tilt_deg, "rms_yaw_deg": self.rms_yaw_deg,
-                "mean_tilt_deg": self.mean_tilt_deg,
+                "rms_xy": self.rms_xy, "tilt_deg": self.max_tilt_deg,
                 "saturated": self.saturated_fraction, "diverged": self.diverged}
 
 

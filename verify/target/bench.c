@@ -7,6 +7,7 @@
  * "name ticks" lines for hexagen.verify.bench to turn into instructions per call.
  */
 #include <stdint.h>
+#include <string.h>
 
 #include "hexa_controller.h"
 #include "hexa_mixer.h"
@@ -66,8 +67,10 @@ static uint32_t calibrate(void)
 int hexa_target_main(void)
 {
     hexa_controller_config_t cfg;
-    hexa_controller_output_t u = {{0.0f, {0.0f, 0.0f, 0.0f}}, {0.0f, 0.0f, 0.0f, 0.0f}};
-    hexa_mixer_output_t m = {{0.0f}, {0.0f}, {0.0f}, 0.0f, 0u};
+    hexa_controller_output_t u;
+    hexa_mixer_output_t m;
+    memset(&u, 0, sizeof u);
+    memset(&m, 0, sizeof m);
     hexa_state_t x = {0.0f, 0.0f, 0.0f, 0.0f, 3.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
     const hexa_reference_t r = {{4.0f, 0.0f, 3.0f}, {0.0f, 0.36f, 0.0f}, {0.0f, 0.0f, 0.0f}, 0.0f, 0.0f};
     (void)hexa_controller_config_init(&cfg);
