@@ -67,6 +67,7 @@ static uint32_t calibrate(void)
 int hexa_target_main(void)
 {
     hexa_controller_config_t cfg;
+    hexa_integrator_t integ;
     hexa_controller_output_t u;
     hexa_mixer_output_t m;
     memset(&u, 0, sizeof u);
@@ -74,15 +75,16 @@ int hexa_target_main(void)
     hexa_state_t x = {0.0f, 0.0f, 0.0f, 0.0f, 3.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f};
     const hexa_reference_t r = {{4.0f, 0.0f, 3.0f}, {0.0f, 0.36f, 0.0f}, {0.0f, 0.0f, 0.0f}, 0.0f, 0.0f};
     (void)hexa_controller_config_init(&cfg);
+    (void)hexa_integrator_init(&integ);
 
     hexa_target_puts("steps ");
     hexa_target_put_hex(HEXA_BENCH_STEPS);
     hexa_target_puts("\n");
     put_ticks("calibration", calibrate());
     HEXA_BENCH_LOOP("empty", (void)0);
-    HEXA_BENCH_LOOP("controller", (void)hexa_controller_step(&cfg, &x, &r, m.rotor_momentum, &u));
+    HEXA_BENCH_LOOP("controller", (void)hexa_controller_step(&cfg, &integ, &x, &r, m.rotor_momentum, m.saturation, &u));
     HEXA_BENCH_LOOP("controller+mixer", {
-        (void)hexa_controller_step(&cfg, &x, &r, m.rotor_momentum, &u);
+        (void)hexa_controller_step(&cfg, &integ, &x, &r, m.rotor_momentum, m.saturation, &u);
         (void)hexa_mixer_step(&u.wrench, &m);
     });
 #ifdef HEXA_BENCH_CASADI

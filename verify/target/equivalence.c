@@ -57,7 +57,9 @@ int hexa_target_main(void)
         for (unsigned int i = 0u; i < 4u; ++i) {
             cfg.gamma[i] = f_of(v[24u + i]);
         }
-        const int st = (int)hexa_controller_step(&cfg, &x, &r, f_of(v[23]), &out);
+        hexa_integrator_t integ;
+        (void)hexa_integrator_init(&integ); /* zero action: the integrator is tested on the host */
+        const int st = (int)hexa_controller_step(&cfg, &integ, &x, &r, f_of(v[23]), 0u, &out);
         put_status('C', st);
         put_f(out.wrench.thrust);
         for (unsigned int i = 0u; i < 3u; ++i) {
