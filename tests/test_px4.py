@@ -310,3 +310,47 @@ def test_allocator_saturation_as_directional_flags(built):
                                                                    | sat["YAW_POS"] | sat["THRUST_LOW"])
     assert flags(True, [0.1, 0.1, 0.1], True, [0, 0, -0.1]) == 0  # achieved: nothing reduced
     assert flags(False, [1e-9, math.nan, 0], False, [0, 0, math.inf]) == 0
+
+
+def _stand_in_px4_tree(root):
+    """The few files of a PX4-Autopilot tree that `hexagen px4 install` edits, as PX4 has them."""
+    (root / "boards/px4/sitl").mkdir(parents=True)
+    (root / "boards/px4/sitl/default.px4board").write_text("CONFIG_MODULES_MC_RATE_CONTROL=y\n")
+    (root / "src/lib").mkdir(parents=True)
+    (root / "src/lib/CMakeLists.txt").write_text("add_subdirectory(adsb EXCLUDE_FROM_ALL)\n")
+    (root / "msg").mkdir()
+    (root / "msg/CMakeLists.txt").write_text("set(msg_files\n\tActuatorMotors.msg\n)\n")
+    (root / "src/modules/logger").mkdir(parents=True)
+    (root / "src/modules/logger/logged_topics.cpp").write_text(
+        'void LoggedTopics::add_default_topics()\n{\n\tadd_topic_multi("vehicle_torque_setpoint", 20, 2);\n}\n')
+
+
+def test_install_into_a_px4_tree_is_idempotent_and_incremental(tmp_path):
+    import os
+
+    from conftest import ROOT
+    from hexagen.verify.px4 import PX4Error, install
+
+    tree = tmp_path / "px4"
+    _stand_in_px4_tree(tree)
+    done = install(ROOT / "generated", tree, test_reference=True)
+    assert done == ["src/lib/hexa_control", "src/modules/hexa_robust_control", "src/modules/hexa_sitl_reference",
+                    "msg/HexaControlStatus.msg"]
+    assert (tree / "src/lib/hexa_control/px4/CMakeLists.txt").is_file()
+    assert not (tree / "src/lib/hexa_control/px4/hexa_robust_control").exists()
+    assert (tree / "src/modules/hexa_robust_control/HexaRobustControl.cpp").is_file()
+    files = [p for p in tree.rglob("*") if p.is_file()]
+    before = {p: os.stat(p).st_mtime_ns for p in files}
+    text = {p: p.read_text() for p in files}
+    install(ROOT / "generated", tree, test_reference=True)  # again: nothing changes, no file is rewritten
+    assert {p: os.stat(p).st_mtime_ns for p in files} == before and {p: p.read_text() for p in files} == text
+    board = (tree / "boards/px4/sitl/default.px4board").read_text()
+    assert board.count("CONFIG_MODULES_HEXA_ROBUST_CONTROL=y") == 1
+    assert "\tHexaControlStatus.msg\n" in (tree / "msg/CMakeLists.txt").read_text()
+    assert (tree / "src/lib/CMakeLists.txt").read_text().count("add_subdirectory(hexa_control/px4 hexa_control)") == 1
+    assert 'add_topic("hexa_control_status", 0);' in (tree / "src/modules/logger/logged_topics.cpp").read_text()
+    (tree / "src/modules/logger/logged_topics.cpp").write_text("// another PX4\n")
+    with pytest.raises(PX4Error, match="not the PX4 version hexagen was written for"):
+        install(ROOT / "generated", tree)
+    with pytest.raises(PX4Error, match="not a PX4-Autopilot tree"):
+        install(ROOT / "generated", tmp_path)

@@ -13,7 +13,6 @@ import json
 import math
 import os
 import re
-import shutil
 import subprocess
 import tempfile
 import time
@@ -48,6 +47,28 @@ def _add_line(path: Path, line: str, after: str | None = None) -> None:
     path.write_text(text)
 
 
+def _sync_file(src: Path, dst: Path) -> None:
+    """Copy `src` to `dst` only when the content differs: PX4's build is incremental on file
+    times, and a new time on the message file rebuilds every uORB topic (minutes)."""
+    data = src.read_bytes()
+    if not dst.is_file() or dst.read_bytes() != data:
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        dst.write_bytes(data)
+
+
+def _sync_tree(src: Path, dst: Path, skip: tuple[str, ...] = ()) -> None:
+    """Make folder `dst` hold exactly the files of `src` (less the `skip` subfolders), touching
+    only what changed."""
+    want = {p.relative_to(src) for p in src.rglob("*") if p.is_file()
+            and not any(part in skip for part in p.relative_to(src).parts)}
+    if dst.exists():
+        for p in dst.rglob("*"):
+            if p.is_file() and p.relative_to(dst) not in want:
+                p.unlink()
+    for rel in sorted(want):
+        _sync_file(src / rel, dst / rel)
+
+
 def install(generated: Path, tree: Path, test_reference: bool = False) -> list[str]:
     """Copy the generated library and module into `tree` and register them; idempotent.
 
@@ -61,8 +82,7 @@ def install(generated: Path, tree: Path, test_reference: bool = False) -> list[s
         raise PX4Error(f"{tree}: not a PX4-Autopilot tree (no {BOARD})")
     done = []
     lib = tree / "src/lib/hexa_control"
-    shutil.rmtree(lib, ignore_errors=True)
-    shutil.copytree(generated, lib, ignore=shutil.ignore_patterns("hexa_robust_control", "msg"))
+    _sync_tree(generated, lib, skip=("hexa_robust_control", "msg"))
     _add_line(tree / "src/lib/CMakeLists.txt", LIB_LINE)
     done.append(str(lib.relative_to(tree)))
     mods = {"hexa_robust_control": generated / "px4" / "hexa_robust_control"}
@@ -70,11 +90,10 @@ def install(generated: Path, tree: Path, test_reference: bool = False) -> list[s
         mods["hexa_sitl_reference"] = resource("verify", "px4", "hexa_sitl_reference")
     for name, src in mods.items():
         dst = tree / "src/modules" / name
-        shutil.rmtree(dst, ignore_errors=True)
-        shutil.copytree(src, dst)
+        _sync_tree(src, dst)
         _add_line(tree / BOARD, f"CONFIG_MODULES_{name.upper()}=y")
         done.append(str(dst.relative_to(tree)))
-    shutil.copy2(generated / "px4" / "msg" / MSG, tree / "msg" / MSG)
+    _sync_file(generated / "px4" / "msg" / MSG, tree / "msg" / MSG)
     _add_line(tree / "msg/CMakeLists.txt", f"\t{MSG}", after="set(msg_files\n")
     _add_line(tree / "src/modules/logger/logged_topics.cpp", LOG_LINE, after=LOG_ANCHOR)
     done.append(f"msg/{MSG}")
