@@ -21,6 +21,8 @@ float32 C, and proves that C in closed loop against a compiled nonlinear truth p
   hexagen fly      --campaign F --run I    re-fly one run of a campaign alone
   hexagen study    FILE --gamma z          sweep gamma (or a Q scale): the robustness trade-off
   hexagen px4      install|sitl|analyse    put the module into a PX4 tree; fly it in PX4's SIH
+  hexagen report                           the README's Cortex-M4F figures (QEMU)
+  hexagen mutation                         the mutation gate: every seeded fault must be caught
 
 `hexagen COMMAND --help` explains each."""
 
