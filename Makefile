@@ -42,7 +42,7 @@ bench: $(VENV)/.installed
 
 # hexagen's module flown in PX4's SIH next to PX4's own controllers (needs a PX4 tree).
 px4-sitl: $(VENV)/.installed
-	$(HEXAGEN) px4 sitl --tree "$(HEXAGEN_PX4_DIR)" --record docs/px4-sitl.json
+	$(HEXAGEN) px4 sitl --tree "$(HEXAGEN_PX4_DIR)" --airframe s550-integral --record docs/px4-sitl-s550-integral.json
 
 # A Monte-Carlo campaign on a local Dask cluster (rerun to resume): `make campaign RUNS=10000`
 campaign: $(VENV)/.installed

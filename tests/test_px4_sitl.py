@@ -2,9 +2,9 @@
 
 The one test CI may skip: it needs a PX4-Autopilot tree (HEXAGEN_PX4_DIR), which CI cannot
 fetch. It installs the generated library and module, builds, flies hexagen's module on ground
-truth and on EKF2 and PX4's stock controllers on EKF2 (same SIH setup, same reference), and
-judges them (hexagen.verify.px4.judge). `hexagen px4 sitl --record docs/px4-sitl.json` is the
-same run from the command line; the README's table is that file.
+truth and on EKF2 and PX4's stock controllers on EKF2 (same SIH setup, same reference, one
+boot), and judges them (hexagen.verify.px4.judge), for s550-integral, the airframe to fly.
+`make px4-sitl` is the same run from the command line; the README's tables are its records.
 """
 
 import json
@@ -21,9 +21,11 @@ PX4_DIR = os.environ.get("HEXAGEN_PX4_DIR")
 @pytest.mark.skipif(not PX4_DIR, reason="HEXAGEN_PX4_DIR unset: no PX4 tree (CI cannot fetch PX4's sources)")
 def test_module_flies_in_px4_sih(tmp_path):
     from hexagen.model.airframe import load_airframe
+    from hexagen.verify.fly import generated_for
     from hexagen.verify.px4 import format_results, judge, sitl_campaign
 
-    results = sitl_campaign(Path(PX4_DIR), ROOT / "generated", load_airframe("s550"),
+    # the airframe the README says to fly (the paper's law, s550, is recorded beside it)
+    results = sitl_campaign(Path(PX4_DIR), generated_for("s550-integral"), load_airframe("s550-integral"),
                             build_log=tmp_path / "build.log")
     print("\n" + format_results(results))
     assert not judge(results)

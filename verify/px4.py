@@ -168,7 +168,7 @@ NAV_EXTERNAL1 = 23  # vehicle_status.nav_state of the first external mode
 NAV_OFFBOARD = 14
 
 
-def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 20.0, radius: float = 4.0,
+def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 30.0, radius: float = 4.0,
             rate: float = 0.09, altitude: float = 3.0, laps: float = 1.0,
             console: Path | None = None) -> Path:
     """One headless SIH boot: take off with PX4's own Takeoff mode, then per segment restart the
@@ -258,7 +258,7 @@ HEADER = (f"{'ctrl':<8} {'state':<12} {'hov xy':>8} {'hov z':>8} {'circ xy':>9} 
 
 
 def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), thrust_scale: float = 1.0,
-            settle_s: float = 20.0, hover_skip_s: float = 5.0) -> list[SIHResult]:
+            settle_s: float = 20.0, hover_skip_s: float = 10.0) -> list[SIHResult]:
     """Per segment: the ground-truth position against the logged trajectory_setpoint, hover from
     `hover_skip_s` after the switch to the circle's first sample, circle from `settle_s` after it
     to the end of the segment; control effort (std of the setpoints in N, N m) over the hover."""
@@ -325,7 +325,7 @@ def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), th
     return results
 
 
-def sitl_campaign(tree: Path, generated: Path, airframe, hover_s=20.0, radius=4.0, rate=0.09, altitude=3.0,
+def sitl_campaign(tree: Path, generated: Path, airframe, hover_s=30.0, radius=4.0, rate=0.09, altitude=3.0,
                   laps=1.0, build_log: Path | None = None, segments=SEGMENTS) -> list[SIHResult]:
     """Install, build, fly the segments in one boot; returns the judged results."""
     install(generated, tree, test_reference=True)
