@@ -159,14 +159,13 @@ bool HexaRobustControl::read_estimate(hexa_px4_estimate_t &est, float position_n
 	return fresh;
 }
 
-void HexaRobustControl::engage(const float position_ned[3], const float q[4], const hexa_px4_estimate_t &est)
+void HexaRobustControl::engage(const float position_ned[3], const hexa_state_t &state, const hexa_px4_estimate_t &est)
 {
-	const float yaw = atan2f(2.0f * (q[0] * q[3] + q[1] * q[2]), 1.0f - 2.0f * (q[2] * q[2] + q[3] * q[3]));
-	_engaged = hexa_px4_engage(&_handoff, position_ned, yaw, &est) == HEXA_OK;
+	/* the heading of the converted state (ENU yaw psi = pi/2 - NED yaw), wrapped by the hand-off */
+	_engaged = hexa_px4_engage(&_handoff, position_ned, 0.5f * HEXA_PI - state.psi, &est) == HEXA_OK;
 	_rotor_momentum = 0.0f;
 	_mixer_saturation = 0u;
 	hexa_integrator_init(&_integ); /* (re)engage from rest: no integral action carried over */
-	_quat_reset_counter = _attitude.quat_reset_counter;
 
 	if (_engaged) {
 		PX4_INFO("engaged at NED (%.2f, %.2f, %.2f)", (double)position_ned[0], (double)position_ned[1],
@@ -213,10 +212,6 @@ void HexaRobustControl::step()
 		return;
 	}
 
-	if (!_engaged) {
-		engage(position_ned, q, est);
-	}
-
 	trajectory_setpoint_s tsp;
 
 	if (_trajectory_setpoint_sub.update(&tsp)) {
@@ -236,6 +231,11 @@ void HexaRobustControl::step()
 	hexa_reference_t ref;
 	uint32_t flags = 0;
 	const hexa_status_t st_state = hexa_state_from_px4_quat(position_ned, velocity_ned, q, rates_frd, &state);
+
+	if (!_engaged && st_state == HEXA_OK) {
+		engage(position_ned, state, est);
+	}
+
 	const hexa_status_t st_ref = hexa_px4_reference(&_handoff, &_setpoint, now, &est, position_ned, &ref, &flags);
 	flags |= hexa_px4_gate_estimate(&est, &state, &ref);
 

@@ -68,7 +68,7 @@ private:
 	void update_gammas();
 	bool read_estimate(hexa_px4_estimate_t &est, float position_ned[3], float velocity_ned[3], float q[4],
 			   float rates_frd[3], hrt_abstime &sample);
-	void engage(const float position_ned[3], const float q[4], const hexa_px4_estimate_t &est);
+	void engage(const float position_ned[3], const hexa_state_t &state, const hexa_px4_estimate_t &est);
 	void step();
 	void publish_idle_status();
 
@@ -113,7 +113,6 @@ private:
 	bool _mode_active{false};
 	bool _engaged{false};
 	uint8_t _output_mode{0};
-	uint8_t _quat_reset_counter{0};
 	hrt_abstime _last_step{0};
 
 	perf_counter_t _cycle_perf{perf_alloc(PC_ELAPSED, MODULE_NAME ": cycle")};
