@@ -174,6 +174,8 @@ class Design:
     px4_thrust_scale: float  # PX4 allocator: normalised thrust setpoint z = -T (N) * scale
     px4_setpoint_timeout_us: int  # a trajectory_setpoint older than this is stale (the reference holds)
     px4_unallocated_eps: float  # |unallocated| (normalised) below this is not saturation (PX4: FLT_EPSILON)
+    position_error_limit_m: float  # norm of the horizontal position error the law sees (m); 0: off
+    position_error_step: dict | None  # far-step analysis of that limit (`position_error_analysis`)
     A_continuous: list[list[float]]
     B_continuous: list[list[float]]
     subsystems: list[SubsystemDesign]
@@ -336,6 +338,85 @@ def _integral_subsystem(af: Airframe, name: str, Ac, Bc, Ad, Bd, idx, input_name
     return SubsystemDesign(**{**asdict(sub), "integral": integ})
 
 
+POSITION_STEP_RATIOS = (1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 30.0, 100.0)
+"""Steps, in multiples of the position error limit, over which the far-step analysis takes its peaks."""
+
+POSITION_STEP_SETTLE = 1e-6
+"""The far-step simulation stops once every state is below this fraction of the step."""
+
+
+def clipped_step(sub: SubsystemDesign, ratio: float, max_steps: int = 400_000) -> dict:
+    """The linear closed loop of an x-theta or y-phi subsystem from rest at a position error of
+    `ratio` times the position error limit (taken as 1), with the law seeing the error limited
+    to ±1 and the integrator (if any) held while it is limited, as the C does.
+
+    The loop x⁺ = A x + B (K - γL) sat(x) is positively homogeneous in (x, limit): the response
+    to a step D with limit ℓ is ℓ times the response to D/ℓ with limit 1, so the peaks returned
+    per unit limit (angle in rad, speed in m/s) scale linearly with the limit.
+    """
+    A, B, G = np.array(sub.A), np.array(sub.B)[:, 0], np.array(sub.robust_gain)
+    names = sub.state_names
+    pos, vel = 0, 1  # [x, vx, angle, rate(, int_x)] (subsystems.py's order; checked below)
+    ang = names.index(TILT_STATE[sub.name])
+    if names[pos] != TRACKED_OUTPUT[sub.name] or names[vel] != "v" + TRACKED_OUTPUT[sub.name]:
+        raise ValueError(f"unexpected state order {names} in subsystem {sub.name}")
+    n = len(sub.states)
+    integ = sub.integral is not None
+    x = np.zeros(A.shape[0])
+    x[pos] = ratio
+    peak_angle = peak_speed = 0.0
+    for k in range(max_steps):
+        e = x.copy()
+        limited = abs(e[pos]) > 1.0
+        e[pos] = min(max(e[pos], -1.0), 1.0)
+        u = float(G @ e)
+        nxt = A @ x + B * u
+        if integ:
+            nxt[n] = x[n] if limited else float(A[n] @ e + B[n] * u)
+        x = nxt
+        peak_angle = max(peak_angle, abs(x[ang]))
+        peak_speed = max(peak_speed, abs(x[vel]))
+        if k > 10 and np.max(np.abs(x)) < POSITION_STEP_SETTLE * ratio:
+            return {"peak_angle": peak_angle, "peak_speed": peak_speed, "steps": k + 1}
+    raise RuntimeError(f"subsystem {sub.name}: a clipped step of {ratio:g} limits did not settle in {max_steps} steps")
+
+
+def position_error_analysis(af: Airframe, subs: list[SubsystemDesign]) -> dict | None:
+    """What the airframe's position_error_limit means for the two horizontal loops (None when off).
+
+    Per subsystem (x-theta, y-phi) the largest angle and speed of `clipped_step` over
+    POSITION_STEP_RATIOS, per metre of limit and at the airframe's limit; the limit at which the
+    peak angle would reach max_tilt_deg; and the holding tilt: the steady angle the limited error
+    alone commands, |K - γL|_x ℓ / |K - γL|_angle, i.e. the largest steady push (g tan of it per
+    unit mass) the vehicle can answer from beyond the limit with its integrator held. Rejects a
+    limit whose far step would tilt beyond max_tilt_deg."""
+    limit = af.position_error_limit
+    if not limit > 0:
+        return None
+    out = {"ratios": list(POSITION_STEP_RATIOS)}
+    for sub in subs:
+        if sub.name not in TILT_STATE:
+            continue
+        runs = [clipped_step(sub, r) for r in POSITION_STEP_RATIOS]
+        angle = max(r["peak_angle"] for r in runs)
+        speed = max(r["peak_speed"] for r in runs)
+        G = sub.robust_gain
+        hold = abs(G[0] / G[sub.state_names.index(TILT_STATE[sub.name])])  # steady: G_x ℓ + G_angle θ = 0
+        out[sub.name] = {
+            "peak_tilt_rad_per_m": angle, "peak_speed_mps_per_m": speed,
+            "holding_tilt_deg": math.degrees(hold * limit),
+            "peak_tilt_deg": math.degrees(angle * limit), "peak_speed_mps": speed * limit,
+            "admissible_limit_m": math.radians(af.max_tilt_deg) / angle,
+        }
+    worst = max((k for k in out if k != "ratios"), key=lambda k: out[k]["peak_tilt_deg"])
+    if not out[worst]["peak_tilt_deg"] < af.max_tilt_deg:
+        raise AirframeError(af.path, "controller.position_error_limit",
+                            f"a far step would tilt {out[worst]['peak_tilt_deg']:.1f} deg in {worst} (linear loop), "
+                            f"beyond max_tilt_deg = {af.max_tilt_deg:g}: must be < "
+                            f"{out[worst]['admissible_limit_m']:.3g} m, got {limit:g}")
+    return out
+
+
 def _torque_limit(af: Airframe, M: np.ndarray) -> list[float]:
     """max over f in [f_min, f_max]^6 of |M_a f| for each torque axis a (a box LP, closed form)."""
     lim = []
@@ -359,7 +440,7 @@ def _check_thrust_direction(af: Airframe, Mp: np.ndarray) -> None:
 
 NOT_IN_C = {"generator", "version", "generator_version", "airframe", "airframe_id", "discretisation",
             "max_tilt_deg", "max_tilt_rad", "rotor_angles_deg", "rotor_spins", "rotor_channels", "allocation",
-            "A_continuous", "B_continuous", "subsystems"}
+            "A_continuous", "B_continuous", "subsystems", "position_error_step"}
 """Design fields the C does not hold as numbers (names, comments, the design's own matrices)."""
 
 
@@ -409,6 +490,18 @@ def _check_c_range(af: Airframe, d: Design) -> None:
     rp = (np.abs(Mp[:, 1]) + np.abs(Mp[:, 2])) * d.mixer_input_limit
     bounds.append(("rotor", "mixer thrust interval (f_max + |rp|) / d",
                    float(np.max((d.rotor_thrust_max_n + rp) / Mp[:, 0]))))
+    for s in d.subsystems:  # the action the integrator may reach must be an input the next step accepts
+        it = s.integral
+        if it is None:
+            continue
+        g = s.gamma_limit if s.gamma_max is not None else s.gamma
+        t = it["tilt_state"]
+        reach = it["limit"] * (max(abs(s.K[t] - s.gamma * s.L[t]), abs(s.K[t] - g * s.L[t]), abs(s.K[t]))
+                               if t is not None else 1.0)
+        if not reach <= a:
+            raise AirframeError(af.path, f"controller.{s.name}.integral_limit",
+                                f"the integral action may reach {reach:.6g} (at gamma up to its limit), beyond "
+                                f"the C's input range for it, HEXA_LIMIT_ACCEL_MPS2 = {a:g}")
     for field, what, bound in bounds:
         if not bound <= FLOAT32_MAX:
             raise AirframeError(af.path, field, f"the C's {what} reaches {bound:.3g} at the documented input "
@@ -459,6 +552,7 @@ def build_design(af: Airframe) -> Design:
         quat_norm2_min=QUAT_NORM2_RANGE[0], quat_norm2_max=QUAT_NORM2_RANGE[1],
         px4_torque_scale=px4_scales[0], px4_thrust_scale=px4_scales[1],
         px4_setpoint_timeout_us=PX4_SETPOINT_TIMEOUT_US, px4_unallocated_eps=float(np.finfo(np.float32).eps),
+        position_error_limit_m=af.position_error_limit, position_error_step=position_error_analysis(af, subs),
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
     )
     _check_float32(af, d)

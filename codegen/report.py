@@ -66,4 +66,13 @@ def format_report(d: Design) -> str:
                 + (f" x |K - gamma L|_{s.state_names[i['tilt_state']]}" if i["tilt_state"] is not None else "")
                 + f" = {i['limit_at_design_gamma']:.6g} at the design gamma",
             ]
+    if d.position_error_step is not None:
+        p = d.position_error_step
+        out += ["", f"Position error limit {d.position_error_limit_m:g} m (norm of the horizontal error the law sees; "
+                    f"linear loops, steps of {', '.join(f'{r:g}' for r in p['ratios'])} limits, integrator held):"]
+        for name in ("theta", "phi"):
+            q = p[name]
+            out.append(f"  {SUBSYSTEM_BY_NAME[name].title}: peak tilt {q['peak_tilt_deg']:.2f} deg, peak speed "
+                       f"{q['peak_speed_mps']:.3g} m/s, holding tilt {q['holding_tilt_deg']:.2f} deg; "
+                       f"the peak reaches max_tilt_deg at a limit of {q['admissible_limit_m']:.4g} m")
     return "\n".join(out) + "\n"

@@ -86,6 +86,7 @@ class Airframe:
     discretisation: str
     max_tilt_deg: float
     tunings: dict[str, Tuning]
+    position_error_limit: float = 0.0  # m, norm of the horizontal error the law sees; 0: off (the paper's law)
 
     @property
     def omega_max(self) -> float:
@@ -117,6 +118,10 @@ _SCHEMA: dict[str, dict[str, str]] = {
         **{s.name: "table" for s in SUBSYSTEMS},
     },
 }
+_CONTROLLER_OPTIONAL = {"position_error_limit": "pos"}
+POSITION_ERROR_LIMIT_MAX_M = 1000.0
+"""Largest position_error_limit accepted (its square stays far inside float32)."""
+"""Optional keys of [controller]: absent gives the paper's law."""
 _TUNING_KEYS = {"Q", "R", "gamma"}
 _INTEGRAL_KEYS = {"integral", "integral_limit"}
 """Optional in a tuning table: both present (integral action on) or both absent (the paper's law)."""
@@ -261,6 +266,10 @@ def _check_consistency(ck: _Checker, veh: dict, mot: dict, ctl: dict) -> None:
                       f"must be one of {', '.join(map(repr, DISCRETISATIONS))}, got {ctl['discretisation']!r}")
     if not ctl["max_tilt_deg"] < 90:
         raise ck.fail("controller.max_tilt_deg", f"must be in (0, 90), got {ctl['max_tilt_deg']:g}")
+    if ctl.get("position_error_limit", 0.0) > POSITION_ERROR_LIMIT_MAX_M:
+        raise ck.fail("controller.position_error_limit",
+                      f"must be <= {POSITION_ERROR_LIMIT_MAX_M:g} m (an error the law answers linearly), "
+                      f"got {ctl['position_error_limit']:g}")
     if ctl["h"] > 1.0:
         raise ck.fail("controller.h", f"must be <= 1 s (a sample period), got {ctl['h']:g}")
     # What the C computes from them: ω_max² = f_max / k under the mixer's square root, the
@@ -327,6 +336,8 @@ def load_airframe(path: str | Path) -> Airframe:
     ck.table(data, "", set(_SCHEMA) | {"rotor"})
     sec = {}
     for name, fields in _SCHEMA.items():
+        if name == "controller" and isinstance(data.get(name), dict):
+            fields = {**fields, **{k: v for k, v in _CONTROLLER_OPTIONAL.items() if k in data[name]}}
         t = ck.table(data[name], name, set(fields))
         sec[name] = {k: (t[k] if kind == "table" else ck.kind(t[k], f"{name}.{k}", kind))
                      for k, kind in fields.items()}
@@ -345,4 +356,5 @@ def load_airframe(path: str | Path) -> Airframe:
         rotors=rotors,
         h=ctl["h"], discretisation=ctl["discretisation"], max_tilt_deg=ctl["max_tilt_deg"],
         tunings=_tunings(ck, ctl),
+        position_error_limit=ctl.get("position_error_limit", 0.0),
     )

@@ -48,6 +48,16 @@ CONTROLLER_STRATA = {
     "yaw_wrap": 200,  # |ψ - ψ_ref| > π: the error wraps
     "gyroscopic": 200,  # |Ω| and the body rates large, no torque clamp
 }
+POSITION_LIMIT_STRATUM = 300
+"""Cases of the stratum "position_limit" (horizontal position error beyond the airframe's
+position_error_limit, no other clamp), for airframes that have one."""
+
+
+def controller_strata(lw) -> dict:
+    """CONTROLLER_STRATA, plus "position_limit" where the airframe limits the position error."""
+    return {**CONTROLLER_STRATA, **({"position_limit": POSITION_LIMIT_STRATUM} if lw.position_error_limit > 0 else {})}
+
+
 MIXER_STRATA = {
     "inside": 400,  # M⁺ w inside the rotor box: no flag
     "roll_pitch": 150,  # roll/pitch scaled down
@@ -78,6 +88,7 @@ _SCALES = {
     "gamma_clamp": (0.3, 0.3, 0.3, 0.3, 0.05, 1.0),
     "yaw_wrap": (0.3, 0.3, 0.3, 0.3, 0.05, 1.0),
     "gyroscopic": (0.1, 0.1, 0.2, 0.2, 0.02, 1.0),
+    "position_limit": (5.0, 0.3, 0.3, 0.3, 0.05, 1.0),
 }
 
 
@@ -138,7 +149,7 @@ def _controller_stratum(lw, res, x, ref, om, gamma):
     limits = [lw.gains[n][3] for n in R.SUBSYSTEM_ORDER]
     gamma_out = any(not (0 <= g <= lim) for g, lim in zip(gamma, limits, strict=True))
     wrap = abs(x[10] - ref["yaw"]) > math.pi
-    any_clamp = c["tilt"] or c["thrust_high"] or c["thrust_low"] or any(c["torque"])
+    any_clamp = c["position"] or c["tilt"] or c["thrust_high"] or c["thrust_low"] or any(c["torque"])
     if gamma_out:
         return "gamma_clamp"
     if wrap:
@@ -151,7 +162,9 @@ def _controller_stratum(lw, res, x, ref, om, gamma):
     if c["thrust_low"]:
         return "thrust_low"
     if c["tilt"]:
-        return "tilt"
+        return "tilt" if not c["position"] else None
+    if c["position"]:
+        return "position_limit"
     if not any_clamp:
         om_max = 2 * math.sqrt(lw.af.thrust_max / lw.af.thrust_coefficient)
         gyro = abs(om) > 0.25 * om_max and np.abs(x[[7, 9]]).max() > 2.0
@@ -163,12 +176,13 @@ def controller_cases(lw, seed):
     """Yields (stratum, x, ref, Ω, γ) until every quota of CONTROLLER_STRATA is filled, then the
     non-finite and out-of-range cases of every input."""
     rng = np.random.default_rng(seed)
-    need = dict(CONTROLLER_STRATA)
-    for stratum in CONTROLLER_STRATA:
+    strata = controller_strata(lw)
+    need = dict(strata)
+    for stratum in strata:
         tries = 0
         while need[stratum] > 0:
             tries += 1
-            assert tries < 200 * CONTROLLER_STRATA[stratum], f"stratum {stratum} cannot be filled"
+            assert tries < 200 * strata[stratum], f"stratum {stratum} cannot be filled"
             x, ref, om, gamma = _controller_proposal(rng, lw, stratum)
             res = R.controller(lw, gamma, x, ref, om)
             got = _controller_stratum(lw, res, x, ref, om, gamma)
@@ -232,7 +246,7 @@ def test_controller_matches_reference_per_stratum(built, laws, name):
         got_u = np.array(out.virtual_input)
         worst = max(worst, check_controller(lw, res, status, got_w, got_u, (stratum, x.tolist(), ref, om, gamma)))
         counts[stratum] += 1
-    for stratum, n in CONTROLLER_STRATA.items():
+    for stratum, n in controller_strata(lw).items():
         assert counts[stratum] == n
     assert counts["nonfinite"] == 72 and counts["range"] == 48 and counts["nonfinite_and_range"] == 24
     print(f"{name}: controller cases per stratum {dict(counts)}; worst wrench error {worst:.3f} of the bound")
@@ -622,7 +636,8 @@ def test_integrator_matches_float64_reference(built, designs, name):
         for i, gm in enumerate(gamma):
             cfg.gamma[i] = gm
         lims = integral_limits(d, gamma)
-        action = f32([rng.uniform(-1.3, 1.3) * (lim if lim else 1.0) for lim in lims])
+        action = f32(np.clip([rng.uniform(-1.3, 1.3) * (lim if lim else 1.0) for lim in lims],
+                             -d["limit_accel_mps2"], d["limit_accel_mps2"]))  # within the documented input range
         flags = int(rng.integers(0, 0x800)) & int(rng.choice([0, 0x7F8]))
         integ = g.integrator()
         for i in range(4):

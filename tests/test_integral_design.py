@@ -29,12 +29,15 @@ def test_integral_off_is_bit_identical(designs, name):
 
 
 def test_s550_integral_shares_the_plant_part(designs):
-    """Same vehicle, same Q, R, γ: the discrete plant block of each augmented system is s550's."""
+    """Same vehicle: the discrete plant block of each augmented system is s550's; z and psi keep
+    the paper's Q, R and γ, x-theta and y-phi the paper's γ (their weights are hexagen's)."""
     for s, p in zip(designs["s550-integral"].subsystems, designs["s550"].subsystems, strict=True):
         n = len(p.states)
         assert np.array_equal(np.array(s.A)[:n, :n], np.array(p.A))
         assert np.array_equal(np.array(s.B)[:n], np.array(p.B))
-        assert np.array_equal(np.array(s.Q)[:n, :n], np.array(p.Q))
+        assert s.gamma == p.gamma
+        if s.name in ("z", "psi"):
+            assert np.array_equal(np.array(s.Q)[:n, :n], np.array(p.Q)) and s.R == p.R
 
 
 def continuous_augmented(name, g):

@@ -113,6 +113,7 @@ class Law:
     torque_limit: np.ndarray  # max |torque| per axis over the rotor box (LP)
     cos_max_tilt: float
     limits: dict  # documented input ranges by kind (HEXA_LIMIT_*, HEXA_MIXER_INPUT_LIMIT)
+    position_error_limit: float  # m, radius of the disc the horizontal error is projected on; 0: off
     pitch_singular: float  # hexa_state_from_px4 refuses |cos pitch| below this
     quat_norm2: tuple[float, float]  # hexa_state_from_px4_quat: open range of the squared norm
 
@@ -163,6 +164,7 @@ def law(af: Airframe, design: dict) -> Law:
                 "accel": design["limit_accel_mps2"], "angle": design["limit_angle_rad"],
                 "rate": design["limit_rate_radps"], "rotor_momentum": design["limit_rotor_momentum_radps"],
                 "mixer_input": design["mixer_input_limit"]},
+        position_error_limit=af.position_error_limit,
         pitch_singular=design["pitch_singular_rad"],
         quat_norm2=(design["quat_norm2_min"], design["quat_norm2_max"]),
     )
@@ -237,6 +239,25 @@ def controller(lw: Law, gamma, x, ref: dict, omega: float, action=(0.0, 0.0, 0.0
     return res
 
 
+def _limit_position_error(limit: float, e: np.ndarray, mag_e: np.ndarray):
+    """The heading-frame horizontal position error (e[0], e[2]) replaced by its nearest point in
+    the disc of radius `limit` (the metric projection; a rotation does not move the disc, so the
+    world-frame and heading-frame projections agree). Returns (e, mag_e, limited, ambiguous):
+    the magnitudes scale with the projection, plus the limit's own rounding; `ambiguous` when the
+    error's norm is within float32 rounding of the limit."""
+    if not limit > 0:
+        return e, mag_e, False, False
+    h = np.array([e[0], e[2]])
+    norm = float(np.linalg.norm(h))
+    ambiguous = abs(norm - limit) <= TOL_FACTOR * EPS * (mag_e[0] + mag_e[2] + limit)
+    if norm <= limit:
+        return e, mag_e, False, bool(ambiguous)
+    e, mag_e = e.copy(), mag_e.copy()
+    e[[0, 2]] = h * (limit / norm)
+    mag_e[[0, 2]] = mag_e[[0, 2]] * (limit / norm) + limit
+    return e, mag_e, True, bool(ambiguous)
+
+
 def _controller_at(lw: Law, gamma, x, ref, omega, e_psi, action) -> ControllerResult:
     af = lw.af
     g = af.gravity
@@ -251,7 +272,6 @@ def _controller_at(lw: Law, gamma, x, ref, omega, e_psi, action) -> ControllerRe
     e = _heading_transform(psi) @ (x - x_ref)
     e[10] = e_psi
     G = gain_matrix(lw, gamma)
-    u = G @ e + np.asarray(action, dtype=float)
 
     # magnitudes the float32 arithmetic works with (for the tolerance only)
     mag_x = np.abs(x) + np.abs(x_ref)
@@ -259,6 +279,8 @@ def _controller_at(lw: Law, gamma, x, ref, omega, e_psi, action) -> ControllerRe
     mag_x[8] = abs(x[8]) + np.abs(ref["acceleration"][:2]).sum() / g
     mag_e = np.abs(_heading_transform(psi)) @ mag_x
     mag_e[10] = abs(x[10]) + abs(ref["yaw"]) + 2 * math.pi
+    e, mag_e, limited, ambiguous = _limit_position_error(lw.position_error_limit, e, mag_e)
+    u = G @ e + np.asarray(action, dtype=float)
     Gmag = np.zeros((4, 12))
     for row, name in enumerate(SUBSYSTEM_ORDER):
         states, K, L, limit, _ = lw.gains[name]
@@ -279,7 +301,7 @@ def _controller_at(lw: Law, gamma, x, ref, omega, e_psi, action) -> ControllerRe
     mag_w[0] += abs(ref["acceleration"][2])
 
     R33 = Rotation.from_euler("ZYX", [psi, x[6], x[8]]).as_matrix()[2, 2]  # cos of the tilt
-    clamps = {"tilt": bool(lw.cos_max_tilt > R33)}
+    clamps = {"tilt": bool(lw.cos_max_tilt > R33), "position": limited}
     xe = x.copy()
     if clamps["tilt"]:  # evaluate at an attitude tilted by exactly the limit
         xe[6], xe[8] = math.acos(lw.cos_max_tilt), 0.0
@@ -289,7 +311,7 @@ def _controller_at(lw: Law, gamma, x, ref, omega, e_psi, action) -> ControllerRe
     mag_wrench = np.abs(wrench) + np.abs(J) @ mag_in
     mag_wrench[0] += af.mass * g / max(R33, lw.cos_max_tilt)  # g's own rounding in v + g
     tol = TOL_FACTOR * EPS * mag_wrench
-    ambiguous = abs(R33 - lw.cos_max_tilt) <= TOL_FACTOR * EPS * 4
+    ambiguous |= abs(R33 - lw.cos_max_tilt) <= TOL_FACTOR * EPS * 4
 
     tmin, tmax = lw.thrust_range
     clamps["thrust_high"] = bool(wrench[0] > tmax)
@@ -304,7 +326,7 @@ def _controller_at(lw: Law, gamma, x, ref, omega, e_psi, action) -> ControllerRe
     for i, hit in enumerate([clamps["thrust_high"] or clamps["thrust_low"], *clamps["torque"]]):
         if hit:
             tol[i] = TOL_FACTOR * EPS * abs(out[i]) + tol[i] * (abs(abs(wrench[i]) - abs(out[i])) <= tol[i])
-    saturated = clamps["tilt"] or clamps["thrust_high"] or clamps["thrust_low"] or any(clamps["torque"])
+    saturated = clamps["position"] or clamps["tilt"] or clamps["thrust_high"] or clamps["thrust_low"] or any(clamps["torque"])
     return ControllerResult(SATURATED if saturated else OK, out, u, tol, tol_u, bool(ambiguous), clamps)
 
 

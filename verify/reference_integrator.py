@@ -50,6 +50,11 @@ def step(d: dict, gamma, x, ref: dict, omega_sum: float, action, mixer_saturatio
     X, VX, Y, VY, Z, VZ, TH, THD, PH, PHD, PS, PSD = (float(v) for v in x)
     c, s = math.cos(PS), math.sin(PS)
     ex, ey = X - ref["position"][0], Y - ref["position"][1]
+    pe_limit = d.get("position_error_limit_m", 0.0)
+    pe_norm = math.hypot(ex, ey)
+    position_limited = pe_limit > 0 and pe_norm > pe_limit  # held: x and y do not integrate
+    if position_limited:
+        ex, ey = ex * pe_limit / pe_norm, ey * pe_limit / pe_norm
     evx, evy = VX - ref["velocity"][0], VY - ref["velocity"][1]
     ax_w, ay_w, az = ref["acceleration"]
     ax, ay = c * ax_w + s * ay_w, -s * ax_w + c * ay_w
@@ -117,8 +122,11 @@ def step(d: dict, gamma, x, ref: dict, omega_sum: float, action, mixer_saturatio
             ax, i = AXIS[name]
             pos = [(tau_raw[i] - lim[i], stau[i])]
             neg = [(-lim[i] - tau_raw[i], stau[i])]
-            pos_sat = tau_raw[i] > lim[i] or bool(mixer_saturation & SAT[f"{ax}_pos"])
-            neg_sat = tau_raw[i] < -lim[i] or bool(mixer_saturation & SAT[f"{ax}_neg"])
+            held = position_limited and name in ("theta", "phi")
+            pos_sat = tau_raw[i] > lim[i] or bool(mixer_saturation & SAT[f"{ax}_pos"]) or held
+            neg_sat = tau_raw[i] < -lim[i] or bool(mixer_saturation & SAT[f"{ax}_neg"]) or held
+            if pe_limit > 0 and name in ("theta", "phi"):
+                pos.append((pe_norm - pe_limit, pe_norm + pe_limit))
         limit = it["limit_fraction"] * it["authority"]
         if it["tilt_state"] is not None:
             t_ = it["tilt_state"]
