@@ -338,6 +338,8 @@ def _integral_subsystem(af: Airframe, name: str, Ac, Bc, Ad, Bd, idx, input_name
     return SubsystemDesign(**{**asdict(sub), "integral": integ})
 
 
+LOOP_TITLE = {"theta": "x-theta", "phi": "y-phi"}
+
 POSITION_STEP_RATIOS = (1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 30.0, 100.0)
 """Steps, in multiples of the position error limit, over which the far-step analysis takes its peaks."""
 
@@ -411,7 +413,7 @@ def position_error_analysis(af: Airframe, subs: list[SubsystemDesign]) -> dict |
     worst = max((k for k in out if k != "ratios"), key=lambda k: out[k]["peak_tilt_deg"])
     if not out[worst]["peak_tilt_deg"] < af.max_tilt_deg:
         raise AirframeError(af.path, "controller.position_error_limit",
-                            f"a far step would tilt {out[worst]['peak_tilt_deg']:.1f} deg in {worst} (linear loop), "
+                            f"a far step would tilt {out[worst]['peak_tilt_deg']:.1f} deg in the {LOOP_TITLE[worst]} loop (linear), "
                             f"beyond max_tilt_deg = {af.max_tilt_deg:g}: must be < "
                             f"{out[worst]['admissible_limit_m']:.3g} m, got {limit:g}")
     return out

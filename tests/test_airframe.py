@@ -105,6 +105,15 @@ BROKEN = [
      "controller.phi.integral_limit", "in (0, 1]"),
     ("integral-gamma-too-big", edit("gamma = 11.93", "gamma = 46.0\nintegral = 10.0\nintegral_limit = 0.5"),
      "controller.psi.gamma", "must be < gamma_max = 45.09"),
+    ("position-limit-zero", edit("max_tilt_deg = 35.0", "max_tilt_deg = 35.0\nposition_error_limit = 0.0"),
+     "controller.position_error_limit", "must be > 0"),
+    ("position-limit-type", edit("max_tilt_deg = 35.0", 'max_tilt_deg = 35.0\nposition_error_limit = "far"'),
+     "controller.position_error_limit", "must be a number"),
+    ("position-limit-huge", edit("max_tilt_deg = 35.0", "max_tilt_deg = 35.0\nposition_error_limit = 5000.0"),
+     "controller.position_error_limit", "must be <= 1000 m"),
+    # s550's loops: 5.2 deg of far-step tilt per metre of limit (y-phi; x-theta 4.6), 35 deg at 6.69 m
+    ("position-limit-tilts", edit("max_tilt_deg = 35.0", "max_tilt_deg = 35.0\nposition_error_limit = 10.0"),
+     "controller.position_error_limit", "a far step would tilt 52.3 deg in the y-phi loop (linear), beyond max_tilt_deg = 35: must be < 6.69 m, got 10"),
 ]
 
 
@@ -207,3 +216,12 @@ def test_cli_reports_one_line_and_exit_2(tmp_path, command):
     assert r.stderr == f"error: {bad}: vehicle.mass: must be > 0, got -3\n"
     assert "Traceback" not in r.stderr
     assert not out.exists()
+
+
+def test_integral_limit_beyond_the_c_input_range_is_rejected(tmp_path):
+    """s550-integral's x-theta action may reach 0.6 x 35 deg x |K - γL|_theta at γ up to γ_limit =
+    886 m/s^2-equivalent; 0.7 would reach 1034, beyond HEXA_LIMIT_ACCEL_MPS2 = 1000, where the
+    next step would refuse its own integrator."""
+    path = tmp_path / "wide.toml"
+    path.write_text(edit("integral_limit = 0.6", "integral_limit = 0.7")((AIRFRAMES / "s550-integral.toml").read_text()))
+    _check(path, "controller.theta.integral_limit", "beyond the C's input range for it, HEXA_LIMIT_ACCEL_MPS2 = 1000")

@@ -135,3 +135,33 @@ def test_integrator_limit_rule(designs, airframes):
         s = d.subsystem(name)
         assert s.integral["limit"] == pytest.approx(t[name].integral_limit * np.radians(af.max_tilt_deg), rel=1e-12)
         assert s.state_names[s.integral["tilt_state"]] == name
+
+
+def test_far_step_analysis_scales_with_the_limit(designs):
+    """The limited loop is positively homogeneous in (state, limit): a step of 30 limits flown
+    here with the limit written out (ℓ = 0.37 m, a loop of this test's own) peaks at ℓ times what
+    the design's unit-limit analysis gives; and s550-integral's 0.6 m is admissible."""
+    from hexagen.codegen.design import clipped_step
+
+    d = designs["s550-integral"]
+    for name in ("theta", "phi"):
+        sub = d.subsystem(name)
+        A, B, G = np.array(sub.A), np.array(sub.B)[:, 0], np.array(sub.robust_gain)
+        ell, x = 0.37, np.zeros(5)
+        x[0] = 30 * ell
+        peak = 0.0
+        for _ in range(20000):
+            e = x.copy()
+            if abs(e[0]) > ell:
+                e[0] = np.sign(e[0]) * ell
+                x = A @ x + B * (G @ e)
+                x[4] = e[4]  # integrator held (A's last row would integrate)
+            else:
+                x = A @ x + B * (G @ e)
+            peak = max(peak, abs(x[2]))
+        unit = clipped_step(sub, 30.0)["peak_angle"]
+        assert peak == pytest.approx(ell * unit, rel=1e-9)
+        q = d.position_error_step[name]
+        assert q["peak_tilt_deg"] == pytest.approx(np.degrees(q["peak_tilt_rad_per_m"] * 0.6), rel=1e-12)
+        assert q["peak_tilt_deg"] < d.max_tilt_deg and q["admissible_limit_m"] > 0.6
+    assert designs["s550"].position_error_step is None and designs["s550"].position_error_limit_m == 0.0

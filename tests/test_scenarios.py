@@ -17,7 +17,7 @@ REQUIRED = {"paper-circle", "flight-circle", "hover", "wind", "mass-plus-20", "m
             "inertia-plus-30", "inertia-minus-30", "motor-lag-50ms", "attitude-20deg",
             "thrust-coeff-minus-10", "noise-delay", "wind-steady", "wind-gusts", "windup", "tangent-circle", "helix",
             "figure-eight",
-            "typhoon-tangent"}
+            "typhoon-tangent", "position-step"}
 CASES = [(n, a) for n, sc in SCENARIOS.items() for a in sc.airframes()]
 
 
@@ -233,3 +233,21 @@ def test_gyroscopic_compensation_matters():
     assert np.max(np.abs(Omega)) > 50  # rad/s: the gyroscopic terms are exercised
     plain = fly(sc, airframe="tests/airframes/s550-heavy-rotors-uncompensated.toml")
     assert plain.metrics.diverged or plain.metrics.rms_xy > 10 * comp.metrics.rms_xy
+
+
+def test_far_step_matches_the_design_analysis(results, designs):
+    """position-step, a 20 m step (33 limits) flown by the C against the truth plant: its peak
+    tilt and speed are what the design's far-step analysis of the linear loop predicts (within
+    15 %), and far below what the linear law would ask for the whole step."""
+    d = designs["s550-integral"]
+    step = d.position_error_step["theta"]
+    tr = results[("position-step", "s550-integral")].flights[0].trajectory
+    tilt = float(np.max(np.degrees(np.arccos(np.cos(tr.s[:, 6]) * np.cos(tr.s[:, 7])))))
+    speed = float(np.max(np.hypot(tr.s[:, 3], tr.s[:, 4])))
+    print(f"position-step: peak tilt {tilt:.2f} deg (design {step['peak_tilt_deg']:.2f}), "
+          f"peak speed {speed:.3f} m/s (design {step['peak_speed_mps']:.3f})")
+    assert tilt == pytest.approx(step["peak_tilt_deg"], rel=0.15)
+    assert speed == pytest.approx(step["peak_speed_mps"], rel=0.15)
+    # without the limit the linear law answers 20 m with |K - γL|_x 20 / |K - γL|_theta rad of tilt
+    g = d.subsystem("theta").robust_gain
+    assert np.degrees(abs(g[0] / g[2]) * 20.0) > 5 * tilt
