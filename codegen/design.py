@@ -413,7 +413,8 @@ def position_error_analysis(af: Airframe, subs: list[SubsystemDesign]) -> dict |
     worst = max((k for k in out if k != "ratios"), key=lambda k: out[k]["peak_tilt_deg"])
     if not out[worst]["peak_tilt_deg"] < af.max_tilt_deg:
         raise AirframeError(af.path, "controller.position_error_limit",
-                            f"a far step would tilt {out[worst]['peak_tilt_deg']:.1f} deg in the {LOOP_TITLE[worst]} loop (linear), "
+                            f"a far step would tilt {out[worst]['peak_tilt_deg']:.1f} deg in the "
+                            f"{LOOP_TITLE[worst]} loop (linear), "
                             f"beyond max_tilt_deg = {af.max_tilt_deg:g}: must be < "
                             f"{out[worst]['admissible_limit_m']:.3g} m, got {limit:g}")
     return out

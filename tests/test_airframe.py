@@ -113,7 +113,8 @@ BROKEN = [
      "controller.position_error_limit", "must be <= 1000 m"),
     # s550's loops: 5.2 deg of far-step tilt per metre of limit (y-phi; x-theta 4.6), 35 deg at 6.69 m
     ("position-limit-tilts", edit("max_tilt_deg = 35.0", "max_tilt_deg = 35.0\nposition_error_limit = 10.0"),
-     "controller.position_error_limit", "a far step would tilt 52.3 deg in the y-phi loop (linear), beyond max_tilt_deg = 35: must be < 6.69 m, got 10"),
+     "controller.position_error_limit",
+     "a far step would tilt 52.3 deg in the y-phi loop (linear), beyond max_tilt_deg = 35: must be < 6.69 m, got 10"),
 ]
 
 
@@ -223,5 +224,6 @@ def test_integral_limit_beyond_the_c_input_range_is_rejected(tmp_path):
     886 m/s^2-equivalent; 0.7 would reach 1034, beyond HEXA_LIMIT_ACCEL_MPS2 = 1000, where the
     next step would refuse its own integrator."""
     path = tmp_path / "wide.toml"
-    path.write_text(edit("integral_limit = 0.6", "integral_limit = 0.7")((AIRFRAMES / "s550-integral.toml").read_text()))
+    text = (AIRFRAMES / "s550-integral.toml").read_text()
+    path.write_text(edit("integral_limit = 0.6", "integral_limit = 0.7")(text))
     _check(path, "controller.theta.integral_limit", "beyond the C's input range for it, HEXA_LIMIT_ACCEL_MPS2 = 1000")

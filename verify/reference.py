@@ -326,7 +326,8 @@ def _controller_at(lw: Law, gamma, x, ref, omega, e_psi, action) -> ControllerRe
     for i, hit in enumerate([clamps["thrust_high"] or clamps["thrust_low"], *clamps["torque"]]):
         if hit:
             tol[i] = TOL_FACTOR * EPS * abs(out[i]) + tol[i] * (abs(abs(wrench[i]) - abs(out[i])) <= tol[i])
-    saturated = clamps["position"] or clamps["tilt"] or clamps["thrust_high"] or clamps["thrust_low"] or any(clamps["torque"])
+    saturated = (clamps["position"] or clamps["tilt"] or clamps["thrust_high"] or clamps["thrust_low"]
+                 or any(clamps["torque"]))
     return ControllerResult(SATURATED if saturated else OK, out, u, tol, tol_u, bool(ambiguous), clamps)
 
 
