@@ -175,6 +175,7 @@ class Design:
     px4_setpoint_timeout_us: int  # a trajectory_setpoint older than this is stale (the reference holds)
     px4_unallocated_eps: float  # |unallocated| (normalised) below this is not saturation (PX4: FLT_EPSILON)
     position_error_limit_m: float  # norm of the horizontal position error the law sees (m); 0: off
+    position_hold_speed_mps: float  # x, y integrators held while limited and closing at least this fast; 0: off
     position_error_step: dict | None  # far-step analysis of that limit (`position_error_analysis`)
     A_continuous: list[list[float]]
     B_continuous: list[list[float]]
@@ -347,10 +348,24 @@ POSITION_STEP_SETTLE = 1e-6
 """The far-step simulation stops once every state is below this fraction of the step."""
 
 
-def clipped_step(sub: SubsystemDesign, ratio: float, max_steps: int = 400_000) -> dict:
+POSITION_HOLD_FRACTION = 0.5
+"""While the position error is limited, the x and y integrators are held as long as the vehicle
+closes on its setpoint at least at this fraction of the limited loop's cruise speed."""
+
+
+def cruise_speed(sub: SubsystemDesign) -> float:
+    """Steady closing speed of a horizontal loop per metre of limited error: at rest in angle
+    and rate, u = 0 needs (K - γL)_x ℓ + (K - γL)_v v = 0."""
+    G = sub.robust_gain
+    return abs(G[0] / G[1])
+
+
+def clipped_step(sub: SubsystemDesign, ratio: float, hold_speed: float, max_steps: int = 400_000) -> dict:
     """The linear closed loop of an x-theta or y-phi subsystem from rest at a position error of
     `ratio` times the position error limit (taken as 1), with the law seeing the error limited
-    to ±1 and the integrator (if any) held while it is limited, as the C does.
+    to ±1, as the C does: the integrator (if any) is held while the error is limited and the
+    vehicle closes on the setpoint at `hold_speed` (per metre of limit) or faster, and integrates
+    the limited error while it is limited and slower.
 
     The loop x⁺ = A x + B (K - γL) sat(x) is positively homogeneous in (x, limit): the response
     to a step D with limit ℓ is ℓ times the response to D/ℓ with limit 1, so the peaks returned
@@ -370,17 +385,27 @@ def clipped_step(sub: SubsystemDesign, ratio: float, max_steps: int = 400_000) -
     for k in range(max_steps):
         e = x.copy()
         limited = abs(e[pos]) > 1.0
+        held = limited and -math.copysign(1.0, e[pos]) * e[vel] >= hold_speed
         e[pos] = min(max(e[pos], -1.0), 1.0)
         u = float(G @ e)
         nxt = A @ x + B * u
         if integ:
-            nxt[n] = x[n] if limited else float(A[n] @ e + B[n] * u)
+            nxt[n] = x[n] if held else float(A[n] @ e + B[n] * u)
         x = nxt
         peak_angle = max(peak_angle, abs(x[ang]))
         peak_speed = max(peak_speed, abs(x[vel]))
         if k > 10 and np.max(np.abs(x)) < POSITION_STEP_SETTLE * ratio:
             return {"peak_angle": peak_angle, "peak_speed": peak_speed, "steps": k + 1}
     raise RuntimeError(f"subsystem {sub.name}: a clipped step of {ratio:g} limits did not settle in {max_steps} steps")
+
+
+def position_hold_speed(af: Airframe, subs: list[SubsystemDesign]) -> float:
+    """HEXA_POSITION_HOLD_SPEED_MPS: POSITION_HOLD_FRACTION of the slower horizontal loop's cruise
+    speed at the airframe's limit (0 without a limit)."""
+    if not af.position_error_limit > 0:
+        return 0.0
+    return POSITION_HOLD_FRACTION * af.position_error_limit * min(
+        cruise_speed(s) for s in subs if s.name in TILT_STATE)
 
 
 def position_error_analysis(af: Airframe, subs: list[SubsystemDesign]) -> dict | None:
@@ -390,16 +415,18 @@ def position_error_analysis(af: Airframe, subs: list[SubsystemDesign]) -> dict |
     POSITION_STEP_RATIOS, per metre of limit and at the airframe's limit; the limit at which the
     peak angle would reach max_tilt_deg; and the holding tilt: the steady angle the limited error
     alone commands, |K - γL|_x ℓ / |K - γL|_angle, i.e. the largest steady push (g tan of it per
-    unit mass) the vehicle can answer from beyond the limit with its integrator held. Rejects a
-    limit whose far step would tilt beyond max_tilt_deg."""
+    unit mass) the limited error alone answers; beyond it the vehicle closes slower than the hold
+    speed and the integrators take over. Rejects a limit whose far step would tilt beyond
+    max_tilt_deg."""
     limit = af.position_error_limit
     if not limit > 0:
         return None
-    out = {"ratios": list(POSITION_STEP_RATIOS)}
+    hold_speed = position_hold_speed(af, subs) / limit
+    out = {"ratios": list(POSITION_STEP_RATIOS), "hold_fraction": POSITION_HOLD_FRACTION}
     for sub in subs:
         if sub.name not in TILT_STATE:
             continue
-        runs = [clipped_step(sub, r) for r in POSITION_STEP_RATIOS]
+        runs = [clipped_step(sub, r, hold_speed) for r in POSITION_STEP_RATIOS]
         angle = max(r["peak_angle"] for r in runs)
         speed = max(r["peak_speed"] for r in runs)
         G = sub.robust_gain
@@ -407,10 +434,11 @@ def position_error_analysis(af: Airframe, subs: list[SubsystemDesign]) -> dict |
         out[sub.name] = {
             "peak_tilt_rad_per_m": angle, "peak_speed_mps_per_m": speed,
             "holding_tilt_deg": math.degrees(hold * limit),
+            "cruise_speed_mps": cruise_speed(sub) * limit,
             "peak_tilt_deg": math.degrees(angle * limit), "peak_speed_mps": speed * limit,
             "admissible_limit_m": math.radians(af.max_tilt_deg) / angle,
         }
-    worst = max((k for k in out if k != "ratios"), key=lambda k: out[k]["peak_tilt_deg"])
+    worst = max((k for k in LOOP_TITLE), key=lambda k: out[k]["peak_tilt_deg"])
     if not out[worst]["peak_tilt_deg"] < af.max_tilt_deg:
         raise AirframeError(af.path, "controller.position_error_limit",
                             f"a far step would tilt {out[worst]['peak_tilt_deg']:.1f} deg in the "
@@ -555,7 +583,8 @@ def build_design(af: Airframe) -> Design:
         quat_norm2_min=QUAT_NORM2_RANGE[0], quat_norm2_max=QUAT_NORM2_RANGE[1],
         px4_torque_scale=px4_scales[0], px4_thrust_scale=px4_scales[1],
         px4_setpoint_timeout_us=PX4_SETPOINT_TIMEOUT_US, px4_unallocated_eps=float(np.finfo(np.float32).eps),
-        position_error_limit_m=af.position_error_limit, position_error_step=position_error_analysis(af, subs),
+        position_error_limit_m=af.position_error_limit, position_hold_speed_mps=position_hold_speed(af, subs),
+        position_error_step=position_error_analysis(af, subs),
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
     )
     _check_float32(af, d)

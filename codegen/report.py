@@ -68,11 +68,14 @@ def format_report(d: Design) -> str:
             ]
     if d.position_error_step is not None:
         p = d.position_error_step
-        out += ["", f"Position error limit {d.position_error_limit_m:g} m (norm of the horizontal error the law sees; "
-                    f"linear loops, steps of {', '.join(f'{r:g}' for r in p['ratios'])} limits, integrator held):"]
+        out += ["", f"Position error limit {d.position_error_limit_m:g} m (norm of the horizontal error the law sees); "
+                    f"while limited, the x and y integrators are held when closing at {d.position_hold_speed_mps:.4g} m/s "
+                    f"or faster ({p['hold_fraction']:g} x the slower cruise speed).",
+                f"Far steps ({', '.join(f'{r:g}' for r in p['ratios'])} limits, linear loops):"]
         for name in ("theta", "phi"):
             q = p[name]
             out.append(f"  {SUBSYSTEM_BY_NAME[name].title}: peak tilt {q['peak_tilt_deg']:.2f} deg, peak speed "
-                       f"{q['peak_speed_mps']:.3g} m/s, holding tilt {q['holding_tilt_deg']:.2f} deg; "
-                       f"the peak reaches max_tilt_deg at a limit of {q['admissible_limit_m']:.4g} m")
+                       f"{q['peak_speed_mps']:.3g} m/s, cruise {q['cruise_speed_mps']:.3g} m/s, holding tilt "
+                       f"{q['holding_tilt_deg']:.2f} deg; the peak reaches max_tilt_deg at a limit of "
+                       f"{q['admissible_limit_m']:.4g} m")
     return "\n".join(out) + "\n"

@@ -291,3 +291,35 @@ def test_a_rerun_with_another_seed_into_the_same_folder_is_refused(tmp_path):
     execute([Job(c, 2, tmp_path / "o")], None, progress=False)
     with pytest.raises(RunnerError, match=r"manifest\.json: holds a campaign with another seed"):
         execute([Job(dataclasses.replace(c, seed=99), 2, tmp_path / "o")], None, progress=False)
+
+
+README_CAMPAIGN = re.compile(r"<!-- campaign circle-gusts -->\n(.*?)\n<!-- end of campaign -->", re.DOTALL)
+
+
+def _figures(text: str) -> list[str]:
+    return re.findall(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?", text)
+
+
+def test_readme_campaign_figures_are_current(tmp_path):
+    """The README's circle-gusts figures (the airframe to fly, 1000 uncertain vehicles in gusty
+    wind with rotor drag) are what `hexagen campaign circle-gusts --runs 1000 --seed 1` writes
+    into report.md: its success line and percentile table, flown again here (in this process)."""
+    from hexagen.verify.campaign_report import write_report
+
+    readme = (ROOT / "README.md").read_text()
+    assert "hexagen campaign circle-gusts --runs 1000 --seed 1" in readme
+    block = README_CAMPAIGN.search(readme)
+    assert block, "README.md has no <!-- campaign circle-gusts --> block"
+    c = dataclasses.replace(load_campaign("circle-gusts"), seed=1)
+    job = Job(c, 1000, tmp_path / "cg")
+    execute([job], None, progress=False)
+    write_results(job)
+    report = write_report(job, results(job)).read_text()
+    success = next(line for line in report.splitlines() if line.startswith("**Success rate"))
+    table = report.split("## Percentiles", 1)[1].strip().split("\n\n", 1)[0]
+    fresh = success + "\n\n" + table
+    want, got = _figures(block.group(1)), _figures(fresh)
+    assert len(want) == len(got), (block.group(1), fresh)
+    for a, b in zip(want, got, strict=True):  # printed to 4 significant digits: 2 % is a change
+        x, y = float(a), float(b)
+        assert abs(x - y) <= max(0.02 * max(abs(x), abs(y)), 1e-4), f"README {a} vs fresh {b}\n{fresh}"

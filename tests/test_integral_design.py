@@ -138,30 +138,42 @@ def test_integrator_limit_rule(designs, airframes):
 
 
 def test_far_step_analysis_scales_with_the_limit(designs):
-    """The limited loop is positively homogeneous in (state, limit): a step of 30 limits flown
-    here with the limit written out (ℓ = 0.37 m, a loop of this test's own) peaks at ℓ times what
-    the design's unit-limit analysis gives; and s550-integral's 0.6 m is admissible."""
+    """The limited loop is positively homogeneous in (state, limit, hold speed): a step of 30
+    limits flown here with the limit written out (ℓ = 0.37 m, the hold speed scaled with it; a
+    loop of this test's own) peaks at ℓ times what the design's unit-limit analysis gives; the
+    hold speed is half the slower loop's cruise speed |K - γL|_x ℓ / |K - γL|_v; and
+    s550-integral's 0.6 m is admissible."""
     from hexagen.codegen.design import clipped_step
 
     d = designs["s550-integral"]
+    cruise = min(abs(d.subsystem(n).robust_gain[0] / d.subsystem(n).robust_gain[1]) for n in ("theta", "phi"))
+    assert d.position_hold_speed_mps == pytest.approx(0.5 * 0.6 * cruise, rel=1e-12)
+    unit_hold = d.position_hold_speed_mps / 0.6
     for name in ("theta", "phi"):
         sub = d.subsystem(name)
         A, B, G = np.array(sub.A), np.array(sub.B)[:, 0], np.array(sub.robust_gain)
         ell, x = 0.37, np.zeros(5)
         x[0] = 30 * ell
-        peak = 0.0
+        peak, held_steps, integrating_steps = 0.0, 0, 0
         for _ in range(20000):
             e = x.copy()
-            if abs(e[0]) > ell:
+            limited = abs(e[0]) > ell
+            if limited:
                 e[0] = np.sign(e[0]) * ell
-                x = A @ x + B * (G @ e)
-                x[4] = e[4]  # integrator held (A's last row would integrate)
-            else:
-                x = A @ x + B * (G @ e)
+            u = G @ e
+            closing = -np.sign(x[0]) * x[1]
+            held = limited and closing >= unit_hold * ell
+            xi = x[4]
+            x = A @ x + B * u
+            x[4] = xi if held else A[4] @ e + B[4] * u
+            held_steps += held
+            integrating_steps += limited and not held
             peak = max(peak, abs(x[2]))
-        unit = clipped_step(sub, 30.0)["peak_angle"]
+        assert held_steps > 1000 and integrating_steps > 10  # both branches are flown
+        unit = clipped_step(sub, 30.0, unit_hold)["peak_angle"]
         assert peak == pytest.approx(ell * unit, rel=1e-9)
         q = d.position_error_step[name]
         assert q["peak_tilt_deg"] == pytest.approx(np.degrees(q["peak_tilt_rad_per_m"] * 0.6), rel=1e-12)
         assert q["peak_tilt_deg"] < d.max_tilt_deg and q["admissible_limit_m"] > 0.6
     assert designs["s550"].position_error_step is None and designs["s550"].position_error_limit_m == 0.0
+    assert designs["s550"].position_hold_speed_mps == 0.0

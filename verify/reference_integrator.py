@@ -52,9 +52,14 @@ def step(d: dict, gamma, x, ref: dict, omega_sum: float, action, mixer_saturatio
     ex, ey = X - ref["position"][0], Y - ref["position"][1]
     pe_limit = d.get("position_error_limit_m", 0.0)
     pe_norm = math.hypot(ex, ey)
-    position_limited = pe_limit > 0 and pe_norm > pe_limit  # held: x and y do not integrate
-    if position_limited:
+    position_limited = pe_limit > 0 and pe_norm > pe_limit
+    closing = 0.0
+    if position_limited:  # held (x and y do not integrate) while closing at the hold speed or faster
+        closing = -(ex * (VX - ref["velocity"][0]) + ey * (VY - ref["velocity"][1])) / pe_norm
         ex, ey = ex * pe_limit / pe_norm, ey * pe_limit / pe_norm
+    hold_speed = d.get("position_hold_speed_mps", 0.0)
+    position_held = position_limited and closing >= hold_speed
+    s_closing = abs(X) + abs(Y) + abs(VX) + abs(VY) + sum(map(abs, ref["velocity"][:2])) + hold_speed
     evx, evy = VX - ref["velocity"][0], VY - ref["velocity"][1]
     ax_w, ay_w, az = ref["acceleration"]
     ax, ay = c * ax_w + s * ay_w, -s * ax_w + c * ay_w
@@ -122,11 +127,13 @@ def step(d: dict, gamma, x, ref: dict, omega_sum: float, action, mixer_saturatio
             ax, i = AXIS[name]
             pos = [(tau_raw[i] - lim[i], stau[i])]
             neg = [(-lim[i] - tau_raw[i], stau[i])]
-            held = position_limited and name in ("theta", "phi")
+            held = position_held and name in ("theta", "phi")
             pos_sat = tau_raw[i] > lim[i] or bool(mixer_saturation & SAT[f"{ax}_pos"]) or held
             neg_sat = tau_raw[i] < -lim[i] or bool(mixer_saturation & SAT[f"{ax}_neg"]) or held
             if pe_limit > 0 and name in ("theta", "phi"):
                 pos.append((pe_norm - pe_limit, pe_norm + pe_limit))
+                if position_limited:
+                    pos.append((closing - hold_speed, s_closing))
         limit = it["limit_fraction"] * it["authority"]
         if it["tilt_state"] is not None:
             t_ = it["tilt_state"]
