@@ -126,7 +126,7 @@ def test_bad_campaign_file_exits_2_and_writes_nothing(tmp_path):
 
 
 def test_shipped_campaigns_load():
-    assert {"circle-wind", "gamma-study"} <= set(shipped_campaigns())
+    assert {"circle-gusts", "circle-wind", "gamma-study"} <= set(shipped_campaigns())
     for name in shipped_campaigns():
         c = load_campaign(name)
         assert c.parameters and c.path == name
