@@ -69,8 +69,9 @@ def format_report(d: Design) -> str:
     if d.position_error_step is not None:
         p = d.position_error_step
         out += ["", f"Position error limit {d.position_error_limit_m:g} m (norm of the horizontal error the law sees); "
-                    f"while limited, the x and y integrators are held when closing at {d.position_hold_speed_mps:.4g} m/s "
-                    f"or faster ({p['hold_fraction']:g} x the slower cruise speed).",
+                    f"while limited, the x and y integrators are held when closing at "
+                    f"{d.position_hold_speed_mps:.4g} m/s or faster ({p['hold_fraction']:g} x the slower "
+                    "cruise speed).",
                 f"Far steps ({', '.join(f'{r:g}' for r in p['ratios'])} limits, linear loops):"]
         for name in ("theta", "phi"):
             q = p[name]
