@@ -87,6 +87,8 @@ def context(d: Design) -> dict:
     ctx.update(MATH_CONSTANTS)
     ctx["subsystems"] = [_subsystem_context(s) for s in d.subsystems]
     ctx["any_integral"] = any(s.integral is not None for s in d.subsystems)
+    ctx["position_hold"] = d.position_error_limit_m > 0 and any(
+        s.integral is not None for s in d.subsystems if s.name in ("theta", "phi"))  # x, y integrators to hold
     ctx["integral_rule"] = INTEGRAL_RULE
     ctx["rotors"] = [{"angle": a, "spin": sp, "channel": c}
                      for a, sp, c in zip(d.rotor_angles_deg, d.rotor_spins, d.rotor_channels, strict=True)]

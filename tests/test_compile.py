@@ -3,6 +3,7 @@ helpers, cppcheck. Missing tools skip with the install line (CI installs all and
 
 import re
 import subprocess
+import sys
 
 import pytest
 
@@ -109,3 +110,22 @@ def test_px4_cmake_variant(generated_dirs, tmp_path):
         f"add_subdirectory({(generated_dirs['s550'] / 'px4').as_posix()} hexa_control)\n")
     build = _cmake_build(tmp_path, tree)
     assert (build / "hexa_control" / "libhexa_control.a").exists()
+
+
+def test_position_error_limit_without_integral_action_compiles(tmp_path):
+    """A position error limit on the paper's law (no integrator to hold) is valid C under the
+    strict flags too: nothing of the hold rule is emitted where nothing reads it."""
+    from conftest import AIRFRAMES
+
+    exe = require_tool("gcc", "apt-get install gcc")
+    af = tmp_path / "s550-limited.toml"
+    af.write_text((AIRFRAMES / "s550.toml").read_text().replace(
+        "max_tilt_deg = 35.0", "max_tilt_deg = 35.0\nposition_error_limit = 2.0", 1))
+    out = tmp_path / "gen"
+    r = subprocess.run([sys.executable, "-m", "hexagen", "generate", "--airframe", str(af), "--out", str(out)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    text = (out / "hexa_controller.c").read_text()
+    assert "HEXA_POSITION_ERROR_LIMIT_M" in text and "position_held" not in text
+    for opt in ("-O0", "-O2"):
+        run([exe, *STRICT_FLAGS, opt, "-c", "hexa_controller.c", "-o", str(tmp_path / f"c{opt}.o")], out)
