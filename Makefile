@@ -8,7 +8,7 @@ HEXAGEN  := $(VENV)/bin/hexagen
 AIRFRAME ?= model/airframes/s550.toml
 OUT      ?= generated
 SCENARIO ?= paper-circle
-CAMPAIGN ?= circle-wind
+CAMPAIGN ?= circle-gusts
 RUNS     ?= 1000
 SEED     ?= 1
 
