@@ -28,7 +28,9 @@ from test_equivalence import (
 
 pytestmark = pytest.mark.verify
 
-TARGET_AIRFRAMES = ("s550-permuted", "typhoon-h480")  # permuted channels; the Typhoon's THR_MDL_FAC = 1
+TARGET_AIRFRAMES = ("s550-permuted", "typhoon-h480", "s550-integral")
+"""Permuted channels; the Typhoon's THR_MDL_FAC = 1; the position error limit (its stratum) and
+the controller with integral action compiled for the target."""
 EVERY = {"controller": 5, "mixer": 3, "px4": 2}
 """One case in this many of each stratified stream goes to the target (every stratum is kept)."""
 
