@@ -36,6 +36,7 @@ from hexagen.codegen.subsystems import split_subsystems
 from hexagen.model.airframe import FLOAT32_MAX, FLOAT32_RULE, Airframe, AirframeError, float32_ok
 from hexagen.model.allocation import allocation_matrix, rotor_momentum_signs
 from hexagen.model.design_model import STATE_NAMES, VIRTUAL_INPUTS
+from hexagen.model.vocabulary import SUBSYSTEM_BY_NAME
 
 RESIDUAL_TOL = 1e-9
 """Relative DARE / Lyapunov residual above which the design is rejected."""
@@ -339,8 +340,6 @@ def _integral_subsystem(af: Airframe, name: str, Ac, Bc, Ad, Bd, idx, input_name
     return SubsystemDesign(**{**asdict(sub), "integral": integ})
 
 
-LOOP_TITLE = {"theta": "x-theta", "phi": "y-phi"}
-
 POSITION_STEP_RATIOS = (1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 30.0, 100.0)
 """Steps, in multiples of the position error limit, over which the far-step analysis takes its peaks."""
 
@@ -408,7 +407,7 @@ def position_hold_speed(af: Airframe, subs: list[SubsystemDesign]) -> float:
         cruise_speed(s) for s in subs if s.name in TILT_STATE)
 
 
-def position_error_analysis(af: Airframe, subs: list[SubsystemDesign]) -> dict | None:
+def position_error_analysis(af: Airframe, subs: list[SubsystemDesign], hold_speed_mps: float) -> dict | None:
     """What the airframe's position_error_limit means for the two horizontal loops (None when off).
 
     Per subsystem (x-theta, y-phi) the largest angle and speed of `clipped_step` over
@@ -416,12 +415,12 @@ def position_error_analysis(af: Airframe, subs: list[SubsystemDesign]) -> dict |
     peak angle would reach max_tilt_deg; and the holding tilt: the steady angle the limited error
     alone commands, |K - γL|_x ℓ / |K - γL|_angle, i.e. the largest steady push (g tan of it per
     unit mass) the limited error alone answers; beyond it the vehicle closes slower than the hold
-    speed and the integrators take over. Rejects a limit whose far step would tilt beyond
-    max_tilt_deg."""
+    speed and the integrators take over (`hold_speed_mps`: `position_hold_speed`). Rejects a limit
+    whose far step would tilt beyond max_tilt_deg."""
     limit = af.position_error_limit
     if not limit > 0:
         return None
-    hold_speed = position_hold_speed(af, subs) / limit
+    hold_speed = hold_speed_mps / limit
     out = {"ratios": list(POSITION_STEP_RATIOS), "hold_fraction": POSITION_HOLD_FRACTION}
     for sub in subs:
         if sub.name not in TILT_STATE:
@@ -438,11 +437,11 @@ def position_error_analysis(af: Airframe, subs: list[SubsystemDesign]) -> dict |
             "peak_tilt_deg": math.degrees(angle * limit), "peak_speed_mps": speed * limit,
             "admissible_limit_m": math.radians(af.max_tilt_deg) / angle,
         }
-    worst = max((k for k in LOOP_TITLE), key=lambda k: out[k]["peak_tilt_deg"])
+    worst = max(TILT_STATE, key=lambda k: out[k]["peak_tilt_deg"])
     if not out[worst]["peak_tilt_deg"] < af.max_tilt_deg:
         raise AirframeError(af.path, "controller.position_error_limit",
                             f"a far step would tilt {out[worst]['peak_tilt_deg']:.1f} deg in the "
-                            f"{LOOP_TITLE[worst]} loop (linear), "
+                            f"{SUBSYSTEM_BY_NAME[worst].title} loop (linear), "
                             f"beyond max_tilt_deg = {af.max_tilt_deg:g}: must be < "
                             f"{out[worst]['admissible_limit_m']:.3g} m, got {limit:g}")
     return out
@@ -527,8 +526,8 @@ def _check_c_range(af: Airframe, d: Design) -> None:
             continue
         g = s.gamma_limit if s.gamma_max is not None else s.gamma
         t = it["tilt_state"]
-        reach = it["limit"] * (max(abs(s.K[t] - s.gamma * s.L[t]), abs(s.K[t] - g * s.L[t]), abs(s.K[t]))
-                               if t is not None else 1.0)
+        # |K - γL| of the angle is linear in γ: over [0, g] it is largest at an end
+        reach = it["limit"] * (max(abs(s.K[t]), abs(s.K[t] - g * s.L[t])) if t is not None else 1.0)
         if not reach <= a:
             raise AirframeError(af.path, f"controller.{s.name}.integral_limit",
                                 f"the integral action may reach {reach:.6g} (at gamma up to its limit), beyond "
@@ -558,6 +557,7 @@ def build_design(af: Airframe) -> Design:
                                             A, B, idx, VIRTUAL_INPUTS[sp.input], torque_limit))
         else:
             subs.append(design_subsystem(af, sp.name, A, B, idx, VIRTUAL_INPUTS[sp.input]))
+    hold_speed = position_hold_speed(af, subs)
     major, minor, patch = (int(p) for p in __version__.split("."))
     max_tilt_rad = math.radians(af.max_tilt_deg)
     d = Design(
@@ -583,8 +583,8 @@ def build_design(af: Airframe) -> Design:
         quat_norm2_min=QUAT_NORM2_RANGE[0], quat_norm2_max=QUAT_NORM2_RANGE[1],
         px4_torque_scale=px4_scales[0], px4_thrust_scale=px4_scales[1],
         px4_setpoint_timeout_us=PX4_SETPOINT_TIMEOUT_US, px4_unallocated_eps=float(np.finfo(np.float32).eps),
-        position_error_limit_m=af.position_error_limit, position_hold_speed_mps=position_hold_speed(af, subs),
-        position_error_step=position_error_analysis(af, subs),
+        position_error_limit_m=af.position_error_limit, position_hold_speed_mps=hold_speed,
+        position_error_step=position_error_analysis(af, subs, hold_speed),
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
     )
     _check_float32(af, d)

@@ -13,7 +13,7 @@ import jinja2
 import numpy as np
 
 from hexagen import resource
-from hexagen.codegen.design import Design
+from hexagen.codegen.design import TILT_STATE, Design
 from hexagen.model.vocabulary import SUBSYSTEM_BY_NAME
 
 RENDER_LIST: tuple[tuple[str, str], ...] = (
@@ -88,7 +88,7 @@ def context(d: Design) -> dict:
     ctx["subsystems"] = [_subsystem_context(s) for s in d.subsystems]
     ctx["any_integral"] = any(s.integral is not None for s in d.subsystems)
     ctx["position_hold"] = d.position_error_limit_m > 0 and any(
-        s.integral is not None for s in d.subsystems if s.name in ("theta", "phi"))  # x, y integrators to hold
+        s.integral is not None for s in d.subsystems if s.name in TILT_STATE)  # x, y integrators to hold
     ctx["integral_rule"] = INTEGRAL_RULE
     ctx["rotors"] = [{"angle": a, "spin": sp, "channel": c}
                      for a, sp, c in zip(d.rotor_angles_deg, d.rotor_spins, d.rotor_channels, strict=True)]

@@ -119,9 +119,9 @@ _SCHEMA: dict[str, dict[str, str]] = {
     },
 }
 _CONTROLLER_OPTIONAL = {"position_error_limit": "pos"}
+"""Optional keys of [controller]: absent gives the paper's law."""
 POSITION_ERROR_LIMIT_MAX_M = 1000.0
 """Largest position_error_limit accepted (its square stays far inside float32)."""
-"""Optional keys of [controller]: absent gives the paper's law."""
 _TUNING_KEYS = {"Q", "R", "gamma"}
 _INTEGRAL_KEYS = {"integral", "integral_limit"}
 """Optional in a tuning table: both present (integral action on) or both absent (the paper's law)."""
