@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import re
 import shutil
 from pathlib import Path
 
@@ -20,6 +21,18 @@ def _run_from_root():
     os.chdir(ROOT)
     yield
     os.chdir(old)
+
+
+def figures_close(a: str, b: str, floor: float = 2e-4) -> bool:
+    """Two printed figures (a table cell, a number with its unit) are the same figure: equal
+    text around the number and the numbers within 2 % of each other (or `floor` near zero);
+    text that holds no number must be equal. For README figures against a fresh run."""
+    na, nb = re.sub(r"[^0-9.eE+-]", "", a), re.sub(r"[^0-9.eE+-]", "", b)
+    try:
+        x, y = float(na), float(nb)
+    except ValueError:
+        return a == b
+    return abs(x - y) <= max(0.02 * max(abs(x), abs(y)), floor) and a.replace(na, "") == b.replace(nb, "")
 
 
 def airframe_path(name: str) -> str:

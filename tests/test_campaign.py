@@ -18,7 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 from scipy import stats
 
-from conftest import ROOT
+from conftest import ROOT, figures_close
 from hexagen.verify.campaign import CampaignError, draw, fly_run, load_campaign, shipped_campaigns
 from hexagen.verify.campaign_report import success_rate
 from hexagen.verify.runner import Job, RunnerError, execute, results, write_results
@@ -320,6 +320,5 @@ def test_readme_campaign_figures_are_current(tmp_path):
     fresh = success + "\n\n" + table
     want, got = _figures(block.group(1)), _figures(fresh)
     assert len(want) == len(got), (block.group(1), fresh)
-    for a, b in zip(want, got, strict=True):  # printed to 4 significant digits: 2 % is a change
-        x, y = float(a), float(b)
-        assert abs(x - y) <= max(0.02 * max(abs(x), abs(y)), 1e-4), f"README {a} vs fresh {b}\n{fresh}"
+    for a, b in zip(want, got, strict=True):  # printed to 4 significant digits: 2 % (or 1e-4) is a change
+        assert figures_close(a, b, floor=1e-4), f"README {a} vs fresh {b}\n{fresh}"

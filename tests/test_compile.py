@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from conftest import AIRFRAME_NAMES, require_tool
+from conftest import AIRFRAME_NAMES, AIRFRAMES, require_tool
 from hexagen.verify.build import STRICT_FLAGS
 
 SOURCES = ("hexa_controller.c", "hexa_mixer.c", "hexa_px4.c")
@@ -115,8 +115,6 @@ def test_px4_cmake_variant(generated_dirs, tmp_path):
 def test_position_error_limit_without_integral_action_compiles(tmp_path):
     """A position error limit on the paper's law (no integrator to hold) is valid C under the
     strict flags too: nothing of the hold rule is emitted where nothing reads it."""
-    from conftest import AIRFRAMES
-
     exe = require_tool("gcc", "apt-get install gcc")
     af = tmp_path / "s550-limited.toml"
     af.write_text((AIRFRAMES / "s550.toml").read_text().replace(

@@ -4,12 +4,11 @@ and the README's study table, which a fresh run of its command must reproduce.""
 from __future__ import annotations
 
 import dataclasses
-import re
 
 import numpy as np
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, figures_close
 from hexagen.codegen.design import build_design
 from hexagen.model.airframe import load_airframe
 from hexagen.verify.campaign import load_campaign, scaled_design
@@ -69,16 +68,6 @@ def _table(text: str, heading: str) -> list[list[str]]:
     return rows
 
 
-def _close(a: str, b: str) -> bool:
-    na, nb = re.sub(r"[^0-9.eE+-]", "", a), re.sub(r"[^0-9.eE+-]", "", b)
-    try:
-        x, y = float(na), float(nb)
-    except ValueError:
-        return a == b
-    # the table prints 3 significant digits: drift beyond 2 % (or 2e-4 near zero) is a change
-    return abs(x - y) <= max(0.02 * max(abs(x), abs(y)), 2e-4) and a.replace(na, "") == b.replace(nb, "")
-
-
 def test_readme_study_table_is_current(tmp_path):
     c = dataclasses.replace(load_campaign(README_STUDY["file"]), seed=README_STUDY["seed"])
     report = run_study(c, README_STUDY["subs"], README_STUDY["points"], README_STUDY["q_scales"],
@@ -88,7 +77,8 @@ def test_readme_study_table_is_current(tmp_path):
     readme = _table(README, "<!-- study gamma_z -->")
     assert len(readme) == len(fresh) and readme[0] == fresh[0]
     for r, f in zip(readme[1:], fresh[1:], strict=True):
-        assert all(_close(a, b) for a, b in zip(r, f, strict=True)), f"README {r} vs fresh {f}"
+        # the table prints 3 significant digits: drift beyond 2 % (or 2e-4 near zero) is a change
+        assert all(figures_close(a, b) for a, b in zip(r, f, strict=True)), f"README {r} vs fresh {f}"
 
 
 def test_airframe_of_the_study_is_the_paper_flight_tuning():
