@@ -19,17 +19,27 @@ static bool hexa_px4_usable(float v, float limit)
     return hexa_finite(v) && fabsf(v) <= limit;
 }
 
+/* HEXA_OK for a usable position estimate, else the status of its first unusable entry. */
+static hexa_status_t hexa_px4_check_position(const float position_ned[3])
+{
+    for (size_t i = 0u; i < 3u; ++i) {
+        if (!hexa_px4_usable(position_ned[i], HEXA_LIMIT_POSITION_M)) {
+            return hexa_finite(position_ned[i]) ? HEXA_ERR_RANGE : HEXA_ERR_NONFINITE;
+        }
+    }
+    return HEXA_OK;
+}
+
 hexa_status_t hexa_px4_engage(hexa_px4_handoff_t *h, const float position_ned[3], float yaw_ned,
                               const hexa_px4_estimate_t *est)
 {
     if (h == NULL || position_ned == NULL || est == NULL) {
         return HEXA_ERR_NULL;
     }
-    for (size_t i = 0u; i < 3u; ++i) {
-        if (!hexa_px4_usable(position_ned[i], HEXA_LIMIT_POSITION_M)) {
-            h->engaged = false;
-            return hexa_finite(position_ned[i]) ? HEXA_ERR_RANGE : HEXA_ERR_NONFINITE;
-        }
+    const hexa_status_t position_status = hexa_px4_check_position(position_ned);
+    if (position_status != HEXA_OK) {
+        h->engaged = false;
+        return position_status;
     }
     if (!hexa_px4_usable(yaw_ned, HEXA_LIMIT_ANGLE_RAD)) {
         h->engaged = false;
@@ -97,15 +107,7 @@ hexa_status_t hexa_px4_reference(hexa_px4_handoff_t *h, const hexa_px4_setpoint_
         return HEXA_ERR_NULL;
     }
     *flags = 0u;
-    hexa_status_t status = HEXA_OK;
-    if (!h->engaged) {
-        status = HEXA_ERR_RANGE;
-    }
-    for (size_t i = 0u; i < 3u && status == HEXA_OK; ++i) {
-        if (!hexa_px4_usable(position_ned[i], HEXA_LIMIT_POSITION_M)) {
-            status = hexa_finite(position_ned[i]) ? HEXA_ERR_RANGE : HEXA_ERR_NONFINITE;
-        }
-    }
+    const hexa_status_t status = h->engaged ? hexa_px4_check_position(position_ned) : HEXA_ERR_RANGE;
     float pos[3] = { h->hold_position[0], h->hold_position[1], h->hold_position[2] };
     float vel[3] = { 0.0f, 0.0f, 0.0f };
     float acc[3] = { 0.0f, 0.0f, 0.0f };
