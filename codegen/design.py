@@ -18,18 +18,17 @@ from pathlib import Path
 
 import numpy as np
 
-from hexagen.codegen import GENERATOR, __version__
+from hexagen.codegen import GENERATOR, __version__, exact
 from hexagen.codegen.discretise import discretise
 from hexagen.codegen.linearise import linearise_at_hover
 from hexagen.codegen.px4 import allocator_scales
 from hexagen.codegen.riccati import (
+    NotStabilising,
     dare_residual,
     dlqr,
     gamma_max,
-    lyapunov,
     lyapunov_residual,
     riccati_difference,
-    spectral_radius,
     theorem1,
 )
 from hexagen.codegen.subsystems import split_subsystems
@@ -196,10 +195,9 @@ def display_path(path: str) -> str:
     return Path(path).name
 
 
-def _eig(M: np.ndarray) -> list[list[float]]:
-    ev = np.linalg.eigvals(M)
-    ev = ev[np.lexsort((ev.imag, -np.abs(ev)))]
-    return [[float(e.real), float(e.imag)] for e in ev]
+def _eig(M) -> list[list[float]]:
+    """Eigenvalues as [re, im], by decreasing modulus (extended precision, `exact.eigenvalues`)."""
+    return [[e.real, e.imag] for e in exact.eigenvalues(M)]
 
 
 def _float32_below(x: float) -> float:
@@ -237,6 +235,10 @@ def augment(Ac, Bc, Ad, Bd, h: float, method: str, out: int):
     return A, B
 
 
+_NOT_STABILISING = ("tuning does not stabilise the subsystem (spectral radius of A + BK = {rho:.12f}): "
+                    "a mode on the unit circle carries no weight in Q")
+
+
 def design_subsystem(af: Airframe, name: str, A, B, states, input_name, Q=None,
                      state_names=None) -> SubsystemDesign:
     """K, P, L, γ range and checks for one subsystem; raises AirframeError on a bad tuning.
@@ -247,19 +249,20 @@ def design_subsystem(af: Airframe, name: str, A, B, states, input_name, Q=None,
     field = f"controller.{name}"
     try:
         K, X = dlqr(A, B, Q, t.R)
+    except NotStabilising as exc:
+        raise AirframeError(af.path, f"{field}.Q", _NOT_STABILISING.format(rho=exc.rho)) from None
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise AirframeError(af.path, f"{field}.Q", f"DARE has no stabilising solution ({exc})") from None
-    Abar = A + B @ K
-    rho = spectral_radius(Abar)
+    Abar_x = exact.closed_loop(A, B, K)  # Ā = A + BK of the published K, in extended precision
+    Abar = exact.to_np(Abar_x)
+    rho = exact.spectral_radius(Abar_x)
     if not rho < 1 - STABILITY_MARGIN:
-        raise AirframeError(af.path, f"{field}.Q",
-                            f"tuning does not stabilise the subsystem (spectral radius of A + BK "
-                            f"= {rho:.12f}): a mode on the unit circle carries no weight in Q")
-    P = lyapunov(Abar, Q)
-    L = B.T @ P @ Abar
+        raise AirframeError(af.path, f"{field}.Q", _NOT_STABILISING.format(rho=rho))
+    P = exact.lyapunov(Abar_x, Q)
+    L = exact.to_np(exact.to_mp(B).T * exact.to_mp(P) * Abar_x)  # BᵀPĀ
     res_dare = dare_residual(A, B, Q, t.R, X)
     res_lyap = lyapunov_residual(Abar, Q, P)
-    p_min = float(np.linalg.eigvalsh(P).min())
+    p_min = exact.eigvalsh(P)[0]
     for what, res in (("DARE", res_dare), ("Lyapunov", res_lyap)):
         if not res <= RESIDUAL_TOL:
             raise AirframeError(af.path, field, f"{what} residual {res:.3g} exceeds {RESIDUAL_TOL:g}")
@@ -271,7 +274,8 @@ def design_subsystem(af: Airframe, name: str, A, B, states, input_name, Q=None,
         raise AirframeError(af.path, f"{field}.gamma",
                             f"must be < gamma_max = {gmax:.6g} (A + B(K - gamma L) is not Schur "
                             f"beyond it), got {t.gamma:g}")
-    Arob = A + B @ (K - t.gamma * L)
+    robust = K - t.gamma * L  # elementwise float64: the same on every machine
+    Arob = exact.closed_loop(A, B, robust)
     try:  # a diagnostic: slow modes (a light integral weight) may need more steps than it is worth
         iters = riccati_difference(A, B, Q, t.R, X, max_iter=RICCATI_MAX_STEPS)
     except RuntimeError:
@@ -283,8 +287,8 @@ def design_subsystem(af: Airframe, name: str, A, B, states, input_name, Q=None,
         X=X.tolist(), K=K[0].tolist(), P=P.tolist(), L=L[0].tolist(), gamma=t.gamma,
         gamma_max=None if math.isinf(gmax) else gmax,
         gamma_limit=_float32_below(gmax) if math.isfinite(gmax) else float(np.finfo(np.float32).max),
-        robust_gain=(K - t.gamma * L)[0].tolist(), eig_lqr=_eig(Abar), eig_robust=_eig(Arob),
-        rho_lqr=rho, rho_robust=spectral_radius(Arob), dare_residual=res_dare,
+        robust_gain=robust[0].tolist(), eig_lqr=_eig(Abar_x), eig_robust=_eig(Arob),
+        rho_lqr=rho, rho_robust=exact.spectral_radius(Arob), dare_residual=res_dare,
         lyapunov_residual=res_lyap, riccati_iterations=iters, P_min_eigenvalue=p_min,
         theorem1=asdict(th),
     )
@@ -370,7 +374,7 @@ def clipped_step(sub: SubsystemDesign, ratio: float, hold_speed: float, max_step
     to a step D with limit ℓ is ℓ times the response to D/ℓ with limit 1, so the peaks returned
     per unit limit (angle in rad, speed in m/s) scale linearly with the limit.
     """
-    A, B, G = np.array(sub.A), np.array(sub.B)[:, 0], np.array(sub.robust_gain)
+    A, B, G = sub.A, [row[0] for row in sub.B], sub.robust_gain  # Python floats: exact.dot below
     names = sub.state_names
     pos, vel = 0, 1  # [x, vx, angle, rate(, int_x)] (subsystems.py's order; checked below)
     ang = names.index(TILT_STATE[sub.name])
@@ -378,22 +382,22 @@ def clipped_step(sub: SubsystemDesign, ratio: float, hold_speed: float, max_step
         raise ValueError(f"unexpected state order {names} in subsystem {sub.name}")
     n = len(sub.states)
     integ = sub.integral is not None
-    x = np.zeros(A.shape[0])
-    x[pos] = ratio
+    x = [0.0] * len(A)
+    x[pos] = float(ratio)
     peak_angle = peak_speed = 0.0
     for k in range(max_steps):
-        e = x.copy()
+        e = list(x)
         limited = abs(e[pos]) > 1.0
         held = limited and -math.copysign(1.0, e[pos]) * e[vel] >= hold_speed
         e[pos] = min(max(e[pos], -1.0), 1.0)
-        u = float(G @ e)
-        nxt = A @ x + B * u
+        u = exact.dot(G, e)
+        nxt = [exact.dot(row, x) + b * u for row, b in zip(A, B, strict=True)]
         if integ:
-            nxt[n] = x[n] if held else float(A[n] @ e + B[n] * u)
+            nxt[n] = x[n] if held else exact.dot(A[n], e) + B[n] * u
         x = nxt
         peak_angle = max(peak_angle, abs(x[ang]))
         peak_speed = max(peak_speed, abs(x[vel]))
-        if k > 10 and np.max(np.abs(x)) < POSITION_STEP_SETTLE * ratio:
+        if k > 10 and max(abs(v) for v in x) < POSITION_STEP_SETTLE * ratio:
             return {"peak_angle": peak_angle, "peak_speed": peak_speed, "steps": k + 1}
     raise RuntimeError(f"subsystem {sub.name}: a clipped step of {ratio:g} limits did not settle in {max_steps} steps")
 
@@ -451,9 +455,9 @@ def _torque_limit(af: Airframe, M: np.ndarray) -> list[float]:
     """max over f in [f_min, f_max]^6 of |M_a f| for each torque axis a (a box LP, closed form)."""
     lim = []
     for row in M[1:]:
-        hi = np.where(row > 0, row * af.thrust_max, row * af.thrust_min).sum()
-        lo = np.where(row > 0, row * af.thrust_min, row * af.thrust_max).sum()
-        lim.append(float(max(hi, -lo)))
+        hi = math.fsum(float(r) * (af.thrust_max if r > 0 else af.thrust_min) for r in row)
+        lo = math.fsum(float(r) * (af.thrust_min if r > 0 else af.thrust_max) for r in row)
+        lim.append(max(hi, -lo))
     return lim
 
 
@@ -503,7 +507,7 @@ def _check_c_range(af: Airframe, d: Design) -> None:
     for s in d.subsystems:
         g = s.gamma_limit if s.gamma_max is not None else s.gamma
         n = len(s.states)  # with integral action K, L end with the integrator's gains
-        u[s.name] = float((np.abs(s.K[:n]) + g * np.abs(s.L[:n])) @ e_max[s.states])
+        u[s.name] = exact.dot(np.abs(s.K[:n]) + g * np.abs(s.L[:n]), e_max[s.states])
         if s.integral is not None:  # + the action (|action| <= HEXA_LIMIT_ACCEL_MPS2, checked on input)
             u[s.name] += a
     Ix, Iy, Iz = d.inertia
@@ -541,7 +545,7 @@ def _check_c_range(af: Airframe, d: Design) -> None:
 def build_design(af: Airframe) -> Design:
     """The whole offline design for one airframe (pure function of the airframe)."""
     M = allocation_matrix(af)
-    Mp = np.linalg.pinv(M)
+    Mp = exact.pinv(M)
     Mp[np.abs(Mp) < 1e-12 * np.abs(Mp).max()] = 0.0  # round-off of the SVD, not geometry
     _check_thrust_direction(af, Mp)
     px4_scales = allocator_scales(M, af.thrust_max)

@@ -19,7 +19,11 @@ shape of the rotor layout, so hexagen computes them from the airframe's true f_m
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from hexagen.codegen import exact
 
 NONZERO = 1e-3
 """PX4's threshold for a non-zero entry of the mix matrix."""
@@ -40,11 +44,11 @@ def effectiveness_frd(M: np.ndarray, thrust_max: float) -> np.ndarray:
 def allocator_scales(M: np.ndarray, thrust_max: float) -> tuple[list[float], float]:
     """(torque scales [roll, pitch, yaw], thrust scale) of PX4's normalisation: a physical
     torque τ (N m, FRD) is the setpoint τ * scale, a collective thrust T (N) is -T * scale."""
-    mix = np.linalg.pinv(effectiveness_frd(M, thrust_max))  # n x 6
+    mix = exact.pinv(effectiveness_frd(M, thrust_max))  # n x 6, the same float64 on every machine
     nz = np.abs(mix) > NONZERO
-    rp = [np.sqrt(np.sum(mix[:, j] ** 2) / (np.count_nonzero(nz[:, j]) / 2.0)) for j in (0, 1)]
+    rp = [math.sqrt(math.fsum(mix[:, j] ** 2) / (np.count_nonzero(nz[:, j]) / 2.0)) for j in (0, 1)]
     roll_pitch = float(max(rp))
     yaw = float(np.max(mix[:, 2]))
     col = np.abs(mix[:, 5])
-    thrust = float(np.sum(col) / np.count_nonzero(col > np.finfo(np.float32).eps))
+    thrust = math.fsum(col) / np.count_nonzero(col > np.finfo(np.float32).eps)
     return [roll_pitch, roll_pitch, yaw], thrust

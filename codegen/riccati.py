@@ -2,50 +2,74 @@
 
 Sign convention (docs/design.md, conventions): u = K e, so K = -(R + BᵀXB)⁻¹ BᵀXA, the negative of scipy's
 and python-control's gain.
+
+Every number the design publishes is computed in extended precision and rounded once (`exact`,
+docs/design.md "Reproducible numbers"): the same float64 on any CPU and BLAS kernel. LAPACK gives
+the starting points (the DARE's solution for Newton's method, a bracket of γ_max).
+`spectral_radius` and `riccati_difference` stay float64: diagnostics for the tests and the study.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
+from scipy.linalg import solve_discrete_are
+
+from hexagen.codegen import exact
 
 
 def spectral_radius(M: np.ndarray) -> float:
+    """ρ(M) in float64 (LAPACK): a diagnostic; the design decides stability with `exact`."""
     return float(np.max(np.abs(np.linalg.eigvals(M))))
 
 
-def _rel(residual: np.ndarray, *scale: np.ndarray) -> float:
-    return float(np.linalg.norm(residual) / max(sum(np.linalg.norm(s) for s in scale), 1e-300))
+class NotStabilising(ValueError):
+    """The DARE's solution leaves a closed-loop mode on (or outside) the unit circle: LAPACK
+    returns the limit of a family of solutions, and Newton's method cannot converge to it."""
+
+    def __init__(self, rho: float):
+        super().__init__(f"spectral radius of A + BK = {rho:.12f}")
+        self.rho = rho
 
 
 def dlqr(A, B, Q, R) -> tuple[np.ndarray, np.ndarray]:
-    """(K, X): X solves the DARE AᵀXA - X - AᵀXB(R + BᵀXB)⁻¹BᵀXA + Q = 0; K = -(R + BᵀXB)⁻¹BᵀXA."""
-    X = solve_discrete_are(A, B, Q, R)
-    X = (X + X.T) / 2
-    K = -np.linalg.solve(R + B.T @ X @ B, B.T @ X @ A)
-    return K, X
+    """(K, X): X solves the DARE AᵀXA - X - AᵀXB(R + BᵀXB)⁻¹BᵀXA + Q = 0; K = -(R + BᵀXB)⁻¹BᵀXA.
+
+    scipy's QZ solution (LAPACK) starts Newton's method in extended precision (`exact.dlqr`),
+    which returns the correctly rounded X and K.
+    Raises `NotStabilising` when LAPACK's closed loop has a mode on the unit circle (a mode Q
+    does not weigh) and Newton's method cannot converge from it.
+    """
+    X0 = solve_discrete_are(A, B, Q, R)
+    X0 = (X0 + X0.T) / 2
+    try:
+        return exact.dlqr(A, B, Q, R, X0)
+    except ValueError:
+        K0 = -np.linalg.solve(R + B.T @ X0 @ B, B.T @ X0 @ A)
+        rho = spectral_radius(A + B @ K0)
+        if rho >= 1 - 1e-6:
+            raise NotStabilising(rho) from None
+        raise
 
 
 def dare_residual(A, B, Q, R, X) -> float:
-    """Relative Frobenius residual of the DARE at X."""
-    G = A.T @ X @ B
-    res = A.T @ X @ A - X - G @ np.linalg.solve(R + B.T @ X @ B, G.T) + Q
-    return _rel(res, A.T @ X @ A, X, Q)
+    """Relative Frobenius residual of the DARE at X (evaluated in extended precision)."""
+    return exact.dare_residual(A, B, Q, R, X)
 
 
 def lyapunov(Abar, Q) -> np.ndarray:
     """P solving Āᵀ P Ā - P + Q = 0 (paper eq 19 with docs/design.md erratum 4).
 
-    scipy's ``solve_discrete_lyapunov(a, q)`` solves a X aᴴ - X + q = 0, hence a = Āᵀ.
+    Solved as one linear system in extended precision (`exact.lyapunov`), correctly rounded.
     """
-    P = solve_discrete_lyapunov(Abar.T, Q)
-    return (P + P.T) / 2
+    return exact.lyapunov(Abar, Q)
 
 
 def lyapunov_residual(Abar, Q, P) -> float:
-    return _rel(Abar.T @ P @ Abar - P + Q, Abar.T @ P @ Abar, P, Q)
+    """Relative Frobenius residual at P (evaluated in extended precision)."""
+    return exact.lyapunov_residual(Abar, Q, P)
 
 
 def riccati_difference(A, B, Q, R, X_inf, rtol=1e-10, max_iter=2_000_000) -> int:
@@ -69,13 +93,19 @@ def riccati_difference(A, B, Q, R, X_inf, rtol=1e-10, max_iter=2_000_000) -> int
 def gamma_max(A, B, K, L, upper=1e9) -> float:
     """Largest γ with A + B(K - γL) Schur on the interval [0, γ): the first crossing of ρ = 1.
 
-    A geometric scan from 1e-6 to `upper` brackets the first γ with ρ ≥ 1, then bisection
-    narrows it to 1e-12 relative. Returns inf when ρ < 1 all the way to `upper`.
+    A geometric scan from 1e-6 to `upper` (float64 ρ) brackets the first γ with ρ ≥ 1, then
+    bisection with ρ ≥ 1 decided exactly (`exact.is_schur`) narrows it to 1e-12 relative. The scan
+    only picks the bracket; a float64 ρ within round-off of 1 at a grid point is the one way a
+    kernel could move it (the bracket's ends are re-checked exactly).
+    Returns inf when ρ < 1 all the way to `upper`.
     """
     def rho(g):
         return spectral_radius(A + B @ (K - g * L))
 
-    if rho(0.0) >= 1:
+    def unstable(g):  # decided exactly (rational arithmetic) for the float64 gain K - g L
+        return not exact.is_schur(A, B, np.asarray(K) - g * np.asarray(L))
+
+    if unstable(0.0):
         return 0.0
     grid = np.concatenate([[0.0], np.geomspace(1e-6, upper, 4000)])
     lo = 0.0
@@ -86,13 +116,9 @@ def gamma_max(A, B, K, L, upper=1e9) -> float:
         lo = g
     else:
         return float("inf")
-    while hi - lo > 1e-12 * hi:
-        mid = (lo + hi) / 2
-        if rho(mid) >= 1:
-            hi = mid
-        else:
-            lo = mid
-    return float(lo)
+    if not unstable(hi) or (lo > 0 and unstable(lo)):
+        raise RuntimeError(f"gamma_max: the float64 bracket [{lo!r}, {hi!r}] does not hold in exact arithmetic")
+    return exact.bisect_crossing(unstable, lo, hi, 1e-12)
 
 
 @dataclass(frozen=True)
@@ -111,9 +137,9 @@ class Theorem1:
 
 
 def theorem1(Q, B, P, L, gamma) -> Theorem1:
-    lq = float(np.linalg.eigvalsh(Q).min())
-    b = float(np.linalg.eigvalsh(B.T @ P @ B).max())
-    nL = float(np.linalg.norm(L, 2))
+    lq = exact.eigvalsh(Q)[0]
+    b = exact.eigvalsh(exact.matmul(B.T, P, B))[-1]
+    nL = exact.norm2(L)
     g1 = 0.0
     if gamma > 0:
         # λmin(Q) - b(γ‖L‖ + γ₁)² - γ₁²/(2γ) > 0: quadratic a γ₁² + β γ₁ + c0 < 0 in γ₁.
@@ -121,5 +147,5 @@ def theorem1(Q, B, P, L, gamma) -> Theorem1:
         beta = 2 * b * gamma * nL
         c0 = b * (gamma * nL) ** 2 - lq
         if c0 < 0:
-            g1 = float((-beta + np.sqrt(beta**2 - 4 * a * c0)) / (2 * a))
+            g1 = float((-beta + math.sqrt(beta**2 - 4 * a * c0)) / (2 * a))
     return Theorem1(lq, b, nL, g1)

@@ -1,6 +1,6 @@
 """Integral action in the design: the augmented system [e; ξ] against matrices written from the
 mathematics, its DARE against the independent Hamiltonian solution, its γ range, and the
-design with integral action off bit-for-bit what it was before integral action existed."""
+design with integral action off what it was before integral action existed."""
 
 import json
 from dataclasses import replace
@@ -17,15 +17,30 @@ from hexagen.model.airframe import Tuning
 
 BEFORE = json.loads((ROOT / "tests/data/gains-before-integral.json").read_text())
 """Every design number of the shipped airframes as computed at commit ab9a355, before
-integral action was added (float repr, exact)."""
+integral action was added (float repr of LAPACK's float64 results on that machine)."""
+
+BEFORE_RTOL = 1e-10
+"""The recording is LAPACK's float64 solution on one BLAS kernel; the design now publishes the
+exact solution correctly rounded (docs/design.md, "Reproducible numbers"). LAPACK's forward
+error, measured as the spread over five OpenBLAS kernels and against the exact value, is at
+most 2e-12 relative (P, L, γ_max of s550; X, K below 1e-12); 1e-10 leaves a factor of 50 above
+it and is still 10⁴ below what any change of the design's meaning moves (a Q or R entry changed
+in its 6th digit moves K by 1e-6)."""
+
+EXACT_KEYS = {"Q", "R", "gamma_limit"}
+"""Compared bit for bit: the airframe's weights, and γ_limit, which the C holds (a float32)."""
 
 
 @pytest.mark.parametrize("name", ["paper-sim", "s550", "typhoon-h480"])
-def test_integral_off_is_bit_identical(designs, name):
+def test_integral_off_is_what_it_was(designs, name):
     for s in designs[name].subsystems:
         assert s.integral is None
         for key, want in BEFORE[name][s.name].items():
-            assert getattr(s, key) == want, (s.name, key)
+            got = getattr(s, key)
+            if key in EXACT_KEYS:
+                assert got == want, (s.name, key)
+            else:
+                np.testing.assert_allclose(got, want, rtol=BEFORE_RTOL, atol=0, err_msg=f"{s.name}.{key}")
 
 
 def test_s550_integral_shares_the_plant_part(designs):
