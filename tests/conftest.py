@@ -116,17 +116,17 @@ def equiv(airframes, designs, generated_dirs, tmp_path_factory):
 @pytest.fixture(scope="session")
 def built(equiv):
     """The generated C of EQUIV_NAMES, compiled for the host and loaded (ctypes)."""
-    from hexagen.verify.cbind import Generated
+    from hexagen.verify.flight.cbind import Generated
 
     return {n: Generated(folder) for n, folder in equiv[2].items()}
 
 
 @pytest.fixture(scope="session")
 def laws(equiv):
-    """The float64 reference's constants (hexagen.verify.reference.law) of EQUIV_NAMES."""
+    """The float64 reference's constants (hexagen.verify.oracle.reference.law) of EQUIV_NAMES."""
     from dataclasses import asdict
 
-    from hexagen.verify import reference as R
+    from hexagen.verify.oracle import reference as R
 
     afs, ds, _ = equiv
     return {n: R.law(afs[n], asdict(ds[n])) for n in EQUIV_NAMES}

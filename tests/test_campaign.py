@@ -19,9 +19,9 @@ import pytest
 from scipy import stats
 
 from conftest import ROOT, figures_close
-from hexagen.verify.campaign import CampaignError, draw, fly_run, load_campaign, shipped_campaigns
-from hexagen.verify.campaign_report import success_rate
-from hexagen.verify.runner import Job, RunnerError, execute, results, write_results
+from hexagen.verify.campaign.montecarlo import CampaignError, draw, fly_run, load_campaign, shipped_campaigns
+from hexagen.verify.campaign.report import success_rate
+from hexagen.verify.campaign.runner import Job, RunnerError, execute, results, write_results
 
 SHORT = """\
 name = "short"
@@ -258,7 +258,7 @@ def test_resume_after_the_client_is_killed(tmp_path):
 
 
 def _dies_on_run_3(campaign, runs):
-    from hexagen.verify.campaign import fly_batch
+    from hexagen.verify.campaign.montecarlo import fly_batch
 
     if 3 in runs:
         os._exit(13)  # the worker process dies, as on a segfault or the OOM killer
@@ -268,7 +268,7 @@ def _dies_on_run_3(campaign, runs):
 def test_dead_workers_fail_clearly_and_keep_finished_batches(tmp_path):
     import dask
 
-    from hexagen.verify.runner import dask_client
+    from hexagen.verify.campaign.runner import dask_client
 
     c = load_campaign(short_campaign(tmp_path, batch=2))
     job = Job(c, 8, tmp_path / "out")
@@ -304,7 +304,7 @@ def test_readme_campaign_figures_are_current(tmp_path):
     """The README's circle-gusts figures (the airframe to fly, 1000 uncertain vehicles in gusty
     wind with rotor drag) are what `hexagen campaign circle-gusts --runs 1000 --seed 1` writes
     into report.md: its success line and percentile table, flown again here (in this process)."""
-    from hexagen.verify.campaign_report import write_report
+    from hexagen.verify.campaign.report import write_report
 
     readme = (ROOT / "README.md").read_text()
     assert "hexagen campaign circle-gusts --runs 1000 --seed 1" in readme

@@ -1,5 +1,5 @@
 """The C controller, mixer and PX4 conversion against the independent float64 reference of
-verify/reference.py (written from the mathematics: gain matrix, the design model's CasADi
+verify/oracle/reference.py (written from the mathematics: gain matrix, the design model's CasADi
 feedback linearisation, linear programs for the mixer, rotation matrices).
 
 Everything the C outputs is compared: status codes, the wrench, the virtual inputs, rotor
@@ -29,8 +29,8 @@ import numpy as np
 import pytest
 
 from conftest import AIRFRAME_NAMES, EQUIV_NAMES
-from hexagen.verify import reference as R
-from hexagen.verify import reference_integrator
+from hexagen.verify.oracle import integrator as reference_integrator
+from hexagen.verify.oracle import reference as R
 
 pytestmark = pytest.mark.verify  # part of `hexagen verify`
 

@@ -72,8 +72,10 @@ def test_wheel_holds_one_package_and_its_data(installed):
     top = {n.split("/")[0] for n in names}
     assert top == {"hexagen", f"hexagen-{hexagen.__version__}.dist-info"}, top
     for data in ("hexagen/templates/hexa_controller.c.j2", "hexagen/model/airframes/s550.toml",
-                 "hexagen/verify/scenarios.toml", "hexagen/verify/driver/hexa_loop.c",
-                 "hexagen/verify/campaigns/circle-wind.toml", "hexagen/verify/campaigns/gamma-study.toml"):
+                 "hexagen/verify/flight/scenarios.toml", "hexagen/verify/flight/driver/hexa_loop.c",
+                 "hexagen/verify/campaign/campaigns/circle-wind.toml",
+                 "hexagen/verify/campaign/campaigns/gamma-study.toml", "hexagen/verify/target/startup.c",
+                 "hexagen/verify/target/fuzz/hexa_fuzz.c", "hexagen/verify/px4/hexa_sitl_reference/CMakeLists.txt"):
         assert data in names
     assert not any(n.startswith(("hexagen/tests/", "hexagen/generated/")) for n in names)
 
@@ -134,7 +136,7 @@ def test_generate_a_user_airframe(installed):
 def test_fly_the_shortest_scenario(installed):
     """One short flight with the installed tool; its build cache lands in the user cache folder."""
     require_tool("gcc", "apt-get install gcc")
-    from hexagen.verify.scenarios import load_scenarios
+    from hexagen.verify.flight.scenarios import load_scenarios
 
     bindir, env, _, work, site = installed
     shortest = min(load_scenarios().values(), key=lambda s: s.duration)

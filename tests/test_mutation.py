@@ -17,5 +17,5 @@ def test_catalogue_covers_every_stage():
     prefixes = {f.file.split("/")[0] for f in load_catalogue()}
     assert {"templates", "model", "codegen", "verify"} <= prefixes
     files = {f.file for f in load_catalogue()}
-    assert {"templates/hexa_controller.c.j2", "templates/hexa_mixer.c.j2", "verify/reference.py",
+    assert {"templates/hexa_controller.c.j2", "templates/hexa_mixer.c.j2", "verify/oracle/reference.py",
             "model/truth_plant.py", "model/design_model.py"} <= files

@@ -9,8 +9,8 @@ import sympy as sp
 
 from frames import rot_zyx
 from hexagen.model.truth_plant import PARAM_NAMES, default_params, plant_step_function
-from hexagen.verify.fly import closed_loop
-from hexagen.verify.plant import PLANT_DT
+from hexagen.verify.flight.fly import closed_loop
+from hexagen.verify.flight.plant import PLANT_DT
 from test_truth_plant import sympy_truth
 
 pytestmark = pytest.mark.verify  # part of `hexagen verify`

@@ -11,7 +11,7 @@ from scipy.spatial.transform import Rotation
 
 from conftest import AIRFRAME_NAMES
 from frames import euler_zyx
-from hexagen.verify.cbind import Generated, PX4Estimate, PX4Handoff, PX4Setpoint, Reference, State
+from hexagen.verify.flight.cbind import Generated, PX4Estimate, PX4Handoff, PX4Setpoint, Reference, State
 
 F3 = C.c_float * 3
 
@@ -329,7 +329,7 @@ def test_install_into_a_px4_tree_is_idempotent_and_incremental(tmp_path):
     import os
 
     from conftest import ROOT
-    from hexagen.verify.px4 import PX4Error, install
+    from hexagen.verify.px4.sitl import PX4Error, install
 
     tree = tmp_path / "px4"
     _stand_in_px4_tree(tree)

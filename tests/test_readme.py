@@ -34,7 +34,7 @@ def test_readme_documents_every_public_function():
 
 
 def _block(begin: str) -> str:
-    from hexagen.verify.report import END
+    from hexagen.verify.target.report import END
 
     start = README.index(begin)
     return README[start:README.index(END, start) + len(END)]
@@ -45,7 +45,7 @@ def test_readme_target_figures_are_what_hexagen_report_prints():
     the README's sentence must be `hexagen report`'s."""
     require_tool("arm-none-eabi-gcc", "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
     require_tool("qemu-system-arm", "apt-get install qemu-system-arm")
-    from hexagen.verify.fly import generated_for
-    from hexagen.verify.report import TARGET_BEGIN, target_figures
+    from hexagen.verify.flight.fly import generated_for
+    from hexagen.verify.target.report import TARGET_BEGIN, target_figures
 
     assert _block(TARGET_BEGIN) == target_figures(generated_for("s550"))

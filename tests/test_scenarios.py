@@ -1,5 +1,5 @@
 """The scenario suite of `make verify`: the generated C flown against the truth plant, each
-scenario judged by the thresholds argued in verify/scenarios.toml."""
+scenario judged by the thresholds argued in verify/flight/scenarios.toml."""
 
 import re
 import subprocess
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, require_module
-from hexagen.verify.fly import all_results, fly, markdown_table
-from hexagen.verify.scenarios import load_scenarios
+from hexagen.verify.flight.fly import all_results, fly, markdown_table
+from hexagen.verify.flight.scenarios import load_scenarios
 
 SCENARIOS = load_scenarios()
 REQUIRED = {"paper-circle", "flight-circle", "hover", "wind", "mass-plus-20", "mass-minus-20",
@@ -121,7 +121,7 @@ def test_paper_circle_starts_with_4m_error(flights):
 
 def test_generated_c_is_what_flies(flights):
     """The s550 scenarios fly a fresh generation that is byte for byte the committed generated/."""
-    from hexagen.verify.fly import generated_for
+    from hexagen.verify.flight.fly import generated_for
 
     folder = generated_for("s550")
     for p in (ROOT / "generated").rglob("*"):

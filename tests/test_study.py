@@ -11,8 +11,8 @@ import pytest
 from conftest import ROOT, figures_close
 from hexagen.codegen.design import build_design
 from hexagen.model.airframe import load_airframe
-from hexagen.verify.campaign import load_campaign, scaled_design
-from hexagen.verify.study import gamma_grid, rho_of, run_study
+from hexagen.verify.campaign.montecarlo import load_campaign, scaled_design
+from hexagen.verify.campaign.study import gamma_grid, rho_of, run_study
 
 README = (ROOT / "README.md").read_text()
 README_STUDY = dict(file="gamma-study", subs=["z"], points=5, q_scales=[], runs=4, seed=1)

@@ -13,8 +13,8 @@ from collections import Counter
 import pytest
 
 from conftest import require_tool
-from hexagen.verify import reference as R
-from hexagen.verify import target
+from hexagen.verify.oracle import reference as R
+from hexagen.verify.target import qemu as target
 from test_equivalence import (
     CONTROLLER_STRATA,
     MIXER_STRATA,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.linalg import solve_continuous_lyapunov
 
-from hexagen.verify.wind import NOISE_PSD, dryden_low_altitude, forming_filter, sampled_filter, wind_series
+from hexagen.verify.flight.wind import NOISE_PSD, dryden_low_altitude, forming_filter, sampled_filter, wind_series
 
 pytestmark = pytest.mark.verify  # part of `hexagen verify`
 
@@ -56,7 +56,7 @@ def test_still_air_is_exactly_mean():
 def test_filtered_gusts_equal_the_state_recursion():
     # the gust generator runs the sampled filter as transfer functions (lfilter); the state
     # recursion x+ = Ad x + ξ, y = C x written out here is the independent reference
-    from hexagen.verify.wind import _filter_output
+    from hexagen.verify.flight.wind import _filter_output
 
     rng = np.random.default_rng(7)
     for axis in dryden_low_altitude(3.0, 5.9):

@@ -52,7 +52,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _load(args):
-    from hexagen.verify.campaign import CampaignError, load_campaign
+    from hexagen.verify.campaign.montecarlo import CampaignError, load_campaign
 
     try:
         c = load_campaign(getattr(args, "file", None) or args.campaign)
@@ -74,7 +74,7 @@ def _load(args):
 
 
 def _client(args):
-    from hexagen.verify.runner import dask_client
+    from hexagen.verify.campaign.runner import dask_client
 
     if args.workers == 0 and not args.scheduler:
         from contextlib import nullcontext
@@ -84,8 +84,8 @@ def _client(args):
 
 
 def _campaign(args) -> int:
-    from hexagen.verify.campaign_report import write_report
-    from hexagen.verify.runner import Job, RunnerError, execute, prepare, write_results
+    from hexagen.verify.campaign.report import write_report
+    from hexagen.verify.campaign.runner import Job, RunnerError, execute, prepare, write_results
 
     c = _load(args)
     if c is None:
@@ -120,8 +120,8 @@ def _campaign(args) -> int:
 
 def _study(args) -> int:
     from hexagen.model.vocabulary import SUBSYSTEM_NAMES
-    from hexagen.verify.runner import RunnerError
-    from hexagen.verify.study import StudyError, run_study
+    from hexagen.verify.campaign.runner import RunnerError
+    from hexagen.verify.campaign.study import StudyError, run_study
 
     c = _load(args)
     if c is None:
@@ -159,7 +159,7 @@ def _study(args) -> int:
 
 def refly(args) -> int:
     """``hexagen fly --campaign F --run I [--seed S]``: one run of a campaign, alone."""
-    from hexagen.verify.campaign import columns, fly_run, refly_command
+    from hexagen.verify.campaign.montecarlo import columns, fly_run, refly_command
 
     c = _load(args)
     if c is None:
@@ -176,7 +176,7 @@ def refly(args) -> int:
     if args.plot:
         from types import SimpleNamespace
 
-        from hexagen.verify.plots import plot_flight
+        from hexagen.verify.flight.plots import plot_flight
 
         flight = SimpleNamespace(trajectory=traj, scenario=SimpleNamespace(name=f"{c.name}-run{args.run_index}"))
         for path in plot_flight(flight, args.plot):

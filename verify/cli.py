@@ -72,7 +72,7 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
 
 
 def _scenarios(names=None, generated=None, markdown=False) -> int:
-    from hexagen.verify.fly import all_results, format_table, markdown_table
+    from hexagen.verify.flight.fly import all_results, format_table, markdown_table
 
     results = all_results(names, generated)
     print(markdown_table(results) if markdown else format_table(results))
@@ -104,8 +104,8 @@ def _verify(args) -> int:
 
 def _fly(args) -> int:
     from hexagen.model.airframe import AirframeError
-    from hexagen.verify.fly import format_table, run_scenario
-    from hexagen.verify.scenarios import load_scenarios
+    from hexagen.verify.flight.fly import format_table, run_scenario
+    from hexagen.verify.flight.scenarios import load_scenarios
 
     if args.campaign:
         from hexagen.verify.campaign_cli import refly
@@ -125,7 +125,7 @@ def _fly(args) -> int:
         return 2
     print(format_table([flight]))
     if args.plot:
-        from hexagen.verify.plots import plot_flight
+        from hexagen.verify.flight.plots import plot_flight
 
         for path in plot_flight(flight.flights[0], args.plot):
             print(f"wrote {path}")
@@ -133,15 +133,15 @@ def _fly(args) -> int:
 
 
 def _bench(args) -> int:
-    from hexagen.verify.bench import main as bench
+    from hexagen.verify.target.bench import main as bench
 
     return bench(args.flights)
 
 
 def _px4(args) -> int:
     from hexagen.model.airframe import AirframeError, load_airframe
-    from hexagen.verify.fly import generated_for
-    from hexagen.verify.px4 import SEGMENTS, PX4Error, analyse, format_results, install, judge, sitl_campaign
+    from hexagen.verify.flight.fly import generated_for
+    from hexagen.verify.px4.sitl import SEGMENTS, PX4Error, analyse, format_results, install, judge, sitl_campaign
 
     if args.action == "analyse" and not args.ulog:
         print("error: --ulog: analyse needs the ULog of a `hexagen px4 sitl` flight", file=sys.stderr)
@@ -183,6 +183,6 @@ def _mutation(args) -> int:
 
 
 def _report(args) -> int:
-    from hexagen.verify.report import main as report
+    from hexagen.verify.target.report import main as report
 
     return report()

@@ -18,7 +18,7 @@ from pathlib import Path
 from hexagen import resource
 from hexagen.verify.build import STRICT_FLAGS, shared_library
 
-BENCH = resource("verify", "driver", "hexa_bench.c")
+BENCH = resource("verify", "flight", "driver", "hexa_bench.c")
 
 ARM = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os"]
 
@@ -46,7 +46,7 @@ def _best(fn, repeat=5):
 
 
 def _warm(c) -> None:
-    from hexagen.verify.campaign import loop_for
+    from hexagen.verify.campaign.montecarlo import loop_for
 
     loop_for(c)
 
@@ -57,8 +57,8 @@ def campaign_throughput(flights: int) -> None:
     import dataclasses
     import os
 
-    from hexagen.verify.campaign import fly_batch, load_campaign, loop_for
-    from hexagen.verify.runner import Job, dask_client, execute
+    from hexagen.verify.campaign.montecarlo import fly_batch, load_campaign, loop_for
+    from hexagen.verify.campaign.runner import Job, dask_client, execute
 
     c = load_campaign("circle-wind")
     loop_for(c)  # build once, outside the timing
@@ -83,7 +83,7 @@ def campaign_throughput(flights: int) -> None:
 def main(flights: int = 24) -> int:
     from hexagen.codegen.design import build_design
     from hexagen.model.airframe import load_airframe
-    from hexagen.verify.fly import fly, generated_for
+    from hexagen.verify.flight.fly import fly, generated_for
 
     af = load_airframe("s550")
     print(f"design (s550, all four subsystems): {_best(lambda: build_design(af), 3) * 1e3:.1f} ms")
@@ -130,7 +130,8 @@ def _instructions(gen: Path) -> int:
 
     from hexagen.codegen.design import build_design
     from hexagen.model.airframe import load_airframe
-    from hexagen.verify import casadi_law, target
+    from hexagen.verify.oracle import casadi_law
+    from hexagen.verify.target import qemu as target
 
     _, qemu = target.tools()
     if qemu is None:

@@ -46,7 +46,7 @@ def _bits(v) -> str:
 def write_vectors(path: Path, controller=(), mixer=(), px4=()) -> None:
     """vectors.h: float32 bit patterns of each case (controller: 24 inputs + 4 γ; mixer: the
     wrench; PX4: position, velocity, roll, pitch, yaw, rates)."""
-    lines = ["/* Written by hexagen.verify.target: input vectors as float32 bit patterns. */",
+    lines = ["/* Written by hexagen.verify.target.qemu: input vectors as float32 bit patterns. */",
              "#include <stdint.h>"]
     for name, rows, width in (("CONTROLLER", controller, 28), ("MIXER", mixer, 4), ("PX4", px4, 12)):
         rows = [list(r) for r in rows]

@@ -1,5 +1,5 @@
 """Float64 running-error reference of the controller step with its integrator (`step`), used by the
-integrator tests; the independent reference of everything else is verify/reference.py.
+integrator tests; the independent reference of everything else is verify/oracle/reference.py.
 
 Float64 NumPy reference of the generated control law, written from the `Design` numbers.
 

@@ -28,7 +28,7 @@ import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from hexagen import __version__
-from hexagen.verify.campaign import Campaign, columns, fly_batch, loop_for
+from hexagen.verify.campaign.montecarlo import Campaign, columns, fly_batch, loop_for
 
 NO_WORKER_TIMEOUT_S = 60.0
 """s without a single worker after which a campaign gives up (tasks would wait forever)."""

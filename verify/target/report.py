@@ -20,7 +20,8 @@ def target_figures(generated: Path) -> str:
 
     from hexagen.codegen.design import build_design
     from hexagen.model.airframe import load_airframe
-    from hexagen.verify import casadi_law, target
+    from hexagen.verify.oracle import casadi_law
+    from hexagen.verify.target import qemu as target
 
     gcc, _ = target.tools()
     sizes = {}
@@ -51,7 +52,7 @@ def target_figures(generated: Path) -> str:
 
 
 def main() -> int:
-    from hexagen.verify.fly import generated_for
+    from hexagen.verify.flight.fly import generated_for
 
     print(target_figures(generated_for("s550")))
     return 0

@@ -1,14 +1,14 @@
 """Monte-Carlo campaigns: a campaign file, one flight per run, parameters drawn from (seed, run).
 
-A campaign file (TOML) names a base scenario of verify/scenarios.toml and a distribution per
+A campaign file (TOML) names a base scenario of verify/flight/scenarios.toml and a distribution per
 uncertain parameter. Run i of a campaign with seed S draws each parameter NAME from its own
 stream, ``SeedSequence(S, spawn_key=(i, crc32(NAME)))``, so a run's draws depend on nothing
 but (S, i, NAME): any run re-flies alone, bit for bit, and adding a parameter to a campaign
 leaves the draws of the others unchanged (common random numbers across a study's points).
 The gust and sensor-noise seeds of a run come from two more such streams.
 
-This module is the pure part (file, draws, one flight, one batch); `hexagen.verify.runner`
-executes batches on Dask and `hexagen.verify.campaign_report` writes the report.
+This module is the pure part (file, draws, one flight, one batch); `hexagen.verify.campaign.runner`
+executes batches on Dask and `hexagen.verify.campaign.report` writes the report.
 """
 
 from __future__ import annotations
@@ -28,11 +28,11 @@ from scipy.special import ndtr, ndtri
 from hexagen import resource
 from hexagen.model.airframe import load_airframe, resolve_airframe
 from hexagen.model.vocabulary import SUBSYSTEM_NAMES
-from hexagen.verify import metrics as M
-from hexagen.verify import scenarios as S
 from hexagen.verify.build import CACHE
+from hexagen.verify.flight import metrics as M
+from hexagen.verify.flight import scenarios as S
 
-CAMPAIGNS = resource("verify", "campaigns")
+CAMPAIGNS = resource("verify", "campaign", "campaigns")
 """The campaign files shipped with hexagen (`hexagen campaign NAME` finds them by name)."""
 
 INF = math.inf
@@ -514,12 +514,12 @@ def loop_for(c: Campaign):
     if key in _LOOPS:  # the design, rendering and build happen once per process, not per flight
         return _LOOPS[key]
     if c.q_scale == 1.0:
-        from hexagen.verify.fly import closed_loop
+        from hexagen.verify.flight.fly import closed_loop
 
         _LOOPS[key] = closed_loop(str(c.airframe_file()))
     else:
         from hexagen.codegen.render import render, write_tree
-        from hexagen.verify.loop import ClosedLoop
+        from hexagen.verify.flight.loop import ClosedLoop
 
         af, design = scaled_design(load_airframe(c.airframe_file()), c.q_scale)
         files = render(design)

@@ -16,7 +16,7 @@ import numpy as np
 import pyarrow as pa
 from scipy.stats import binomtest
 
-from hexagen.verify.campaign import refly_command
+from hexagen.verify.campaign.montecarlo import refly_command
 
 PERCENTILES = (50, 90, 95, 99)
 WORST = 10

@@ -1,4 +1,4 @@
-"""Scenarios as data (verify/scenarios.toml): load, build the flight inputs, judge the metrics."""
+"""Scenarios as data (verify/flight/scenarios.toml): load, build the flight inputs, judge the metrics."""
 
 from __future__ import annotations
 
@@ -13,10 +13,10 @@ import numpy as np
 from hexagen import resource
 from hexagen.model.airframe import Airframe
 from hexagen.model.truth_plant import PARAM_NAMES, default_params
-from hexagen.verify.plant import PLANT_DT
-from hexagen.verify.wind import wind_series
+from hexagen.verify.flight.plant import PLANT_DT
+from hexagen.verify.flight.wind import wind_series
 
-SCENARIO_FILE = resource("verify", "scenarios.toml")
+SCENARIO_FILE = resource("verify", "flight", "scenarios.toml")
 _KEYS = {"airframe", "description", "trajectory", "radius", "angular_rate", "altitude", "duration",
          "settle_time", "feedforward", "initial_attitude_deg", "wind_mean", "wind_direction_deg",
          "turbulence_w20", "noise_std", "delay", "seed", "report_only", "plant", "absolute",

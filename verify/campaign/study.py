@@ -18,9 +18,9 @@ from hexagen.codegen.design import build_design
 from hexagen.codegen.riccati import spectral_radius
 from hexagen.model.airframe import load_airframe
 from hexagen.model.vocabulary import SUBSYSTEM_NAMES
-from hexagen.verify.campaign import Campaign, scaled_design
-from hexagen.verify.campaign_report import _plt, success_rate
-from hexagen.verify.runner import Job, execute, results, write_results
+from hexagen.verify.campaign.montecarlo import Campaign, scaled_design
+from hexagen.verify.campaign.report import _plt, success_rate
+from hexagen.verify.campaign.runner import Job, execute, results, write_results
 
 
 class StudyError(RuntimeError):

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hexagen.verify.loop import Trajectory
+from hexagen.verify.flight.loop import Trajectory
 
 DIVERGENCE_ERROR_M = 50.0
 DIVERGENCE_TILT_DEG = 90.0

@@ -12,10 +12,10 @@ import numpy as np
 from hexagen.codegen.design import build_design
 from hexagen.codegen.render import render, write_tree
 from hexagen.model.airframe import load_airframe
-from hexagen.verify import metrics as M
-from hexagen.verify import scenarios as S
 from hexagen.verify.build import CACHE
-from hexagen.verify.loop import ClosedLoop, Trajectory
+from hexagen.verify.flight import metrics as M
+from hexagen.verify.flight import scenarios as S
+from hexagen.verify.flight.loop import ClosedLoop, Trajectory
 
 
 def generated_for(airframe_path: str, generated: str | Path | None = None) -> Path:

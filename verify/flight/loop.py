@@ -13,9 +13,9 @@ from hexagen import resource
 from hexagen.model.airframe import Airframe
 from hexagen.model.truth_plant import PARAM_NAMES
 from hexagen.verify.build import CACHE, shared_library
-from hexagen.verify.plant import PLANT_DT, generate_plant_sources
+from hexagen.verify.flight.plant import PLANT_DT, generate_plant_sources
 
-DRIVER = resource("verify", "driver", "hexa_loop.c")
+DRIVER = resource("verify", "flight", "driver", "hexa_loop.c")
 PERIOD_TOL = 1e-9
 """s; the controller period must be a whole number of plant steps to this tolerance."""
 
