@@ -1,11 +1,26 @@
-"""The ``hexagen`` command (also ``python -m hexagen``)."""
+"""The ``hexagen`` command (also ``python -m hexagen``): every subcommand, in this one module.
+
+Each subcommand is a thin layer: it parses and checks its arguments, calls one library function
+(the one the tests call directly: `build_design`, `generate`, `run_scenario`, `all_results`,
+`execute`, `run_study`, `fly_run`, `install`, `sitl_campaign`, `analyse`, `target_figures`, the
+mutation gate's `main`), prints, and maps errors to exit codes (2: bad input, 3: a run failed).
+Sections: the design stage (design, generate), verification (verify, scenarios, fly, bench,
+px4, report, mutation) and campaigns (campaign, study, fly --campaign)."""
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import os
+import subprocess
 import sys
+from dataclasses import asdict
+from pathlib import Path
 
+import hexagen
 from hexagen import __version__
+from hexagen.model.airframe import AirframeError, load_airframe
 
 DESCRIPTION = """\
 hexagen turns a hexacopter airframe file into a robust discrete-time controller and mixer in
@@ -27,23 +42,421 @@ float32 C, and proves that C in closed loop against a compiled nonlinear truth p
 `hexagen COMMAND --help` explains each."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    from hexagen.codegen import cli as codegen_cli
-    from hexagen.verify import cli as verify_cli
+# == the design stage: design, generate
 
+AIRFRAME_HELP = "airframe TOML file, or the name of a shipped airframe (paper-sim, s550, typhoon-h480)"
+
+
+def _add_design_commands(sub: argparse._SubParsersAction) -> None:
+    d = sub.add_parser("design", help="print the offline robust design of an airframe",
+                       description="Linearise, discretise and split the airframe's model, solve the DARE and "
+                                   "Lyapunov equations per subsystem and print the design (or its JSON).")
+    d.add_argument("--airframe", required=True, help=AIRFRAME_HELP)
+    d.add_argument("--json", action="store_true", help="print the Design as JSON (the same as design.json)")
+    d.set_defaults(run=_design)
+    g = sub.add_parser("generate", help="render the C controller, mixer and PX4 files into a folder",
+                       description="Design and render the float32 C into OUT. OUT is replaced whole when it is "
+                                   "new, empty or was written by hexagen; a folder holding other files is refused.")
+    g.add_argument("--airframe", required=True, help=AIRFRAME_HELP)
+    g.add_argument("--out", required=True, help="output folder")
+    g.set_defaults(run=_generate)
+
+
+def _design(args) -> int:
+    from hexagen.codegen.design import build_design
+
+    try:
+        design = build_design(load_airframe(args.airframe))
+    except AirframeError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    if args.json:
+        sys.stdout.write(design.to_json())
+    else:
+        from hexagen.codegen.report import format_report
+
+        sys.stdout.write(format_report(design))
+    return 0
+
+
+def _generate(args) -> int:
+    from hexagen.codegen.design import build_design
+    from hexagen.codegen.render import OutputError, generate
+
+    try:
+        files = generate(build_design(load_airframe(args.airframe)), args.out)
+    except (AirframeError, OutputError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(f"hexagen: wrote {len(files)} files to {args.out}")
+    return 0
+
+
+# == verification: verify, scenarios, fly, bench, px4, report, mutation
+
+TESTS = Path(hexagen.__file__).resolve().parent / "tests"
+"""The test suite: present in a source checkout (editable install), not in a wheel."""
+
+
+def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
+    v = sub.add_parser("verify", help="every check of `make verify`",
+                       description="Run the tests marked `verify` (golden check of generated/, Python/C "
+                                   "equivalence, truth-plant checks), then fly every scenario. In an "
+                                   "installed wheel, which carries no tests, only the scenarios are flown.")
+    v.set_defaults(run=_verify)
+    sc = sub.add_parser("scenarios", help="fly every scenario, one table (non-zero exit on a failure)")
+    sc.add_argument("--generated", help="folder of generated C (default: a fresh generation)")
+    sc.add_argument("--markdown", action="store_true",
+                    help="print the summary table of the README (Markdown) instead of the full table")
+    sc.set_defaults(run=_scenarios_cmd)
+    f = sub.add_parser("fly", help="fly one scenario and print its metrics",
+                       description="Fly one scenario of the truth plant against the generated C.")
+    f.add_argument("--airframe", help="airframe file or shipped name (default: the scenario's)")
+    f.add_argument("--scenario", help="scenario name (see `hexagen scenarios`)")
+    f.add_argument("--campaign", help="instead of --scenario: a campaign file (or shipped name), with --run")
+    f.add_argument("--run", type=int, dest="run_index",
+                   help="the campaign run to re-fly alone (the same figures as its row)")
+    f.add_argument("--seed", type=int, help="the campaign's seed (default: the file's `seed`, else 0)")
+    f.add_argument("--generated", help="folder of generated C for this airframe (default: a fresh generation)")
+    f.add_argument("--plot", metavar="DIR", help="write figures like the paper's 4-11 (needs matplotlib)")
+    f.set_defaults(run=_fly)
+    b = sub.add_parser("bench", help="print timing, code size and stack figures, and campaign throughput")
+    b.add_argument("--flights", type=int, default=24,
+                   help="flights per core for the campaign throughput figures (default 24; 0 skips them)")
+    b.set_defaults(run=_bench)
+    p = sub.add_parser("px4", help="put the generated module into a PX4 tree; fly it in PX4's SIH",
+                       description="install: copy the generated library, module and log message into a "
+                                   "PX4-Autopilot tree (main 2026-03-02) and register them. sitl: install, "
+                                   "build px4_sitl_default, fly hexagen's module (on ground truth and on EKF2) "
+                                   "and PX4's stock controllers in SIH, print the figures.")
+    p.add_argument("action", choices=["install", "sitl", "analyse"])
+    p.add_argument("--tree", default=os.environ.get("HEXAGEN_PX4_DIR"),
+                   help="PX4-Autopilot tree (default: $HEXAGEN_PX4_DIR)")
+    p.add_argument("--airframe", default="s550", help="airframe file or shipped name (default: s550)")
+    p.add_argument("--generated", help="generated folder for that airframe (default: a fresh generation)")
+    p.add_argument("--laps", type=float, default=1.0, help="circle laps per flight (sitl)")
+    p.add_argument("--ulog", help="analyse: the ULog of an earlier `hexagen px4 sitl` flight")
+    p.add_argument("--record", metavar="JSON", help="write the figures to this file (sitl; the README's table)")
+    p.set_defaults(run=_px4)
+
+    _add_campaign_commands(sub)
+    rp = sub.add_parser("report", help="print the README's Cortex-M4F figures (size, instructions per step, CasADi)")
+    rp.set_defaults(run=_report)
+    m = sub.add_parser("mutation", help="the mutation gate: every seeded fault must be caught",
+                       description="Apply each fault of verify/mutations.toml to a temporary copy of the "
+                                   "project and run the tests meant to catch it; print a table; non-zero "
+                                   "exit if any fault survives.")
+    m.add_argument("--jobs", type=int, help="faults run in parallel (default: one per core)")
+    m.set_defaults(run=_mutation)
+
+
+def _scenarios(names=None, generated=None, markdown=False) -> int:
+    from hexagen.verify.flight.fly import all_results, format_table, markdown_table
+
+    results = all_results(names, generated)
+    print(markdown_table(results) if markdown else format_table(results))
+    failed = [f"{r.scenario.name} ({r.airframe})" for r in results if not r.passed]
+    if not markdown:
+        tail = f": {', '.join(failed)}" if failed else ""
+        print(f"{len(results) - len(failed)} passed, {len(failed)} failed{tail}")
+    return 1 if failed else 0
+
+
+def _scenarios_cmd(args) -> int:
+    return _scenarios(generated=args.generated, markdown=args.markdown)
+
+
+def _verify(args) -> int:
+    rc = 0
+    if TESTS.is_dir():
+        print("== tests marked `verify`: golden check, Python/C equivalence, truth plant", flush=True)
+        r = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", "-m", "verify",
+                            str(TESTS)], cwd=TESTS.parent)
+        rc |= int(r.returncode != 0)
+    else:
+        print("== the test suite ships with the source, not the wheel: flying the scenarios only", flush=True)
+    print("== scenarios", flush=True)
+    rc |= _scenarios()
+    print("hexagen verify: " + ("FAILED" if rc else "all checks passed"))
+    return rc
+
+
+def _fly(args) -> int:
+    from hexagen.model.airframe import AirframeError
+    from hexagen.verify.flight.fly import format_table, run_scenario
+    from hexagen.verify.flight.scenarios import load_scenarios
+
+    if args.campaign:
+        return refly(args)
+    known = load_scenarios()
+    if args.scenario is None:
+        print("error: give --scenario NAME, or --campaign FILE --run I", file=sys.stderr)
+        return 2
+    if args.scenario not in known:
+        print(f"error: unknown scenario {args.scenario!r}; known: {', '.join(known)}", file=sys.stderr)
+        return 2
+    try:
+        flight = run_scenario(args.scenario, airframe=args.airframe, generated=args.generated)
+    except (AirframeError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(format_table([flight]))
+    if args.plot:
+        from hexagen.verify.flight.plots import plot_flight
+
+        for path in plot_flight(flight.flights[0], args.plot):
+            print(f"wrote {path}")
+    return 0 if flight.passed else 1
+
+
+def _bench(args) -> int:
+    from hexagen.verify.target.bench import main as bench
+
+    return bench(args.flights)
+
+
+def _px4(args) -> int:
+    from hexagen.model.airframe import AirframeError, load_airframe
+    from hexagen.verify.flight.fly import generated_for
+    from hexagen.verify.px4.sitl import SEGMENTS, PX4Error, analyse, format_results, install, judge, sitl_campaign
+
+    if args.action == "analyse" and not args.ulog:
+        print("error: --ulog: analyse needs the ULog of a `hexagen px4 sitl` flight", file=sys.stderr)
+        return 2
+    if not args.tree and args.action != "analyse":
+        print("error: --tree: name a PX4-Autopilot tree (or set HEXAGEN_PX4_DIR)", file=sys.stderr)
+        return 2
+    try:
+        af = load_airframe(args.airframe)
+        gen = generated_for(args.airframe, args.generated)
+        if args.action == "install":
+            for path in install(gen, Path(args.tree)):
+                print(f"installed {path}")
+            print("now build: make px4_sitl_default (or your board), with CONFIG_MODULES_HEXA_ROBUST_CONTROL=y")
+            return 0
+        if args.action == "analyse":
+            design = json.loads((gen / "design.json").read_text())
+            results = analyse(Path(args.ulog), SEGMENTS, design["px4_torque_scale"], design["px4_thrust_scale"])
+        else:
+            results = sitl_campaign(Path(args.tree), gen, af, laps=args.laps,
+                                    build_log=Path(args.tree) / "build" / "hexagen-px4-build.log")
+    except (AirframeError, ValueError, PX4Error) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    print(format_results(results))
+    if args.record:
+        Path(args.record).write_text(json.dumps([asdict(r) | {"ulog": Path(r.ulog).name} for r in results],
+                                                indent=2) + "\n")
+    failures = judge(results)
+    for f in failures:
+        print(f"FAIL: {f}")
+    return 1 if failures else 0
+
+
+def _mutation(args) -> int:
+    from hexagen.verify.mutation import main as mutation
+
+    return mutation(args.jobs)
+
+
+def _report(args) -> int:
+    from hexagen.verify.target.report import main as report
+
+    return report()
+
+
+# == campaigns: campaign, study, fly --campaign
+
+EXIT_BAD_INPUT = 2
+EXIT_RUN_FAILED = 3
+
+
+def _cluster_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--seed", type=int, help="campaign seed (default: the file's `seed`, else 0)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="an existing Dask scheduler (default: a local cluster, one worker process per core)")
+    p.add_argument("--workers", type=int, help="worker processes of the local cluster (default: one per core); "
+                                               "0 flies in this process without Dask")
+    p.add_argument("--batch", type=int, help="flights per Dask task (default: the file's `batch`)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _add_campaign_commands(sub: argparse._SubParsersAction) -> None:
+    c = sub.add_parser("campaign", help="fly a Monte-Carlo campaign on Dask and write its table and report",
+                       description="Fly RUNS flights of a campaign file (a TOML naming a base scenario and a "
+                                   "distribution per uncertain parameter; shipped: circle-gusts, circle-wind, "
+                                   "gamma-study), "
+                                   "in batches on a Dask cluster. Each finished batch is written to OUT/parts; "
+                                   "rerunning the same command resumes. Writes OUT/results.parquet (one row per "
+                                   "flight) and OUT/report.md with its figures.")
+    c.add_argument("file", help="campaign TOML file, or the name of a shipped campaign")
+    c.add_argument("--runs", type=int, required=True, help="number of flights")
+    c.add_argument("--out", help="output folder (default: campaign-NAME-seedS)")
+    _cluster_args(c)
+    c.set_defaults(run=_campaign)
+    s = sub.add_parser("study", help="sweep gamma per subsystem (and/or a Q scale): a small campaign per point",
+                       description="Each point of the sweep is the campaign FILE with the swept value fixed; "
+                                   "every point flies the same runs. Reports tracking RMS, tilt, saturation, "
+                                   "spectral radius and the control effort's noise against gamma, the design's "
+                                   "gamma marked.")
+    s.add_argument("file", help="campaign TOML file, or the name of a shipped campaign")
+    s.add_argument("--gamma", default="z", help="comma-separated subsystems to sweep, of z, psi, theta, phi "
+                                                "(default: z; 'none' for none)")
+    s.add_argument("--points", type=int, default=8, help="gamma values per subsystem over [0, gamma_max)")
+    s.add_argument("--q-scale", help="comma-separated factors on every subsystem's Q (R fixed; gamma kept at the "
+                                     "same fraction of the new gamma_max), e.g. 0.25,1,4")
+    s.add_argument("--runs", type=int, default=10, help="flights per point")
+    s.add_argument("--out", help="output folder (default: study-NAME-seedS)")
+    _cluster_args(s)
+    s.set_defaults(run=_study)
+
+
+def _load(args):
+    from hexagen.verify.campaign.montecarlo import CampaignError, load_campaign
+
+    try:
+        c = load_campaign(getattr(args, "file", None) or args.campaign)
+    except CampaignError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return None
+    over = {}
+    if getattr(args, "seed", None) is not None:
+        if args.seed < 0:
+            print("error: --seed: must be >= 0", file=sys.stderr)
+            return None
+        over["seed"] = args.seed
+    if getattr(args, "batch", None) is not None:
+        if args.batch < 1:
+            print("error: --batch: must be >= 1", file=sys.stderr)
+            return None
+        over["batch"] = args.batch
+    return dataclasses.replace(c, **over) if over else c
+
+
+def _client(args):
+    from hexagen.verify.campaign.runner import dask_client
+
+    if args.workers == 0 and not args.scheduler:
+        from contextlib import nullcontext
+
+        return nullcontext(None)
+    return dask_client(args.scheduler, args.workers)
+
+
+def _campaign(args) -> int:
+    from hexagen.verify.campaign.report import write_report
+    from hexagen.verify.campaign.runner import Job, RunnerError, execute, prepare, write_results
+
+    c = _load(args)
+    if c is None:
+        return EXIT_BAD_INPUT
+    if args.runs < 1:
+        print("error: --runs: must be >= 1", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.workers is not None and args.workers < 0:
+        print("error: --workers: must be >= 0", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = Path(args.out or f"campaign-{c.name}-seed{c.seed}")
+    job = Job(c, args.runs, out)
+    try:
+        if prepare(job):  # batches left to fly: start (or reach) the cluster
+            with _client(args) as client:
+                stats = execute([job], client, progress=not args.no_progress)
+        else:
+            stats = {"flown": 0, "seconds": 0.0}
+        path = write_results(job)
+    except RunnerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    rate = f", {stats['flown'] / stats['seconds']:.1f} flights/s" if stats["flown"] else ""
+    print(f"hexagen campaign: {stats['flown']} flights flown in {stats['seconds']:.1f} s{rate}, "
+          f"{args.runs - stats['flown']} resumed from {out / 'parts'}")
+    import pyarrow.parquet as pq
+
+    report = write_report(job, pq.read_table(path))
+    print(f"wrote {path} and {report}")
+    return 0
+
+
+def _study(args) -> int:
+    from hexagen.model.vocabulary import SUBSYSTEM_NAMES
+    from hexagen.verify.campaign.runner import RunnerError
+    from hexagen.verify.campaign.study import StudyError, run_study
+
+    c = _load(args)
+    if c is None:
+        return EXIT_BAD_INPUT
+    subs = [] if args.gamma in ("none", "") else args.gamma.split(",")
+    for s in subs:
+        if s not in SUBSYSTEM_NAMES:
+            print(f"error: --gamma: unknown subsystem {s!r} (known: {', '.join(SUBSYSTEM_NAMES)})", file=sys.stderr)
+            return EXIT_BAD_INPUT
+    try:
+        qs = [float(q) for q in args.q_scale.split(",")] if args.q_scale else []
+    except ValueError:
+        print(f"error: --q-scale: must be comma-separated numbers, got {args.q_scale!r}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if any(not q > 0 for q in qs):
+        print("error: --q-scale: every factor must be > 0", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if not subs and not qs:
+        print("error: nothing to sweep: give --gamma and/or --q-scale", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.points < 2 or args.runs < 1:
+        print("error: --points must be >= 2 and --runs >= 1", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    out = Path(args.out or f"study-{c.name}-seed{c.seed}")
+    try:
+        with _client(args) as client:
+            report = run_study(c, subs, args.points, qs, args.runs, out, client, progress=not args.no_progress)
+    except (RunnerError, StudyError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_RUN_FAILED
+    print(report.read_text())
+    print(f"wrote {report}")
+    return 0
+
+
+def refly(args) -> int:
+    """``hexagen fly --campaign F --run I [--seed S]``: one run of a campaign, alone."""
+    from hexagen.verify.campaign.montecarlo import columns, fly_run, refly_command
+
+    c = _load(args)
+    if c is None:
+        return EXIT_BAD_INPUT
+    if args.run_index is None or args.run_index < 0:
+        print("error: --run: give the run index (>= 0) to re-fly", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    row, traj = fly_run(c, args.run_index)
+    print(f"{refly_command(c, args.run_index)}")
+    width = max(len(k) for k in row)
+    for k in columns(c):
+        v = row[k]
+        print(f"  {k:<{width}} {v!r}" if isinstance(v, float) else f"  {k:<{width}} {v}")
+    if args.plot:
+        from types import SimpleNamespace
+
+        from hexagen.verify.flight.plots import plot_flight
+
+        flight = SimpleNamespace(trajectory=traj, scenario=SimpleNamespace(name=f"{c.name}-run{args.run_index}"))
+        for path in plot_flight(flight, args.plot):
+            print(f"wrote {path}")
+    return 0 if row["success"] else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="hexagen", description=DESCRIPTION,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--version", action="version", version=f"hexagen {__version__}")
     sub = ap.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    codegen_cli.add_commands(sub)
-    verify_cli.add_commands(sub)
+    _add_design_commands(sub)
+    _add_verify_commands(sub)
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     return args.run(args)
-
 
 if __name__ == "__main__":
     sys.exit(main())

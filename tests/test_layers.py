@@ -13,7 +13,7 @@ import pytest
 from conftest import ROOT
 
 PARTS = ("model", "codegen", "verify.oracle", "verify.flight", "verify.campaign", "verify.target",
-         "verify.px4", "verify.build", "verify.mutation", "verify.cli", "verify.campaign_cli", "cli")
+         "verify.px4", "verify.build", "verify.mutation", "cli")
 
 ALLOWED = {
     "model": set(),
@@ -25,8 +25,7 @@ ALLOWED = {
     "verify.campaign": {"model", "codegen", "verify.build", "verify.flight"},
     "verify.target": {"model", "codegen", "verify.build", "verify.oracle", "verify.flight", "verify.campaign"},
     "verify.px4": {"model", "codegen", "verify.build", "verify.flight"},
-    # the command line sits on top of everything
-    "verify.cli": set(PARTS), "verify.campaign_cli": set(PARTS), "cli": set(PARTS),
+    "cli": set(PARTS),  # the command line (__main__.py, every subcommand) sits on top of everything
 }
 """What each part may import of hexagen (besides itself and the package root's `resource` and
 `__version__`)."""
@@ -90,6 +89,13 @@ def violations():
 
 def test_import_directions():
     assert violations() == []
+
+
+def test_one_command_line_module():
+    """Every subcommand lives in __main__.py: no other module builds an argument parser."""
+    others = [str(p.relative_to(ROOT)) for _, p in source_modules()
+              if p.name != "__main__.py" and "add_parser(" in p.read_text(encoding="utf-8")]
+    assert others == []
 
 
 def test_verify_top_level_is_small():
