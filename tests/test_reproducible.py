@@ -149,3 +149,49 @@ def test_schur_test_is_exact():
     assert exact.is_schur(C, np.zeros((2, 1)), np.zeros((1, 2)))
     poly = exact.charpoly([[exact.Fraction(2), exact.Fraction(1)], [exact.Fraction(0), exact.Fraction(3)]])
     assert poly == [6, -5, 1]  # (z - 2)(z - 3)
+
+
+KERNEL_FREE = ("codegen/design.py", "codegen/discretise.py", "codegen/px4.py", "verify/flight/wind.py",
+               "verify/flight/metrics.py")
+"""Modules whose results are committed (design.json) or flown into README figures (the gusts,
+the step metrics): none may call BLAS or LAPACK, whose last digits follow the kernel. LAPACK
+goes only through `exact` (extended precision) or the float64 diagnostics of riccati.py."""
+
+
+@pytest.mark.parametrize("path", KERNEL_FREE)
+def test_no_blas_in_what_is_published(path):
+    import ast
+
+    from conftest import ROOT
+
+    tree = ast.parse((ROOT / path).read_text(encoding="utf-8"))
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.BinOp) and isinstance(node.op, ast.MatMult):
+            found.append(f"line {node.lineno}: @")
+        elif (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Attribute)
+              and node.value.attr == "linalg" and node.attr != "LinAlgError"):
+            found.append(f"line {node.lineno}: linalg.{node.attr}")
+        elif (isinstance(node, ast.Attribute) and node.attr in ("dot", "matmul", "inner", "tensordot")
+              and not (isinstance(node.value, ast.Name) and node.value.id == "exact")):
+            found.append(f"line {node.lineno}: .{node.attr}")
+        elif isinstance(node, ast.ImportFrom) and node.module in ("scipy.linalg", "numpy.linalg"):
+            found.append(f"line {node.lineno}: from {node.module}")
+    assert found == [], f"{path}: {found}"
+
+
+def test_gusts_do_not_follow_the_kernel(monkeypatch):
+    """The gusts' filter matrices are exact (rounded once): scipy's own expm and Lyapunov solver
+    agree to round-off, and the series does not move when those LAPACK routines are moved."""
+    from hexagen.verify.flight import wind
+
+    A, B, _ = wind.forming_filter(wind.dryden_low_altitude(3.0, 6.0)[1], 5.9)
+    Ad, _ = wind.sampled_filter(A, B, 1e-3)
+    np.testing.assert_allclose(Ad, scipy.linalg.expm(A * 1e-3), rtol=1e-14)
+    P = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T * wind.NOISE_PSD)
+    ref = np.linalg.cholesky(P)  # its off-diagonal is round-off (1e-16) of an exact 0
+    np.testing.assert_allclose(wind.stationary_cholesky(A, B), ref, rtol=1e-12, atol=1e-14 * np.abs(ref).max())
+    before = wind.wind_series(5000, 1e-3, 5.9, 30.0, 6.0, 3.0, seed=2)
+    monkeypatch.setattr(scipy.linalg, "expm", lambda M: None)
+    monkeypatch.setattr(np.linalg, "cholesky", lambda M: None)
+    np.testing.assert_array_equal(wind.wind_series(5000, 1e-3, 5.9, 30.0, 6.0, 3.0, seed=2), before)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -45,11 +46,13 @@ def step_response(traj: Trajectory, step, step_time: float) -> tuple[float, floa
     """(overshoot m, recovery time s) of a position step: the error projected on the step
     direction, after the step."""
     step = np.asarray(step, dtype=float)
-    size = float(np.linalg.norm(step))
+    size = math.sqrt(math.fsum(float(x) * float(x) for x in step))
     if size == 0:
         return 0.0, 0.0
     after = traj.t >= step_time
-    err = (traj.s[:-1, 0:3] - traj.ref[:, 0:3])[after] @ (step / size)
+    d = (traj.s[:-1, 0:3] - traj.ref[:, 0:3])[after]
+    u = step / size  # the projection as elementwise products in a fixed order: no BLAS kernel in a figure
+    err = d[:, 0] * u[0] + d[:, 1] * u[1] + d[:, 2] * u[2]
     overshoot = max(float(np.max(err)), 0.0)
     outside = np.nonzero(np.abs(err) > RECOVERY_BAND * size)[0]
     t_after = traj.t[after]

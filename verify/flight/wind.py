@@ -18,8 +18,9 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import expm, solve_continuous_lyapunov
-from scipy.signal import lfilter, ss2tf
+from scipy.signal import lfilter
+
+from hexagen.codegen import exact
 
 FT = 0.3048
 
@@ -60,17 +61,64 @@ NOISE_PSD = math.pi
 
 
 def sampled_filter(A, B, dt: float):
-    """(Ad, chol(Qd)) of the exactly sampled filter driven by white noise of PSD NOISE_PSD."""
+    """(Ad, chol(Qd)) of the exactly sampled filter driven by white noise of PSD NOISE_PSD.
+
+    Computed in extended precision and rounded once (`hexagen.codegen.exact`), like the design:
+    the gusts, and every figure flown in them, are the same on any CPU and BLAS kernel."""
     n = A.shape[0]
-    M = np.zeros((2 * n, 2 * n))
-    M[:n, :n] = -A
-    M[:n, n:] = B @ B.T * NOISE_PSD
-    M[n:, n:] = A.T
-    E = expm(M * dt)
+    mp = exact.mp
+    Am, Bm = exact.to_mp(A), exact.to_mp(B)
+    M = mp.zeros(2 * n, 2 * n)
+    for i in range(n):
+        for j in range(n):
+            M[i, j] = -Am[i, j] * dt
+            M[n + i, n + j] = Am[j, i] * dt
+    G = Bm * Bm.T * NOISE_PSD
+    for i in range(n):
+        for j in range(n):
+            M[i, n + j] = G[i, j] * dt
+    E = mp.expm(M)
     Ad = E[n:, n:].T
-    Qd = Ad @ E[:n, n:]
+    Qd = Ad * E[:n, n:]
     Qd = (Qd + Qd.T) / 2
-    return Ad, np.linalg.cholesky(Qd + 1e-300 * np.eye(n))
+    return exact.to_np(Ad), exact.to_np(mp.cholesky(Qd))
+
+
+def stationary_cholesky(A, B):
+    """chol(P) of the filter's stationary covariance, A P + P Aᵀ + B Bᵀ NOISE_PSD = 0, solved as
+    one linear system in extended precision: (I ⊗ A + A ⊗ I) vec P = -vec(B Bᵀ NOISE_PSD)."""
+    n = A.shape[0]
+    mp = exact.mp
+    Am, Bm = exact.to_mp(A), exact.to_mp(B)
+    G = Bm * Bm.T * NOISE_PSD
+    K = mp.zeros(n * n, n * n)
+    for i in range(n):
+        for j in range(n):
+            for k in range(n):  # vec(A P)[i + n j] = Σ_k A[i, k] P[k, j]; vec(P Aᵀ)[i + n j] = Σ_k P[i, k] A[j, k]
+                K[i + n * j, k + n * j] += Am[i, k]
+                K[i + n * j, i + n * k] += Am[j, k]
+    p = mp.lu_solve(K, mp.matrix([-G[i % n, i // n] for i in range(n * n)]))
+    P = mp.matrix(n, n)
+    for i in range(n * n):
+        P[i % n, i // n] = p[i]
+    return exact.to_np(mp.cholesky((P + P.T) / 2))
+
+
+def _transfer(Ad: np.ndarray, C: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray]:
+    """(num, den) of C (zI - Ad)⁻¹ e_i, coefficients from the highest power, in exact rational
+    arithmetic (Faddeev-LeVerrier: adj(zI - Ad) = Σₖ Mₖ z^(m-k), M₁ = I, Mₖ₊₁ = Ad Mₖ + cₘ₋ₖ I),
+    then rounded: the same as scipy's ss2tf to round-off, without its eigenvalues."""
+    m = Ad.shape[0]
+    F = [[exact.Fraction(float(x)) for x in row] for row in Ad]
+    c = exact.charpoly(F)  # from z⁰ up to the leading 1
+    Cf = [exact.Fraction(float(x)) for x in np.ravel(C)]
+    Mk = [[exact.Fraction(int(r == q)) for q in range(m)] for r in range(m)]
+    num = [0.0]  # the z^m coefficient (no direct feedthrough)
+    for k in range(1, m + 1):
+        num.append(float(sum((Cf[r] * Mk[r][i] for r in range(m)), exact.Fraction(0))))
+        Mk = [[sum((F[r][t] * Mk[t][q] for t in range(m)), exact.Fraction(0)) + (c[m - k] if r == q else 0)
+               for q in range(m)] for r in range(m)]
+    return np.array(num), np.array([float(x) for x in reversed(c)])
 
 
 def _filter_output(Ad: np.ndarray, C: np.ndarray, x0: np.ndarray, xi: np.ndarray) -> np.ndarray:
@@ -82,9 +130,18 @@ def _filter_output(Ad: np.ndarray, C: np.ndarray, x0: np.ndarray, xi: np.ndarray
     drive = np.vstack([x0, xi])
     y = np.zeros(drive.shape[0])
     for i in range(m):
-        num, den = ss2tf(Ad, np.eye(m)[:, [i]], C, np.zeros((1, 1)))
-        y += lfilter(num[0], den, drive[:, i])
+        num, den = _transfer(Ad, C, i)
+        y += lfilter(num, den, drive[:, i])
     return y[1:]
+
+
+def _times(L: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """Rows z @ Lᵀ as elementwise products summed in a fixed order (numpy's elementwise ops are
+    correctly rounded everywhere; a BLAS product is not the same on every kernel)."""
+    out = z[:, 0:1] * L[:, 0]
+    for k in range(1, L.shape[1]):
+        out = out + z[:, k:k + 1] * L[:, k]
+    return out
 
 
 def wind_series(n: int, dt: float, mean_speed: float, direction_deg: float, w20: float,
@@ -104,8 +161,7 @@ def wind_series(n: int, dt: float, mean_speed: float, direction_deg: float, w20:
         A, B, C = forming_filter(axis, V)
         Ad, L = sampled_filter(A, B, dt)
         # start in the stationary distribution
-        P = solve_continuous_lyapunov(A, -B @ B.T * NOISE_PSD)
-        x = np.linalg.cholesky(P) @ rng.standard_normal(A.shape[0])
-        xi = rng.standard_normal((n, A.shape[0])) @ L.T
+        x = _times(stationary_cholesky(A, B), rng.standard_normal(A.shape[0])[None, :])[0]
+        xi = _times(L, rng.standard_normal((n, A.shape[0])))
         gust[:, j] = _filter_output(Ad, C, x, xi)
     return out + gust[:, :1] * along + gust[:, 1:2] * across + gust[:, 2:3] * np.array([0, 0, 1.0])
