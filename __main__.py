@@ -196,7 +196,8 @@ def _fly(args) -> int:
         print(f"error: unknown scenario {args.scenario!r}; known: {', '.join(known)}", file=sys.stderr)
         return 2
     try:
-        flight = run_scenario(args.scenario, airframe=args.airframe, generated=args.generated)
+        af = load_airframe(args.airframe) if args.airframe else None  # read once, passed on as a value
+        flight = run_scenario(args.scenario, airframe=af, generated=args.generated)
     except (AirframeError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -216,7 +217,6 @@ def _bench(args) -> int:
 
 
 def _px4(args) -> int:
-    from hexagen.model.airframe import AirframeError, load_airframe
     from hexagen.verify.flight.fly import generated_for
     from hexagen.verify.px4.sitl import SEGMENTS, PX4Error, analyse, format_results, install, judge, sitl_campaign
 
@@ -227,8 +227,8 @@ def _px4(args) -> int:
         print("error: --tree: name a PX4-Autopilot tree (or set HEXAGEN_PX4_DIR)", file=sys.stderr)
         return 2
     try:
-        af = load_airframe(args.airframe)
-        gen = generated_for(args.airframe, args.generated)
+        af = load_airframe(args.airframe)  # read once, passed on as a value
+        gen = generated_for(af, args.generated)
         if args.action == "install":
             for path in install(gen, Path(args.tree)):
                 print(f"installed {path}")

@@ -92,6 +92,11 @@ class Airframe:
     def omega_max(self) -> float:
         return math.sqrt(self.thrust_max / self.thrust_coefficient)
 
+    @property
+    def stem(self) -> str:
+        """The file's name without its suffix: how scenarios, tables and campaigns name it."""
+        return Path(self.path).stem
+
 
 _SCHEMA: dict[str, dict[str, str]] = {
     "airframe": {"name": "str", "description": "str"},
@@ -210,9 +215,9 @@ def resolve_airframe(spec: str | Path) -> Path:
     return shipped.get(str(spec), path)
 
 
-def _read_toml(path: Path) -> tuple[dict, bytes]:
+def _read_bytes(path: Path) -> bytes:
     try:
-        raw = path.read_bytes()
+        return path.read_bytes()
     except FileNotFoundError:
         names = ", ".join(shipped_airframes())
         raise AirframeError(path, "(file)", f"no such file (or shipped airframe: {names})") from None
@@ -220,8 +225,11 @@ def _read_toml(path: Path) -> tuple[dict, bytes]:
         raise AirframeError(path, "(file)", "is a folder, not an airframe file") from None
     except OSError as exc:
         raise AirframeError(path, "(file)", f"cannot be read ({exc.strerror})") from None
+
+
+def _parse_toml(path: str | Path, raw: bytes) -> dict:
     try:
-        return tomllib.loads(raw.decode("utf-8")), raw
+        return tomllib.loads(raw.decode("utf-8"))
     except UnicodeDecodeError:
         raise AirframeError(path, "(file)", "must be UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
@@ -331,7 +339,14 @@ def load_airframe(path: str | Path) -> Airframe:
     stages, which raise `AirframeError` naming the same file and field.
     """
     path = resolve_airframe(path)
-    data, raw = _read_toml(path)
+    return parse_airframe(_read_bytes(path), path)
+
+
+def parse_airframe(raw: bytes, path: str | Path) -> Airframe:
+    """Validate an airframe file's bytes (`path` names it in errors and in the value): what
+    `load_airframe` does after reading, for an airframe that travels as bytes (a campaign's
+    workers)."""
+    data = _parse_toml(path, raw)
     ck = _Checker(str(path))
     ck.table(data, "", set(_SCHEMA) | {"rotor"})
     sec = {}

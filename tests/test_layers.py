@@ -119,3 +119,28 @@ def test_the_checker_sees_each_form(tmp_path, line, part):
     f = tmp_path / "m.py"
     f.write_text(f"def g():\n    {line}\n")
     assert [part_of(m) for m, _ in hexagen_imports(f)] == [part]
+
+
+LOADERS = {("model/airframe.py", "load_airframe"), ("model/airframe.py", "resolve_airframe"),
+           ("model/airframe.py", "parse_airframe"), ("verify/flight/scenarios.py", "airframe")}
+"""The only functions below the command line that take an airframe's file or name: the loader
+itself, and the scenarios' loader of the shipped airframes they name (once per process)."""
+
+
+def test_airframes_travel_as_values():
+    """Below the CLI an airframe is read once and passed on as an `Airframe` (path and sha256
+    inside): no other function takes a parameter that names an airframe by a string or path."""
+    bad = []
+    for _, path in source_modules():
+        rel = path.relative_to(ROOT).as_posix()
+        if rel == "__main__.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            if not isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) or (rel, node.name) in LOADERS:
+                continue
+            for a in node.args.args + node.args.kwonlyargs:
+                named = "airframe" in a.arg or a.arg in ("af", "af_path")
+                ann = ast.unparse(a.annotation) if a.annotation else ""
+                if named and (a.arg.endswith(("_path", "_file")) or any(t in ann for t in ("str", "Path"))):
+                    bad.append(f"{rel}:{node.lineno}: {node.name}({a.arg}: {ann or '?'})")
+    assert bad == []

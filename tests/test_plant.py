@@ -21,7 +21,7 @@ P = {n: i for i, n in enumerate(PARAM_NAMES)}
 @pytest.fixture(scope="module", params=["s550", "typhoon-h480"])
 def plant(request, airframes):
     af = airframes[request.param]
-    return af, closed_loop(f"model/airframes/{request.param}.toml")
+    return af, closed_loop(af)
 
 
 def random_point(rng, p0):

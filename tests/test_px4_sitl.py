@@ -25,7 +25,8 @@ def test_module_flies_in_px4_sih(tmp_path):
     from hexagen.verify.px4.sitl import format_results, judge, sitl_campaign
 
     # the airframe the README says to fly (the paper's law, s550, is recorded beside it)
-    results = sitl_campaign(Path(PX4_DIR), generated_for("s550-integral"), load_airframe("s550-integral"),
+    af = load_airframe("s550-integral")
+    results = sitl_campaign(Path(PX4_DIR), generated_for(af), af,
                             build_log=tmp_path / "build.log")
     print("\n" + format_results(results))
     assert not judge(results)

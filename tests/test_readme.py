@@ -45,7 +45,7 @@ def test_readme_target_figures_are_what_hexagen_report_prints():
     the README's sentence must be `hexagen report`'s."""
     require_tool("arm-none-eabi-gcc", "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi")
     require_tool("qemu-system-arm", "apt-get install qemu-system-arm")
-    from hexagen.verify.flight.fly import generated_for
+    from hexagen.model.airframe import load_airframe
     from hexagen.verify.target.report import TARGET_BEGIN, target_figures
 
-    assert _block(TARGET_BEGIN) == target_figures(generated_for("s550"))
+    assert _block(TARGET_BEGIN) == target_figures(load_airframe("s550"))

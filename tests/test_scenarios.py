@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from conftest import ROOT, require_module
+from hexagen.model.airframe import load_airframe
 from hexagen.verify.flight.fly import all_results, fly, markdown_table
 from hexagen.verify.flight.scenarios import load_scenarios
 
@@ -24,7 +25,7 @@ CASES = [(n, a) for n, sc in SCENARIOS.items() for a in sc.airframes()]
 @pytest.fixture(scope="module")
 def results():
     """Every scenario on every airframe it names: what `hexagen scenarios` flies."""
-    return {(r.scenario.name, r.airframe): r for r in all_results()}
+    return {(r.scenario.name, r.airframe.stem): r for r in all_results()}
 
 
 @pytest.fixture(scope="module")
@@ -70,7 +71,8 @@ def test_contract_scenarios_as_the_issue_asks():
                  "flight-circle"):
         assert "s550-integral" in SCENARIOS[name].airframes(), name
     assert SCENARIOS["windup"].thresholds["overshoot_ratio"] == 0.5 and wu.airframe == "s550-integral"
-    th = {n: SCENARIOS[n].thresholds_for("s550-integral") for n in SCENARIOS}
+    integral = load_airframe("s550-integral")
+    th = {n: SCENARIOS[n].thresholds_for(integral) for n in SCENARIOS}
     assert th["wind-steady"]["rms_xy"] <= 0.05
     assert th["mass-plus-20"]["offset_z"] <= 0.002 and th["mass-minus-20"]["offset_z"] <= 0.002
     assert th["flight-circle"]["no_worse_than"] == "s550"
@@ -123,7 +125,7 @@ def test_generated_c_is_what_flies(flights):
     """The s550 scenarios fly a fresh generation that is byte for byte the committed generated/."""
     from hexagen.verify.flight.fly import generated_for
 
-    folder = generated_for("s550")
+    folder = generated_for(load_airframe("s550"))
     for p in (ROOT / "generated").rglob("*"):
         if p.is_file():
             assert (folder / p.relative_to(ROOT / "generated")).read_bytes() == p.read_bytes(), p.name
@@ -206,7 +208,7 @@ def test_permuted_wiring_flies_exactly_as_the_s550(flights):
     driver maps channels back to rotors through the airframe, so the flight must be the s550's
     to the last bit of the state (a mixer writing rotor order would scramble the motors)."""
     ref = get(flights, "tangent-circle").trajectory
-    perm = fly("tangent-circle", airframe="tests/airframes/s550-permuted.toml").trajectory
+    perm = fly("tangent-circle", airframe=load_airframe("tests/airframes/s550-permuted.toml")).trajectory
     np.testing.assert_array_equal(perm.s, ref.s)
 
 
@@ -223,15 +225,15 @@ def test_gyroscopic_compensation_matters():
     sc = dataclasses.replace(base, name="gyroscopic", heading="sweep", yaw_amplitude=0.3, yaw_frequency=0.5,
                              plant={"Jp": 3.0e-3}, absolute=["Jp"],
                              thresholds={**base.thresholds, "rms_yaw_deg": 0.5})
-    comp = fly(sc, airframe="tests/airframes/s550-heavy-rotors.toml")
+    heavy = load_airframe("tests/airframes/s550-heavy-rotors.toml")
+    comp = fly(sc, airframe=heavy)
     assert comp.passed, comp.failures
-    from hexagen.model.airframe import load_airframe
     from hexagen.model.allocation import rotor_momentum_signs
 
-    sigma = rotor_momentum_signs(load_airframe("tests/airframes/s550-heavy-rotors.toml"))
+    sigma = rotor_momentum_signs(heavy)
     Omega = comp.trajectory.rotor_speed @ sigma
     assert np.max(np.abs(Omega)) > 50  # rad/s: the gyroscopic terms are exercised
-    plain = fly(sc, airframe="tests/airframes/s550-heavy-rotors-uncompensated.toml")
+    plain = fly(sc, airframe=load_airframe("tests/airframes/s550-heavy-rotors-uncompensated.toml"))
     assert plain.metrics.diverged or plain.metrics.rms_xy > 10 * comp.metrics.rms_xy
 
 

@@ -83,5 +83,6 @@ def test_readme_study_table_is_current(tmp_path):
 
 def test_airframe_of_the_study_is_the_paper_flight_tuning():
     c = load_campaign("gamma-study")
-    af = load_airframe(c.airframe_file())
+    af = c.airframe
+    assert af.stem == "s550" and af.sha256 == load_airframe("s550").sha256
     assert af.tunings["z"].gamma == 38.9  # the paper's flight tuning, the γ the README discusses

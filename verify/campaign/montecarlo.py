@@ -16,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import math
-import os
 import tomllib
 import zlib
 from dataclasses import dataclass, field
@@ -26,7 +25,7 @@ import numpy as np
 from scipy.special import ndtr, ndtri
 
 from hexagen import resource
-from hexagen.model.airframe import load_airframe, resolve_airframe
+from hexagen.model.airframe import Airframe, load_airframe, resolve_airframe
 from hexagen.model.vocabulary import SUBSYSTEM_NAMES
 from hexagen.verify.build import CACHE
 from hexagen.verify.flight import metrics as M
@@ -160,8 +159,8 @@ class Campaign:
     description: str
     sha256: str  # of the campaign file's bytes
     scenario: S.Scenario  # the base scenario with the file's duration/settle overrides
-    airframe_name: str  # file name of the airframe
-    airframe_text: bytes  # the airframe file itself, so remote workers need no shared folder
+    airframe: Airframe  # read and validated once, with its path and sha256; pickled to the workers, so
+    # a worker on another host flies exactly the client's airframe and needs no shared folder
     seed: int
     batch: int
     effort_noise: bool
@@ -181,18 +180,6 @@ class Campaign:
             params[k] = Distribution("constant", {"value": float(v)})
         return dataclasses.replace(self, parameters=params, overrides={**self.overrides, **fixed},
                                    name=f"{self.name} [{label}]")
-
-    def airframe_file(self) -> Path:
-        """The airframe as a file on this machine: written once into the build cache, keyed by
-        its content, so a worker on another host flies exactly the client's airframe."""
-        key = hashlib.sha256(self.airframe_text).hexdigest()[:16]
-        path = CACHE / f"airframe-{key}" / self.airframe_name
-        if not path.exists():
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_suffix(f".tmp{os.getpid()}")
-            tmp.write_bytes(self.airframe_text)
-            tmp.replace(path)
-        return path
 
 
 def resolve_campaign(spec: str | Path) -> Path:
@@ -371,11 +358,10 @@ def load_campaign(spec: str | Path) -> Campaign:
         if rep["versus"] not in params:
             raise CampaignError(path, "report.versus", "must name a parameter of [parameters]")
         versus = rep["versus"]
-    af_file = Path(af.path)
     shown = str(spec) if path.parent == CAMPAIGNS and str(spec) == path.stem else str(path)
     return Campaign(path=shown, name=data.get("name", path.stem), description=data.get("description", ""),
-                    sha256=hashlib.sha256(raw).hexdigest(), scenario=sc, airframe_name=af_file.name,
-                    airframe_text=af_file.read_bytes(), seed=seed, batch=batch, effort_noise=effort,
+                    sha256=hashlib.sha256(raw).hexdigest(), scenario=sc, airframe=af, seed=seed, batch=batch,
+                    effort_noise=effort,
                     success=success, parameters=params, envelope=envelope, versus=versus,
                     gamma_design=gamma_design, gamma_limit=gamma_limit)
 
@@ -510,18 +496,18 @@ def scaled_design(af, q_scale: float):
 def loop_for(c: Campaign):
     """The compiled closed loop of a campaign: the airframe's generated C, or for a Q-scaled
     study point the C of that redesign (rendered into the build cache, keyed by content)."""
-    key = (c.airframe_text, c.q_scale)
+    key = (c.airframe.sha256, c.q_scale)
     if key in _LOOPS:  # the design, rendering and build happen once per process, not per flight
         return _LOOPS[key]
     if c.q_scale == 1.0:
         from hexagen.verify.flight.fly import closed_loop
 
-        _LOOPS[key] = closed_loop(str(c.airframe_file()))
+        _LOOPS[key] = closed_loop(c.airframe)
     else:
         from hexagen.codegen.render import render, write_tree
         from hexagen.verify.flight.loop import ClosedLoop
 
-        af, design = scaled_design(load_airframe(c.airframe_file()), c.q_scale)
+        af, design = scaled_design(c.airframe, c.q_scale)
         files = render(design)
         folder = CACHE / f"gen-{hashlib.sha256(''.join(files[k] for k in sorted(files)).encode()).hexdigest()[:16]}"
         if not (folder / "design.json").exists():

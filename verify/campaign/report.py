@@ -72,7 +72,8 @@ def write_report(job, table: pa.Table) -> Path:
     lines = [f"# Campaign {c.name}: {r.n} flights, seed {c.seed}", "",
              f"{c.description}", "",
              f"Campaign file `{c.path}` (sha256 {c.sha256[:16]}), base scenario `{c.scenario.name}` on "
-             f"`{c.airframe_name}`, {c.scenario.duration:g} s per flight, metrics after {c.scenario.settle_time:g} s.",
+             f"`{Path(c.airframe.path).name}`, {c.scenario.duration:g} s per flight, "
+             f"metrics after {c.scenario.settle_time:g} s.",
              "", "## Success", "",
              f"A flight succeeds when it stays bounded and rms_xy < {c.success['rms_xy']:g} m, "
              f"rms_z < {c.success['rms_z']:g} m, max tilt < {c.success['tilt_deg']:g} deg.", "",

@@ -167,7 +167,7 @@ def execute(jobs: list[Job], client=None, progress: bool = True, warm: bool = Tr
     if not todo:
         return {"flown": 0, "seconds": 0.0}
     if warm:  # build the loops here once, so local workers find them in the build cache
-        for j in {(j.campaign.airframe_text, j.campaign.q_scale): j for j, _ in todo}.values():
+        for j in {(j.campaign.airframe.sha256, j.campaign.q_scale): j for j, _ in todo}.values():
             loop_for(j.campaign)
     t0 = time.perf_counter()
     bar = _progress(total, jobs[0].campaign.name if len(jobs) == 1 else f"{len(jobs)} campaigns", progress)

@@ -16,7 +16,6 @@ import numpy as np
 
 from hexagen.codegen.design import build_design
 from hexagen.codegen.riccati import spectral_radius
-from hexagen.model.airframe import load_airframe
 from hexagen.model.vocabulary import SUBSYSTEM_NAMES
 from hexagen.verify.campaign.montecarlo import Campaign, scaled_design
 from hexagen.verify.campaign.report import _plt, success_rate
@@ -50,7 +49,7 @@ def gamma_grid(design_gamma: float, gamma_max: float | None, points: int) -> lis
 
 
 def plan(c: Campaign, subs: list[str], points: int, q_scales: list[float], runs: int, out: Path) -> list[Point]:
-    design = build_design(load_airframe(c.airframe_file()))
+    design = build_design(c.airframe)
     plan_ = []
     for s in subs:
         sub = design.subsystem(s)
@@ -62,7 +61,7 @@ def plan(c: Campaign, subs: list[str], points: int, q_scales: list[float], runs:
                                sub.gamma_max if sub.gamma_max is not None else math.inf,
                                Job(pc, runs, out / f"gamma_{s}" / f"point-{i:02d}")))
     for i, q in enumerate(sorted({*q_scales, 1.0}) if q_scales else []):
-        d = scaled_design(load_airframe(c.airframe_file()), q)[1]
+        d = scaled_design(c.airframe, q)[1]
         gam = tuple(d.subsystem(s).gamma for s in SUBSYSTEM_NAMES)
         lim = tuple(d.subsystem(s).gamma_limit for s in SUBSYSTEM_NAMES)
         pc = dataclasses.replace(c, q_scale=q, gamma_design=gam, gamma_limit=lim, name=f"{c.name} [Q x {q:g}]",

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import pickle
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -11,34 +12,39 @@ import numpy as np
 
 from hexagen.codegen.design import build_design
 from hexagen.codegen.render import render, write_tree
-from hexagen.model.airframe import load_airframe
+from hexagen.model.airframe import Airframe
 from hexagen.verify.build import CACHE
 from hexagen.verify.flight import metrics as M
 from hexagen.verify.flight import scenarios as S
 from hexagen.verify.flight.loop import ClosedLoop, Trajectory
 
 
-def generated_for(airframe_path: str, generated: str | Path | None = None) -> Path:
+def _value_key(af: Airframe) -> str:
+    """A key for the airframe value itself: its file's sha256 names the file, but a value may be
+    a modified copy (a study's scaled tunings), so memos key on the whole value."""
+    return hashlib.sha256(pickle.dumps(af)).hexdigest()
+
+
+def generated_for(af: Airframe, generated: str | Path | None = None) -> Path:
     """The folder of generated C for this airframe: `generated` if given (it must have been
     generated from this very file), else a fresh generation in the build cache, keyed by its
     content (the tests check that the committed generated/ is byte for byte such a generation)."""
-    af = load_airframe(airframe_path)
-    key = (airframe_path, af.sha256, str(generated))
+    key = (_value_key(af), str(generated))
     if key not in _GENERATED:
-        _GENERATED[key] = _generated_for(af, airframe_path, generated)
+        _GENERATED[key] = _generated_for(af, generated)
     return _GENERATED[key]
 
 
-_GENERATED: dict[tuple[str, str, str], Path] = {}
+_GENERATED: dict[tuple[str, str], Path] = {}
 
 
-def _generated_for(af, airframe_path: str, generated: str | Path | None) -> Path:
+def _generated_for(af: Airframe, generated: str | Path | None) -> Path:
     if generated:
-        meta = Path(generated) / "design.json"
-        if not meta.exists():
-            raise ValueError(f"{generated}: no design.json: not a folder written by hexagen generate")
-        if json.loads(meta.read_text())["airframe"]["sha256"] != af.sha256:
-            raise ValueError(f"{generated}: not generated from {airframe_path} (sha256 differs)")
+        if not matches(generated, af):
+            meta = Path(generated) / "design.json"
+            if not meta.exists():
+                raise ValueError(f"{generated}: no design.json: not a folder written by hexagen generate")
+            raise ValueError(f"{generated}: not generated from {af.path} (sha256 differs)")
         return Path(generated)
     files = render(build_design(af))  # keyed by content: a template change is a new folder
     key = hashlib.sha256("".join(files[k] for k in sorted(files)).encode()).hexdigest()[:16]
@@ -48,25 +54,24 @@ def _generated_for(af, airframe_path: str, generated: str | Path | None) -> Path
     return folder
 
 
-_LOOPS: dict[tuple[str, str, str | None, bool], ClosedLoop] = {}
+_LOOPS: dict[tuple[str, str | None, bool], ClosedLoop] = {}
 
 
-def closed_loop(airframe_path: str, generated: str | Path | None = None, anti_windup: bool = True) -> ClosedLoop:
+def closed_loop(af: Airframe, generated: str | Path | None = None, anti_windup: bool = True) -> ClosedLoop:
     """The compiled loop of this airframe, built once per process and airframe content (the
     design and rendering behind `generated_for` cost far more than a flight); `anti_windup`
     False builds the same C with -DHEXA_ANTI_WINDUP=0 (a plain integrator, for the windup
     scenario's comparison)."""
-    af = load_airframe(airframe_path)
-    key = (airframe_path, af.sha256, None if generated is None else str(generated), anti_windup)
+    key = (_value_key(af), None if generated is None else str(generated), anti_windup)
     if key not in _LOOPS:
-        _LOOPS[key] = ClosedLoop(af, generated_for(airframe_path, generated), anti_windup=anti_windup)
+        _LOOPS[key] = ClosedLoop(af, generated_for(af, generated), anti_windup=anti_windup)
     return _LOOPS[key]
 
 
 @dataclass
 class Flight:
     scenario: S.Scenario
-    airframe: str
+    airframe: Airframe
     trajectory: Trajectory
     metrics: M.Metrics
     failures: list[str]
@@ -79,26 +84,24 @@ class Flight:
         return not self.failures
 
 
-def fly(scenario: S.Scenario | str, airframe: str | None = None, generated: str | Path | None = None,
+def fly(scenario: S.Scenario | str, airframe: Airframe | None = None, generated: str | Path | None = None,
         direction_deg: float | None = None, seed: int | None = None, anti_windup: bool = True) -> Flight:
-    """One flight of a scenario (its first wind direction and seed unless given), judged by the
-    thresholds for that airframe."""
+    """One flight of a scenario (its first wind direction and seed unless given) on `airframe`
+    (default: the scenario's own), judged by the thresholds for that airframe."""
     sc = S.load_scenarios()[scenario] if isinstance(scenario, str) else scenario
-    af_path = airframe or sc.airframe
+    af = airframe or S.airframe(sc.airframe)
     d0, s0_ = sc.runs()[0]
     direction_deg = d0 if direction_deg is None else direction_deg
     seed = s0_ if seed is None else seed
-    loop = closed_loop(af_path, generated, anti_windup)
-    af = loop.af
+    loop = closed_loop(af, generated, anti_windup)
     p = S.plant_params(af, sc)
     ref = S.reference(sc, af.h)
     s0, w0 = S.initial_state(af, sc, p)
     wind = S.wind(sc, ref.shape[0], af.h, direction_deg, seed)
     traj = loop.fly(p, s0, w0, ref, wind, S.noise(sc, ref.shape[0]), sc.delay)
     m = M.compute(traj, sc.settle_time, sc.step, sc.step_time)
-    th = sc.thresholds_for(af_path)
-    return Flight(sc, af_path, traj, m, M.judge(m, th, sc.report_only_for(af_path)), direction_deg, seed,
-                  anti_windup)
+    th = sc.thresholds_for(af)
+    return Flight(sc, af, traj, m, M.judge(m, th, sc.report_only_for(af)), direction_deg, seed, anti_windup)
 
 
 @dataclass
@@ -106,7 +109,7 @@ class Result:
     """A scenario on one airframe: every flight it asks for, and the verdict."""
 
     scenario: S.Scenario
-    airframe: str
+    airframe: Airframe
     flights: list[Flight]
     failures: list[str]
     without_anti_windup: Flight | None = None  # windup scenarios: the same flight, plain integrator
@@ -126,16 +129,16 @@ class Result:
                 "tilt_worst": float(max(m.max_tilt_deg for m in ms))}
 
 
-def run_scenario(scenario: S.Scenario | str, airframe: str | None = None,
+def run_scenario(scenario: S.Scenario | str, airframe: Airframe | None = None,
                  generated: str | Path | None = None) -> Result:
     """Fly a scenario on one airframe (every wind direction and seed it names) and judge it:
     judge = "every": each flight by the thresholds; "mean": the mean rms_xy and rms_z over the
     flights (each must still stay bounded). Windup scenarios (overshoot_ratio) fly the same
     step without anti-windup; no_worse_than flies the named airframe for comparison."""
     sc = S.load_scenarios()[scenario] if isinstance(scenario, str) else scenario
-    af_path = airframe or sc.airframe
-    th = sc.thresholds_for(af_path)
-    flights = [fly(sc, af_path, generated, d, s) for d, s in sc.runs()]
+    af = airframe or S.airframe(sc.airframe)
+    th = sc.thresholds_for(af)
+    flights = [fly(sc, af, generated, d, s) for d, s in sc.runs()]
     multi = len(flights) > 1
     fails = []
     if sc.judge == "every" or not multi:
@@ -146,18 +149,18 @@ def run_scenario(scenario: S.Scenario | str, airframe: str | None = None,
     else:
         for f in flights:
             fails += [f"seed {f.seed}: {x}" for x in M.judge(f.metrics, th, True)]  # bounded
-        res = Result(sc, af_path, flights, [])
+        res = Result(sc, af, flights, [])
         sm = res.summary()
-        if not sc.report_only_for(af_path):
+        if not sc.report_only_for(af):
             if sm["rms_xy_mean"] >= th["rms_xy"]:
                 fails.append(f"mean rms_xy {sm['rms_xy_mean']:.4f} m >= {th['rms_xy']} m")
             if sm["rms_z_mean"] >= th["rms_z"]:
                 fails.append(f"mean rms_z {sm['rms_z_mean']:.4f} m >= {th['rms_z']} m")
             if sm["tilt_worst"] >= th["tilt_deg"]:
                 fails.append(f"tilt {sm['tilt_worst']:.1f} deg >= {th['tilt_deg']} deg")
-    result = Result(sc, af_path, flights, fails)
+    result = Result(sc, af, flights, fails)
     if "overshoot_ratio" in th:
-        plain = fly(sc, af_path, generated, anti_windup=False)
+        plain = fly(sc, af, generated, anti_windup=False)
         result.without_anti_windup = plain
         on, off = flights[0].metrics.overshoot, plain.metrics.overshoot
         if not on <= th["overshoot_ratio"] * off:
@@ -166,7 +169,7 @@ def run_scenario(scenario: S.Scenario | str, airframe: str | None = None,
         if not rec_on <= rec_off:
             fails.append(f"recovery {rec_on:.2f} s with anti-windup > {rec_off:.2f} s without")
     if "no_worse_than" in th:
-        other = run_scenario(sc, th["no_worse_than"])
+        other = run_scenario(sc, S.airframe(th["no_worse_than"]))
         result.reference_rms_xy = other.summary()["rms_xy_worst"]
         mine = result.summary()["rms_xy_worst"]
         if mine > result.reference_rms_xy:
@@ -174,8 +177,8 @@ def run_scenario(scenario: S.Scenario | str, airframe: str | None = None,
     return result
 
 
-def _row(name: str, airframe: str, m: M.Metrics, verdict: str) -> str:
-    return (f"{name:<24} {Path(airframe).stem:<14} {m.rms[0]:7.4f} {m.rms[1]:7.4f} {m.rms[2]:7.4f} "
+def _row(name: str, airframe: Airframe, m: M.Metrics, verdict: str) -> str:
+    return (f"{name:<24} {airframe.stem:<14} {m.rms[0]:7.4f} {m.rms[1]:7.4f} {m.rms[2]:7.4f} "
             f"{m.max_abs[0]:7.4f} {m.max_abs[1]:7.4f} {m.max_abs[2]:7.4f} {m.rms_xy:7.4f} "
             f"{m.max_tilt_deg:6.2f} {100 * m.saturated_fraction:6.2f}  {verdict}")
 
@@ -230,11 +233,12 @@ def format_table(results: list) -> str:
     return "\n".join(lines)
 
 
-def _matches(generated: str | Path | None, airframe: str) -> bool:
+def matches(generated: str | Path | None, af: Airframe) -> bool:
+    """Whether folder `generated` was written by hexagen generate from this airframe's file."""
     if not generated:
         return False
     meta = Path(generated) / "design.json"
-    return meta.exists() and json.loads(meta.read_text())["airframe"]["sha256"] == load_airframe(airframe).sha256
+    return meta.exists() and json.loads(meta.read_text())["airframe"]["sha256"] == af.sha256
 
 
 def all_results(names=None, generated: str | Path | None = None) -> list[Result]:
@@ -244,8 +248,9 @@ def all_results(names=None, generated: str | Path | None = None) -> list[Result]
     out = []
     for name in names or scenarios:
         sc = scenarios[name]
-        for af in sc.airframes():
-            out.append(run_scenario(sc, af, generated if _matches(generated, af) else None))
+        for name in sc.airframes():
+            af = S.airframe(name)
+            out.append(run_scenario(sc, af, generated if matches(generated, af) else None))
     return out
 
 
@@ -297,6 +302,6 @@ def markdown_table(results: list[Result]) -> str:
             other.append(f"{len(r.flights)} directions")
         elif len(r.scenario.seeds) > 1:
             other.append(f"{len(r.flights)} seeds")
-        lines.append(f"| `{r.scenario.name}` | `{Path(r.airframe).stem}` | {xy} | {z} | {sm['tilt_worst']:.1f}° | "
+        lines.append(f"| `{r.scenario.name}` | `{r.airframe.stem}` | {xy} | {z} | {sm['tilt_worst']:.1f}° | "
                      f"{'; '.join(other)} | {_threshold_text(r)} | {'pass' if r.passed else 'FAIL'} |")
     return "\n".join(lines)

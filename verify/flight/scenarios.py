@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from hexagen import resource
-from hexagen.model.airframe import Airframe
+from hexagen.model.airframe import Airframe, load_airframe
 from hexagen.model.truth_plant import PARAM_NAMES, default_params
 from hexagen.verify.flight.plant import PLANT_DT
 from hexagen.verify.flight.wind import wind_series
@@ -71,16 +71,12 @@ class Scenario:
         """The airframes this scenario is flown on: its own, then its variants'."""
         return [self.airframe, *self.variants]
 
-    def thresholds_for(self, airframe: str) -> dict:
-        from pathlib import Path
+    def thresholds_for(self, af: Airframe) -> dict:
+        return self.variants.get(af.stem, self.thresholds)
 
-        return self.variants.get(Path(airframe).stem, self.thresholds)
-
-    def report_only_for(self, airframe: str) -> bool:
+    def report_only_for(self, af: Airframe) -> bool:
         """`report_only` is the scenario's own airframe's; a variant is always judged."""
-        from pathlib import Path
-
-        return self.report_only and Path(airframe).stem not in self.variants
+        return self.report_only and af.stem not in self.variants
 
     def runs(self) -> list[tuple[float, int]]:
         """(wind direction, seed) of each flight."""
@@ -183,6 +179,13 @@ def wind(sc: Scenario, n_ctrl: int, h: float, direction_deg: float | None = None
     sub = round(h / PLANT_DT)
     return _wind(n_ctrl * sub, sc.wind_mean, sc.wind_direction_deg if direction_deg is None else direction_deg,
                  sc.turbulence_w20, sc.altitude, sc.seed if seed is None else seed)
+
+
+@functools.cache
+def airframe(name: str) -> Airframe:
+    """The shipped airframe a scenario names (its own, a variant, a `no_worse_than`), read and
+    validated once per process and passed on as a value from there."""
+    return load_airframe(name)
 
 
 @functools.lru_cache(maxsize=32)

@@ -97,8 +97,8 @@ def main(flights: int = 24) -> int:
         campaign_throughput(flights)
 
     gcc = shutil.which("arm-none-eabi-gcc")
-    for name in ("s550", "s550-integral"):  # the paper's law, and with integral action
-        gen = generated_for(name)
+    for name, craft in (("s550", af), ("s550-integral", load_airframe("s550-integral"))):  # and integral action
+        gen = generated_for(craft)
         lib = C.CDLL(str(shared_library([BENCH, gen / "hexa_controller.c", gen / "hexa_mixer.c"], [gen],
                                         "hexa_bench", ("-O2",))))
         lib.hexa_bench_ns.argtypes = [C.c_int]
@@ -120,23 +120,24 @@ def main(flights: int = 24) -> int:
                 stack = max(int(line.split("\t")[1]) for line in su.read_text().splitlines())
                 print(f"{name}: {src} on Cortex-M4F -Os: text {size[0]} B, data {size[1]} B, bss {size[2]} B; "
                       f"deepest frame {stack} B")
-    return _instructions(generated_for("s550"))
+    return _instructions(af)
 
 
-def _instructions(gen: Path) -> int:
+def _instructions(af) -> int:
     """Instructions per step of the generated C and of CasADi's C for the same law, on the
     Cortex-M4F under qemu-system-arm -icount, compiled alike (PX4's -Os and math flags)."""
     from dataclasses import asdict
 
     from hexagen.codegen.design import build_design
-    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.flight.fly import generated_for
     from hexagen.verify.oracle import casadi_law
     from hexagen.verify.target import qemu as target
 
+    gen = generated_for(af)
     _, qemu = target.tools()
     if qemu is None:
         return _missing("qemu-system-arm", "apt-get install qemu-system-arm")
-    d = asdict(build_design(load_airframe("s550")))
+    d = asdict(build_design(af))
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
         srcs = [casadi_law.generate(d, out, real) for real in ("double", "float")]

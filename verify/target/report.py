@@ -9,19 +9,24 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from hexagen.model.airframe import Airframe
+
 TARGET_BEGIN = "<!-- hexagen report: target -->"
 END = "<!-- end of hexagen report -->"
 
 
-def target_figures(generated: Path) -> str:
-    """Code size of the generated C and instructions per step on the Cortex-M4F (QEMU -icount),
-    with the same law from CasADi's Function.generate; deterministic for the pinned toolchain."""
+def target_figures(af: Airframe) -> str:
+    """Code size of the airframe's generated C and instructions per step on the Cortex-M4F (QEMU
+    -icount), with the same law from CasADi's Function.generate; deterministic for the pinned
+    toolchain (and, the design being exact, for any CPU that computed it)."""
     from dataclasses import asdict
 
     from hexagen.codegen.design import build_design
-    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.flight.fly import generated_for
     from hexagen.verify.oracle import casadi_law
     from hexagen.verify.target import qemu as target
+
+    generated = generated_for(af)
 
     gcc, _ = target.tools()
     sizes = {}
@@ -34,7 +39,7 @@ def target_figures(generated: Path) -> str:
             size = subprocess.run([gcc.replace("gcc", "size"), str(obj)], capture_output=True, text=True,
                                   check=True).stdout.splitlines()[1].split()
             sizes[src] = int(size[0])
-        d = asdict(build_design(load_airframe("s550")))
+        d = asdict(build_design(af))
         srcs = [casadi_law.generate(d, out, real) for real in ("double", "float")]
         elf = target.build(generated, "bench.c", out, extra_sources=srcs, defines=["HEXA_BENCH_CASADI"])
         n = target.instructions_per_call(target.run(elf, icount=True))
@@ -52,7 +57,7 @@ def target_figures(generated: Path) -> str:
 
 
 def main() -> int:
-    from hexagen.verify.flight.fly import generated_for
+    from hexagen.model.airframe import load_airframe
 
-    print(target_figures(generated_for("s550")))
+    print(target_figures(load_airframe("s550")))
     return 0
