@@ -306,10 +306,10 @@ def test_readme_campaign_figures_are_current(tmp_path):
     into report.md: its success line and percentile table, flown again here (in this process)."""
     from hexagen.verify.campaign.report import write_report
 
-    readme = (ROOT / "README.md").read_text()
+    readme = (ROOT / "docs" / "campaigns.md").read_text()
     assert "hexagen campaign circle-gusts --runs 1000 --seed 1" in readme
     block = README_CAMPAIGN.search(readme)
-    assert block, "README.md has no <!-- campaign circle-gusts --> block"
+    assert block, "docs/campaigns.md has no <!-- campaign circle-gusts --> block"
     c = dataclasses.replace(load_campaign("circle-gusts"), seed=1)
     job = Job(c, 1000, tmp_path / "cg")
     execute([job], None, progress=False)

@@ -34,7 +34,7 @@ def test_module_flies_in_px4_sih(tmp_path):
 
 @pytest.mark.parametrize("record", ["px4-sitl.json", "px4-sitl-s550-integral.json"])
 def test_readme_px4_table_is_the_recorded_run(record):
-    """The README shows the figures of the recorded SITL runs, as `format_results` prints them."""
+    """docs/px4.md shows the figures of the recorded SITL runs, as `format_results` prints them."""
     from hexagen.verify.px4.sitl import format_results
 
-    assert format_results(json.loads((ROOT / "docs" / record).read_text())) in (ROOT / "README.md").read_text()
+    assert format_results(json.loads((ROOT / "docs" / record).read_text())) in (ROOT / "docs" / "px4.md").read_text()

@@ -1,5 +1,5 @@
-"""The README stays true: its C example compiles against the generated headers, its commands
-and file lists name what exists."""
+"""The README and the guides in docs/ stay true: the C example compiles against the generated
+headers, the commands and file lists name what exists, the README stays a front door."""
 
 import re
 import subprocess
@@ -7,11 +7,14 @@ import subprocess
 from conftest import ROOT, require_tool
 
 README = (ROOT / "README.md").read_text()
+C_API = (ROOT / "docs" / "c-api.md").read_text()
+PUBLISHED = README + "".join(p.read_text() for p in sorted((ROOT / "docs").glob("*.md")))
+"""The README and every guide of docs/: where the file lists and commands are checked."""
 
 
 def test_c_example_compiles(tmp_path):
     gcc = require_tool("gcc", "apt-get install gcc")
-    blocks = re.findall(r"```c\n(.*?)```", README, flags=re.DOTALL)
+    blocks = re.findall(r"```c\n(.*?)```", C_API, flags=re.DOTALL)
     example = next(b for b in blocks if "run_100hz" in b)
     src = tmp_path / "example.c"
     src.write_text(example)
@@ -23,14 +26,26 @@ def test_c_example_compiles(tmp_path):
 
 def test_readme_names_the_two_commands_and_real_files():
     assert "make generate" in README and "make test" in README
-    for path in re.findall(r"`((?:model|verify|templates|generated|tests)/[\w./-]+)`", README):
+    for path in re.findall(r"`((?:model|verify|templates|generated|tests|docs)/[\w./-]+)`", PUBLISHED):
         assert (ROOT / path.rstrip("/")).exists(), path
+
+
+def test_readme_is_a_front_door():
+    """At most about 200 lines, and every guide it links to exists; each guide links back."""
+    assert len(README.splitlines()) <= 200
+    links = re.findall(r"\]\((docs/[\w.-]+\.md)\)", README)
+    assert {"docs/airframes.md", "docs/c-api.md", "docs/px4.md", "docs/verification.md", "docs/campaigns.md",
+            "docs/design.md"} <= set(links)
+    for link in links:
+        assert (ROOT / link).is_file(), link
+    for guide in ("airframes", "c-api", "px4", "verification", "campaigns"):
+        assert "](../README.md" in (ROOT / "docs" / f"{guide}.md").read_text(), guide
 
 
 def test_readme_documents_every_public_function():
     headers = "".join((ROOT / "generated" / h).read_text() for h in ("hexa_controller.h", "hexa_mixer.h", "hexa_px4.h"))
     for fn in re.findall(r"^(?:hexa_status_t|void|uint32_t) (hexa_\w+)\(", headers, flags=re.MULTILINE):
-        assert fn in README, fn
+        assert fn in C_API, fn
 
 
 def _block(begin: str) -> str:

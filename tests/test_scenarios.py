@@ -106,12 +106,12 @@ README_TABLE = re.compile(r"<!-- scenarios:begin.*?-->\n(.*?)\n<!-- scenarios:en
 
 
 def test_readme_table_is_the_command_output(results):
-    """The README's scenario table is `hexagen scenarios --markdown`, byte for byte."""
-    readme = (ROOT / "README.md").read_text()
+    """docs/verification.md's scenario table is `hexagen scenarios --markdown`, byte for byte."""
+    readme = (ROOT / "docs" / "verification.md").read_text()
     m = README_TABLE.search(readme)
-    assert m, "README.md has no <!-- scenarios:begin --> ... <!-- scenarios:end --> block"
+    assert m, "docs/verification.md has no <!-- scenarios:begin --> ... <!-- scenarios:end --> block"
     want = markdown_table(list(results.values()))
-    assert m.group(1) == want, "README scenario table is stale: run `hexagen scenarios --markdown`"
+    assert m.group(1) == want, "docs/verification.md's scenario table is stale: run `hexagen scenarios --markdown`"
 
 
 def test_paper_circle_starts_with_4m_error(flights):

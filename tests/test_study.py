@@ -14,7 +14,7 @@ from hexagen.model.airframe import load_airframe
 from hexagen.verify.campaign.montecarlo import load_campaign, scaled_design
 from hexagen.verify.campaign.study import gamma_grid, rho_of, run_study
 
-README = (ROOT / "README.md").read_text()
+README = (ROOT / "docs" / "campaigns.md").read_text()  # the guide that holds the study's table
 README_STUDY = dict(file="gamma-study", subs=["z"], points=5, q_scales=[], runs=4, seed=1)
 """The arguments of the README's command `hexagen study gamma-study --gamma z --points 5 --runs 4 --seed 1`."""
 
