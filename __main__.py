@@ -134,6 +134,9 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
                    help="PX4-Autopilot tree (default: $HEXAGEN_PX4_DIR)")
     p.add_argument("--airframe", default="s550", help="airframe file or shipped name (default: s550)")
     p.add_argument("--generated", help="generated folder for that airframe (default: a fresh generation)")
+    p.add_argument("--board", default="px4_sitl_default",
+                   help="install: the PX4 build target whose board configuration enables the module "
+                        "(default px4_sitl_default; e.g. px4_fmu-v6x_default, px4_fmu-v5_default)")
     p.add_argument("--laps", type=float, default=1.0, help="circle laps per flight (sitl)")
     p.add_argument("--ulog", help="analyse: the ULog of an earlier `hexagen px4 sitl` flight")
     p.add_argument("--record", metavar="JSON", help="write the figures to this file (sitl; the README's table)")
@@ -218,7 +221,16 @@ def _bench(args) -> int:
 
 def _px4(args) -> int:
     from hexagen.verify.flight.fly import generated_for
-    from hexagen.verify.px4.sitl import SEGMENTS, PX4Error, analyse, format_results, install, judge, sitl_campaign
+    from hexagen.verify.px4.sitl import (
+        SEGMENTS,
+        PX4Error,
+        analyse,
+        board_file,
+        format_results,
+        install,
+        judge,
+        sitl_campaign,
+    )
 
     if args.action == "analyse" and not args.ulog:
         print("error: --ulog: analyse needs the ULog of a `hexagen px4 sitl` flight", file=sys.stderr)
@@ -230,9 +242,9 @@ def _px4(args) -> int:
         af = load_airframe(args.airframe)  # read once, passed on as a value
         gen = generated_for(af, args.generated)
         if args.action == "install":
-            for path in install(gen, Path(args.tree)):
+            for path in install(gen, Path(args.tree), board=args.board):
                 print(f"installed {path}")
-            print("now build: make px4_sitl_default (or your board), with CONFIG_MODULES_HEXA_ROBUST_CONTROL=y")
+            print(f"enabled in {board_file(args.board)}; now build: make {args.board}")
             return 0
         if args.action == "analyse":
             design = json.loads((gen / "design.json").read_text())

@@ -354,3 +354,47 @@ def test_install_into_a_px4_tree_is_idempotent_and_incremental(tmp_path):
         install(ROOT / "generated", tree)
     with pytest.raises(PX4Error, match="not a PX4-Autopilot tree"):
         install(ROOT / "generated", tmp_path)
+
+
+def test_install_enables_the_module_in_the_board_named(tmp_path):
+    """`hexagen px4 install --board px4_fmu-v6x_default` enables the module in that board's
+    configuration (PX4's layout boards/VENDOR/MODEL/LABEL.px4board) and nowhere else; a target
+    that is not VENDOR_MODEL_LABEL, or a board the tree does not have, is one clear error."""
+    from conftest import ROOT
+    from hexagen.verify.px4.sitl import PX4Error, board_file, install
+
+    assert board_file("px4_fmu-v6x_default") == "boards/px4/fmu-v6x/default.px4board"
+    assert board_file("px4_sitl_default") == "boards/px4/sitl/default.px4board"
+    assert board_file("cubepilot_cubeorange_default") == "boards/cubepilot/cubeorange/default.px4board"
+    tree = tmp_path / "px4"
+    _stand_in_px4_tree(tree)
+    (tree / "boards/px4/fmu-v6x").mkdir(parents=True)
+    (tree / "boards/px4/fmu-v6x/default.px4board").write_text("CONFIG_MODULES_MC_RATE_CONTROL=y\n")
+    install(ROOT / "generated", tree, board="px4_fmu-v6x_default")
+    assert "CONFIG_MODULES_HEXA_ROBUST_CONTROL=y" in (tree / "boards/px4/fmu-v6x/default.px4board").read_text()
+    assert "HEXA_ROBUST" not in (tree / "boards/px4/sitl/default.px4board").read_text()
+    with pytest.raises(PX4Error, match="no such board"):
+        install(ROOT / "generated", tree, board="px4_fmu-v5_default")
+    with pytest.raises(PX4Error, match="not a PX4 build target"):
+        install(ROOT / "generated", tree, board="fmu-v6x")
+    with pytest.raises(PX4Error, match="SITL test's reference module"):
+        install(ROOT / "generated", tree, test_reference=True, board="px4_fmu-v6x_default")
+
+
+@pytest.mark.parametrize("name", ["s550", "s550-integral"])
+def test_module_prints_fixed_width_integers_portably(designs, name):
+    """PX4 builds NuttX boards with -Werror -Wformat, and there uint32_t is unsigned long: the
+    module's messages (freshly rendered) print no integer with a bare %u or %lu (PRIu32 and
+    friends instead). Seen here: fmu-v6x refuses `period %u us` of PERIOD_US and builds PRIu32."""
+    import re
+
+    from hexagen.codegen.render import render
+
+    files = render(designs[name])
+    sources = [t for f, t in files.items() if f.startswith("px4/hexa_robust_control/") and f.endswith(".cpp")]
+    assert sources
+    for text in sources:
+        calls = re.findall(r'PX4_(?:INFO|WARN|ERR)\((".*?)\);', text, flags=re.S)
+        assert calls
+        for fmt in calls:
+            assert not re.search(r"%l?u", fmt), fmt

@@ -24,6 +24,17 @@ import numpy as np
 from hexagen import resource
 
 BOARD = "boards/px4/sitl/default.px4board"
+SITL = "px4_sitl_default"
+
+
+def board_file(board: str) -> str:
+    """The board configuration of a PX4 build target VENDOR_MODEL_LABEL, as PX4 lays them out:
+    ``px4_fmu-v6x_default`` is ``boards/px4/fmu-v6x/default.px4board``."""
+    vendor, sep, rest = board.partition("_")
+    model, sep2, label = rest.rpartition("_")
+    if not (sep and sep2 and vendor and model and label):
+        raise PX4Error(f"--board: {board!r} is not a PX4 build target VENDOR_MODEL_LABEL (e.g. px4_fmu-v6x_default)")
+    return f"boards/{vendor}/{model}/{label}.px4board"
 LIB_LINE = "add_subdirectory(hexa_control/px4 hexa_control)  # hexagen"
 LOG_LINE = "\tadd_topic(\"hexa_control_status\", 0);  // hexagen (optional topics must exist when the logger starts)"
 LOG_ANCHOR = '\tadd_topic_multi("vehicle_torque_setpoint", 20, 2);\n'
@@ -69,17 +80,24 @@ def _sync_tree(src: Path, dst: Path, skip: tuple[str, ...] = ()) -> None:
         _sync_file(src / rel, dst / rel)
 
 
-def install(generated: Path, tree: Path, test_reference: bool = False) -> list[str]:
+def install(generated: Path, tree: Path, test_reference: bool = False, board: str = SITL) -> list[str]:
     """Copy the generated library and module into `tree` and register them; idempotent.
 
     Library: ``src/lib/hexa_control`` (``add_subdirectory(hexa_control/px4 hexa_control)``);
-    module: ``src/modules/hexa_robust_control`` (``CONFIG_MODULES_HEXA_ROBUST_CONTROL=y``);
-    log message: ``msg/HexaControlStatus.msg``, listed in msg/CMakeLists.txt and logged by
-    default. `test_reference` adds the SITL test's trajectory generator module.
+    module: ``src/modules/hexa_robust_control``, enabled in `board`'s configuration
+    (``CONFIG_MODULES_HEXA_ROBUST_CONTROL=y``; default SITL, or a NuttX board such as
+    px4_fmu-v6x_default); log message: ``msg/HexaControlStatus.msg``, listed in
+    msg/CMakeLists.txt and logged by default. `test_reference` adds the SITL test's trajectory
+    generator module (SITL only).
     """
     generated, tree = Path(generated), Path(tree)
     if not (tree / BOARD).is_file():
         raise PX4Error(f"{tree}: not a PX4-Autopilot tree (no {BOARD})")
+    board_cfg = board_file(board)
+    if not (tree / board_cfg).is_file():
+        raise PX4Error(f"{tree}: --board {board}: no such board ({board_cfg} does not exist)")
+    if test_reference and board != SITL:
+        raise PX4Error(f"--board {board}: the SITL test's reference module is for {SITL} only")
     done = []
     lib = tree / "src/lib/hexa_control"
     _sync_tree(generated, lib, skip=("hexa_robust_control", "msg"))
@@ -91,7 +109,7 @@ def install(generated: Path, tree: Path, test_reference: bool = False) -> list[s
     for name, src in mods.items():
         dst = tree / "src/modules" / name
         _sync_tree(src, dst)
-        _add_line(tree / BOARD, f"CONFIG_MODULES_{name.upper()}=y")
+        _add_line(tree / board_cfg, f"CONFIG_MODULES_{name.upper()}=y")
         done.append(str(dst.relative_to(tree)))
     _sync_file(generated / "px4" / "msg" / MSG, tree / "msg" / MSG)
     _add_line(tree / "msg/CMakeLists.txt", f"\t{MSG}", after="set(msg_files\n")

@@ -11,6 +11,7 @@
 
 #include "HexaRobustControl.hpp"
 
+#include <inttypes.h>
 #include <string.h>
 
 ModuleBase::Descriptor HexaRobustControl::desc{task_spawn, custom_command, print_usage};
@@ -426,7 +427,8 @@ int HexaRobustControl::custom_command(int argc, char *argv[])
 
 int HexaRobustControl::print_status()
 {
-	PX4_INFO("airframe %s, period %u us, mode id %d (%s), %s", HEXA_AIRFRAME_NAME, PERIOD_US, _mode_id,
+	/* PRIu32: on NuttX ARM uint32_t is unsigned long, and PX4 builds with -Werror -Wformat */
+	PX4_INFO("airframe %s, period %" PRIu32 " us, mode id %d (%s), %s", HEXA_AIRFRAME_NAME, PERIOD_US, _mode_id,
 		 _mode_active ? "active" : "inactive", _engaged ? "engaged" : "not engaged");
 	PX4_INFO("gamma z %.3f psi %.3f theta %.3f phi %.3f", (double)_config.gamma[0], (double)_config.gamma[1],
 		 (double)_config.gamma[2], (double)_config.gamma[3]);
