@@ -22,6 +22,16 @@ import hexagen
 from hexagen import __version__
 from hexagen.model.airframe import AirframeError, load_airframe
 
+EXIT_BAD_INPUT = 2
+EXIT_RUN_FAILED = 3
+
+
+def _error(message: str, code: int = EXIT_BAD_INPUT) -> int:
+    """Print one `error: ...` line on stderr and return the exit code (2: bad input, 3: a run failed)."""
+    print(f"error: {message}", file=sys.stderr)
+    return code
+
+
 DESCRIPTION = """\
 hexagen turns a hexacopter airframe file into a robust discrete-time controller and mixer in
 float32 C, and proves that C in closed loop against a compiled nonlinear truth plant.
@@ -68,8 +78,7 @@ def _design(args) -> int:
     try:
         design = build_design(load_airframe(args.airframe))
     except AirframeError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(str(exc))
     if args.json:
         sys.stdout.write(design.to_json())
     else:
@@ -86,8 +95,7 @@ def _generate(args) -> int:
     try:
         files = generate(build_design(load_airframe(args.airframe)), args.out)
     except (AirframeError, OutputError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(str(exc))
     print(f"hexagen: wrote {len(files)} files to {args.out}")
     return 0
 
@@ -185,7 +193,6 @@ def _verify(args) -> int:
 
 
 def _fly(args) -> int:
-    from hexagen.model.airframe import AirframeError
     from hexagen.verify.flight.fly import format_table, run_scenario
     from hexagen.verify.flight.scenarios import load_scenarios
 
@@ -193,17 +200,14 @@ def _fly(args) -> int:
         return refly(args)
     known = load_scenarios()
     if args.scenario is None:
-        print("error: give --scenario NAME, or --campaign FILE --run I", file=sys.stderr)
-        return 2
+        return _error("give --scenario NAME, or --campaign FILE --run I")
     if args.scenario not in known:
-        print(f"error: unknown scenario {args.scenario!r}; known: {', '.join(known)}", file=sys.stderr)
-        return 2
+        return _error(f"unknown scenario {args.scenario!r}; known: {', '.join(known)}")
     try:
         af = load_airframe(args.airframe) if args.airframe else None  # read once, passed on as a value
         flight = run_scenario(args.scenario, airframe=af, generated=args.generated)
     except (AirframeError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(str(exc))
     print(format_table([flight]))
     if args.plot:
         from hexagen.verify.flight.plots import plot_flight
@@ -233,11 +237,9 @@ def _px4(args) -> int:
     )
 
     if args.action == "analyse" and not args.ulog:
-        print("error: --ulog: analyse needs the ULog of a `hexagen px4 sitl` flight", file=sys.stderr)
-        return 2
+        return _error("--ulog: analyse needs the ULog of a `hexagen px4 sitl` flight")
     if not args.tree and args.action != "analyse":
-        print("error: --tree: name a PX4-Autopilot tree (or set HEXAGEN_PX4_DIR)", file=sys.stderr)
-        return 2
+        return _error("--tree: name a PX4-Autopilot tree (or set HEXAGEN_PX4_DIR)")
     try:
         af = load_airframe(args.airframe)  # read once, passed on as a value
         gen = generated_for(af, args.generated)
@@ -253,8 +255,7 @@ def _px4(args) -> int:
             results = sitl_campaign(Path(args.tree), gen, af, laps=args.laps,
                                     build_log=Path(args.tree) / "build" / "hexagen-px4-build.log")
     except (AirframeError, ValueError, PX4Error) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        return _error(str(exc))
     print(format_results(results))
     if args.record:
         Path(args.record).write_text(json.dumps([asdict(r) | {"ulog": Path(r.ulog).name} for r in results],
@@ -278,9 +279,6 @@ def _report(args) -> int:
 
 
 # == campaigns: campaign, study, fly --campaign
-
-EXIT_BAD_INPUT = 2
-EXIT_RUN_FAILED = 3
 
 
 def _cluster_args(p: argparse.ArgumentParser) -> None:
@@ -329,17 +327,17 @@ def _load(args):
     try:
         c = load_campaign(getattr(args, "file", None) or args.campaign)
     except CampaignError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        _error(str(exc))
         return None
     over = {}
     if getattr(args, "seed", None) is not None:
         if args.seed < 0:
-            print("error: --seed: must be >= 0", file=sys.stderr)
+            _error("--seed: must be >= 0")
             return None
         over["seed"] = args.seed
     if getattr(args, "batch", None) is not None:
         if args.batch < 1:
-            print("error: --batch: must be >= 1", file=sys.stderr)
+            _error("--batch: must be >= 1")
             return None
         over["batch"] = args.batch
     return dataclasses.replace(c, **over) if over else c
@@ -363,11 +361,9 @@ def _campaign(args) -> int:
     if c is None:
         return EXIT_BAD_INPUT
     if args.runs < 1:
-        print("error: --runs: must be >= 1", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _error("--runs: must be >= 1")
     if args.workers is not None and args.workers < 0:
-        print("error: --workers: must be >= 0", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _error("--workers: must be >= 0")
     out = Path(args.out or f"campaign-{c.name}-seed{c.seed}")
     job = Job(c, args.runs, out)
     try:
@@ -378,8 +374,7 @@ def _campaign(args) -> int:
             stats = {"flown": 0, "seconds": 0.0}
         path = write_results(job)
     except RunnerError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_RUN_FAILED
+        return _error(str(exc), EXIT_RUN_FAILED)
     rate = f", {stats['flown'] / stats['seconds']:.1f} flights/s" if stats["flown"] else ""
     print(f"hexagen campaign: {stats['flown']} flights flown in {stats['seconds']:.1f} s{rate}, "
           f"{args.runs - stats['flown']} resumed from {out / 'parts'}")
@@ -401,29 +396,23 @@ def _study(args) -> int:
     subs = [] if args.gamma in ("none", "") else args.gamma.split(",")
     for s in subs:
         if s not in SUBSYSTEM_NAMES:
-            print(f"error: --gamma: unknown subsystem {s!r} (known: {', '.join(SUBSYSTEM_NAMES)})", file=sys.stderr)
-            return EXIT_BAD_INPUT
+            return _error(f"--gamma: unknown subsystem {s!r} (known: {', '.join(SUBSYSTEM_NAMES)})")
     try:
         qs = [float(q) for q in args.q_scale.split(",")] if args.q_scale else []
     except ValueError:
-        print(f"error: --q-scale: must be comma-separated numbers, got {args.q_scale!r}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _error(f"--q-scale: must be comma-separated numbers, got {args.q_scale!r}")
     if any(not q > 0 for q in qs):
-        print("error: --q-scale: every factor must be > 0", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _error("--q-scale: every factor must be > 0")
     if not subs and not qs:
-        print("error: nothing to sweep: give --gamma and/or --q-scale", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _error("nothing to sweep: give --gamma and/or --q-scale")
     if args.points < 2 or args.runs < 1:
-        print("error: --points must be >= 2 and --runs >= 1", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _error("--points must be >= 2 and --runs >= 1")
     out = Path(args.out or f"study-{c.name}-seed{c.seed}")
     try:
         with _client(args) as client:
             report = run_study(c, subs, args.points, qs, args.runs, out, client, progress=not args.no_progress)
     except (RunnerError, StudyError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return EXIT_RUN_FAILED
+        return _error(str(exc), EXIT_RUN_FAILED)
     print(report.read_text())
     print(f"wrote {report}")
     return 0
@@ -437,8 +426,7 @@ def refly(args) -> int:
     if c is None:
         return EXIT_BAD_INPUT
     if args.run_index is None or args.run_index < 0:
-        print("error: --run: give the run index (>= 0) to re-fly", file=sys.stderr)
-        return EXIT_BAD_INPUT
+        return _error("--run: give the run index (>= 0) to re-fly")
     row, traj = fly_run(c, args.run_index)
     print(f"{refly_command(c, args.run_index)}")
     width = max(len(k) for k in row)
