@@ -195,9 +195,9 @@ def display_path(path: str) -> str:
     return Path(path).name
 
 
-def _eig(M) -> list[list[float]]:
-    """Eigenvalues as [re, im], by decreasing modulus (extended precision, `exact.eigenvalues`)."""
-    return [[e.real, e.imag] for e in exact.eigenvalues(M)]
+def _eig(ev: list[complex]) -> list[list[float]]:
+    """Eigenvalues (`exact.spectrum`'s order: decreasing modulus) as design.json's [re, im] pairs."""
+    return [[e.real, e.imag] for e in ev]
 
 
 def _float32_below(x: float) -> float:
@@ -255,11 +255,11 @@ def design_subsystem(af: Airframe, name: str, A, B, states, input_name, Q=None,
         raise AirframeError(af.path, f"{field}.Q", f"DARE has no stabilising solution ({exc})") from None
     Abar_x = exact.closed_loop(A, B, K)  # Ā = A + BK of the published K, in extended precision
     Abar = exact.to_np(Abar_x)
-    rho = exact.spectral_radius(Abar_x)
+    eig_lqr, rho = exact.spectrum(Abar_x)
     if not rho < 1 - STABILITY_MARGIN:
         raise AirframeError(af.path, f"{field}.Q", _NOT_STABILISING.format(rho=rho))
     P = exact.lyapunov(Abar_x, Q)
-    L = exact.to_np(exact.to_mp(B).T * exact.to_mp(P) * Abar_x)  # BᵀPĀ
+    L = exact.matmul(B.T, P, Abar_x)  # BᵀPĀ
     res_dare = dare_residual(A, B, Q, t.R, X)
     res_lyap = lyapunov_residual(Abar, Q, P)
     p_min = exact.eigvalsh(P)[0]
@@ -275,7 +275,7 @@ def design_subsystem(af: Airframe, name: str, A, B, states, input_name, Q=None,
                             f"must be < gamma_max = {gmax:.6g} (A + B(K - gamma L) is not Schur "
                             f"beyond it), got {t.gamma:g}")
     robust = K - t.gamma * L  # elementwise float64: the same on every machine
-    Arob = exact.closed_loop(A, B, robust)
+    eig_robust, rho_robust = exact.spectrum(exact.closed_loop(A, B, robust))
     try:  # a diagnostic: slow modes (a light integral weight) may need more steps than it is worth
         iters = riccati_difference(A, B, Q, t.R, X, max_iter=RICCATI_MAX_STEPS)
     except RuntimeError:
@@ -287,8 +287,8 @@ def design_subsystem(af: Airframe, name: str, A, B, states, input_name, Q=None,
         X=X.tolist(), K=K[0].tolist(), P=P.tolist(), L=L[0].tolist(), gamma=t.gamma,
         gamma_max=None if math.isinf(gmax) else gmax,
         gamma_limit=_float32_below(gmax) if math.isfinite(gmax) else float(np.finfo(np.float32).max),
-        robust_gain=robust[0].tolist(), eig_lqr=_eig(Abar_x), eig_robust=_eig(Arob),
-        rho_lqr=rho, rho_robust=exact.spectral_radius(Arob), dare_residual=res_dare,
+        robust_gain=robust[0].tolist(), eig_lqr=_eig(eig_lqr), eig_robust=_eig(eig_robust),
+        rho_lqr=rho, rho_robust=rho_robust, dare_residual=res_dare,
         lyapunov_residual=res_lyap, riccati_iterations=iters, P_min_eigenvalue=p_min,
         theorem1=asdict(th),
     )

@@ -78,8 +78,26 @@ def _lyap(Abar: mpmath.matrix, Q: mpmath.matrix) -> mpmath.matrix:
                     K[i + n * j, k + n * l] = -At[i, k] * At[j, l]
     for r in range(n * n):
         K[r, r] += 1
-    q = mp.matrix([Q[i % n, i // n] for i in range(n * n)])
-    p = mp.lu_solve(K, q)
+    return _solve_vec(K, Q)
+
+
+def continuous_lyapunov(A, G) -> mpmath.matrix:
+    """P with A P + P Aᵀ + G = 0, as one linear system: (I ⊗ A + A ⊗ I) vec P = -vec G."""
+    A, G = to_mp(A), to_mp(G)
+    n = A.rows
+    K = mp.matrix(n * n, n * n)
+    for i in range(n):
+        for j in range(n):
+            for k in range(n):  # vec(A P)[i + n j] = Σ_k A[i, k] P[k, j]; vec(P Aᵀ)[i + n j] = Σ_k P[i, k] A[j, k]
+                K[i + n * j, k + n * j] += A[i, k]
+                K[i + n * j, i + n * k] += A[j, k]
+    return _solve_vec(K, -G)
+
+
+def _solve_vec(K: mpmath.matrix, Q: mpmath.matrix) -> mpmath.matrix:
+    """The symmetric n x n P with K vec P = vec Q (vec stacks the columns)."""
+    n = Q.rows
+    p = mp.lu_solve(K, mp.matrix([Q[i % n, i // n] for i in range(n * n)]))
     P = mp.matrix(n, n)
     for i in range(n * n):
         P[i % n, i // n] = p[i]
@@ -136,7 +154,7 @@ def lyapunov_residual(Abar, Q, P) -> float:
 
 
 def matmul(*Ms) -> np.ndarray:
-    """The product of float64 matrices, exact then rounded once."""
+    """The product of float64 (or mpmath) matrices, exact then rounded once."""
     out = to_mp(Ms[0])
     for M in Ms[1:]:
         out = out * to_mp(M)
@@ -148,12 +166,17 @@ def closed_loop(A, B, G) -> mpmath.matrix:
     return to_mp(A) + to_mp(B) * to_mp(G)
 
 
+def spectrum(M) -> tuple[list[complex], float]:
+    """(eigenvalues, spectral radius) of a float64 (or mpmath) matrix from one eigen-solve: each
+    eigenvalue's parts correctly rounded, ordered by decreasing modulus, then increasing
+    imaginary part (ties of a conjugate pair); the radius is the largest modulus, rounded once."""
+    raw = mp.eig(to_mp(M), left=False, right=False)
+    out = [complex(f64(mp.re(e)), f64(mp.im(e))) for e in map(_clean, raw)]
+    return sorted(out, key=lambda e: (-abs(e), e.imag)), f64(max(abs(e) for e in raw))
+
+
 def eigenvalues(M) -> list[complex]:
-    """Eigenvalues of a float64 (or mpmath) matrix, each part correctly rounded, ordered by
-    decreasing modulus, then increasing imaginary part (ties of a conjugate pair)."""
-    ev = [_clean(e) for e in mp.eig(to_mp(M), left=False, right=False)]
-    out = [complex(f64(mp.re(e)), f64(mp.im(e))) for e in ev]
-    return sorted(out, key=lambda e: (-abs(e), e.imag))
+    return spectrum(M)[0]
 
 
 def _clean(e):
@@ -163,22 +186,29 @@ def _clean(e):
 
 
 def spectral_radius(M) -> float:
-    M = to_mp(M)
-    return f64(max(abs(e) for e in mp.eig(M, left=False, right=False)))
+    return spectrum(M)[1]
 
 
-def charpoly(M: list[list[Fraction]]) -> list[Fraction]:
-    """Characteristic polynomial det(zI - M), coefficients from z⁰ up to the leading 1, in exact
-    rational arithmetic (Faddeev-LeVerrier: Mₖ = M Mₖ₋₁ + cₙ₋ₖ₊₁ I, cₙ₋ₖ = -tr(M Mₖ) / k)."""
+def faddeev_leverrier(M: list[list[Fraction]]) -> tuple[list[Fraction], list[list[list[Fraction]]]]:
+    """(c, [M₁ .. Mₙ]) in exact rational arithmetic: det(zI - M) = Σ cₖ zᵏ (c from z⁰ up to the
+    leading 1) and adj(zI - M) = Σₖ Mₖ z^(n-k), by Mₖ = M Mₖ₋₁ + cₙ₋ₖ₊₁ I (M₀ = 0),
+    cₙ₋ₖ = -tr(M Mₖ) / k."""
     n = len(M)
     c = [Fraction(0)] * n + [Fraction(1)]
     Mk = [[Fraction(0)] * n for _ in range(n)]
+    mats = []
     for k in range(1, n + 1):
         Mk = [[sum((M[i][t] * Mk[t][j] for t in range(n)), Fraction(0)) + (c[n - k + 1] if i == j else 0)
                for j in range(n)] for i in range(n)]
+        mats.append(Mk)
         trace = sum((M[i][t] * Mk[t][i] for i in range(n) for t in range(n)), Fraction(0))
         c[n - k] = -trace / k
-    return c
+    return c, mats
+
+
+def charpoly(M: list[list[Fraction]]) -> list[Fraction]:
+    """Characteristic polynomial det(zI - M), coefficients from z⁰ up to the leading 1, exactly."""
+    return faddeev_leverrier(M)[0]
 
 
 def schur_stable(poly: list[Fraction]) -> bool:

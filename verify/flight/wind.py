@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 
 import numpy as np
 from scipy.signal import lfilter
@@ -85,40 +86,20 @@ def sampled_filter(A, B, dt: float):
 
 
 def stationary_cholesky(A, B):
-    """chol(P) of the filter's stationary covariance, A P + P Aᵀ + B Bᵀ NOISE_PSD = 0, solved as
-    one linear system in extended precision: (I ⊗ A + A ⊗ I) vec P = -vec(B Bᵀ NOISE_PSD)."""
-    n = A.shape[0]
-    mp = exact.mp
-    Am, Bm = exact.to_mp(A), exact.to_mp(B)
-    G = Bm * Bm.T * NOISE_PSD
-    K = mp.zeros(n * n, n * n)
-    for i in range(n):
-        for j in range(n):
-            for k in range(n):  # vec(A P)[i + n j] = Σ_k A[i, k] P[k, j]; vec(P Aᵀ)[i + n j] = Σ_k P[i, k] A[j, k]
-                K[i + n * j, k + n * j] += Am[i, k]
-                K[i + n * j, i + n * k] += Am[j, k]
-    p = mp.lu_solve(K, mp.matrix([-G[i % n, i // n] for i in range(n * n)]))
-    P = mp.matrix(n, n)
-    for i in range(n * n):
-        P[i % n, i // n] = p[i]
-    return exact.to_np(mp.cholesky((P + P.T) / 2))
+    """chol(P) of the filter's stationary covariance, A P + P Aᵀ + B Bᵀ NOISE_PSD = 0, solved in
+    extended precision (`exact.continuous_lyapunov`)."""
+    Bm = exact.to_mp(B)
+    return exact.to_np(exact.mp.cholesky(exact.continuous_lyapunov(A, Bm * Bm.T * NOISE_PSD)))
 
 
 def _transfer(Ad: np.ndarray, C: np.ndarray, i: int) -> tuple[np.ndarray, np.ndarray]:
-    """(num, den) of C (zI - Ad)⁻¹ e_i, coefficients from the highest power, in exact rational
-    arithmetic (Faddeev-LeVerrier: adj(zI - Ad) = Σₖ Mₖ z^(m-k), M₁ = I, Mₖ₊₁ = Ad Mₖ + cₘ₋ₖ I),
-    then rounded: the same as scipy's ss2tf to round-off, without its eigenvalues."""
-    m = Ad.shape[0]
-    F = [[exact.Fraction(float(x)) for x in row] for row in Ad]
-    c = exact.charpoly(F)  # from z⁰ up to the leading 1
-    Cf = [exact.Fraction(float(x)) for x in np.ravel(C)]
-    Mk = [[exact.Fraction(int(r == q)) for q in range(m)] for r in range(m)]
-    num = [0.0]  # the z^m coefficient (no direct feedthrough)
-    for k in range(1, m + 1):
-        num.append(float(sum((Cf[r] * Mk[r][i] for r in range(m)), exact.Fraction(0))))
-        Mk = [[sum((F[r][t] * Mk[t][q] for t in range(m)), exact.Fraction(0)) + (c[m - k] if r == q else 0)
-               for q in range(m)] for r in range(m)]
-    return np.array(num), np.array([float(x) for x in reversed(c)])
+    """(num, den) of C (zI - Ad)⁻¹ e_i = C adj(zI - Ad) e_i / det(zI - Ad), coefficients from the
+    highest power, in exact rational arithmetic (`exact.faddeev_leverrier`), then rounded: the
+    same as scipy's ss2tf to round-off, without its eigenvalues."""
+    c, adj = exact.faddeev_leverrier([[Fraction(float(x)) for x in row] for row in Ad])
+    Cf = [Fraction(float(x)) for x in np.ravel(C)]
+    num = [0.0] + [float(sum((Cf[r] * Mk[r][i] for r in range(len(Cf))), Fraction(0))) for Mk in adj]
+    return np.array(num), np.array([float(x) for x in reversed(c)])  # num: no z^m term (no feedthrough)
 
 
 def _filter_output(Ad: np.ndarray, C: np.ndarray, x0: np.ndarray, xi: np.ndarray) -> np.ndarray:
