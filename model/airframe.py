@@ -215,9 +215,9 @@ def resolve_airframe(spec: str | Path) -> Path:
     return shipped.get(str(spec), path)
 
 
-def _read_bytes(path: Path) -> bytes:
+def _read_toml(path: Path) -> tuple[dict, bytes]:
     try:
-        return path.read_bytes()
+        raw = path.read_bytes()
     except FileNotFoundError:
         names = ", ".join(shipped_airframes())
         raise AirframeError(path, "(file)", f"no such file (or shipped airframe: {names})") from None
@@ -225,11 +225,8 @@ def _read_bytes(path: Path) -> bytes:
         raise AirframeError(path, "(file)", "is a folder, not an airframe file") from None
     except OSError as exc:
         raise AirframeError(path, "(file)", f"cannot be read ({exc.strerror})") from None
-
-
-def _parse_toml(path: str | Path, raw: bytes) -> dict:
     try:
-        return tomllib.loads(raw.decode("utf-8"))
+        return tomllib.loads(raw.decode("utf-8")), raw
     except UnicodeDecodeError:
         raise AirframeError(path, "(file)", "must be UTF-8 text") from None
     except tomllib.TOMLDecodeError as exc:
@@ -339,14 +336,7 @@ def load_airframe(path: str | Path) -> Airframe:
     stages, which raise `AirframeError` naming the same file and field.
     """
     path = resolve_airframe(path)
-    return parse_airframe(_read_bytes(path), path)
-
-
-def parse_airframe(raw: bytes, path: str | Path) -> Airframe:
-    """Validate an airframe file's bytes (`path` names it in errors and in the value): what
-    `load_airframe` does after reading, for an airframe that travels as bytes (a campaign's
-    workers)."""
-    data = _parse_toml(path, raw)
+    data, raw = _read_toml(path)
     ck = _Checker(str(path))
     ck.table(data, "", set(_SCHEMA) | {"rotor"})
     sec = {}

@@ -122,7 +122,7 @@ def test_the_checker_sees_each_form(tmp_path, line, part):
 
 
 LOADERS = {("model/airframe.py", "load_airframe"), ("model/airframe.py", "resolve_airframe"),
-           ("model/airframe.py", "parse_airframe"), ("verify/flight/scenarios.py", "airframe")}
+           ("verify/flight/scenarios.py", "airframe")}
 """The only functions below the command line that take an airframe's file or name: the loader
 itself, and the scenarios' loader of the shipped airframes they name (once per process)."""
 
