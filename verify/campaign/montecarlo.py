@@ -27,7 +27,6 @@ from scipy.special import ndtr, ndtri
 from hexagen import resource
 from hexagen.model.airframe import Airframe, load_airframe, resolve_airframe
 from hexagen.model.vocabulary import SUBSYSTEM_NAMES
-from hexagen.verify.build import CACHE
 from hexagen.verify.flight import metrics as M
 from hexagen.verify.flight import scenarios as S
 
@@ -474,9 +473,9 @@ _LOOPS: dict = {}
 """(airframe bytes, Q scale) -> the compiled closed loop of this process."""
 
 
-def scaled_design(af, q_scale: float):
-    """(airframe, design) with every subsystem's Q multiplied by `q_scale` and γ kept at the
-    same fraction of the new γ_max as the airframe's γ is of its γ_max (R unchanged)."""
+def scaled_airframe(af: Airframe, q_scale: float) -> Airframe:
+    """The airframe with every subsystem's Q multiplied by `q_scale` and γ kept at the same
+    fraction of the new γ_max as the airframe's γ is of its γ_max (R unchanged)."""
     from hexagen.codegen.design import build_design
     from hexagen.model.airframe import Tuning
 
@@ -489,30 +488,27 @@ def scaled_design(af, q_scale: float):
         frac = 0.0 if b.gamma_max is None or not t.gamma else t.gamma / b.gamma_max
         g = t.gamma if z.gamma_max is None else frac * z.gamma_max
         tunings[n] = Tuning(t.Q * q_scale, t.R, g)
-    af2 = dataclasses.replace(af, tunings=tunings)
+    return dataclasses.replace(af, tunings=tunings)
+
+
+def scaled_design(af: Airframe, q_scale: float):
+    """(airframe, design) of `scaled_airframe`."""
+    from hexagen.codegen.design import build_design
+
+    af2 = scaled_airframe(af, q_scale)
     return af2, build_design(af2)
 
 
 def loop_for(c: Campaign):
     """The compiled closed loop of a campaign: the airframe's generated C, or for a Q-scaled
-    study point the C of that redesign (rendered into the build cache, keyed by content)."""
+    study point the C of that redesign (`closed_loop` renders either into the build cache, keyed
+    by content)."""
     key = (c.airframe.sha256, c.q_scale)
-    if key in _LOOPS:  # the design, rendering and build happen once per process, not per flight
-        return _LOOPS[key]
-    if c.q_scale == 1.0:
+    if key not in _LOOPS:  # the redesign, rendering and build happen once per process, not per flight
         from hexagen.verify.flight.fly import closed_loop
 
-        _LOOPS[key] = closed_loop(c.airframe)
-    else:
-        from hexagen.codegen.render import render, write_tree
-        from hexagen.verify.flight.loop import ClosedLoop
-
-        af, design = scaled_design(c.airframe, c.q_scale)
-        files = render(design)
-        folder = CACHE / f"gen-{hashlib.sha256(''.join(files[k] for k in sorted(files)).encode()).hexdigest()[:16]}"
-        if not (folder / "design.json").exists():
-            write_tree(files, folder)
-        _LOOPS[key] = ClosedLoop(af, folder)
+        af = c.airframe if c.q_scale == 1.0 else scaled_airframe(c.airframe, c.q_scale)
+        _LOOPS[key] = closed_loop(af)
     return _LOOPS[key]
 
 

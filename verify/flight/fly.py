@@ -40,10 +40,9 @@ _GENERATED: dict[tuple[str, str], Path] = {}
 
 def _generated_for(af: Airframe, generated: str | Path | None) -> Path:
     if generated:
+        if not (Path(generated) / "design.json").exists():
+            raise ValueError(f"{generated}: no design.json: not a folder written by hexagen generate")
         if not matches(generated, af):
-            meta = Path(generated) / "design.json"
-            if not meta.exists():
-                raise ValueError(f"{generated}: no design.json: not a folder written by hexagen generate")
             raise ValueError(f"{generated}: not generated from {af.path} (sha256 differs)")
         return Path(generated)
     files = render(build_design(af))  # keyed by content: a template change is a new folder

@@ -97,7 +97,8 @@ def main(flights: int = 24) -> int:
         campaign_throughput(flights)
 
     gcc = shutil.which("arm-none-eabi-gcc")
-    for name, craft in (("s550", af), ("s550-integral", load_airframe("s550-integral"))):  # and integral action
+    for craft in (af, load_airframe("s550-integral")):  # the paper's law, and with integral action
+        name = craft.stem
         gen = generated_for(craft)
         lib = C.CDLL(str(shared_library([BENCH, gen / "hexa_controller.c", gen / "hexa_mixer.c"], [gen],
                                         "hexa_bench", ("-O2",))))
