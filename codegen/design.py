@@ -18,10 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from hexagen.codegen import GENERATOR, __version__, exact
+from hexagen.codegen import GENERATOR, __version__, exact, px4
 from hexagen.codegen.discretise import discretise
 from hexagen.codegen.linearise import linearise_at_hover
-from hexagen.codegen.px4 import allocator_scales
 from hexagen.codegen.riccati import (
     NotStabilising,
     dare_residual,
@@ -174,6 +173,12 @@ class Design:
     px4_thrust_scale: float  # PX4 allocator: normalised thrust setpoint z = -T (N) * scale
     px4_setpoint_timeout_us: int  # a trajectory_setpoint older than this is stale (the reference holds)
     px4_unallocated_eps: float  # |unallocated| (normalised) below this is not saturation (PX4: FLT_EPSILON)
+    px4_shape: list[float]  # the layout's shape numbers [roll/pitch, yaw, thrust] (codegen/px4.py shape_numbers)
+    px4_shape_tolerance: float  # relative deviation of a CA_ROTOR* layout's shape number the check accepts
+    px4_max_rotors: int  # most CA_ROTOR* entries the geometry check takes (PX4's NUM_ROTORS_MAX)
+    px4_gram_pivot_min: float  # the geometry check's rank guard (a Cholesky pivot / its diagonal entry)
+    px4_mix_nonzero: float  # PX4: a roll / pitch entry of the mix matrix above this counts as non-zero
+    px4_mix_nonzero_thrust: float  # PX4: a thrust entry above this counts as a rotor with thrust (FLT_EPSILON)
     position_error_limit_m: float  # norm of the horizontal position error the law sees (m); 0: off
     position_hold_speed_mps: float  # x, y integrators held while limited and closing at least this fast; 0: off
     position_error_step: dict | None  # far-step analysis of that limit (`position_error_analysis`)
@@ -548,7 +553,7 @@ def build_design(af: Airframe) -> Design:
     Mp = exact.pinv(M)
     Mp[np.abs(Mp) < 1e-12 * np.abs(Mp).max()] = 0.0  # round-off of the SVD, not geometry
     _check_thrust_direction(af, Mp)
-    px4_scales = allocator_scales(M, af.thrust_max)
+    px4_scales = px4.allocator_scales(M, af.thrust_max)
     Ac, Bc = linearise_at_hover(af)
     Ad, Bd = discretise(Ac, Bc, af.h, af.discretisation)
     subs = []
@@ -587,6 +592,9 @@ def build_design(af: Airframe) -> Design:
         quat_norm2_min=QUAT_NORM2_RANGE[0], quat_norm2_max=QUAT_NORM2_RANGE[1],
         px4_torque_scale=px4_scales[0], px4_thrust_scale=px4_scales[1],
         px4_setpoint_timeout_us=PX4_SETPOINT_TIMEOUT_US, px4_unallocated_eps=float(np.finfo(np.float32).eps),
+        px4_shape=px4.design_shape(M, af.thrust_max), px4_shape_tolerance=px4.SHAPE_TOLERANCE,
+        px4_max_rotors=px4.MAX_ROTORS, px4_gram_pivot_min=px4.GRAM_PIVOT_MIN,
+        px4_mix_nonzero=px4.NONZERO, px4_mix_nonzero_thrust=px4.NONZERO_THRUST,
         position_error_limit_m=af.position_error_limit, position_hold_speed_mps=hold_speed,
         position_error_step=position_error_analysis(af, subs, hold_speed),
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,

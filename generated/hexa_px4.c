@@ -10,6 +10,7 @@
  */
 
 #include "hexa_px4.h"
+#include "hexa_mixer.h"
 
 #include <math.h>
 #include <stddef.h>
@@ -246,4 +247,156 @@ hexa_status_t hexa_px4_setpoints(const hexa_wrench_t *w, float thrust_body[3], f
     torque_body[1] = hexa_clamp(-w->torque[1] * HEXA_PX4_TORQUE_SCALE_PITCH, -1.0f, 1.0f, &clamped);
     torque_body[2] = hexa_clamp(-w->torque[2] * HEXA_PX4_TORQUE_SCALE_YAW, -1.0f, 1.0f, &clamped);
     return clamped ? HEXA_SATURATED : HEXA_OK;
+}
+
+/* The geometry check's effectiveness rows: roll, pitch, yaw, thrust z (PX4's Fx, Fy rows are
+ * zero for rotors along -z and add nothing to the pseudo-inverse). */
+#define HEXA_PX4_GEOMETRY_AXES 4u
+
+typedef struct {
+    float a[HEXA_PX4_GEOMETRY_AXES][HEXA_PX4_GEOMETRY_AXES];
+} hexa_px4_mat4_t;
+
+/* G = E E^T of the normalised effectiveness replaced (its lower triangle) by its Cholesky factor;
+ * false when a pivot is below HEXA_PX4_GRAM_PIVOT_MIN of its diagonal entry (rank < 4). */
+static bool hexa_px4_cholesky(hexa_px4_mat4_t *g)
+{
+    for (size_t j = 0u; j < HEXA_PX4_GEOMETRY_AXES; ++j) {
+        float d = g->a[j][j];
+        for (size_t k = 0u; k < j; ++k) {
+            d -= g->a[j][k] * g->a[j][k];
+        }
+        if (!(d > HEXA_PX4_GRAM_PIVOT_MIN * g->a[j][j])) {
+            return false;
+        }
+        g->a[j][j] = sqrtf(d);
+        for (size_t i = j + 1u; i < HEXA_PX4_GEOMETRY_AXES; ++i) {
+            for (size_t k = 0u; k < j; ++k) {
+                g->a[i][j] -= g->a[i][k] * g->a[j][k];
+            }
+            g->a[i][j] /= g->a[j][j];
+        }
+    }
+    return true;
+}
+
+/* One row of the mix (the pseudo-inverse E^T G^-1): m = G^-1 e, from G's Cholesky factor l. */
+static void hexa_px4_mix_row(const hexa_px4_mat4_t *l, const float e[HEXA_PX4_GEOMETRY_AXES],
+                             float m[HEXA_PX4_GEOMETRY_AXES])
+{
+    float v[HEXA_PX4_GEOMETRY_AXES] = { e[0], e[1], e[2], e[3] };
+    for (size_t i = 0u; i < HEXA_PX4_GEOMETRY_AXES; ++i) { /* l y = e */
+        for (size_t k = 0u; k < i; ++k) {
+            v[i] -= l->a[i][k] * v[k];
+        }
+        v[i] /= l->a[i][i];
+    }
+    for (size_t ii = HEXA_PX4_GEOMETRY_AXES; ii > 0u; --ii) { /* l^T m = y */
+        const size_t i = ii - 1u;
+        for (size_t k = i + 1u; k < HEXA_PX4_GEOMETRY_AXES; ++k) {
+            v[i] -= l->a[k][i] * v[k];
+        }
+        v[i] /= l->a[i][i];
+    }
+    for (size_t i = 0u; i < HEXA_PX4_GEOMETRY_AXES; ++i) {
+        m[i] = v[i];
+    }
+}
+
+hexa_status_t hexa_px4_check_geometry(uint32_t n, const float px[], const float py[], const float km[],
+                                      const float ct[], float shape[3])
+{
+    if (px == NULL || py == NULL || km == NULL || ct == NULL || shape == NULL) {
+        return HEXA_ERR_NULL;
+    }
+    shape[0] = shape[1] = shape[2] = 0.0f;
+    if (n == 0u || n > HEXA_PX4_MAX_ROTORS) {
+        return HEXA_ERR_RANGE;
+    }
+    for (uint32_t i = 0u; i < n; ++i) {
+        if (!hexa_finite(px[i]) || !hexa_finite(py[i]) || !hexa_finite(km[i]) || !hexa_finite(ct[i])) {
+            return HEXA_ERR_NONFINITE;
+        }
+    }
+    /* the units: mean CT, mean radius, mean |KM| (each rotor's radius without overflow) */
+    float ct_mean = 0.0f;
+    float radius = 0.0f;
+    float km_mean = 0.0f;
+    for (uint32_t i = 0u; i < n; ++i) {
+        if (!(ct[i] > 0.0f)) {
+            return HEXA_ERR_RANGE;
+        }
+        const float big = (fabsf(px[i]) > fabsf(py[i])) ? fabsf(px[i]) : fabsf(py[i]);
+        if (big > 0.0f) {
+            const float a = px[i] / big;
+            const float b = py[i] / big;
+            radius += big * sqrtf(a * a + b * b) / (float)n;
+        }
+        ct_mean += ct[i] / (float)n;
+        km_mean += fabsf(km[i]) / (float)n;
+    }
+    if (!(radius > 0.0f) || !(km_mean > 0.0f) || !hexa_finite(radius) || !hexa_finite(ct_mean)
+        || !hexa_finite(km_mean)) {
+        return HEXA_ERR_RANGE;
+    }
+    /* PX4's effectiveness divided by its units: row j of E is d[j] times row j of e */
+    float e[HEXA_PX4_MAX_ROTORS][HEXA_PX4_GEOMETRY_AXES];
+    for (uint32_t i = 0u; i < n; ++i) {
+        const float c = ct[i] / ct_mean;
+        e[i][0] = -c * (py[i] / radius);
+        e[i][1] = c * (px[i] / radius);
+        e[i][2] = c * (km[i] / km_mean);
+        e[i][3] = -c;
+    }
+    hexa_px4_mat4_t g;
+    for (size_t a = 0u; a < HEXA_PX4_GEOMETRY_AXES; ++a) {
+        for (size_t b = 0u; b < HEXA_PX4_GEOMETRY_AXES; ++b) {
+            float sum = 0.0f;
+            for (uint32_t i = 0u; i < n; ++i) {
+                sum += e[i][a] * e[i][b];
+            }
+            g.a[a][b] = sum;
+        }
+    }
+    if (!hexa_px4_cholesky(&g)) {
+        return HEXA_ERR_RANGE;
+    }
+    /* PX4's scales of the mix (its column j is m[j] / d[j]) times d[j]: the shape numbers.
+     * The non-zero thresholds are PX4's, on the mix in PX4's units. */
+    const float d[HEXA_PX4_GEOMETRY_AXES] = { ct_mean * radius, ct_mean * radius, ct_mean * km_mean, ct_mean };
+    float norm2[2] = { 0.0f, 0.0f };
+    uint32_t nonzero[2] = { 0u, 0u };
+    float yaw = -HEXA_FLOAT_MAX;
+    float thrust_sum = 0.0f;
+    uint32_t thrust_rotors = 0u;
+    for (uint32_t i = 0u; i < n; ++i) {
+        float m[HEXA_PX4_GEOMETRY_AXES];
+        hexa_px4_mix_row(&g, e[i], m);
+        for (size_t j = 0u; j < 2u; ++j) {
+            norm2[j] += m[j] * m[j];
+            nonzero[j] += (fabsf(m[j]) / d[j] > HEXA_PX4_MIX_NONZERO) ? 1u : 0u;
+        }
+        yaw = (m[2] > yaw) ? m[2] : yaw;
+        thrust_sum += fabsf(m[3]);
+        thrust_rotors += (fabsf(m[3]) / d[3] > HEXA_PX4_MIX_NONZERO_THRUST) ? 1u : 0u;
+    }
+    float roll_pitch = 0.0f;
+    for (size_t j = 0u; j < 2u; ++j) {
+        /* PX4: a column with no non-zero entry has scale 1 */
+        const float s = (nonzero[j] > 0u) ? sqrtf(norm2[j] / (0.5f * (float)nonzero[j])) : d[j];
+        roll_pitch = (s > roll_pitch) ? s : roll_pitch;
+    }
+    shape[0] = roll_pitch;
+    shape[1] = yaw;
+    shape[2] = (thrust_rotors > 0u) ? thrust_sum / (float)thrust_rotors : d[3];
+    if (!hexa_finite(shape[0]) || !hexa_finite(shape[1]) || !hexa_finite(shape[2])) {
+        shape[0] = shape[1] = shape[2] = 0.0f; /* beyond float: a layout as far from any design */
+        return HEXA_ERR_RANGE;
+    }
+    static const float design[3] = { HEXA_PX4_SHAPE_ROLL_PITCH, HEXA_PX4_SHAPE_YAW, HEXA_PX4_SHAPE_THRUST };
+    bool same = n == HEXA_NUM_ROTORS;
+    for (size_t k = 0u; k < 3u; ++k) {
+        same = same && fabsf(shape[k] - design[k]) <= HEXA_PX4_SHAPE_TOLERANCE * design[k];
+    }
+    return same ? HEXA_OK : HEXA_ERR_RANGE;
 }

@@ -127,6 +127,52 @@ uint32_t hexa_px4_allocator_saturation(bool torque_achieved, const float unalloc
  *  wrench (then zero torque and the hover thrust). */
 hexa_status_t hexa_px4_setpoints(const hexa_wrench_t *w, float thrust_body[3], float torque_body[3]);
 
+/* The rotor-geometry check (design.json px4_shape, px4_shape_tolerance, px4_max_rotors,
+ * px4_gram_pivot_min, px4_mix_nonzero, px4_mix_nonzero_thrust). The scales above are PX4's
+ * only if its CA_ROTOR* layout has the design's shape: these are the design's shape numbers,
+ * dimensionless, by the definition of hexa_px4_check_geometry. */
+#define HEXA_PX4_SHAPE_ROLL_PITCH 0.408248305f  /* roll/pitch scale x mean CT x mean radius */
+#define HEXA_PX4_SHAPE_YAW 0.166666672f         /* yaw scale x mean CT x mean |KM| */
+#define HEXA_PX4_SHAPE_THRUST 0.166666672f      /* thrust scale x mean CT */
+#define HEXA_PX4_SHAPE_TOLERANCE 0.0199999996f  /* relative */
+#define HEXA_PX4_MAX_ROTORS 12u
+#define HEXA_PX4_GRAM_PIVOT_MIN 9.99999975e-05f
+#define HEXA_PX4_MIX_NONZERO 0.00100000005f
+#define HEXA_PX4_MIX_NONZERO_THRUST 1.1920929e-07f
+
+/** Check PX4's rotor geometry against the design's, for the module to call at start.
+ *
+ *  px, py, km, ct are CA_ROTOR0.._PX, _PY (m, FRD: x forward, y right), _KM (moment / thrust,
+ *  positive for a CCW rotor) and _CT (thrust at full command) of the n rotors PX4 allocates
+ *  (CA_ROTOR_COUNT), each with its thrust along -z. As PX4's control allocator does, the check
+ *  builds the effectiveness [roll, pitch, yaw, thrust z] = [-CT PY, CT PX, CT KM, -CT] per
+ *  rotor, its pseudo-inverse (the mix) and from the mix PX4's scales: roll/pitch the larger of
+ *  sqrt(|column|^2 / (n_nonzero / 2)) of the two columns (n_nonzero: entries above
+ *  HEXA_PX4_MIX_NONZERO), yaw the largest entry of its column, thrust the mean |entry| over
+ *  the rotors that have one (above HEXA_PX4_MIX_NONZERO_THRUST). shape[] gets the three
+ *  dimensionless shape numbers: roll/pitch scale x mean CT x mean radius |(PX, PY)|, yaw
+ *  scale x mean CT x mean |KM|, thrust scale x mean CT, which do not depend on the units of
+ *  PX4's parameters (the same layout at another size, or with another CT or |KM|, gives the
+ *  same numbers, unless a mix entry crosses PX4's absolute HEXA_PX4_MIX_NONZERO: PX4's scales
+ *  then change their shape too, and the check sees it).
+ *
+ *  Returns HEXA_OK when n == HEXA_NUM_ROTORS and every shape number is within
+ *  HEXA_PX4_SHAPE_TOLERANCE (relative) of the design's HEXA_PX4_SHAPE_*: PX4 then normalises
+ *  as HEXA_PX4_TORQUE_SCALE_* and HEXA_PX4_THRUST_SCALE assume. Returns HEXA_ERR_RANGE for
+ *  another rotor count or shape (shape[] holds the layout's numbers), and, with shape[] zero,
+ *  for n == 0 or n > HEXA_PX4_MAX_ROTORS, a CT <= 0, all PX4 positions or all KM zero, or a
+ *  layout that cannot command roll, pitch, yaw and thrust independently (a Cholesky pivot of
+ *  its Gram matrix below HEXA_PX4_GRAM_PIVOT_MIN of its diagonal entry) or whose numbers
+ *  overflow float; HEXA_ERR_NONFINITE, shape[] zero, for a non-finite entry among the first n;
+ *  HEXA_ERR_NULL, nothing written, for a NULL pointer. shape[] is always finite.
+ *
+ *  The shape does not fix orientation or rotor order: a layout turned about z with the same
+ *  scales passes (Hexa-X for a Hexa-+ design, and so a regular alternating hexagon with every
+ *  spin reversed, which is it turned by 60 degrees); which rotor is on which output is not
+ *  checked. No static state, no allocation; under 0.5 kB of stack. */
+hexa_status_t hexa_px4_check_geometry(uint32_t n, const float px[], const float py[], const float km[],
+                                      const float ct[], float shape[3]);
+
 #ifdef __cplusplus
 }
 #endif

@@ -101,6 +101,8 @@ class Generated:
         lib.hexa_px4_gate_estimate.restype = C.c_uint32
         lib.hexa_px4_setpoints.argtypes = [C.POINTER(Wrench), C.POINTER(F), C.POINTER(F)]
         lib.hexa_px4_setpoints.restype = C.c_int
+        lib.hexa_px4_check_geometry.argtypes = [C.c_uint32] + [C.POINTER(F)] * 5
+        lib.hexa_px4_check_geometry.restype = C.c_int
 
     def config(self) -> Config:
         cfg = Config()
@@ -140,6 +142,17 @@ class Generated:
         th, tq = (F * 3)(), (F * 3)()
         status = self.lib.hexa_px4_setpoints(C.byref(w), th, tq)
         return status, np.array(th[:]), np.array(tq[:])
+
+    def px4_check_geometry(self, px, py, km, ct, n: int | None = None):
+        """hexa_px4_check_geometry of CA_ROTOR* entries: (status, shape[3]). n is the count passed
+        (len(px) by default); an array given as None is passed as NULL."""
+        def arr(a):
+            return None if a is None else (F * max(len(a), 1))(*[float(v) for v in a])
+
+        shape = (F * 3)()
+        n = len(px) if n is None else n
+        status = self.lib.hexa_px4_check_geometry(n, arr(px), arr(py), arr(km), arr(ct), shape)
+        return status, np.array(shape[:], dtype=float)
 
     def state_from_px4(self, pos_ned, vel_ned, roll, pitch, yaw, rates_frd):
         st = State()

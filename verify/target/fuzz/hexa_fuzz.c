@@ -7,8 +7,9 @@
  * hexa_state_from_px4_quat; the bits of the 32nd float are the mixer saturation handed to
  * the controller, which runs three steps with the integrator, from the raw one and from a
  * reset; the PX4 hand-off (hexa_px4.h) gets the reference words as a trajectory_setpoint,
- * the state words as the estimate, and the wrench words for the setpoint normalisation. Any
- * output that is not
+ * the state words as the estimate, and the wrench words for the setpoint normalisation; the
+ * rotor-geometry check takes n = the third byte mod 13 rotors, PX from v[0], PY from v[10],
+ * KM from v[20], CT from v[28]. Any output that is not
  * finite or leaves its documented limits traps, and so does a status the header does not
  * document. Built with clang -fsanitize=fuzzer,address,undefined (see tests/test_fuzz.py).
  */
@@ -173,6 +174,23 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     CHECK(thrust_body[2] >= -1.0f && thrust_body[2] <= 0.0f);
     for (unsigned i = 0; i < 3u; ++i) {
         CHECK(fin(torque_body[i]) && torque_body[i] >= -1.0f && torque_body[i] <= 1.0f);
+    }
+
+    /* rotor-geometry check: up to 12 rotors from overlapping windows of the words */
+    const uint32_t n_rotors = (uint32_t)(size > 2 ? data[2] : 0u) % (HEXA_PX4_MAX_ROTORS + 1u);
+    float shape[3];
+    const hexa_status_t sg = hexa_px4_check_geometry(n_rotors, v, v + 10, v + 20, v + 28, shape);
+    CHECK(sg == HEXA_OK || sg == HEXA_ERR_NONFINITE || sg == HEXA_ERR_RANGE);
+    CHECK(fin(shape[0]) && fin(shape[1]) && fin(shape[2]));
+    if (sg == HEXA_ERR_NONFINITE || n_rotors == 0u) {
+        CHECK(shape[0] == 0.0f && shape[1] == 0.0f && shape[2] == 0.0f);
+    }
+    if (sg == HEXA_OK) {
+        static const float design[3] = { HEXA_PX4_SHAPE_ROLL_PITCH, HEXA_PX4_SHAPE_YAW, HEXA_PX4_SHAPE_THRUST };
+        CHECK(n_rotors == HEXA_NUM_ROTORS);
+        for (unsigned i = 0; i < 3u; ++i) {
+            CHECK(fabsf(shape[i] - design[i]) <= HEXA_PX4_SHAPE_TOLERANCE * design[i]);
+        }
     }
     return 0;
 }
