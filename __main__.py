@@ -133,18 +133,21 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
                    help="flights per core for the campaign throughput figures (default 24; 0 skips them)")
     b.set_defaults(run=_bench)
     p = sub.add_parser("px4", help="put the generated module into a PX4 tree; fly it in PX4's SIH",
-                       description="install: copy the generated library, module and log message into a "
-                                   "PX4-Autopilot tree (main 2026-03-02) and register them. sitl: install, "
+                       description="install: copy the generated library, module, log message and PX4 "
+                                   "airframe into a PX4-Autopilot tree (main 2026-03-02) and register them. "
+                                   "build: build --board (default SITL) in that tree. size: relink each "
+                                   "--board built there and print the README's flash table. sitl: install, "
                                    "build px4_sitl_default, fly hexagen's module (on ground truth and on EKF2) "
                                    "and PX4's stock controllers in SIH, print the figures.")
-    p.add_argument("action", choices=["install", "sitl", "analyse"])
+    p.add_argument("action", choices=["install", "build", "size", "sitl", "analyse"])
     p.add_argument("--tree", default=os.environ.get("HEXAGEN_PX4_DIR"),
                    help="PX4-Autopilot tree (default: $HEXAGEN_PX4_DIR)")
     p.add_argument("--airframe", default="s550", help="airframe file or shipped name (default: s550)")
     p.add_argument("--generated", help="generated folder for that airframe (default: a fresh generation)")
-    p.add_argument("--board", default="px4_sitl_default",
-                   help="install: the PX4 build target whose board configuration enables the module "
-                        "(default px4_sitl_default; e.g. px4_fmu-v6x_default, px4_fmu-v5_default)")
+    p.add_argument("--board", action="append",
+                   help="install, build: the PX4 build target whose board configuration enables the module "
+                        "(default px4_sitl_default; e.g. px4_fmu-v6x_default, px4_fmu-v5_default); "
+                        "size: repeat for each board of the table")
     p.add_argument("--laps", type=float, default=1.0, help="circle laps per flight (sitl)")
     p.add_argument("--ulog", help="analyse: the ULog of an earlier `hexagen px4 sitl` flight")
     p.add_argument("--record", metavar="JSON", help="write the figures to this file (sitl; the README's table)")
@@ -230,7 +233,10 @@ def _px4(args) -> int:
         PX4Error,
         analyse,
         board_file,
+        build,
+        firmware_size,
         format_results,
+        format_sizes,
         install,
         judge,
         sitl_campaign,
@@ -243,10 +249,20 @@ def _px4(args) -> int:
     try:
         af = load_airframe(args.airframe)  # read once, passed on as a value
         gen = generated_for(af, args.generated)
+        boards = args.board or ["px4_sitl_default"]
         if args.action == "install":
-            for path in install(gen, Path(args.tree), board=args.board):
-                print(f"installed {path}")
-            print(f"enabled in {board_file(args.board)}; now build: make {args.board}")
+            for board in boards:
+                for path in install(gen, Path(args.tree), board=board):
+                    print(f"installed {path}")
+                print(f"enabled in {board_file(board)}; now build: make {board}")
+            return 0
+        if args.action == "build":
+            for board in boards:
+                build(Path(args.tree), board=board)
+                print(f"built {board}")
+            return 0
+        if args.action == "size":
+            print(format_sizes([firmware_size(Path(args.tree), board) for board in boards]))
             return 0
         if args.action == "analyse":
             design = json.loads((gen / "design.json").read_text())

@@ -29,9 +29,11 @@ RENDER_LIST: tuple[tuple[str, str], ...] = (
     ("px4/CMakeLists.txt.j2", "px4/hexa_robust_control/CMakeLists.txt"),
     ("px4/Kconfig.j2", "px4/hexa_robust_control/Kconfig"),
     ("px4/module.yaml.j2", "px4/hexa_robust_control/module.yaml"),
+    ("px4/module_sitl.yaml.j2", "px4/hexa_robust_control/module_sitl.yaml"),
     ("px4/HexaRobustControl.hpp.j2", "px4/hexa_robust_control/HexaRobustControl.hpp"),
     ("px4/HexaRobustControl.cpp.j2", "px4/hexa_robust_control/HexaRobustControl.cpp"),
     ("px4/HexaControlStatus.msg.j2", "px4/msg/HexaControlStatus.msg"),
+    ("px4/airframe.j2", "px4/ROMFS/airframe"),
 )
 """Every generated file but design.json: (template, output name)."""
 
@@ -92,7 +94,31 @@ def context(d: Design) -> dict:
     ctx["integral_rule"] = INTEGRAL_RULE
     ctx["rotors"] = [{"angle": a, "spin": sp, "channel": c}
                      for a, sp, c in zip(d.rotor_angles_deg, d.rotor_spins, d.rotor_channels, strict=True)]
+    ctx["ca_rotors"] = ca_rotors(d)
+    ctx["romfs_type"] = "Hexarotor +" if any(abs(a) < 1e-9 for a in d.rotor_angles_deg) else "Hexarotor x"
+    ctx["romfs_id"] = ROMFS_ID[ctx["romfs_type"]]
     return ctx
+
+
+ROMFS_ID = {"Hexarotor x": 6900, "Hexarotor +": 7900}
+"""SYS_AUTOSTART of hexagen's PX4 airframe, inside PX4's range for its rotor layout (ROMFS/
+px4fmu_common/init.d/airframes/CMakeLists.txt: [6000, 6999] Hexarotor x, [7000, 7999] Hexarotor +),
+above PX4's own (6001, 6002, 7001)."""
+
+
+def ca_rotors(d: Design) -> list[dict]:
+    """PX4's CA_ROTORn_* for the design's rotors, in output-channel order (CA_ROTORn drives PX4's
+    Motor n + 1, which hexagen's mixer writes to channel n + 1): FRD position PX, PY (m), from the
+    allocation M (FLU roll torque per N is the rotor's y, pitch torque per N minus its x), KM
+    (PX4: moment = KM thrust about FRD z, > 0 for a CCW rotor; FLU yaw torque per N negated) and
+    CT = the rotor's full-command thrust (N)."""
+    M = d.allocation
+    rows = []
+    for i in sorted(range(len(d.rotor_channels)), key=lambda i: d.rotor_channels[i]):
+        y_flu, x_flu = M[1][i], -M[2][i]
+        # + 0.0: a zero is written "0.0000", never "-0.0000"
+        rows.append({"px": x_flu + 0.0, "py": -y_flu + 0.0, "km": -M[3][i] + 0.0, "ct": d.rotor_thrust_max_n})
+    return rows
 
 
 INTEGRAL_RULE = ("integral_limit (airframe) x the largest steady disturbance the vehicle can balance: z "

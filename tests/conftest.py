@@ -39,6 +39,21 @@ def airframe_path(name: str) -> str:
     return f"model/airframes/{name}.toml"
 
 
+def px4_tree():
+    """The PX4-Autopilot tree the PX4 tests build and fly in (HEXAGEN_PX4_DIR). Without one they
+    skip, on a user's machine as in a CI without PX4's snapshot: PX4's sources cannot be fetched
+    there. Where CI has unpacked the snapshot it sets HEXAGEN_REQUIRE_PX4 too, and then a missing
+    tree fails."""
+    from pathlib import Path
+
+    tree = os.environ.get("HEXAGEN_PX4_DIR")
+    if tree:
+        return Path(tree)
+    if os.environ.get("HEXAGEN_REQUIRE_PX4"):
+        pytest.fail("HEXAGEN_REQUIRE_PX4 is set but HEXAGEN_PX4_DIR names no PX4 tree")
+    pytest.skip("HEXAGEN_PX4_DIR unset: no PX4 tree (PX4's sources cannot be fetched here)")
+
+
 @pytest.fixture(scope="session")
 def airframes():
     from hexagen.model.airframe import load_airframe

@@ -44,11 +44,15 @@ def test_every_erratum_cited_is_defined():
 
 
 def test_nothing_cites_a_file_outside_the_project():
+    """Only CI's script may use the workplace's shared folder (it unpacks PX4's snapshot from there
+    when it exists); nothing else names a file outside the project."""
     bad = []
     for rel, text in _tracked_text_files():
         if rel == "tests/test_docs.py":
             continue
         for pat in (r"(?<!docs/)\bDESIGN\.md", r"\.\./shared", r"/work/", r"STYLE\.md"):
+            if pat == r"\.\./shared" and rel.startswith(".ci/"):
+                continue
             if re.search(pat, text):
                 bad.append((rel, pat))
     assert not bad, bad

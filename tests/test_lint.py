@@ -23,8 +23,6 @@ def test_every_skip_goes_through_conftest():
     for p in sorted((ROOT / "tests").glob("*.py")) + sorted((ROOT / "verify").glob("*.py")):
         if p.name in ("conftest.py", "test_lint.py"):
             continue
-        if p.name == "test_px4_sitl.py":  # the one documented exception: needs a PX4 tree CI cannot fetch
-            continue
         for n, line in enumerate(p.read_text().splitlines(), 1):
             if re.search(r"importorskip|pytest\.skip|mark\.skip|\bskipped\b", line):
                 bad.append(f"{p.relative_to(ROOT)}:{n}: {line.strip()}")

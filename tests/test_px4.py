@@ -323,6 +323,20 @@ def _stand_in_px4_tree(root):
     (root / "src/modules/logger").mkdir(parents=True)
     (root / "src/modules/logger/logged_topics.cpp").write_text(
         'void LoggedTopics::add_default_topics()\n{\n\tadd_topic_multi("vehicle_torque_setpoint", 20, 2);\n}\n')
+    airframes = root / "ROMFS/px4fmu_common/init.d/airframes"
+    airframes.mkdir(parents=True)
+    (airframes / "CMakeLists.txt").write_text(
+        "px4_add_romfs_files(\n\t\t# [6000, 6999] Hexarotor x\n\t\t6001_hexa_x\n\t\t6002_draco_r\n\n"
+        "\t\t# [7000, 7999] Hexarotor +\n\t\t7001_hexa_+\n)\n")
+    (root / "ROMFS/px4fmu_common/init.d/rc.mc_apps").write_text(
+        "land_detector start multicopter\n\nif param compare -s MC_RAPTOR_ENABLE 1\nthen\n\tmc_raptor start\nfi\n")
+    gate = ("\t\t\tvehicle_status_s vehicle_status{};\n\t\t\t_vehicle_status_sub.copy(&vehicle_status);\n\n"
+            "\t\t\tif (vehicle_status.nav_state == vehicle_status_s::NAVIGATION_STATE_OFFBOARD) {\n"
+            "\t\t\t\t// only publish setpoint once in OFFBOARD\n\t\t\t\tsetpoint.timestamp = hrt_absolute_time();\n"
+            "\t\t\t\t_trajectory_setpoint_pub.publish(setpoint);\n\t\t\t}\n")
+    (root / "src/modules/mavlink").mkdir(parents=True)
+    (root / "src/modules/mavlink/mavlink_receiver.cpp").write_text(
+        '#include "mavlink_receiver.h"\n\nvoid local_ned()\n{\n' + gate + '}\n\nvoid global_int()\n{\n' + gate + '}\n')
 
 
 def test_install_into_a_px4_tree_is_idempotent_and_incremental(tmp_path):
@@ -335,7 +349,20 @@ def test_install_into_a_px4_tree_is_idempotent_and_incremental(tmp_path):
     _stand_in_px4_tree(tree)
     done = install(ROOT / "generated", tree, test_reference=True)
     assert done == ["src/lib/hexa_control", "src/modules/hexa_robust_control", "src/modules/hexa_sitl_reference",
+                    "src/modules/hexa_sitl_relay", "ROMFS/px4fmu_common/init.d/airframes/7900_hexagen_s550",
+                    "ROMFS/px4fmu_common/init.d/rc.mc_apps", "src/modules/mavlink/mavlink_receiver.cpp",
                     "msg/HexaControlStatus.msg"]
+    # the PX4 airframe: listed beside PX4's own Hexarotor + airframes, started from rc.mc_apps behind HEXA_EN
+    airframes = tree / "ROMFS/px4fmu_common/init.d/airframes"
+    assert "\t\t7001_hexa_+\n\t\t7900_hexagen_s550  # hexagen\n" in (airframes / "CMakeLists.txt").read_text()
+    af = (airframes / "7900_hexagen_s550").read_text()
+    assert "param set-default CA_ROTOR_COUNT 6\n" in af and "param set-default HEXA_EN 1\n" in af
+    assert "if param compare -s HEXA_EN 1\nthen\n\thexa_robust_control start\nfi" in (
+        tree / "ROMFS/px4fmu_common/init.d/rc.mc_apps").read_text()
+    # MAVLink offboard setpoints reach a mode standing in for Offboard: both gates opened, nothing else
+    receiver = (tree / "src/modules/mavlink/mavlink_receiver.cpp").read_text()
+    assert receiver.count("|| offboard_replaced(vehicle_status)) { // hexagen") == 2
+    assert receiver.count("static bool offboard_replaced(") == 1
     assert (tree / "src/lib/hexa_control/px4/CMakeLists.txt").is_file()
     assert not (tree / "src/lib/hexa_control/px4/hexa_robust_control").exists()
     assert (tree / "src/modules/hexa_robust_control/HexaRobustControl.cpp").is_file()

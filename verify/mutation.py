@@ -37,11 +37,14 @@ class Fault:
     old: str
     new: str
     tests: tuple[str, ...]
+    px4: bool = False  # flown in PX4's SIH: needs HEXAGEN_PX4_DIR, runs alone (one PX4 tree)
+    killer: str | None = None  # the test that must fail (its id, or the end of it); None: any of `tests`
 
 
 def load_catalogue(path: Path = CATALOGUE) -> list[Fault]:
     data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    return [Fault(f["name"], f["file"], f["old"], f["new"], tuple(f["tests"])) for f in data["fault"]]
+    return [Fault(f["name"], f["file"], f["old"], f["new"], tuple(f["tests"]), bool(f.get("px4", False)),
+                  f.get("killer")) for f in data["fault"]]
 
 
 def check_applies(fault: Fault, root: Path = ROOT) -> str | None:
@@ -74,7 +77,13 @@ def _run(tests: tuple[str, ...], fault: Fault | None) -> tuple[int, str, float]:
         # what killed it: the first failing test id
         failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", r.stdout, flags=re.M)
         why = failed[0] if failed else (r.stdout.strip().splitlines() or ["(no output)"])[-1]
-        return r.returncode, why, time.perf_counter() - t0
+        rc = r.returncode
+        if fault is not None and fault.killer and rc == 1:
+            # killed only by the test meant for it, as a failure (an ERROR, e.g. a build that broke, is none)
+            meant = re.findall(r"^FAILED (\S+)", r.stdout, flags=re.M)
+            if not any(m.split(" ")[0].endswith(fault.killer) for m in meant):
+                rc, why = 6, f"not by {fault.killer} (first: {why})"
+        return rc, why, time.perf_counter() - t0
 
 
 def main(jobs: int | None = None) -> int:
@@ -90,7 +99,8 @@ def main(jobs: int | None = None) -> int:
     jobs = jobs or os.cpu_count() or 2
     t_start = time.perf_counter()
     union = tuple(dict.fromkeys(t for f in faults for t in f.tests))
-    print(f"mutation gate: {len(faults)} faults, {jobs} in parallel; baseline = {len(union)} selections", flush=True)
+    print(f"mutation gate: {len(faults)} faults ({sum(f.px4 for f in faults)} flown in PX4's SIH, one at a time), "
+          f"{jobs} in parallel; baseline = {len(union)} selections", flush=True)
     width = max(len(f.name) for f in faults)
     print(f"{'fault':<{width}}  {'result':<8}  killed by (first failing test)", flush=True)
     survived = 0
@@ -102,15 +112,34 @@ def main(jobs: int | None = None) -> int:
         result = "killed" if killed else ("SURVIVED" if rc == 0 else f"ERROR {rc}")
         print(f"{f.name:<{width}}  {result:<8}  {why if rc else '-'} ({dt:.0f} s)", flush=True)
 
+    local = [f for f in faults if not f.px4]
+    px4 = [f for f in faults if f.px4]
     with ThreadPoolExecutor(max_workers=jobs) as pool:
-        base = pool.submit(_run, union, None)
-        futures = {pool.submit(_run, f.tests, f): f for f in faults}
+        base = pool.submit(_run, tuple(dict.fromkeys(t for f in local for t in f.tests)), None)
+        futures = {pool.submit(_run, f.tests, f): f for f in local}
         for fut in as_completed(futures):
             report(futures[fut], *fut.result())
         base_rc, base_why, base_t = base.result()
     ok_base = base_rc == 0
     print(f"baseline (unmodified copy, every selection): {'passed' if ok_base else 'FAILED: ' + base_why} "
           f"({base_t:.0f} s)")
-    print(f"{len(faults) - survived} of {len(faults)} faults killed, {survived} not killed "
-          f"({time.perf_counter() - t_start:.0f} s in all)")
+    not_run = 0
+    if px4 and not os.environ.get("HEXAGEN_PX4_DIR"):
+        not_run = len(px4)
+        for f in px4:
+            print(f"{f.name:<{width}}  {'not run':<8}  no PX4 tree (HEXAGEN_PX4_DIR unset)", flush=True)
+    elif px4:
+        # one PX4 tree: the PX4 faults one after the other, each installing, building and flying its
+        # mutant; their baseline is the same selection on an unmodified copy, first
+        union_px4 = tuple(dict.fromkeys(t for f in px4 for t in f.tests))
+        rc, why, dt = _run(union_px4, None)
+        ok_base = ok_base and rc == 0
+        print(f"PX4 baseline (unmodified copy): {'passed' if rc == 0 else 'FAILED: ' + why} ({dt:.0f} s)", flush=True)
+        for f in px4:
+            report(f, *_run(f.tests, f))
+        # the tree keeps the last mutant's module: every PX4 test installs the module it flies first
+    ran = len(faults) - not_run
+    print(f"{ran - survived} of {ran} faults killed, {survived} not killed"
+          + (f", {not_run} PX4 faults not run (no PX4 tree)" if not_run else "")
+          + f" ({time.perf_counter() - t_start:.0f} s in all)")
     return 0 if ok_base and survived == 0 else 1

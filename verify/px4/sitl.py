@@ -39,6 +39,37 @@ LIB_LINE = "add_subdirectory(hexa_control/px4 hexa_control)  # hexagen"
 LOG_LINE = "\tadd_topic(\"hexa_control_status\", 0);  // hexagen (optional topics must exist when the logger starts)"
 LOG_ANCHOR = '\tadd_topic_multi("vehicle_torque_setpoint", 20, 2);\n'
 MSG = "HexaControlStatus.msg"
+AIRFRAMES = "ROMFS/px4fmu_common/init.d/airframes"
+AIRFRAME_ANCHOR = {"Hexarotor x": "\t\t6001_hexa_x\n", "Hexarotor +": "\t\t7001_hexa_+\n"}
+MC_APPS = "ROMFS/px4fmu_common/init.d/rc.mc_apps"
+MC_APPS_ANCHOR = "if param compare -s MC_RAPTOR_ENABLE 1\nthen\n\tmc_raptor start\nfi\n"
+MC_APPS_BLOCK = "\n# hexagen\nif param compare -s HEXA_EN 1\nthen\n\thexa_robust_control start\nfi"
+RECEIVER = "src/modules/mavlink/mavlink_receiver.cpp"
+RECEIVER_GATE = ("\t\t\tif (vehicle_status.nav_state == vehicle_status_s::NAVIGATION_STATE_OFFBOARD) {\n"
+                 "\t\t\t\t// only publish setpoint once in OFFBOARD\n")
+RECEIVER_PATCHED = ("\t\t\tif (vehicle_status.nav_state == vehicle_status_s::NAVIGATION_STATE_OFFBOARD\n"
+                    "\t\t\t    || offboard_replaced(vehicle_status)) { // hexagen\n"
+                    "\t\t\t\t// only publish setpoint once in OFFBOARD\n")
+RECEIVER_ANCHOR = '#include "mavlink_receiver.h"\n'
+RECEIVER_HELPER = (
+    "\n"
+    "// hexagen: an external mode that stands in for Offboard (its control mode sets the offboard flag)\n"
+    "// takes MAVLink's offboard trajectory setpoints as Offboard does. PX4 main 02e73e3b forwards them\n"
+    "// only in Offboard itself (PX4 issue #26768; upstream PX4 added its own way after it, #26949).\n"
+    "#include <uORB/topics/vehicle_control_mode.h>\n"
+    "static bool offboard_replaced(const vehicle_status_s &status)\n"
+    "{\n"
+    "\tif (status.nav_state < vehicle_status_s::NAVIGATION_STATE_EXTERNAL1\n"
+    "\t    || status.nav_state > vehicle_status_s::NAVIGATION_STATE_EXTERNAL8) {\n"
+    "\t\treturn false;\n"
+    "\t}\n"
+    "\n"
+    "\tuORB::Subscription control_mode_sub{ORB_ID(vehicle_control_mode)};\n"
+    "\tvehicle_control_mode_s control_mode{};\n"
+    "\treturn control_mode_sub.copy(&control_mode) && control_mode.flag_control_offboard_enabled;\n"
+    "}\n"
+    "\n"
+)
 
 
 class PX4Error(RuntimeError):
@@ -100,17 +131,23 @@ def install(generated: Path, tree: Path, test_reference: bool = False, board: st
         raise PX4Error(f"--board {board}: the SITL test's reference module is for {SITL} only")
     done = []
     lib = tree / "src/lib/hexa_control"
-    _sync_tree(generated, lib, skip=("hexa_robust_control", "msg"))
+    _sync_tree(generated, lib, skip=("hexa_robust_control", "msg", "ROMFS"))
     _add_line(tree / "src/lib/CMakeLists.txt", LIB_LINE)
     done.append(str(lib.relative_to(tree)))
     mods = {"hexa_robust_control": generated / "px4" / "hexa_robust_control"}
     if test_reference:
         mods["hexa_sitl_reference"] = resource("verify", "px4", "hexa_sitl_reference")
+        mods["hexa_sitl_relay"] = resource("verify", "px4", "hexa_sitl_relay")
     for name, src in mods.items():
         dst = tree / "src/modules" / name
         _sync_tree(src, dst)
         _add_line(tree / board_cfg, f"CONFIG_MODULES_{name.upper()}=y")
         done.append(str(dst.relative_to(tree)))
+    done.append(_install_airframe(generated, tree))
+    _add_line(tree / MC_APPS, MC_APPS_BLOCK, after=MC_APPS_ANCHOR)
+    done.append(MC_APPS)
+    _patch_receiver(tree / RECEIVER)
+    done.append(RECEIVER)
     _sync_file(generated / "px4" / "msg" / MSG, tree / "msg" / MSG)
     _add_line(tree / "msg/CMakeLists.txt", f"\t{MSG}", after="set(msg_files\n")
     _add_line(tree / "src/modules/logger/logged_topics.cpp", LOG_LINE, after=LOG_ANCHOR)
@@ -118,28 +155,143 @@ def install(generated: Path, tree: Path, test_reference: bool = False, board: st
     return done
 
 
-def build(tree: Path, log: Path | None = None) -> None:
-    """Configure (first time) and build px4_sitl_default with ninja."""
+def romfs_airframe(generated: Path) -> tuple[str, str, bytes]:
+    """(file name in PX4's airframes folder, its layout type, content) of the generated PX4
+    airframe: ``<SYS_AUTOSTART>_hexagen_<airframe name>``."""
+    data = (Path(generated) / "px4" / "ROMFS" / "airframe").read_bytes()
+    text = data.decode()
+    name = re.search(r"^# @name hexagen (\S+)$", text, re.M).group(1)
+    kind = re.search(r"^# @type (.+)$", text, re.M).group(1)
+    autostart = re.search(r"select it with SYS_AUTOSTART (\d+)", text).group(1)
+    return f"{autostart}_hexagen_{name}", kind, data
+
+
+def _install_airframe(generated: Path, tree: Path) -> str:
+    """The generated airframe into PX4's ROMFS, listed in its airframes CMakeLists beside PX4's own
+    of the same layout (one hexagen airframe at a time: an earlier one is replaced)."""
+    fname, kind, data = romfs_airframe(generated)
+    folder = tree / AIRFRAMES
+    for old in folder.glob("*_hexagen_*"):
+        if old.name != fname:
+            old.unlink()
+    _sync_file_bytes(data, folder / fname)
+    (folder / fname).chmod(0o644)
+    cm = folder / "CMakeLists.txt"
+    text = re.sub(r"\t\t\d+_hexagen_\S+  # hexagen\n", "", cm.read_text())
+    anchor = AIRFRAME_ANCHOR[kind]
+    if anchor not in text:
+        raise PX4Error(f"{cm}: cannot find {anchor.strip()!r}: not the PX4 version hexagen was written for")
+    text = text.replace(anchor, anchor + f"\t\t{fname}  # hexagen\n", 1)
+    if cm.read_text() != text:
+        cm.write_text(text)
+    return f"{AIRFRAMES}/{fname}"
+
+
+def _sync_file_bytes(data: bytes, dst: Path) -> None:
+    if not dst.is_file() or dst.read_bytes() != data:
+        dst.parent.mkdir(parents=True, exist_ok=True)
+        dst.write_bytes(data)
+
+
+def _patch_receiver(path: Path) -> None:
+    """MAVLink's offboard setpoints to an external mode that stands in for Offboard (HEXA_OFFB):
+    the two trajectory_setpoint gates of the receiver (SET_POSITION_TARGET_LOCAL_NED and
+    _GLOBAL_INT) also open for it. Idempotent; refuses a receiver it does not recognise."""
+    text = path.read_text()
+    if "offboard_replaced(vehicle_status)" in text:
+        return
+    if text.count(RECEIVER_GATE) != 2 or RECEIVER_ANCHOR not in text:
+        raise PX4Error(f"{path}: the offboard setpoint gates are not PX4 main 02e73e3b's: "
+                       "not the PX4 version hexagen was written for")
+    text = text.replace(RECEIVER_GATE, RECEIVER_PATCHED).replace(RECEIVER_ANCHOR, RECEIVER_ANCHOR + RECEIVER_HELPER, 1)
+    path.write_text(text)
+
+
+def build(tree: Path, log: Path | None = None, board: str = SITL) -> None:
+    """Configure (first time) and build `board` (default px4_sitl_default: its ``px4`` binary; a
+    NuttX board: its whole firmware) with ninja. The tree's own Python environment
+    (``.venv-px4`` or ``.venv``, with PX4's build requirements) is put first on PATH."""
     tree = Path(tree)
+    board_file(board)  # a clear error for a target that is not VENDOR_MODEL_LABEL
     env = dict(os.environ, GIT_SUBMODULES_ARE_EVIL="1")
     for venv in (tree / ".venv-px4" / "bin", tree / ".venv" / "bin"):
         if venv.is_dir():  # a Python environment of the tree's own, with PX4's build requirements
             env["PATH"] = f"{venv}{os.pathsep}{env['PATH']}"
             break
-    bdir = tree / "build/px4_sitl_default"
-    log = Path(log) if log else tree / "build" / "hexagen-px4-build.log"
+    bdir = tree / "build" / board
+    log = Path(log) if log else tree / "build" / f"hexagen-{board}.log"
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "w") as out:
         if not (bdir / "build.ninja").exists():
-            configure = ["cmake", "-S", ".", "-B", str(bdir), "-G", "Ninja", "-DCONFIG=px4_sitl_default"]
+            configure = ["cmake", "-S", ".", "-B", str(bdir), "-G", "Ninja", f"-DCONFIG={board}"]
         else:  # a changed board file or Kconfig needs a re-configure
             configure = ["cmake", str(bdir)]
         r = subprocess.run(configure, cwd=tree, env=env, stdout=out, stderr=subprocess.STDOUT)
         if r.returncode == 0:
-            r = subprocess.run(["ninja", "-C", str(bdir), "px4"], cwd=tree, env=env, stdout=out,
+            target = ["px4"] if board == SITL else []
+            r = subprocess.run(["ninja", "-C", str(bdir), *target], cwd=tree, env=env, stdout=out,
                                stderr=subprocess.STDOUT)
     if r.returncode != 0:
-        raise PX4Error(f"PX4 build failed (see {log})")
+        raise PX4Error(f"PX4 build of {board} failed (see {log})")
+
+
+@dataclass
+class FirmwareSize:
+    """What a NuttX firmware with hexagen's module uses, from the build's own outputs: the linker's
+    memory-region report (``--print-memory-usage``, printed when it links the ELF) for the flash
+    region, and the ELF's symbol table for the module's and the library's share."""
+
+    board: str
+    flash_region: str
+    flash_used: int  # B
+    flash_size: int  # B
+    module_flash: int  # B: code and constants of hexagen's symbols (text, rodata, data)
+    module_ram: int  # B: their data and bss
+
+    def row(self) -> str:
+        share = 100 * self.flash_used / self.flash_size
+        return (f"| `{self.board}` | {self.flash_region} {self.flash_used:,} B of {self.flash_size // 1024:,} "
+                f"KB ({share:.2f} %) | {self.module_flash:,} B | {self.module_ram:,} B |")
+
+
+SIZE_HEADER = ("| board | firmware flash (linker) | hexagen flash | hexagen RAM |\n"
+               "|---|---|---|---|")
+
+_HEXAGEN_SYMBOL = re.compile(r"hexa_|HexaRobustControl|hexa_robust_control")
+
+
+def firmware_size(tree: Path, board: str, toolchain_prefix: str = "arm-none-eabi-") -> FirmwareSize:
+    """Relink `board`'s firmware (removing only its ELF, so that the linker prints its memory report
+    again), and read the module's share from the ELF's symbols (``nm -S``)."""
+    bdir = Path(tree) / "build" / board
+    elfs = sorted(bdir.glob("*.elf"))
+    if not elfs:
+        raise PX4Error(f"{bdir}: no firmware ELF; build {board} first (hexagen px4 build --board {board})")
+    elf = elfs[0]
+    elf.unlink()
+    log = Path(tree) / "build" / f"hexagen-{board}-relink.log"
+    build(tree, log, board)
+    report = re.findall(r"^\s*(FLASH\w*):\s+(\d+)\s+B\s+(\d+)\s+KB\s+([\d.]+)%", log.read_text(), re.M)
+    if not report:
+        raise PX4Error(f"{log}: no linker memory-region report for the flash")
+    region, used, size_kb, _ = report[-1]
+    nm = subprocess.run([f"{toolchain_prefix}nm", "-S", "--size-sort", "-C", str(elf)], capture_output=True,
+                        text=True, check=True).stdout
+    flash = ram = 0
+    for line in nm.splitlines():
+        parts = line.split(maxsplit=3)
+        if len(parts) == 4 and _HEXAGEN_SYMBOL.search(parts[3]):
+            size, kind = int(parts[1], 16), parts[2].lower()
+            if kind in "trd":
+                flash += size
+            if kind in "bd":
+                ram += size
+    return FirmwareSize(board, region, int(used), int(size_kb) * 1024, flash, ram)
+
+
+def format_sizes(sizes: list[FirmwareSize]) -> str:
+    """The README's size table (`hexagen px4 size`)."""
+    return "\n".join([SIZE_HEADER, *(s.row() for s in sizes)])
 
 
 @dataclass
@@ -186,6 +338,63 @@ NAV_EXTERNAL1 = 23  # vehicle_status.nav_state of the first external mode
 NAV_OFFBOARD = 14
 
 
+class SIHSession:
+    """One headless SIH boot of a built tree (``with SIHSession(tree, setup) as px4:``): PX4 starts
+    with the SIH hexacopter, the setup's parameters are set, ``px4.cmd(...)`` runs a PX4 shell command
+    (returning its output), ``px4.ulog`` is the boot's ULog once the session has ended."""
+
+    def __init__(self, tree: Path, setup: SIHSetup, console: Path | None = None):
+        self.root = Path(tree) / "build/px4_sitl_default/rootfs"
+        self.bindir = self.root.parent / "bin"
+        if not (self.bindir / "px4").exists():
+            raise PX4Error(f"{tree}: no SITL build (bin/px4); run the build first")
+        self.setup = setup
+        self.console = console or Path(tempfile.mkstemp(prefix="px4-sih-", suffix=".log")[1])
+        self.ulog: Path | None = None
+
+    def __enter__(self) -> SIHSession:
+        for f in ("parameters.bson", "parameters_backup.bson"):
+            (self.root / f).unlink(missing_ok=True)
+        env = dict(os.environ, PX4_SIM_MODEL="sihsim_hex", PX4_SIMULATOR="sihsim")
+        with open(self.console, "w") as out:
+            self.proc = subprocess.Popen([str(self.bindir / "px4"), "-d"], cwd=self.root, env=env, stdout=out,
+                                         stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+        try:
+            if not _wait_for(self.console, "Ready for takeoff", self.proc, 120):
+                raise PX4Error(f"PX4 did not get ready; see {self.console}")
+            for k, v in self.setup.params.items():
+                self.cmd("param", "set", k, f"{v:.6g}")
+            self.cmd("logger", "on")  # one ULog from here to the end, across disarms (SDLOG_MODE logs per arming)
+        except BaseException:
+            self._kill()
+            raise
+        return self
+
+    def cmd(self, *words) -> str:
+        r = subprocess.run([str(self.bindir / f"px4-{words[0]}"), *map(str, words[1:])], cwd=self.root,
+                           capture_output=True, timeout=30, text=True, errors="replace")
+        return r.stdout + r.stderr
+
+    def _kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait()
+
+    def __exit__(self, kind, value, tb) -> None:
+        try:
+            if kind is None:
+                self.cmd("logger", "off")
+                self.cmd("shutdown")
+                self.proc.wait(timeout=20)
+        finally:
+            self._kill()
+        if kind is None:
+            logs = re.findall(r"(log/\S+\.ulg)", self.console.read_text(errors="replace"))
+            if not logs:
+                raise PX4Error(f"no ULog written; see {self.console}")
+            self.ulog = self.root / logs[-1]
+
+
 def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 30.0, radius: float = 4.0,
             rate: float = 0.09, altitude: float = 3.0, laps: float = 1.0,
             console: Path | None = None) -> Path:
@@ -193,54 +402,24 @@ def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 30.
     reference generator (hover at the origin, 3 m up, then the circle from there: every segment flies the
     same reference, and a lap ends where it began) and switch to hexagen's
     mode (External 1) or to Offboard (PX4's stock controllers); return the ULog's path."""
-    root = Path(tree) / "build/px4_sitl_default/rootfs"
-    bindir = root.parent / "bin"
-    if not (bindir / "px4").exists():
-        raise PX4Error(f"{tree}: no SITL build (bin/px4); run the build first")
-    for f in ("parameters.bson", "parameters_backup.bson"):
-        (root / f).unlink(missing_ok=True)
-    console = console or Path(tempfile.mkstemp(prefix="px4-sih-", suffix=".log")[1])
-    env = dict(os.environ, PX4_SIM_MODEL="sihsim_hex", PX4_SIMULATOR="sihsim")
-    with open(console, "w") as out:
-        proc = subprocess.Popen([str(bindir / "px4"), "-d"], cwd=root, env=env, stdout=out,
-                                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-    try:
-        if not _wait_for(console, "Ready for takeoff", proc, 120):
-            raise PX4Error(f"PX4 did not get ready; see {console}")
-
-        def cmd(*words):
-            subprocess.run([str(bindir / f"px4-{words[0]}"), *map(str, words[1:])], cwd=root,
-                           capture_output=True, timeout=30)
-
-        for k, v in setup.params.items():
-            cmd("param", "set", k, f"{v:.6g}")
-        cmd("param", "set", "HEXA_GT", 0)
-        cmd("hexa_robust_control", "start")
+    with SIHSession(tree, setup, console) as px4:
+        px4.cmd("param", "set", "HEXA_EN", 1)
+        px4.cmd("hexa_robust_control", "start")
         time.sleep(2)
-        cmd("commander", "arm")
+        px4.cmd("commander", "arm")
         time.sleep(1)
-        cmd("commander", "takeoff")
+        px4.cmd("commander", "takeoff")
         time.sleep(12)
         for controller, ground_truth in segments:
-            cmd("hexa_sitl_reference", "stop")
-            cmd("param", "set", "HEXA_GT", 1 if ground_truth else 0)
-            cmd("hexa_sitl_reference", "start", hover_s, radius, rate, altitude, 0, 0)  # same for every segment
+            px4.cmd("hexa_sitl_reference", "stop")
+            px4.cmd("param", "set", "HEXA_SIM_IN", 1 if ground_truth else 0)
+            px4.cmd("hexa_sitl_reference", "start", hover_s, radius, rate, altitude, 0, 0)  # same for every segment
             time.sleep(1)
-            cmd("commander", "mode", "ext1" if controller == "hexagen" else "offboard")
+            px4.cmd("commander", "mode", "ext1" if controller == "hexagen" else "offboard")
             time.sleep(hover_s + laps * 2 * math.pi / rate + 1)
-        cmd("commander", "mode", "auto:loiter")
+        px4.cmd("commander", "mode", "auto:loiter")
         time.sleep(1)
-        cmd("shutdown")
-        proc.wait(timeout=20)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    text = console.read_text(errors="replace")
-    logs = re.findall(r"(log/\S+\.ulg)", text)
-    if not logs:
-        raise PX4Error(f"no ULog written; see {console}")
-    return root / logs[-1]
+    return px4.ulog
 
 
 @dataclass

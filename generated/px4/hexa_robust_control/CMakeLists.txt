@@ -9,6 +9,12 @@
 # Copy this folder to src/modules/hexa_robust_control/ of a PX4-Autopilot tree and set
 # CONFIG_MODULES_HEXA_ROBUST_CONTROL=y in the board's .px4board file. It links the library
 # target hexa_control (generated px4/CMakeLists.txt, under src/lib/hexa_control/).
+# HEXA_SIM_IN (ground truth or a test relay as the input) exists only in SITL builds.
+set(hexa_module_config module.yaml)
+if(${PX4_PLATFORM} STREQUAL "posix")
+	list(APPEND hexa_module_config module_sitl.yaml)
+endif()
+
 px4_add_module(
 	MODULE modules__hexa_robust_control
 	MAIN hexa_robust_control
@@ -16,7 +22,7 @@ px4_add_module(
 		HexaRobustControl.cpp
 		HexaRobustControl.hpp
 	MODULE_CONFIG
-		module.yaml
+		${hexa_module_config}
 	DEPENDS
 		hexa_control
 		px4_work_queue

@@ -9,14 +9,27 @@
  * Every constant below is in design.json, which names where it came from.
  */
 
+/*
+ * SPDX-License-Identifier: BSD-3-Clause
+ *
+ * Copyright (c) the hexagen authors. Redistribution and use in source and binary forms, with
+ * or without modification, are permitted under the terms of the BSD 3-Clause licence, the
+ * licence of PX4-Autopilot itself, into which this module is built.
+ */
 #include "HexaRobustControl.hpp"
 
 #include <inttypes.h>
+#include <math.h>
+#include <stdio.h>
 #include <string.h>
+
+#include <lib/parameters/param.h>
+#include <px4_platform_common/events.h>
 
 ModuleBase::Descriptor HexaRobustControl::desc{task_spawn, custom_command, print_usage};
 
 static constexpr char MODE_NAME[] = "hexagen robust";
+static constexpr int8_t REQUEST_ID = 1;
 
 HexaRobustControl::HexaRobustControl() :
 	ModuleParams(nullptr),
@@ -32,9 +45,78 @@ HexaRobustControl::~HexaRobustControl()
 	perf_free(_interval_perf);
 }
 
+/* CA_ROTOR<i>_<name> of the control allocator, or NAN when the parameter does not exist. */
+static float ca_rotor_param(unsigned i, const char *name)
+{
+	char key[24];
+	snprintf(key, sizeof(key), "CA_ROTOR%u_%s", i, name);
+	float v = NAN;
+	const param_t p = param_find(key);
+
+	if (p == PARAM_INVALID || param_get(p, &v) != PX4_OK) {
+		return NAN;
+	}
+
+	return v;
+}
+
 bool HexaRobustControl::init()
 {
 	updateParams();
+
+	if (!_param_hexa_en.get()) {
+		PX4_ERR("HEXA_EN is 0: not starting (set HEXA_EN 1 and reboot)");
+		return false;
+	}
+
+	/* Latched for the life of the module (module.yaml: reboot_required). */
+	_output_mode = (_param_hexa_out_mode.get() == 1) ? 1 : 0;
+	_replace_offboard = _param_hexa_offb.get();
+	const param_t loss = param_find("COM_OF_LOSS_T");
+
+	if (loss != PARAM_INVALID) {
+		param_get(loss, &_offboard_loss_timeout_s);
+	}
+
+	_param_bat_scale_en = param_find("MC_BAT_SCALE_EN");
+
+	/* The thrust and torque scales were computed for the airframe's rotor layout: PX4's allocator
+	 * must have a layout of the same shape, or every normalised setpoint means another wrench. */
+	int32_t count = 0;
+	const param_t count_param = param_find("CA_ROTOR_COUNT");
+
+	if (count_param == PARAM_INVALID || param_get(count_param, &count) != PX4_OK) {
+		count = 0;
+	}
+
+	float px[HEXA_PX4_MAX_ROTORS], py[HEXA_PX4_MAX_ROTORS], km[HEXA_PX4_MAX_ROTORS], ct[HEXA_PX4_MAX_ROTORS];
+	const uint32_t n = (count > 0 && count <= (int32_t)HEXA_PX4_MAX_ROTORS) ? (uint32_t)count : 0u;
+
+	for (uint32_t i = 0; i < n; ++i) {
+		px[i] = ca_rotor_param(i, "PX");
+		py[i] = ca_rotor_param(i, "PY");
+		km[i] = ca_rotor_param(i, "KM");
+		ct[i] = ca_rotor_param(i, "CT");
+	}
+
+	const hexa_status_t geometry = hexa_px4_check_geometry(n, px, py, km, ct, _shape);
+
+	if (geometry != HEXA_OK) {
+		PX4_ERR("CA_ROTOR* layout (%" PRId32 " rotors, shape %.4f %.4f %.4f) is not the design's (%" PRIu32 " rotors, shape %.4f %.4f %.4f): "
+			"not registering the mode", count, (double)_shape[0], (double)_shape[1], (double)_shape[2],
+			(uint32_t)HEXA_NUM_ROTORS, (double)HEXA_PX4_SHAPE_ROLL_PITCH, (double)HEXA_PX4_SHAPE_YAW,
+			(double)HEXA_PX4_SHAPE_THRUST);
+		/* EVENT
+		 * @description
+		 * The control allocator's rotor geometry (CA_ROTOR_COUNT, CA_ROTORn_PX/PY/KM/CT) does not have the
+		 * shape of the airframe hexagen generated its controller for. Load hexagen's airframe, or regenerate
+		 * the controller for this vehicle.
+		 */
+		events::send(events::ID("hexa_robust_control_geometry"), events::Log::Error,
+			     "hexagen robust: rotor geometry does not match the design");
+		return false;
+	}
+
 	update_gammas();
 	/* The design's own period, on the rate-control work queue: not on the gyro callback,
 	 * whose rate (250 Hz in SITL) is not a multiple of the design's. */
@@ -48,7 +130,14 @@ void HexaRobustControl::update_gammas()
 	hexa_controller_set_gamma(&_config, HEXA_SUBSYSTEM_PSI, _param_hexa_gamma_psi.get());
 	hexa_controller_set_gamma(&_config, HEXA_SUBSYSTEM_THETA, _param_hexa_gamma_theta.get());
 	hexa_controller_set_gamma(&_config, HEXA_SUBSYSTEM_PHI, _param_hexa_gamma_phi.get());
-	_output_mode = (_param_hexa_out_mode.get() == 1) ? 1 : 0;
+#if defined(__PX4_POSIX)
+	const param_t sim = param_find("HEXA_SIM_IN");
+
+	if (sim == PARAM_INVALID || param_get(sim, &_sim_input) != PX4_OK) {
+		_sim_input = 0;
+	}
+
+#endif
 }
 
 void HexaRobustControl::register_mode()
@@ -56,10 +145,13 @@ void HexaRobustControl::register_mode()
 	register_ext_component_request_s req{};
 	req.timestamp = hrt_absolute_time();
 	strncpy(req.name, MODE_NAME, sizeof(req.name) - 1);
-	req.request_id = 1;
+	req.request_id = REQUEST_ID;
 	req.px4_ros2_api_version = 1;
 	req.register_arming_check = true;
 	req.register_mode = true;
+	/* HEXA_OFFB: selecting Offboard (QGroundControl, MAVSDK, a companion) selects this mode */
+	req.enable_replace_internal_mode = _replace_offboard;
+	req.replace_internal_mode = vehicle_status_s::NAVIGATION_STATE_OFFBOARD;
 	_register_request_pub.publish(req);
 	_registration_sent = true;
 }
@@ -69,7 +161,7 @@ void HexaRobustControl::check_registration()
 	register_ext_component_reply_s reply;
 
 	while (_register_reply_sub.update(&reply)) {
-		if (reply.request_id == 1 && strncmp(reply.name, MODE_NAME, sizeof(reply.name)) == 0) {
+		if (reply.request_id == REQUEST_ID && strncmp(reply.name, MODE_NAME, sizeof(reply.name)) == 0) {
 			if (!reply.success) {
 				PX4_ERR("mode registration refused by the commander");
 				return;
@@ -78,13 +170,15 @@ void HexaRobustControl::check_registration()
 			_mode_id = reply.mode_id;
 			_arming_check_id = reply.arming_check_id;
 			/* What the commander enables while this mode is active: no PX4 position, attitude or
-			 * rate controller; the allocator only when it receives our setpoints. */
+			 * rate controller; the allocator only when it receives our setpoints. Standing in for
+			 * Offboard, the offboard flag is set: the RC override of Offboard (COM_RC_OVERRIDE)
+			 * applies, and MAVLink's receiver forwards offboard setpoints (see the installer). */
 			vehicle_control_mode_s config{};
 			config.timestamp = hrt_absolute_time();
 			config.source_id = _mode_id;
 			config.flag_multicopter_position_control_enabled = false;
 			config.flag_control_manual_enabled = false;
-			config.flag_control_offboard_enabled = false;
+			config.flag_control_offboard_enabled = _replace_offboard;
 			config.flag_control_position_enabled = false;
 			config.flag_control_velocity_enabled = false;
 			config.flag_control_altitude_enabled = false;
@@ -94,8 +188,9 @@ void HexaRobustControl::check_registration()
 			config.flag_control_allocation_enabled = (_output_mode == 0);
 			config.flag_control_termination_enabled = true;
 			_config_control_setpoints_pub.publish(config);
-			PX4_INFO("mode \"%s\" registered: mode id %d, output %s", MODE_NAME, _mode_id,
-				 _output_mode == 0 ? "to the allocator" : "to actuator_motors");
+			PX4_INFO("mode \"%s\" registered: mode id %d, output %s%s", MODE_NAME, _mode_id,
+				 _output_mode == 0 ? "to the allocator" : "to actuator_motors",
+				 _replace_offboard ? ", replacing Offboard" : "");
 			return;
 		}
 	}
@@ -109,26 +204,101 @@ void HexaRobustControl::reply_arming_check(int8_t request_id)
 	reply.registration_id = _arming_check_id;
 	reply.health_component_index = arming_check_reply_s::HEALTH_COMPONENT_INDEX_NONE;
 	reply.num_events = 0;
-	reply.can_arm_and_run = true;
-	/* the commander leaves the mode (failsafe) when any of these is lost */
+	/* Tied to the inputs: a stale or invalid estimate, an error of the last step or, standing in
+	 * for Offboard, a lost offboard signal makes the commander leave the mode (its failsafe for a
+	 * mode that cannot run) and refuse to select it. */
+	reply.can_arm_and_run = (_inhibit == 0);
+	/* the commander's own checks leave the mode when any of these is lost */
 	reply.mode_req_angular_velocity = true;
 	reply.mode_req_attitude = true;
 	reply.mode_req_local_alt = true;
 	reply.mode_req_local_position = true;
+	/* never armed into: take off in another mode, then switch (no spool-up or takeoff here) */
+	reply.mode_req_prevent_arming = true;
 	_arming_check_reply_pub.publish(reply);
 }
 
-bool HexaRobustControl::read_estimate(hexa_px4_estimate_t &est, float position_ned[3], float velocity_ned[3],
-				      float q[4], float rates_frd[3], hrt_abstime &sample)
+void HexaRobustControl::report_inhibit(uint32_t inhibit)
 {
-	const bool gt = _param_hexa_gt.get();
-	(gt ? _local_position_gt_sub : _local_position_sub).update(&_local_position);
-	(gt ? _attitude_gt_sub : _attitude_sub).update(&_attitude);
-	(gt ? _angular_velocity_gt_sub : _angular_velocity_sub).update(&_angular_velocity);
+	if (inhibit == _inhibit_reported) {
+		return;
+	}
 
-	const hrt_abstime now = hrt_absolute_time();
-	const bool fresh = _local_position.timestamp + ESTIMATE_TIMEOUT_US > now && _attitude.timestamp + ESTIMATE_TIMEOUT_US > now
-			   && _angular_velocity.timestamp + ESTIMATE_TIMEOUT_US > now;
+	const uint32_t raised = inhibit & ~_inhibit_reported;
+	_inhibit_reported = inhibit;
+
+	if (raised == 0) {
+		if (inhibit == 0) {
+			PX4_INFO("inputs valid again: the mode can run");
+		}
+
+		return;
+	}
+
+	PX4_WARN("cannot run:%s%s%s%s%s%s", (raised & INHIBIT_ATTITUDE) ? " attitude stale" : "",
+		 (raised & INHIBIT_RATES) ? " angular velocity stale" : "",
+		 (raised & INHIBIT_POSITION) ? " position stale or invalid" : "",
+		 (raised & INHIBIT_VELOCITY) ? " velocity invalid" : "",
+		 (raised & INHIBIT_CONTROLLER) ? " controller error" : "",
+		 (raised & INHIBIT_OFFBOARD_SIGNAL) ? " offboard signal lost" : "");
+
+	if (_mode_active) {
+		/* EVENT
+		 * @description
+		 * An input of hexagen's controller is stale or invalid (see the console for which). The
+		 * commander leaves the mode at its next check; until then the controller flies on what is
+		 * still valid.
+		 */
+		events::send(events::ID("hexa_robust_control_inputs_lost"), events::Log::Critical,
+			     "hexagen robust: input lost, leaving the mode");
+	}
+}
+
+uint32_t HexaRobustControl::read_estimate(hrt_abstime now, hexa_px4_estimate_t &est, float position_ned[3],
+		float velocity_ned[3], float q[4], float rates_frd[3], hrt_abstime &sample)
+{
+	uORB::Subscription *lp = &_local_position_sub;
+	uORB::Subscription *att = &_attitude_sub;
+	uORB::Subscription *rates = &_angular_velocity_sub;
+#if defined(__PX4_POSIX)
+
+	if (_sim_input == 1) {
+		lp = &_local_position_gt_sub;
+		att = &_attitude_gt_sub;
+		rates = &_angular_velocity_gt_sub;
+
+	} else if (_sim_input == 2) {
+		lp = &_local_position_relay_sub;
+		att = &_attitude_relay_sub;
+		rates = &_angular_velocity_relay_sub;
+	}
+
+#endif
+	lp->update(&_local_position);
+	att->update(&_attitude);
+	rates->update(&_angular_velocity);
+
+	/* age by sample time: an estimator that still publishes, but old samples, is stale too */
+	auto stale = [now](hrt_abstime t, hrt_abstime timeout) { return t == 0 || t > now || now - t > timeout; };
+	uint32_t inhibit = 0;
+
+	if (stale(_attitude.timestamp_sample, ATTITUDE_TIMEOUT_US)) {
+		inhibit |= INHIBIT_ATTITUDE;
+	}
+
+	if (stale(_angular_velocity.timestamp_sample, ATTITUDE_TIMEOUT_US)) {
+		inhibit |= INHIBIT_RATES;
+	}
+
+	const bool position_stale = stale(_local_position.timestamp_sample, POSITION_TIMEOUT_US);
+
+	if (position_stale || !_local_position.xy_valid || !_local_position.z_valid) {
+		inhibit |= INHIBIT_POSITION;
+	}
+
+	if (position_stale || !_local_position.v_xy_valid || !_local_position.v_z_valid) {
+		inhibit |= INHIBIT_VELOCITY;
+	}
 
 	position_ned[0] = _local_position.x;
 	position_ned[1] = _local_position.y;
@@ -145,10 +315,11 @@ bool HexaRobustControl::read_estimate(hexa_px4_estimate_t &est, float position_n
 		rates_frd[i] = _angular_velocity.xyz[i];
 	}
 
-	est.xy_valid = _local_position.xy_valid;
-	est.z_valid = _local_position.z_valid;
-	est.v_xy_valid = _local_position.v_xy_valid;
-	est.v_z_valid = _local_position.v_z_valid;
+	/* a stale position counts as invalid: the law zeroes those errors and keeps the attitude */
+	est.xy_valid = _local_position.xy_valid && !position_stale;
+	est.z_valid = _local_position.z_valid && !position_stale;
+	est.v_xy_valid = _local_position.v_xy_valid && !position_stale;
+	est.v_z_valid = _local_position.v_z_valid && !position_stale;
 	est.xy_reset_counter = _local_position.xy_reset_counter;
 	est.z_reset_counter = _local_position.z_reset_counter;
 	est.heading_reset_counter = _local_position.heading_reset_counter;
@@ -157,16 +328,19 @@ bool HexaRobustControl::read_estimate(hexa_px4_estimate_t &est, float position_n
 	est.delta_z = _local_position.delta_z;
 	est.delta_heading = _local_position.delta_heading;
 	sample = _angular_velocity.timestamp_sample;
-	return fresh;
+	return inhibit;
 }
 
-void HexaRobustControl::engage(const float position_ned[3], const hexa_state_t &state, const hexa_px4_estimate_t &est)
+void HexaRobustControl::engage(const float position_ned[3], const hexa_state_t &state, const hexa_px4_estimate_t &est,
+			       hrt_abstime now)
 {
 	/* the heading of the converted state (ENU yaw psi = pi/2 - NED yaw), wrapped by the hand-off */
 	_engaged = hexa_px4_engage(&_handoff, position_ned, 0.5f * HEXA_PI - state.psi, &est) == HEXA_OK;
 	_rotor_momentum = 0.0f;
 	_mixer_saturation = 0u;
 	hexa_integrator_init(&_integ); /* (re)engage from rest: no integral action carried over */
+	_engaged_at = now;
+	_setpoint.timestamp_us = 0;    /* nothing published before the engagement counts */
 
 	if (_engaged) {
 		PX4_INFO("engaged at NED (%.2f, %.2f, %.2f)", (double)position_ned[0], (double)position_ned[1],
@@ -174,102 +348,76 @@ void HexaRobustControl::engage(const float position_ned[3], const hexa_state_t &
 	}
 }
 
-void HexaRobustControl::publish_idle_status()
+void HexaRobustControl::publish_idle_status(hrt_abstime now)
 {
+	if (_last_idle_status != 0 && now - _last_idle_status < IDLE_STATUS_INTERVAL_US) {
+		return;
+	}
+
+	_last_idle_status = now;
 	hexa_control_status_s s{};
-	s.timestamp = hrt_absolute_time();
+	s.timestamp = now;
 	s.engaged = false;
-	s.ground_truth = _param_hexa_gt.get();
+#if defined(__PX4_POSIX)
+	s.ground_truth = (_sim_input == 1);
+#endif
 	s.output_mode = _output_mode;
+	s.inhibit = _inhibit;
 	_status_pub.publish(s);
 }
 
-void HexaRobustControl::step()
+float HexaRobustControl::battery_scale()
 {
-	hexa_px4_estimate_t est{};
-	float position_ned[3];
-	float velocity_ned[3];
-	float q[4];
-	float rates_frd[3];
-	hrt_abstime sample = 0;
-	const bool fresh = read_estimate(est, position_ned, velocity_ned, q, rates_frd, sample);
-	const hrt_abstime now = hrt_absolute_time();
+	/* as PX4's rate controller does with MC_BAT_SCALE_EN: thrust and torque times
+	 * battery_status.scale (>= 1 as the voltage sags), from a connected battery that reports one */
+	int32_t enabled = 0;
 
-	hexa_control_status_s s{};
-	s.timestamp_sample = sample;
-	s.ground_truth = _param_hexa_gt.get();
-	s.output_mode = _output_mode;
-	s.period = (_last_step > 0) ? 1e-6f * static_cast<float>(now - _last_step) : 0.0f;
-	_last_step = now;
-
-	if (!fresh) {
-		/* estimate lost: publish nothing, so the allocator's and the commander's own timeouts and
-		 * failsafes act; re-engage from where the vehicle is once it is back */
-		_engaged = false;
-		hexa_px4_disengage(&_handoff);
-		s.timestamp = hrt_absolute_time();
-		s.status_state = HEXA_ERR_RANGE;
-		_status_pub.publish(s);
-		return;
+	if (_param_bat_scale_en == PARAM_INVALID || param_get(_param_bat_scale_en, &enabled) != PX4_OK || enabled == 0) {
+		return 1.0f;
 	}
 
-	trajectory_setpoint_s tsp;
+	battery_status_s battery;
 
-	if (_trajectory_setpoint_sub.update(&tsp)) {
-		_setpoint.timestamp_us = tsp.timestamp;
-
-		for (int i = 0; i < 3; ++i) {
-			_setpoint.position[i] = tsp.position[i];
-			_setpoint.velocity[i] = tsp.velocity[i];
-			_setpoint.acceleration[i] = tsp.acceleration[i];
-		}
-
-		_setpoint.yaw = tsp.yaw;
-		_setpoint.yawspeed = tsp.yawspeed;
+	if (_battery_status_sub.update(&battery) && battery.connected && battery.scale > 0.0f) {
+		_battery_scale = battery.scale;
 	}
 
-	hexa_state_t state;
-	hexa_reference_t ref;
-	uint32_t flags = 0;
-	const hexa_status_t st_state = hexa_state_from_px4_quat(position_ned, velocity_ned, q, rates_frd, &state);
+	return _battery_scale;
+}
 
-	if (!_engaged && st_state == HEXA_OK) {
-		engage(position_ned, state, est);
+void HexaRobustControl::publish_output(const hexa_wrench_t &wrench_in, hrt_abstime sample, hexa_control_status_s &s)
+{
+	hexa_wrench_t wrench = wrench_in;
+	const float scale = battery_scale();
+	wrench.thrust *= scale;
+
+	for (int i = 0; i < 3; ++i) {
+		wrench.torque[i] *= scale;
 	}
 
-	const hexa_status_t st_ref = hexa_px4_reference(&_handoff, &_setpoint, now, &est, position_ned, &ref, &flags);
-	flags |= hexa_px4_gate_estimate(&est, &state, &ref);
+	float thrust_body[3];
+	float torque_body[3];
+	const hexa_status_t st_sp = hexa_px4_setpoints(&wrench, thrust_body, torque_body);
+	/* Both routes publish the thrust setpoint: the land detector and the hover-thrust estimator
+	 * read it. Thrust first, then torque: the allocator runs on the torque setpoint. */
+	vehicle_thrust_setpoint_s thrust_sp{};
 
-	hexa_controller_output_t out;
-	const hexa_status_t st_ctrl = hexa_controller_step(&_config, &_integ, &state, &ref, _rotor_momentum,
-						   _mixer_saturation, &out);
-	s.status_state = static_cast<int8_t>((st_state != HEXA_OK) ? st_state : st_ref);
-	s.status_controller = static_cast<int8_t>(st_ctrl);
-	s.reference_flags = flags;
-
-	if (st_state < 0 || st_ref < 0 || st_ctrl < 0) {
-		/* a state PX4 should never publish: no output this step (see print_usage) */
-		s.timestamp = hrt_absolute_time();
-		_status_pub.publish(s);
-		return;
+	for (int i = 0; i < 3; ++i) {
+		thrust_sp.xyz[i] = thrust_body[i];
 	}
+
+	thrust_sp.timestamp_sample = sample;
+	thrust_sp.timestamp = hrt_absolute_time();
+	_thrust_setpoint_pub.publish(thrust_sp);
 
 	if (_output_mode == 0) {
-		float thrust_body[3];
-		float torque_body[3];
-		s.status_output = static_cast<int8_t>(hexa_px4_setpoints(&out.wrench, thrust_body, torque_body));
-		/* thrust first, then torque: the allocator runs on the torque setpoint */
-		vehicle_thrust_setpoint_s thrust_sp{};
+		s.status_output = static_cast<int8_t>(st_sp);
 		vehicle_torque_setpoint_s torque_sp{};
 
 		for (int i = 0; i < 3; ++i) {
-			thrust_sp.xyz[i] = thrust_body[i];
 			torque_sp.xyz[i] = torque_body[i];
 		}
 
-		thrust_sp.timestamp_sample = sample;
-		thrust_sp.timestamp = hrt_absolute_time();
-		_thrust_setpoint_pub.publish(thrust_sp);
 		torque_sp.timestamp_sample = sample;
 		torque_sp.timestamp = hrt_absolute_time();
 		_torque_setpoint_pub.publish(torque_sp);
@@ -286,7 +434,7 @@ void HexaRobustControl::step()
 
 	} else {
 		hexa_mixer_output_t mix;
-		s.status_output = static_cast<int8_t>(hexa_mixer_step(&out.wrench, &mix));
+		s.status_output = static_cast<int8_t>(hexa_mixer_step(&wrench, &mix));
 		s.mixer_saturation = mix.saturation;
 		_mixer_saturation = mix.saturation;
 		actuator_motors_s motors{};
@@ -301,7 +449,121 @@ void HexaRobustControl::step()
 		_rotor_momentum = mix.rotor_momentum;
 	}
 
+	s.thrust = wrench.thrust;
+
+	for (int i = 0; i < 3; ++i) {
+		s.torque[i] = wrench.torque[i];
+	}
+}
+
+void HexaRobustControl::step(hrt_abstime now)
+{
+	hexa_px4_estimate_t est{};
+	float position_ned[3];
+	float velocity_ned[3];
+	float q[4];
+	float rates_frd[3];
+	hrt_abstime sample = 0;
+	uint32_t inhibit = read_estimate(now, est, position_ned, velocity_ned, q, rates_frd, sample);
+
+	hexa_control_status_s s{};
+	s.timestamp_sample = sample;
+#if defined(__PX4_POSIX)
+	s.ground_truth = (_sim_input == 1);
+#endif
+	s.output_mode = _output_mode;
+	s.period = (_last_step > 0) ? 1e-6f * static_cast<float>(now - _last_step) : 0.0f;
+	_last_step = now;
+
+	/* setpoints: only those published after the engagement (a Position-mode stick velocity or the
+	 * Takeoff target the FlightModeManager published last is not ours) */
+	trajectory_setpoint_s tsp;
+
+	if (_trajectory_setpoint_sub.update(&tsp) && _engaged && tsp.timestamp >= _engaged_at) {
+		_setpoint.timestamp_us = tsp.timestamp;
+
+		for (int i = 0; i < 3; ++i) {
+			_setpoint.position[i] = tsp.position[i];
+			_setpoint.velocity[i] = tsp.velocity[i];
+			_setpoint.acceleration[i] = tsp.acceleration[i];
+		}
+
+		_setpoint.yaw = tsp.yaw;
+		_setpoint.yawspeed = tsp.yawspeed;
+	}
+
+	if (_replace_offboard && (_offboard_signal_at == 0 || now - _offboard_signal_at > (hrt_abstime)(1e6f *
+				  _offboard_loss_timeout_s))) {
+		inhibit |= INHIBIT_OFFBOARD_SIGNAL; /* the reference holds (stale setpoint); the commander is told */
+	}
+
+	const bool attitude_lost = (inhibit & (INHIBIT_ATTITUDE | INHIBIT_RATES)) != 0;
+	hexa_state_t state{};
+	hexa_reference_t ref{};
+	uint32_t flags = 0;
+	hexa_status_t st_state = HEXA_ERR_RANGE;
+
+	if (!attitude_lost) {
+		st_state = hexa_state_from_px4_quat(position_ned, velocity_ned, q, rates_frd, &state);
+	}
+
+	if (!_engaged && st_state == HEXA_OK) {
+		engage(position_ned, state, est, now);
+	}
+
+	hexa_status_t st_ref = HEXA_ERR_RANGE;
+	hexa_status_t st_ctrl = HEXA_ERR_RANGE;
+	hexa_controller_output_t out{};
+
+	if (st_state == HEXA_OK && _engaged) {
+		st_ref = hexa_px4_reference(&_handoff, &_setpoint, now, &est, position_ned, &ref, &flags);
+		flags |= hexa_px4_gate_estimate(&est, &state, &ref);
+
+		if (st_ref >= 0) {
+			/* integrators hold while landed, as PX4's rate controller's do */
+			const hexa_integrator_t held = _integ;
+			st_ctrl = hexa_controller_step(&_config, &_integ, &state, &ref, _rotor_momentum, _mixer_saturation, &out);
+
+			if (_landed) {
+				_integ = held;
+			}
+		}
+	}
+
+	s.status_state = static_cast<int8_t>((st_state != HEXA_OK) ? st_state : st_ref);
+	s.status_controller = static_cast<int8_t>(st_ctrl);
+	s.reference_flags = flags;
+
+	if (st_state < 0 || st_ref < 0 || st_ctrl < 0) {
+		/* No valid law output this step (attitude or rates lost, a state PX4 should never publish, a
+		 * controller error). Never leave the motors on the last command (PX4's allocator repeats it):
+		 * publish the controller's safe output, hover thrust and no torque, and tell the commander,
+		 * whose failsafe takes over at its next check (<= 300 ms). */
+		if (!attitude_lost) {
+			inhibit |= INHIBIT_CONTROLLER;
+		}
+
+		hexa_wrench_t safe{};
+		safe.thrust = HEXA_HOVER_THRUST_N;
+		publish_output(safe, sample, s);
+		s.engaged = _engaged;
+		s.inhibit = inhibit;
+		s.safe_output = true;
+		s.timestamp = hrt_absolute_time();
+		_status_pub.publish(s);
+		_inhibit = inhibit;
+		report_inhibit(inhibit);
+		return;
+	}
+
+	if (st_ctrl == HEXA_SATURATED || st_ctrl == HEXA_OK) {
+		publish_output(out.wrench, sample, s);
+	}
+
+	_inhibit = inhibit;
+	report_inhibit(inhibit);
 	s.engaged = true;
+	s.inhibit = inhibit;
 	s.position_error[0] = state.x - ref.position[0];
 	s.position_error[1] = state.y - ref.position[1];
 	s.position_error[2] = state.z - ref.position[2];
@@ -313,12 +575,6 @@ void HexaRobustControl::step()
 	for (int i = 0; i < 4; ++i) {
 		s.virtual_input[i] = out.virtual_input[i];
 		s.gamma[i] = _config.gamma[i];
-	}
-
-	s.thrust = out.wrench.thrust;
-
-	for (int i = 0; i < 3; ++i) {
-		s.torque[i] = out.wrench.torque[i];
 	}
 
 	s.timestamp = hrt_absolute_time();
@@ -336,6 +592,7 @@ void HexaRobustControl::Run()
 			strncpy(u.name, MODE_NAME, sizeof(u.name) - 1);
 			u.arming_check_id = _arming_check_id;
 			u.mode_id = _mode_id;
+			u.mode_executor_id = -1;
 			_unregister_pub.publish(u);
 		}
 
@@ -350,12 +607,7 @@ void HexaRobustControl::Run()
 		parameter_update_s pu;
 		_parameter_update_sub.copy(&pu);
 		updateParams();
-		update_gammas();
-	}
-
-	if (!_param_hexa_en.get()) {
-		perf_end(_cycle_perf);
-		return;
+		update_gammas(); /* the gammas change live; HEXA_EN, HEXA_OUT_MODE and HEXA_OFFB at reboot */
 	}
 
 	if (!_registration_sent) {
@@ -365,10 +617,17 @@ void HexaRobustControl::Run()
 		check_registration();
 	}
 
-	arming_check_request_s acr;
+	const hrt_abstime now = hrt_absolute_time();
+	vehicle_land_detected_s land;
 
-	if (_mode_id >= 0 && _arming_check_request_sub.update(&acr)) {
-		reply_arming_check(acr.request_id);
+	if (_land_detected_sub.update(&land)) {
+		_landed = land.landed || land.maybe_landed;
+	}
+
+	offboard_control_mode_s ocm;
+
+	if (_offboard_mode_sub.update(&ocm) && (ocm.position || ocm.velocity || ocm.acceleration)) {
+		_offboard_signal_at = ocm.timestamp;
 	}
 
 	vehicle_status_s vs;
@@ -379,7 +638,7 @@ void HexaRobustControl::Run()
 	}
 
 	if (_mode_active) {
-		step();
+		step(now);
 
 	} else {
 		if (_engaged) {
@@ -392,7 +651,28 @@ void HexaRobustControl::Run()
 		hexa_px4_disengage(&_handoff);
 		_setpoint.timestamp_us = 0;
 		_last_step = 0;
-		publish_idle_status();
+		/* the inputs are still watched, so that the commander can be told before the mode is selected */
+		hexa_px4_estimate_t est{};
+		float position_ned[3], velocity_ned[3], q[4], rates_frd[3];
+		hrt_abstime sample = 0;
+		uint32_t inhibit = read_estimate(now, est, position_ned, velocity_ned, q, rates_frd, sample);
+
+		if (_replace_offboard && (_offboard_signal_at == 0 || now - _offboard_signal_at > (hrt_abstime)(1e6f *
+					  _offboard_loss_timeout_s))) {
+			inhibit |= INHIBIT_OFFBOARD_SIGNAL;
+		}
+
+		_inhibit = inhibit;
+		report_inhibit(inhibit);
+		trajectory_setpoint_s drained;
+		_trajectory_setpoint_sub.update(&drained); /* drain: what is published now is not for us */
+		publish_idle_status(now);
+	}
+
+	arming_check_request_s acr;
+
+	if (_mode_id >= 0 && _arming_check_request_sub.update(&acr)) {
+		reply_arming_check(acr.request_id);
 	}
 
 	perf_end(_cycle_perf);
@@ -430,8 +710,12 @@ int HexaRobustControl::print_status()
 	/* PRIu32: on NuttX ARM uint32_t is unsigned long, and PX4 builds with -Werror -Wformat */
 	PX4_INFO("airframe %s, period %" PRIu32 " us, mode id %d (%s), %s", HEXA_AIRFRAME_NAME, PERIOD_US, _mode_id,
 		 _mode_active ? "active" : "inactive", _engaged ? "engaged" : "not engaged");
+	PX4_INFO("output %s%s; inhibit 0x%02" PRIx32 "%s", _output_mode == 0 ? "to the allocator" : "to actuator_motors",
+		 _replace_offboard ? ", replacing Offboard" : "", _inhibit, _inhibit == 0 ? " (can run)" : " (cannot run)");
 	PX4_INFO("gamma z %.3f psi %.3f theta %.3f phi %.3f", (double)_config.gamma[0], (double)_config.gamma[1],
 		 (double)_config.gamma[2], (double)_config.gamma[3]);
+	PX4_INFO("rotor layout shape %.4f %.4f %.4f (design %.4f %.4f %.4f)", (double)_shape[0], (double)_shape[1],
+		 (double)_shape[2], (double)HEXA_PX4_SHAPE_ROLL_PITCH, (double)HEXA_PX4_SHAPE_YAW, (double)HEXA_PX4_SHAPE_THRUST);
 	perf_print_counter(_cycle_perf);
 	perf_print_counter(_interval_perf);
 	return 0;
@@ -447,14 +731,26 @@ int HexaRobustControl::print_usage(const char *reason)
 		R"DESCR_STR(
 ### Description
 hexagen's robust discrete-time controller (Chen's robust LQR, generated for airframe "s550"),
-from trajectory_setpoint to thrust and torque setpoints (or to actuator_motors, HEXA_OUT_MODE 1).
+from trajectory_setpoint to thrust and torque setpoints (HEXA_OUT_MODE 0, through PX4's control
+allocator) or to actuator_motors (HEXA_OUT_MODE 1, hexagen's own mixer).
 
-It registers the external flight mode "hexagen robust" and runs every 10.0 ms
-only while that mode is active. On engagement it holds the position and heading it finds;
-a stale (> 0.5 s) or missing trajectory_setpoint holds as well.
-Invalid position or velocity estimates zero those errors (attitude control continues); a lost
-estimate (> 100 ms) stops its output and the commander's failsafe takes over. It logs
-hexa_control_status every step.
+It registers the external flight mode "hexagen robust" (HEXA_OFFB 1: in place of Offboard, so that
+MAVLink and ROS 2 offboard setpoints drive it) and runs every 10.0 ms only while
+that mode is active and the vehicle armed. It starts only with HEXA_EN 1 and a CA_ROTOR* layout of
+the design's shape; HEXA_EN, HEXA_OUT_MODE and HEXA_OFFB take effect at the next boot.
+
+### Behaviour
+- Engagement holds the position and heading it finds; setpoints published before it are ignored.
+  A stale (> 0.5 s) or missing trajectory_setpoint holds as well.
+- The mode cannot be armed into: take off in another mode, then switch.
+- Invalid or stale position or velocity: those errors are zeroed (attitude and what is valid
+  continue) and the mode reports that it cannot run, so the commander's failsafe takes over.
+- Stale attitude or angular velocity (> 5 periods), or a controller error: hover thrust and no
+  torque (never the last command), and the commander is told at its next check.
+- HEXA_OFFB 1: no offboard_control_mode for COM_OF_LOSS_T holds position and reports the mode
+  cannot run.
+- Integrators hold while landed; thrust and torque are scaled by the battery with MC_BAT_SCALE_EN.
+- `stop` is refused while the mode is active.
 )DESCR_STR");
 
 	PRINT_MODULE_USAGE_NAME("hexa_robust_control", "controller");
@@ -465,5 +761,16 @@ hexa_control_status every step.
 
 extern "C" __EXPORT int hexa_robust_control_main(int argc, char *argv[])
 {
+	if (argc > 1 && strcmp(argv[1], "stop") == 0) {
+		HexaRobustControl *instance = static_cast<HexaRobustControl *>(HexaRobustControl::desc.object.load());
+
+		if (instance != nullptr && instance->active()) {
+			/* the commander ignores an external mode's unregistration while armed: stopping now
+			 * would leave the motors on the allocator's last command */
+			PX4_ERR("refused: the mode is active; switch to another mode first");
+			return PX4_ERROR;
+		}
+	}
+
 	return ModuleBase::main(HexaRobustControl::desc, argc, argv);
 }

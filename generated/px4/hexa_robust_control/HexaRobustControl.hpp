@@ -9,6 +9,13 @@
  * Every constant below is in design.json, which names where it came from.
  */
 
+/*
+ * SPDX-License-Identifier: BSD-3-Clause
+ *
+ * Copyright (c) the hexagen authors. Redistribution and use in source and binary forms, with
+ * or without modification, are permitted under the terms of the BSD 3-Clause licence, the
+ * licence of PX4-Autopilot itself, into which this module is built.
+ */
 #pragma once
 
 /* Written against PX4-Autopilot main at commit 02e73e3b (March 2026): ModuleBase without a template
@@ -26,8 +33,10 @@
 #include <uORB/topics/actuator_motors.h>
 #include <uORB/topics/arming_check_reply.h>
 #include <uORB/topics/arming_check_request.h>
+#include <uORB/topics/battery_status.h>
 #include <uORB/topics/control_allocator_status.h>
 #include <uORB/topics/hexa_control_status.h>
+#include <uORB/topics/offboard_control_mode.h>
 #include <uORB/topics/parameter_update.h>
 #include <uORB/topics/register_ext_component_reply.h>
 #include <uORB/topics/register_ext_component_request.h>
@@ -36,6 +45,7 @@
 #include <uORB/topics/vehicle_angular_velocity.h>
 #include <uORB/topics/vehicle_attitude.h>
 #include <uORB/topics/vehicle_control_mode.h>
+#include <uORB/topics/vehicle_land_detected.h>
 #include <uORB/topics/vehicle_local_position.h>
 #include <uORB/topics/vehicle_status.h>
 #include <uORB/topics/vehicle_thrust_setpoint.h>
@@ -59,6 +69,19 @@ public:
 
 	bool init();
 
+	/** The mode is selected and armed: the module owns the vehicle's setpoints. */
+	bool active() const { return _mode_active; }
+
+	/** Why the mode cannot run now (bit set per reason), 0 when it can. */
+	enum Inhibit : uint32_t {
+		INHIBIT_ATTITUDE = 1u << 0,        /* attitude estimate stale */
+		INHIBIT_RATES = 1u << 1,           /* angular velocity stale */
+		INHIBIT_POSITION = 1u << 2,        /* local position stale, or xy / z invalid */
+		INHIBIT_VELOCITY = 1u << 3,        /* velocity invalid */
+		INHIBIT_CONTROLLER = 1u << 4,      /* the last step returned an error status */
+		INHIBIT_OFFBOARD_SIGNAL = 1u << 5, /* standing in for Offboard: no offboard_control_mode stream */
+	};
+
 private:
 	void Run() override;
 
@@ -66,27 +89,46 @@ private:
 	void check_registration();
 	void reply_arming_check(int8_t request_id);
 	void update_gammas();
-	bool read_estimate(hexa_px4_estimate_t &est, float position_ned[3], float velocity_ned[3], float q[4],
-			   float rates_frd[3], hrt_abstime &sample);
-	void engage(const float position_ned[3], const hexa_state_t &state, const hexa_px4_estimate_t &est);
-	void step();
-	void publish_idle_status();
+	uint32_t read_estimate(hrt_abstime now, hexa_px4_estimate_t &est, float position_ned[3], float velocity_ned[3],
+			       float q[4], float rates_frd[3], hrt_abstime &sample);
+	void engage(const float position_ned[3], const hexa_state_t &state, const hexa_px4_estimate_t &est, hrt_abstime now);
+	void step(hrt_abstime now);
+	void publish_output(const hexa_wrench_t &wrench, hrt_abstime sample, hexa_control_status_s &s);
+	void publish_idle_status(hrt_abstime now);
+	void report_inhibit(uint32_t inhibit);
+	float battery_scale();
 
 	static constexpr uint32_t PERIOD_US = 10000u; /* HEXA_CONTROLLER_PERIOD_S */
-	static constexpr hrt_abstime ESTIMATE_TIMEOUT_US = 100000u; /* an older estimate is lost */
+	/* An input older than this (by its sample time) is stale. The attitude and the body rates feed
+	 * every step: five periods. The position estimate is slower in PX4 (EKF2 output at its filter
+	 * rate): ten periods. */
+	static constexpr hrt_abstime ATTITUDE_TIMEOUT_US = 5u * PERIOD_US;
+	static constexpr hrt_abstime POSITION_TIMEOUT_US = 10u * PERIOD_US;
+	static constexpr hrt_abstime IDLE_STATUS_INTERVAL_US = 1000000u; /* hexa_control_status while idle: 1 Hz */
 
 	uORB::SubscriptionInterval _parameter_update_sub{ORB_ID(parameter_update), 1000000u};
 	uORB::Subscription _register_reply_sub{ORB_ID(register_ext_component_reply)};
 	uORB::Subscription _arming_check_request_sub{ORB_ID(arming_check_request)};
 	uORB::Subscription _vehicle_status_sub{ORB_ID(vehicle_status)};
+	uORB::Subscription _land_detected_sub{ORB_ID(vehicle_land_detected)};
+	uORB::Subscription _battery_status_sub{ORB_ID(battery_status)};
 	uORB::Subscription _allocator_status_sub{ORB_ID(control_allocator_status)};
 	uORB::Subscription _trajectory_setpoint_sub{ORB_ID(trajectory_setpoint)};
+	uORB::Subscription _offboard_mode_sub{ORB_ID(offboard_control_mode)};
+	/* The estimate: instance 0 as PX4's estimator publishes it. In SITL builds HEXA_SIM_IN may
+	 * select the simulator's ground truth, or instance 1 (a test module's relay). */
 	uORB::Subscription _local_position_sub{ORB_ID(vehicle_local_position)};
 	uORB::Subscription _attitude_sub{ORB_ID(vehicle_attitude)};
 	uORB::Subscription _angular_velocity_sub{ORB_ID(vehicle_angular_velocity)};
+#if defined(__PX4_POSIX)
 	uORB::Subscription _local_position_gt_sub{ORB_ID(vehicle_local_position_groundtruth)};
 	uORB::Subscription _attitude_gt_sub{ORB_ID(vehicle_attitude_groundtruth)};
 	uORB::Subscription _angular_velocity_gt_sub{ORB_ID(vehicle_angular_velocity_groundtruth)};
+	uORB::Subscription _local_position_relay_sub{ORB_ID(vehicle_local_position), 1};
+	uORB::Subscription _attitude_relay_sub{ORB_ID(vehicle_attitude), 1};
+	uORB::Subscription _angular_velocity_relay_sub{ORB_ID(vehicle_angular_velocity), 1};
+	int32_t _sim_input{0};               /* HEXA_SIM_IN: 0 estimator, 1 ground truth, 2 relay (instance 1) */
+#endif
 
 	uORB::Publication<register_ext_component_request_s> _register_request_pub{ORB_ID(register_ext_component_request)};
 	uORB::Publication<unregister_ext_component_s> _unregister_pub{ORB_ID(unregister_ext_component)};
@@ -106,14 +148,28 @@ private:
 	hexa_integrator_t _integ{};          /* integral action (zero without integral action) */
 	float _rotor_momentum{0.0f};
 	uint32_t _mixer_saturation{0};       /* last hexagen mixer's flags, for the anti-windup */
+	float _battery_scale{1.0f};
+	float _shape[3] {};                  /* the CA_ROTOR* layout's shape numbers (hexa_px4_check_geometry) */
 
 	int8_t _mode_id{-1};
 	int8_t _arming_check_id{-1};
 	bool _registration_sent{false};
 	bool _mode_active{false};
 	bool _engaged{false};
-	uint8_t _output_mode{0};
+	bool _landed{true};
+	uint32_t _inhibit{0};                /* Inhibit bits of the latest inputs and step */
+	uint32_t _inhibit_reported{0};       /* the bits last reported to the log and the ground station */
+	hrt_abstime _engaged_at{0};          /* setpoints published before this are ignored */
 	hrt_abstime _last_step{0};
+	hrt_abstime _last_idle_status{0};
+	hrt_abstime _offboard_signal_at{0};
+
+	/* Latched at start (reboot_required in module.yaml): the commander is told once which
+	 * controllers the mode disables and whether it replaces Offboard. */
+	uint8_t _output_mode{0};
+	bool _replace_offboard{false};
+	float _offboard_loss_timeout_s{1.0f}; /* COM_OF_LOSS_T, read at start */
+	param_t _param_bat_scale_en{PARAM_INVALID};
 
 	perf_counter_t _cycle_perf{perf_alloc(PC_ELAPSED, MODULE_NAME ": cycle")};
 	perf_counter_t _interval_perf{perf_alloc(PC_INTERVAL, MODULE_NAME ": interval")};
@@ -125,6 +181,6 @@ private:
 		(ParamFloat<px4::params::HEXA_GAMMA_THETA>) _param_hexa_gamma_theta,
 		(ParamFloat<px4::params::HEXA_GAMMA_PHI>) _param_hexa_gamma_phi,
 		(ParamInt<px4::params::HEXA_OUT_MODE>) _param_hexa_out_mode,
-		(ParamBool<px4::params::HEXA_GT>) _param_hexa_gt
+		(ParamBool<px4::params::HEXA_OFFB>) _param_hexa_offb
 	)
 };

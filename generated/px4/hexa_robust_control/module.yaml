@@ -12,13 +12,15 @@ parameters:
       definitions:
         HEXA_EN:
             description:
-                short: Register hexagen's robust controller as a flight mode
+                short: Start hexagen's robust controller and register its flight mode
                 long: |
-                    When enabled, `hexa_robust_control start` registers the external flight mode
-                    "hexagen robust" with the commander (selectable as External Mode 1 when it is the
-                    first). The controller runs only while that mode is active.
+                    With HEXA_EN 1 the startup script (rc.mc_apps) starts hexa_robust_control, which
+                    registers the external flight mode "hexagen robust" with the commander (External
+                    Mode 1 when it is the first; Offboard with HEXA_OFFB 1). The controller runs only
+                    while that mode is active. Off by default, as PX4's other alternative controllers.
             type: boolean
-            default: true
+            default: false
+            reboot_required: true
         HEXA_GAMMA_Z:
             description:
                 short: Chen's robust gain gamma, z (altitude) subsystem
@@ -79,16 +81,24 @@ parameters:
                     mixer, the motor order (CA_ROTOR*) and the thrust curve (THR_MDL_FAC).
                     1: hexagen's own mixer writes actuator_motors directly (control allocation is
                     switched off in this mode); the airframe's rotor order must then be PX4's motor order.
+                    Read once at start: the commander is told once which controllers the mode replaces.
             type: enum
             values:
                 0: Allocator (thrust and torque setpoints)
                 1: Direct (hexagen mixer to actuator_motors)
             default: 0
-        HEXA_GT:
+            reboot_required: true
+        HEXA_OFFB:
             description:
-                short: Feed the controller the simulator's ground truth (simulation only)
+                short: hexagen's mode stands in for Offboard
                 long: |
-                    For tests in SITL: the controller reads vehicle_*_groundtruth instead of the
-                    estimator, isolating it from estimation error. Never set this on a vehicle.
+                    1: selecting Offboard (QGroundControl, MAVSDK, a MAVLink companion computer, ROS 2)
+                    selects hexagen's mode instead, and offboard setpoints (trajectory_setpoint over
+                    MAVLink or uXRCE-DDS) drive hexagen's law. As with Offboard, the setpoint source
+                    must stream offboard_control_mode: without it for COM_OF_LOSS_T the vehicle holds
+                    and the mode reports that it cannot run (the commander's failsafe follows).
+                    0: a mode of its own (External Mode 1), which holds where it is engaged unless a
+                    trajectory_setpoint arrives. Read once at start.
             type: boolean
             default: false
+            reboot_required: true

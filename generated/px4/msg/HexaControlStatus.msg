@@ -10,13 +10,15 @@ uint64 timestamp              # time since system start (microseconds)
 uint64 timestamp_sample       # timestamp of the estimate the step used (microseconds)
 
 bool engaged                  # the module's mode is active and it publishes setpoints
-bool ground_truth             # fed the simulator's ground truth (HEXA_GT), not the estimator
+bool ground_truth             # fed the simulator's ground truth (HEXA_SIM_IN 1, SITL), not the estimator
 uint8 output_mode             # 0: thrust/torque setpoints to PX4's allocator, 1: actuator_motors
 int8 status_state             # hexa_status_t of the state conversion (0 ok, < 0 error)
 int8 status_controller        # hexa_status_t of the controller step (1: a limit was active)
 int8 status_output            # hexa_status_t of the setpoint normalisation or the mixer
 uint32 reference_flags        # HEXA_PX4_REF_* and HEXA_PX4_EST_* bits (hexa_px4.h)
 uint32 mixer_saturation       # HEXA_MIXER_SAT_* bits (output_mode 1)
+uint32 inhibit                # why the mode cannot run (HexaRobustControl::Inhibit bits), 0 when it can
+bool safe_output              # this step published the safe output (hover thrust, no torque), not the law's
 
 float32[3] position_error     # m, ENU: estimate minus reference
 float32[3] velocity_error     # m/s, ENU

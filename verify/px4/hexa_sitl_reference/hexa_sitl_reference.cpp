@@ -7,7 +7,8 @@
  * NORTH_M, EAST_M when given, so that every segment of a test flies the same reference) for
  * HOVER_S seconds, then flies a circle of RADIUS_M at RATE_RADPS that begins at that point
  * (centre RADIUS_M to the west, so the reference starts with a velocity but no position
- * step), heading fixed. Published at 50 Hz with offboard_control_mode (position). */
+ * step), heading fixed. Published at 50 Hz with offboard_control_mode (position); the setpoint
+ * only while Offboard or an external mode is active. */
 
 #include <math.h>
 #include <stdlib.h>
@@ -20,6 +21,7 @@
 #include <uORB/topics/offboard_control_mode.h>
 #include <uORB/topics/trajectory_setpoint.h>
 #include <uORB/topics/vehicle_local_position.h>
+#include <uORB/topics/vehicle_status.h>
 
 class HexaSitlReference : public ModuleBase, public px4::ScheduledWorkItem
 {
@@ -137,11 +139,27 @@ private:
 		ocm.position = true;
 		ocm.timestamp = now;
 		_ocm_pub.publish(ocm);
-		sp.timestamp = now;
-		_sp_pub.publish(sp);
+
+		/* trajectory_setpoint only in the modes it is for (Offboard, an external mode), as a
+		 * well-behaved offboard source: in the commander's failsafe modes (RTL, Land, Descend)
+		 * PX4's own FlightModeManager publishes it, and a second writer would fight it */
+		vehicle_status_s vs;
+
+		if (_status_sub.update(&vs)) {
+			_nav_state = vs.nav_state;
+		}
+
+		if (_nav_state == vehicle_status_s::NAVIGATION_STATE_OFFBOARD
+		    || (_nav_state >= vehicle_status_s::NAVIGATION_STATE_EXTERNAL1
+			&& _nav_state <= vehicle_status_s::NAVIGATION_STATE_EXTERNAL8)) {
+			sp.timestamp = now;
+			_sp_pub.publish(sp);
+		}
 	}
 
 	uORB::Subscription _lpos_sub{ORB_ID(vehicle_local_position)};
+	uORB::Subscription _status_sub{ORB_ID(vehicle_status)};
+	uint8_t _nav_state{0};
 	uORB::Publication<trajectory_setpoint_s> _sp_pub{ORB_ID(trajectory_setpoint)};
 	uORB::Publication<offboard_control_mode_s> _ocm_pub{ORB_ID(offboard_control_mode)};
 	float _hover, _radius, _rate, _alt;

@@ -1,0 +1,83 @@
+"""hexagen's PX4 module on its failure paths, in PX4's SIH (hexagen.verify.px4.failsafe): one boot
+provokes each failure in turn; each test judges one path from that boot's ULog.
+
+Needs a PX4-Autopilot tree (HEXAGEN_PX4_DIR, conftest.px4_tree), as tests/test_px4_sitl.py. CI
+unpacks PX4's snapshot and runs these (.ci/run)."""
+
+import pytest
+
+from conftest import px4_tree, require_module
+
+
+@pytest.fixture(scope="module")
+def flight(tmp_path_factory):
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.flight.fly import generated_for
+    from hexagen.verify.px4 import failsafe
+    from hexagen.verify.px4.sitl import SIHSetup, build, install
+
+    tree = px4_tree()
+    af = load_airframe("s550-integral")
+    install(generated_for(af), tree, test_reference=True)
+    build(tree, tmp_path_factory.mktemp("px4") / "build.log")
+    ulog = failsafe.fly_failure_paths(tree, SIHSetup.for_airframe(af, 0.36))
+    log = failsafe.Log.read(ulog)
+    print("\n" + failsafe.summary(log, af.mass * af.gravity / (6 * af.thrust_max)))
+    return log, af
+
+
+def test_arming_in_the_mode_is_refused(flight):
+    from hexagen.verify.px4.failsafe import judge_arming_refused
+
+    assert judge_arming_refused(flight[0]) == []
+
+
+def test_ten_handovers_without_a_thrust_step(flight):
+    from hexagen.verify.px4.failsafe import judge_handovers
+
+    log, af = flight
+    assert judge_handovers(log, af.mass * af.gravity / (6 * af.thrust_max)) == []  # normalised hover thrust
+
+
+def test_stop_while_active_is_refused_and_the_vehicle_flies_on(flight):
+    from hexagen.verify.px4.failsafe import judge_stop_refused
+
+    assert judge_stop_refused(flight[0]) == []
+
+
+def test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe(flight):
+    from hexagen.verify.px4.failsafe import judge_stale_attitude
+
+    log, af = flight
+    assert judge_stale_attitude(log, af.mass * af.gravity) == []
+
+
+def test_position_lost_in_flight_the_commanders_failsafe_lands(flight):
+    from hexagen.verify.px4.failsafe import judge_position_lost
+
+    assert judge_position_lost(flight[0]) == []
+
+
+@pytest.fixture(scope="module")
+def mavsdk_flight(flight):
+    """A second boot (after the first fixture built the tree): MAVSDK's Offboard on hexagen's law."""
+    require_module("mavsdk", "pip install mavsdk (MAVSDK: the test's MAVLink client)")
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.px4 import failsafe
+    from hexagen.verify.px4.sitl import SIHSetup
+
+    af = load_airframe("s550-integral")
+    ulog = failsafe.fly_mavsdk_square(px4_tree(), SIHSetup.for_airframe(af, 0.36))
+    return failsafe.Log.read(ulog), failsafe.offboard_stream(ulog)
+
+
+def test_mavsdk_offboard_flies_a_square_on_hexagens_law(mavsdk_flight):
+    from hexagen.verify.px4.failsafe import judge_mavsdk_square
+
+    assert judge_mavsdk_square(*mavsdk_flight) == []
+
+
+def test_setpoint_stream_lost_holds_then_the_commanders_failsafe_lands(mavsdk_flight):
+    from hexagen.verify.px4.failsafe import judge_stream_loss
+
+    assert judge_stream_loss(*mavsdk_flight) == []

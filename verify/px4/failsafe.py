@@ -1,0 +1,459 @@
+"""hexagen's PX4 module on its failure paths, in PX4's SIH: one boot that provokes each failure in
+turn, and a judge per path that reads the boot's ULog (pyulog).
+
+The flight (`fly_failure_paths`), in order, each step found again in the log by the console line
+it leaves (`logged_messages`):
+
+1. **arming in the mode**: hexagen's mode selected on the ground, ``commander arm``: refused
+   (the mode sets ``mode_req_prevent_arming``).
+2. take off with PX4's Takeoff mode, hold 3 m up with the test's reference generator.
+3. **hand-overs**: ten switches stock (Offboard, PX4's cascade on the same reference) -> hexagen ->
+   stock, 4 s each.
+4. **stop while active**: ``hexa_robust_control stop`` in hexagen's mode: refused, the vehicle
+   keeps flying in the mode.
+5. **stale attitude**: the module reads the estimate through a test relay (``HEXA_SIM_IN 2``,
+   ``hexa_sitl_relay``) that stops relaying ``vehicle_attitude``: PX4's own estimate stays healthy,
+   the commander does not see the loss, only the module can. Within one period it must stop
+   flying on the stale attitude (safe output: hover thrust, no torque) and tell the commander,
+   whose failsafe (RTL, then land) must take over within 0.5 s, with no flip.
+6. after landing, re-arm and take off, back in hexagen's mode.
+7. **position lost**: ``EKF2_GPS_CTRL 0`` in flight (SIH injects no sensor failure; ``ekf2 stop``
+   hangs the shell): EKF2 dead-reckons, then drops ``xy_valid``; the commander's failsafe
+   (Descend) must engage within 0.5 s of that, with no flip, and the vehicle land.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hexagen.verify.px4.sitl import NAV_EXTERNAL1, NAV_OFFBOARD, PX4Error, SIHSession, SIHSetup
+
+HANDOVERS = 10
+HANDOVER_DWELL_S = 4.0
+MARK = {  # console lines (PX4_INFO/ERR of the test's commands) that mark each step in the ULog
+    "stop": "refused: the mode is active",
+    "freeze": "frozen: attitude",
+}
+
+
+def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None) -> Path:
+    """The boot described in the module docstring; returns its ULog."""
+    with SIHSession(tree, setup, console) as px4:
+        px4.cmd("param", "set", "HEXA_EN", 1)
+        px4.cmd("param", "set", "HEXA_SIM_IN", 2)
+        px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
+        px4.cmd("param", "set", "RTL_RETURN_ALT", altitude)
+        px4.cmd("param", "set", "RTL_DESCEND_ALT", altitude)
+        px4.cmd("hexa_sitl_relay", "start")
+        px4.cmd("hexa_robust_control", "start")
+        _wait_ready(px4, 90)
+        # 1. arming in hexagen's mode
+        px4.cmd("commander", "mode", "ext1")
+        time.sleep(1)
+        px4.cmd("commander", "arm")
+        time.sleep(2)
+        px4.cmd("commander", "mode", "auto:loiter")
+        time.sleep(1)
+        # 2. take off with PX4, hold on the reference
+        _take_off(px4, altitude)
+        # 3. hand-overs (both controllers on EKF2's estimate: on ground truth hexagen would hold
+        # another point, EKF2's bias away)
+        for _ in range(HANDOVERS):
+            px4.cmd("commander", "mode", "ext1")
+            time.sleep(HANDOVER_DWELL_S)
+            px4.cmd("commander", "mode", "offboard")
+            time.sleep(HANDOVER_DWELL_S)
+        # 4. stop while active
+        px4.cmd("commander", "mode", "ext1")
+        time.sleep(2)
+        px4.cmd("hexa_robust_control", "stop")
+        time.sleep(3)
+        # 5. stale attitude
+        px4.cmd("hexa_sitl_relay", "freeze", "attitude")
+        _wait_landed(px4, 60)
+        px4.cmd("hexa_sitl_relay", "resume")
+        time.sleep(2)
+        # 6. again
+        px4.cmd("hexa_sitl_reference", "stop")
+        _take_off(px4, altitude)
+        px4.cmd("commander", "mode", "ext1")
+        time.sleep(4)
+        # 7. position lost
+        px4.cmd("param", "set", "EKF2_GPS_CTRL", 0)
+        time.sleep(8)
+        _wait_landed(px4, 60)
+    return px4.ulog
+
+
+def _take_off(px4: SIHSession, altitude: float) -> None:
+    px4.cmd("commander", "mode", "auto:loiter")  # after a failsafe landing the user's mode may be hexagen's again
+    time.sleep(1)
+    px4.cmd("commander", "arm")
+    time.sleep(1)
+    px4.cmd("commander", "takeoff")
+    time.sleep(12)
+    px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, altitude)  # hold where it is, at altitude
+    time.sleep(1)
+    px4.cmd("commander", "mode", "offboard")
+    time.sleep(4)
+
+
+def _wait_ready(px4: SIHSession, timeout: float) -> None:
+    """Until the commander's preflight checks pass, so that a refusal to arm is the mode's."""
+    t = time.monotonic()
+    while time.monotonic() - t < timeout:
+        if "pre_flight_checks_pass: True" in px4.cmd("listener", "vehicle_status", "-n", 1):
+            time.sleep(1)
+            return
+        time.sleep(1)
+    raise PX4Error("the preflight checks did not pass: cannot test the arming refusal")
+
+
+def _wait_landed(px4: SIHSession, timeout: float) -> None:
+    """Until the commander has disarmed after landing (or `timeout` s)."""
+    t = time.monotonic()
+    time.sleep(2)
+    while time.monotonic() - t < timeout:
+        if re.search(r"arming_state: 1\b", px4.cmd("listener", "vehicle_status", "-n", 1)):
+            return
+        time.sleep(1)
+
+
+@dataclass
+class Log:
+    """The topics the judges read, as numpy arrays (pyulog)."""
+
+    status: dict
+    hexa: dict
+    thrust: dict
+    torque: dict
+    local: dict
+    attitude_gt: dict
+    land: dict
+    messages: list[tuple[int, str]]
+
+    @classmethod
+    def read(cls, path: Path) -> Log:
+        from pyulog import ULog
+
+        u = ULog(str(path))
+
+        def topic(name):
+            d = [x for x in u.data_list if x.name == name and x.multi_id == 0]
+            if not d:
+                raise PX4Error(f"{path}: no {name} in the log")
+            return d[0].data
+
+        names = ("vehicle_status", "hexa_control_status", "vehicle_thrust_setpoint", "vehicle_torque_setpoint",
+                 "vehicle_local_position", "vehicle_attitude_groundtruth", "vehicle_land_detected")
+        return cls(*(topic(n) for n in names), [(m.timestamp, m.message) for m in u.logged_messages])
+
+    def mark(self, text: str) -> int:
+        """Time (us) of the first console line containing `text`."""
+        for t, m in self.messages:
+            if text in m:
+                return t
+        raise PX4Error(f"the log has no console line {text!r}: that step of the flight did not happen")
+
+    def nav_at(self, t: int) -> int:
+        k = np.searchsorted(self.status["timestamp"], t, side="right") - 1
+        return int(self.status["nav_state"][max(k, 0)])
+
+    def tilt_max(self, t0: int, t1: int) -> float:
+        """Largest ground-truth tilt (deg) in [t0, t1]."""
+        a = self.attitude_gt
+        w = (a["timestamp"] >= t0) & (a["timestamp"] <= t1)
+        q1, q2 = a["q[1]"][w], a["q[2]"][w]
+        cos_tilt = 1 - 2 * (q1 ** 2 + q2 ** 2)  # body z against NED z
+        return float(np.degrees(np.arccos(np.clip(cos_tilt, -1, 1))).max()) if cos_tilt.size else float("nan")
+
+    def landed_after(self, t: int) -> bool:
+        ld = self.land
+        return bool(np.any(ld["landed"][ld["timestamp"] > t] > 0))
+
+
+def switches(log: Log, into: int) -> np.ndarray:
+    """Times (us) at which vehicle_status.nav_state became `into`."""
+    t, nav = log.status["timestamp"], log.status["nav_state"].astype(int)
+    k = np.flatnonzero((nav[1:] == into) & (nav[:-1] != into)) + 1
+    return t[k]
+
+
+def judge_arming_refused(log: Log) -> list[str]:
+    """Selected on the ground, hexagen's mode fails the commander's arming checks (which pass in
+    the mode before and after it), and the vehicle stays disarmed in it."""
+    st = log.status
+    armed_in_mode = (st["nav_state"] == NAV_EXTERNAL1) & (st["arming_state"] == 2)
+    first_arm = st["timestamp"][np.argmax(st["arming_state"] == 2)] if np.any(st["arming_state"] == 2) else None
+    if first_arm is None:
+        return ["the vehicle never armed"]
+    before = st["timestamp"] < first_arm
+    if not np.any((st["nav_state"] == NAV_EXTERNAL1) & before):
+        return ["hexagen's mode was never selected on the ground"]
+    if np.any(armed_in_mode & (st["timestamp"] <= first_arm + 1e6)):
+        return ["armed in hexagen's mode: the arming request was not refused"]
+    in_mode = (st["nav_state"] == NAV_EXTERNAL1) & before
+    other = (st["nav_state"] != NAV_EXTERNAL1) & before & (st["timestamp"] > st["timestamp"][in_mode][0])
+    out = []
+    if np.any(st["pre_flight_checks_pass"][in_mode] > 0):
+        out.append("the arming checks passed in hexagen's mode: the refusal was not the mode's")
+    if not np.any(st["pre_flight_checks_pass"][other] > 0):
+        out.append("the arming checks did not pass in the mode after hexagen's: the refusal may not be the mode's")
+    return out
+
+
+THRUST_STEP_MAX = 0.10  # of the hover thrust
+STEP_WINDOW_S = 1.0
+"""A hand-over's step is the change of the mean thrust across the switch, over 1 s either side: on
+EKF2 hexagen's thrust varies by 10-28 % of hover from one sample to the next (its noise, measured
+in these flights, 2026-12-17), so single samples cannot show a step; the 1-s means carry the level
+a hand-over moves when it is not bumpless (a wrong hover-thrust model, a stale integral action)."""
+
+
+def handover_steps(log: Log, hover_thrust: float) -> list[float]:
+    """Per switch into or out of hexagen's mode during the hand-over phase: |mean thrust over
+    STEP_WINDOW_S after - mean over STEP_WINDOW_S before| as a fraction of the hover thrust
+    (normalised, FRD z)."""
+    th_t, th = log.thrust["timestamp"], -log.thrust["xyz[2]"]
+    stop = log.mark(MARK["stop"])
+    times = np.sort(np.concatenate([switches(log, NAV_EXTERNAL1), switches(log, NAV_OFFBOARD)]))
+    first_handover = switches(log, NAV_OFFBOARD)
+    times = times[(times > first_handover[0]) & (times < stop - 2.5e6)] if first_handover.size else times[:0]
+    w = STEP_WINDOW_S * 1e6
+    out = []
+    for t in times:
+        before = th[(th_t >= t - w) & (th_t < t)]
+        after = th[(th_t >= t) & (th_t < t + w)]
+        if before.size and after.size:
+            out.append(float(abs(after.mean() - before.mean()) / hover_thrust))
+    return out
+
+
+def judge_handovers(log: Log, hover_thrust: float) -> list[str]:
+    steps = handover_steps(log, hover_thrust)
+    if len(steps) < 2 * HANDOVERS - 1:
+        return [f"{len(steps)} hand-overs found, {2 * HANDOVERS - 1} expected"]
+    worst = max(steps)
+    return [] if worst < THRUST_STEP_MAX else [f"thrust step {100 * worst:.1f} % of hover at a hand-over (max "
+                                                 f"{100 * THRUST_STEP_MAX:.0f} %)"]
+
+
+def judge_stop_refused(log: Log) -> list[str]:
+    t = log.mark(MARK["stop"])
+    h = log.hexa
+    after = (h["timestamp"] > t + 1e6) & (h["timestamp"] < t + 2.5e6)
+    out = []
+    if log.nav_at(t + 2.5e6) != NAV_EXTERNAL1:
+        out.append("the mode was left after `stop`")
+    if not np.any(after) or not np.all(h["engaged"][after] > 0):
+        out.append("the module did not keep flying after `stop`")
+    return out
+
+
+FAILSAFE_WITHIN_S = 0.5
+TILT_MAX_DEG = 35.0
+PERIOD_S = 0.01
+
+
+def judge_stale_attitude(log: Log, hover_thrust_n: float) -> list[str]:
+    """From the relay's freeze: the safe output (hover thrust `hover_thrust_n`, no torque, as the
+    module's status records what it published) within the module's timeout plus two periods, the
+    mode left within 0.5 s, fresh setpoints until then, no flip, landed."""
+    t = log.mark(MARK["freeze"])
+    h = log.hexa
+    is_safe = (h["timestamp"] > t) & (h["safe_output"] > 0)
+    safe = h["timestamp"][is_safe]
+    out = []
+    wrench = np.stack([h["thrust"][is_safe] - hover_thrust_n, *(h[f"torque[{i}]"][is_safe] for i in range(3))])
+    if wrench.size and float(np.abs(wrench).max()) > 1e-3 * hover_thrust_n:
+        out.append("the safe output published was not hover thrust and zero torque")
+    timeout = 5 * PERIOD_S  # ATTITUDE_TIMEOUT_US of the module
+    if not safe.size or (safe[0] - t) * 1e-6 > timeout + 2 * PERIOD_S:
+        out.append("no safe output within the attitude timeout plus two periods of the freeze"
+                   + (f" (first after {(safe[0] - t) * 1e-6:.3f} s)" if safe.size else ""))
+    left = log.status["timestamp"][(log.status["timestamp"] > t) & (log.status["nav_state"] != NAV_EXTERNAL1)]
+    if not left.size or (left[0] - t) * 1e-6 > FAILSAFE_WITHIN_S + timeout:
+        out.append("the commander did not leave hexagen's mode within 0.5 s"
+                   + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
+    if left.size:
+        # what the allocator got until then: a fresh setpoint every period (never its last one
+        # repeated), and from the timeout on no torque
+        tq = log.torque
+        w = (tq["timestamp"] > t) & (tq["timestamp"] < left[0])
+        times = np.concatenate([[t], tq["timestamp"][w], [left[0]]])
+        gap = float(np.max(np.diff(times))) * 1e-6
+        if gap > 5 * PERIOD_S:  # logged at most every 20 ms (logged_topics.cpp)
+            out.append(f"no torque setpoint for {gap:.3f} s between the loss and the mode's exit: the allocator "
+                       "repeated its last command")
+        late = w & (tq["timestamp"] > t + (timeout + 2 * PERIOD_S) * 1e6)
+        torque = np.abs(np.stack([tq[f"xyz[{i}]"][late] for i in range(3)]))
+        if torque.size and float(torque.max()) > 0.0:
+            out.append(f"torque {float(torque.max()):.3f} (normalised) commanded on a stale attitude")
+    tilt = log.tilt_max(t, t + 10e6)
+    if not tilt < TILT_MAX_DEG:
+        out.append(f"tilt {tilt:.0f} deg after the attitude was lost")
+    if not log.landed_after(t):
+        out.append("did not land after the attitude was lost")
+    return out
+
+
+def judge_position_lost(log: Log) -> list[str]:
+    lp = log.local
+    freeze = log.mark(MARK["freeze"])
+    invalid = lp["timestamp"][(lp["timestamp"] > freeze + 20e6) & (lp["xy_valid"] == 0)]
+    if not invalid.size:
+        return ["the horizontal position estimate never became invalid (EKF2_GPS_CTRL 0)"]
+    t = invalid[0]
+    out = []
+    if log.nav_at(t - 0.5e6) != NAV_EXTERNAL1:
+        out.append("hexagen's mode was not active when the position was lost")
+    left = log.status["timestamp"][(log.status["timestamp"] >= t) & (log.status["nav_state"] != NAV_EXTERNAL1)]
+    if not left.size or (left[0] - t) * 1e-6 > FAILSAFE_WITHIN_S:
+        out.append("the commander's failsafe did not engage within 0.5 s of the position loss"
+                   + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
+    tilt = log.tilt_max(t, t + 10e6)
+    if not tilt < TILT_MAX_DEG:
+        out.append(f"tilt {tilt:.0f} deg after the position was lost")
+    if not log.landed_after(t):
+        out.append("did not land after the position was lost")
+    return out
+
+
+def summary(log: Log, hover_thrust: float) -> str:
+    """One line per path with what was measured (printed by the test and `hexagen px4 failsafe`)."""
+    steps = handover_steps(log, hover_thrust)
+    freeze = log.mark(MARK["freeze"])
+    h = log.hexa
+    safe = h["timestamp"][(h["timestamp"] > freeze) & (h["safe_output"] > 0)]
+    left = log.status["timestamp"][(log.status["timestamp"] > freeze) & (log.status["nav_state"] != NAV_EXTERNAL1)]
+    lines = [
+        f"hand-overs: {len(steps)}, largest thrust step {100 * max(steps, default=math.nan):.1f} % of hover",
+        f"stale attitude: safe output after {(safe[0] - freeze) * 1e-6:.3f} s, mode left after "
+        f"{(left[0] - freeze) * 1e-6:.2f} s, max tilt {log.tilt_max(freeze, freeze + 10e6):.1f} deg"
+        if safe.size and left.size else "stale attitude: no reaction found",
+    ]
+    return "\n".join(lines)
+
+
+# == A MAVLink client: MAVSDK flies a square through Offboard, on hexagen's law (HEXA_OFFB 1)
+
+SQUARE = ((0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0), (0.0, 0.0))  # m, NED north, east
+CORNER_S = 8.0
+CORNER_TOL_M = 0.3  # on the estimate the law sees: EKF2's bias is not the law's error
+MAVLINK_URL = "udpin://0.0.0.0:14540"  # PX4 SITL's onboard MAVLink instance sends to 14540
+
+
+def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None) -> Path:
+    """One boot with hexagen's mode standing in for Offboard (``HEXA_OFFB 1``): a MAVSDK client
+    (PyPI ``mavsdk``, its own C library) arms, takes off (PX4's Takeoff mode), starts Offboard,
+    flies SQUARE at `altitude` streaming position setpoints, then stops streaming altogether (the
+    client closes): hexagen holds, then the commander's failsafe lands the vehicle."""
+    from mavsdk.component_type import ComponentType
+    from mavsdk.mavsdk import Configuration, Mavsdk
+    from mavsdk.plugins.action import Action
+    from mavsdk.plugins.offboard import Offboard, PositionNedYaw
+
+    with SIHSession(tree, setup, console) as px4:
+        px4.cmd("param", "set", "HEXA_EN", 1)
+        px4.cmd("param", "set", "HEXA_OFFB", 1)
+        px4.cmd("param", "set", "RTL_RETURN_ALT", altitude)
+        px4.cmd("param", "set", "RTL_DESCEND_ALT", altitude)
+        px4.cmd("hexa_robust_control", "start")
+        _wait_ready(px4, 90)
+        mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        try:
+            mavsdk.add_any_connection(MAVLINK_URL)
+            system = mavsdk.first_autopilot(timeout_s=30.0)
+            if system is None:
+                raise PX4Error(f"MAVSDK found no autopilot on {MAVLINK_URL}")
+            action, offboard = Action(system), Offboard(system)
+            px4.cmd("param", "set", "MIS_TAKEOFF_ALT", altitude)
+            action.arm()
+            action.takeoff()
+            time.sleep(12)
+            north, east = SQUARE[0]
+            offboard.set_position_ned(PositionNedYaw(north, east, -altitude, 0.0))
+            time.sleep(1)
+            offboard.start()
+            for north, east in SQUARE:
+                offboard.set_position_ned(PositionNedYaw(north, east, -altitude, 0.0))
+                time.sleep(CORNER_S)
+        finally:
+            mavsdk.destroy()  # the stream stops: no more setpoints, no offboard_control_mode
+        time.sleep(3)
+        _wait_landed(px4, 60)
+    return px4.ulog
+
+
+def judge_mavsdk_square(log: Log, stream: dict) -> list[str]:
+    """In hexagen's mode (Offboard replaced), the estimate reached each corner the client sent."""
+    out = []
+    st = log.status
+    t_on = switches(log, NAV_EXTERNAL1)
+    if not t_on.size:
+        return ["Offboard never selected hexagen's mode"]
+    lp, sp = log.local, stream["trajectory_setpoint"]
+    in_mode = sp["timestamp"] > t_on[0]
+    if not np.any(in_mode):
+        return ["no trajectory_setpoint reached PX4 in hexagen's mode: MAVLink's receiver did not forward them"]
+    for north, east in SQUARE[1:]:
+        at = in_mode & (np.hypot(sp["position[0]"] - north, sp["position[1]"] - east) < 1e-3)
+        if not np.any(at):
+            out.append(f"the corner ({north:g}, {east:g}) was never commanded in hexagen's mode")
+            continue
+        t0, t1 = sp["timestamp"][at][0], sp["timestamp"][at][-1]
+        w = (lp["timestamp"] > t0) & (lp["timestamp"] <= t1)
+        err = np.hypot(lp["x"][w] - north, lp["y"][w] - east)
+        closest = float(err.min()) if err.size else math.nan
+        if not closest <= CORNER_TOL_M:
+            out.append(f"corner ({north:g}, {east:g}) not reached: closest {closest:.2f} m")
+        nav = st["nav_state"][(st["timestamp"] > t0) & (st["timestamp"] < t1)]
+        if np.any(nav != NAV_EXTERNAL1):
+            out.append(f"left hexagen's mode while flying to ({north:g}, {east:g})")
+    return out
+
+
+def judge_stream_loss(log: Log, stream: dict, loss_timeout_s: float = 1.0) -> list[str]:
+    """After the client's last message (the last offboard_control_mode MAVLink's receiver published
+    for it): hexagen holds at the last corner (within CORNER_TOL_M) until the setpoint is stale, and
+    the commander's failsafe takes over within COM_OF_LOSS_T + 0.5 s; the vehicle lands."""
+    lp = log.local
+    t = stream["offboard_control_mode"]["timestamp"][-1]
+    out = []
+    last = SQUARE[-1]
+    if log.nav_at(t) != NAV_EXTERNAL1:
+        return ["the stream did not stop in hexagen's mode"]
+    w = (lp["timestamp"] > t) & (lp["timestamp"] < t + loss_timeout_s * 1e6)
+    drift = np.hypot(lp["x"][w] - last[0], lp["y"][w] - last[1])
+    worst = float(drift.max()) if drift.size else math.nan
+    if not worst <= CORNER_TOL_M:
+        out.append(f"did not hold after the stream stopped: {worst:.2f} m from the last setpoint")
+    st = log.status
+    left = st["timestamp"][(st["timestamp"] > t) & (st["nav_state"] != NAV_EXTERNAL1)]
+    limit = loss_timeout_s + FAILSAFE_WITHIN_S
+    if not left.size or (left[0] - t) * 1e-6 > limit:
+        out.append(f"the commander's failsafe did not follow within {limit:g} s of the stream's end"
+                   + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
+    if not log.landed_after(t):
+        out.append("did not land after the stream stopped")
+    return out
+
+
+def offboard_stream(path: Path) -> dict:
+    """trajectory_setpoint and offboard_control_mode of a ULog (pyulog)."""
+    from pyulog import ULog
+
+    u = ULog(str(path))
+    out = {}
+    for name in ("trajectory_setpoint", "offboard_control_mode"):
+        d = [x for x in u.data_list if x.name == name]
+        if not d:
+            raise PX4Error(f"{path}: no {name} in the log")
+        out[name] = d[0].data
+    return out
