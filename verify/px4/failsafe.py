@@ -382,8 +382,13 @@ def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
             time.sleep(1)
             offboard.start()
             for north, east in SQUARE:
-                offboard.set_position_ned(PositionNedYaw(north, east, -altitude, 0.0))
-                time.sleep(CORNER_S)
+                # streamed by the client itself at 20 Hz, as a companion computer does: MAVSDK's own
+                # resending stops once the heartbeat shows a mode other than Offboard, and PX4
+                # 02e73e3b reports the mode that replaces Offboard as External 1
+                t_corner = time.monotonic()
+                while time.monotonic() - t_corner < CORNER_S:
+                    offboard.set_position_ned(PositionNedYaw(north, east, -altitude, 0.0))
+                    time.sleep(0.05)
         finally:
             mavsdk.destroy()  # the stream stops: no more setpoints, no offboard_control_mode
         time.sleep(3)
