@@ -136,10 +136,11 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
                        description="install: copy the generated library, module, log message and PX4 "
                                    "airframe into a PX4-Autopilot tree (main 2026-03-02) and register them. "
                                    "build: build --board (default SITL) in that tree. size: relink each "
-                                   "--board built there and print the README's flash table. sitl: install, "
+                                   "--board built there and print the README's flash table. failsafe: fly "
+                                   "the module's failure paths in SIH and judge them. sitl: install, "
                                    "build px4_sitl_default, fly hexagen's module (on ground truth and on EKF2) "
                                    "and PX4's stock controllers in SIH, print the figures.")
-    p.add_argument("action", choices=["install", "build", "size", "sitl", "analyse"])
+    p.add_argument("action", choices=["install", "build", "size", "sitl", "failsafe", "analyse"])
     p.add_argument("--tree", default=os.environ.get("HEXAGEN_PX4_DIR"),
                    help="PX4-Autopilot tree (default: $HEXAGEN_PX4_DIR)")
     p.add_argument("--airframe", default="s550", help="airframe file or shipped name (default: s550)")
@@ -264,6 +265,14 @@ def _px4(args) -> int:
         if args.action == "size":
             print(format_sizes([firmware_size(Path(args.tree), board) for board in boards]))
             return 0
+        if args.action == "failsafe":
+            from hexagen.verify.px4.failsafe import failure_paths
+
+            text, failures = failure_paths(Path(args.tree), gen, af)
+            print(text)
+            for f in failures:
+                print(f"FAIL: {f}")
+            return 1 if failures else 0
         if args.action == "analyse":
             design = json.loads((gen / "design.json").read_text())
             results = analyse(Path(args.ulog), SEGMENTS, design["px4_torque_scale"], design["px4_thrust_scale"])

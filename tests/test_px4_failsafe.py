@@ -10,16 +10,25 @@ from conftest import px4_tree, require_module
 
 
 @pytest.fixture(scope="module")
-def flight(tmp_path_factory):
+def px4_built(tmp_path_factory):
+    """The PX4 tree with this checkout's module (s550-integral) and the test modules, built."""
     from hexagen.model.airframe import load_airframe
     from hexagen.verify.flight.fly import generated_for
-    from hexagen.verify.px4 import failsafe
-    from hexagen.verify.px4.sitl import SIHSetup, build, install
+    from hexagen.verify.px4.sitl import build, install
 
     tree = px4_tree()
     af = load_airframe("s550-integral")
     install(generated_for(af), tree, test_reference=True)
     build(tree, tmp_path_factory.mktemp("px4") / "build.log")
+    return tree, af
+
+
+@pytest.fixture(scope="module")
+def flight(px4_built):
+    from hexagen.verify.px4 import failsafe
+    from hexagen.verify.px4.sitl import SIHSetup
+
+    tree, af = px4_built
     ulog = failsafe.fly_failure_paths(tree, SIHSetup.for_airframe(af, 0.36))
     log = failsafe.Log.read(ulog)
     print("\n" + failsafe.summary(log, af.mass * af.gravity / (6 * af.thrust_max)))
@@ -59,15 +68,14 @@ def test_position_lost_in_flight_the_commanders_failsafe_lands(flight):
 
 
 @pytest.fixture(scope="module")
-def mavsdk_flight(flight):
-    """A second boot (after the first fixture built the tree): MAVSDK's Offboard on hexagen's law."""
+def mavsdk_flight(px4_built):
+    """A boot of its own: MAVSDK's Offboard on hexagen's law (HEXA_OFFB 1)."""
     require_module("mavsdk", "pip install mavsdk (MAVSDK: the test's MAVLink client)")
-    from hexagen.model.airframe import load_airframe
     from hexagen.verify.px4 import failsafe
     from hexagen.verify.px4.sitl import SIHSetup
 
-    af = load_airframe("s550-integral")
-    ulog = failsafe.fly_mavsdk_square(px4_tree(), SIHSetup.for_airframe(af, 0.36))
+    tree, af = px4_built
+    ulog = failsafe.fly_mavsdk_square(tree, SIHSetup.for_airframe(af, 0.36))
     return failsafe.Log.read(ulog), failsafe.offboard_stream(ulog)
 
 

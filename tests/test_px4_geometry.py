@@ -333,3 +333,31 @@ def test_extreme_units_stay_finite(built, scale):
     lay = (px, [v if i == 0 else 1e-19 * v for i, v in enumerate(py)], km, ct)  # roll from one rotor
     status, shape = check(built["s550"], lay)
     assert status == ERR_RANGE and np.all(np.isfinite(shape)), shape
+
+
+# --- the PX4 airframe hexagen writes -------------------------------------------------------------
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_px4_airframe_is_the_airframe_and_passes_the_check(built, airframes, designs, name):
+    """generated px4/ROMFS/airframe: CA_ROTORn in output-channel order are the airframe's rotors
+    (derived here from the airframe's angles and spins, the writer derives them from the
+    allocation matrix), with THR_MDL_FAC and MPC_THR_HOVER of the airframe, HEXA_EN 1, and the
+    module's own check accepts the layout it sets."""
+    import re
+
+    from hexagen.codegen.render import render
+
+    af = airframes[name]
+    text = render(designs[name])["px4/ROMFS/airframe"]
+    params = dict(re.findall(r"^param set-default (\S+) (\S+)$", text, re.M))
+    order = sorted(range(len(af.rotors)), key=lambda i: af.rotors[i].channel)
+    px, py, km, ct = airframe_layout(af)
+    assert int(params["CA_ROTOR_COUNT"]) == len(af.rotors)
+    for n, i in enumerate(order):
+        got = [float(params[f"CA_ROTOR{n}_{k}"]) for k in ("PX", "PY", "KM", "CT")]
+        np.testing.assert_allclose(got, [px[i], py[i], km[i], ct[i]], atol=5e-5)  # written with 4 decimals
+    assert float(params["THR_MDL_FAC"]) == pytest.approx(af.thrust_model_factor, abs=5e-5)
+    assert float(params["MPC_THR_HOVER"]) == pytest.approx(af.mass * af.gravity / (6 * af.thrust_max), abs=5e-5)
+    assert params["HEXA_EN"] == "1" and params["MAV_TYPE"] == "13"
+    layout = tuple([float(params[f"CA_ROTOR{n}_{k}"]) for n in range(len(order))] for k in ("PX", "PY", "KM", "CT"))
+    accepts(built[name], layout)

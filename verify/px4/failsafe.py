@@ -185,6 +185,18 @@ def switches(log: Log, into: int) -> np.ndarray:
     return t[k]
 
 
+def _no_flip_and_lands(log: Log, t: int, what: str) -> list[str]:
+    """After a failure at `t`: the ground-truth tilt stays below TILT_MAX_DEG for 10 s, and the
+    vehicle lands."""
+    out = []
+    tilt = log.tilt_max(t, t + 10e6)
+    if not tilt < TILT_MAX_DEG:
+        out.append(f"tilt {tilt:.0f} deg after {what}")
+    if not log.landed_after(t):
+        out.append(f"did not land after {what}")
+    return out
+
+
 def judge_arming_refused(log: Log) -> list[str]:
     """Selected on the ground, hexagen's mode fails the commander's arming checks (which pass in
     the mode before and after it), and the vehicle stays disarmed in it."""
@@ -295,12 +307,7 @@ def judge_stale_attitude(log: Log, hover_thrust_n: float) -> list[str]:
         torque = np.abs(np.stack([tq[f"xyz[{i}]"][late] for i in range(3)]))
         if torque.size and float(torque.max()) > 0.0:
             out.append(f"torque {float(torque.max()):.3f} (normalised) commanded on a stale attitude")
-    tilt = log.tilt_max(t, t + 10e6)
-    if not tilt < TILT_MAX_DEG:
-        out.append(f"tilt {tilt:.0f} deg after the attitude was lost")
-    if not log.landed_after(t):
-        out.append("did not land after the attitude was lost")
-    return out
+    return out + _no_flip_and_lands(log, t, "the attitude was lost")
 
 
 def judge_position_lost(log: Log) -> list[str]:
@@ -317,16 +324,11 @@ def judge_position_lost(log: Log) -> list[str]:
     if not left.size or (left[0] - t) * 1e-6 > FAILSAFE_WITHIN_S:
         out.append("the commander's failsafe did not engage within 0.5 s of the position loss"
                    + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
-    tilt = log.tilt_max(t, t + 10e6)
-    if not tilt < TILT_MAX_DEG:
-        out.append(f"tilt {tilt:.0f} deg after the position was lost")
-    if not log.landed_after(t):
-        out.append("did not land after the position was lost")
-    return out
+    return out + _no_flip_and_lands(log, t, "the position was lost")
 
 
 def summary(log: Log, hover_thrust: float) -> str:
-    """One line per path with what was measured (printed by the test and `hexagen px4 failsafe`)."""
+    """What was measured, one line per path (printed by the test and by `hexagen px4 failsafe`)."""
     steps = handover_steps(log, hover_thrust)
     freeze = log.mark(MARK["freeze"])
     h = log.hexa
@@ -462,3 +464,21 @@ def offboard_stream(path: Path) -> dict:
             raise PX4Error(f"{path}: no {name} in the log")
         out[name] = d[0].data
     return out
+
+
+def failure_paths(tree: Path, generated: Path, airframe, build_log: Path | None = None) -> tuple[str, list[str]]:
+    """`hexagen px4 failsafe`: install, build, fly both boots; (summary, failures)."""
+    from hexagen.verify.px4.sitl import build, install
+
+    install(generated, tree, test_reference=True)
+    build(tree, build_log)
+    setup = SIHSetup.for_airframe(airframe, 0.36)
+    log = Log.read(fly_failure_paths(tree, setup))
+    hover_n = airframe.mass * airframe.gravity
+    hover = hover_n / (6 * airframe.thrust_max)
+    failures = (judge_arming_refused(log) + judge_handovers(log, hover) + judge_stop_refused(log)
+                + judge_stale_attitude(log, hover_n) + judge_position_lost(log))
+    ulog = fly_mavsdk_square(tree, setup)
+    mav, stream = Log.read(ulog), offboard_stream(ulog)
+    failures += judge_mavsdk_square(mav, stream) + judge_stream_loss(mav, stream)
+    return summary(log, hover), failures
