@@ -12,7 +12,7 @@ CAMPAIGN ?= circle-gusts
 RUNS     ?= 1000
 SEED     ?= 1
 
-.PHONY: all generate design test verify fly bench mutation campaign study px4-sitl clean
+.PHONY: all generate design test verify fly bench mutation campaign study px4-sitl px4-failsafe clean
 
 all: generate
 
@@ -43,6 +43,10 @@ bench: $(VENV)/.installed
 # hexagen's module flown in PX4's SIH next to PX4's own controllers (needs a PX4 tree).
 px4-sitl: $(VENV)/.installed
 	$(HEXAGEN) px4 sitl --tree "$(HEXAGEN_PX4_DIR)" --airframe s550-integral --record docs/px4-sitl-s550-integral.json
+
+# The module's failure paths flown in SIH (stale attitude, lost position, arming, stop, hand-overs, MAVSDK)
+px4-failsafe: $(VENV)/.installed
+	$(HEXAGEN) px4 failsafe --tree "$(HEXAGEN_PX4_DIR)" --airframe s550-integral
 
 # A Monte-Carlo campaign on a local Dask cluster (rerun to resume): `make campaign RUNS=10000`
 campaign: $(VENV)/.installed

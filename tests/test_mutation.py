@@ -19,3 +19,16 @@ def test_catalogue_covers_every_stage():
     files = {f.file for f in load_catalogue()}
     assert {"templates/hexa_controller.c.j2", "templates/hexa_mixer.c.j2", "verify/oracle/reference.py",
             "model/truth_plant.py", "model/design_model.py"} <= files
+
+
+def test_docs_count_the_catalogue():
+    """docs/verification.md's fault counts are the catalogue's."""
+    import re
+
+    from conftest import ROOT
+
+    text = (ROOT / "docs" / "verification.md").read_text()
+    faults = load_catalogue()
+    total = int(re.search(r"`make mutation`: (\d+) seeded faults", text).group(1))
+    px4 = int(re.search(r"(\d+) of them are in the\s+PX4 module", text).group(1))
+    assert (total, px4) == (len(faults), sum(f.px4 for f in faults))
