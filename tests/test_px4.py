@@ -379,6 +379,14 @@ def test_install_into_a_px4_tree_is_idempotent_and_incremental(tmp_path):
     (tree / "src/modules/logger/logged_topics.cpp").write_text("// another PX4\n")
     with pytest.raises(PX4Error, match="not the PX4 version hexagen was written for"):
         install(ROOT / "generated", tree)
+    # a tree it does not know is refused before anything is written
+    other = tmp_path / "other"
+    _stand_in_px4_tree(other)
+    (other / "src/modules/mavlink/mavlink_receiver.cpp").write_text("// another PX4\n")
+    before = {p: p.read_bytes() for p in other.rglob("*") if p.is_file()}
+    with pytest.raises(PX4Error, match="offboard setpoint gates"):
+        install(ROOT / "generated", other, test_reference=True)
+    assert {p: p.read_bytes() for p in other.rglob("*") if p.is_file()} == before
     with pytest.raises(PX4Error, match="not a PX4-Autopilot tree"):
         install(ROOT / "generated", tmp_path)
 

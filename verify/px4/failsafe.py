@@ -37,7 +37,7 @@ from hexagen.verify.px4.sitl import NAV_EXTERNAL1, NAV_OFFBOARD, PX4Error, SIHSe
 HANDOVERS = 10
 HANDOVER_DWELL_S = 4.0
 MARK = {  # console lines (PX4_INFO/ERR of the test's commands) that mark each step in the ULog
-    "stop": "refused: the mode is active",
+    "stop": "refused: the vehicle is armed",
     "freeze": "frozen: attitude",
 }
 
@@ -174,8 +174,13 @@ class Log:
         return float(np.degrees(np.arccos(np.clip(cos_tilt, -1, 1))).max()) if cos_tilt.size else float("nan")
 
     def landed_after(self, t: int) -> bool:
+        """Landed after `t` and before the vehicle was next armed (a later flight's landing does not count)."""
+        st = self.status
+        armed = st["arming_state"] == 2
+        rearm = st["timestamp"][(st["timestamp"] > t) & armed & ~np.roll(armed, 1)]
+        end = rearm[0] if rearm.size else np.iinfo(np.int64).max
         ld = self.land
-        return bool(np.any(ld["landed"][ld["timestamp"] > t] > 0))
+        return bool(np.any(ld["landed"][(ld["timestamp"] > t) & (ld["timestamp"] < end)] > 0))
 
 
 def switches(log: Log, into: int) -> np.ndarray:
@@ -215,6 +220,12 @@ def judge_arming_refused(log: Log) -> list[str]:
     out = []
     if np.any(st["pre_flight_checks_pass"][in_mode] > 0):
         out.append("the arming checks passed in hexagen's mode: the refusal was not the mode's")
+    h = log.hexa
+    t_in = st["timestamp"][in_mode]
+    idle = (h["timestamp"] >= t_in[0]) & (h["timestamp"] <= t_in[-1])
+    if not np.any(idle) or np.any(h["inhibit"][idle] != 0):
+        out.append("the module reported an input problem while the mode was selected on the ground: the refusal "
+                   "may be that, not the mode's mode_req_prevent_arming")
     if not np.any(st["pre_flight_checks_pass"][other] > 0):
         out.append("the arming checks did not pass in the mode after hexagen's: the refusal may not be the mode's")
     return out
@@ -233,10 +244,10 @@ def handover_steps(log: Log, hover_thrust: float) -> list[float]:
     STEP_WINDOW_S after - mean over STEP_WINDOW_S before| as a fraction of the hover thrust
     (normalised, FRD z)."""
     th_t, th = log.thrust["timestamp"], -log.thrust["xyz[2]"]
-    stop = log.mark(MARK["stop"])
     times = np.sort(np.concatenate([switches(log, NAV_EXTERNAL1), switches(log, NAV_OFFBOARD)]))
-    first_handover = switches(log, NAV_OFFBOARD)
-    times = times[(times > first_handover[0]) & (times < stop - 2.5e6)] if first_handover.size else times[:0]
+    first_offboard = switches(log, NAV_OFFBOARD)
+    # after the first switch to Offboard (the take-off's), the hand-overs are the next 2 x HANDOVERS
+    times = times[times > first_offboard[0]][:2 * HANDOVERS] if first_offboard.size else times[:0]
     w = STEP_WINDOW_S * 1e6
     out = []
     for t in times:
@@ -330,12 +341,16 @@ def judge_position_lost(log: Log) -> list[str]:
 def summary(log: Log, hover_thrust: float) -> str:
     """What was measured, one line per path (printed by the test and by `hexagen px4 failsafe`)."""
     steps = handover_steps(log, hover_thrust)
-    freeze = log.mark(MARK["freeze"])
+    first = f"hand-overs: {len(steps)}, largest thrust step {100 * max(steps, default=math.nan):.1f} % of hover"
+    try:
+        freeze = log.mark(MARK["freeze"])
+    except PX4Error as exc:
+        return f"{first}\n{exc}"
     h = log.hexa
     safe = h["timestamp"][(h["timestamp"] > freeze) & (h["safe_output"] > 0)]
     left = log.status["timestamp"][(log.status["timestamp"] > freeze) & (log.status["nav_state"] != NAV_EXTERNAL1)]
     lines = [
-        f"hand-overs: {len(steps)}, largest thrust step {100 * max(steps, default=math.nan):.1f} % of hover",
+        first,
         f"stale attitude: safe output after {(safe[0] - freeze) * 1e-6:.3f} s, mode left after "
         f"{(left[0] - freeze) * 1e-6:.2f} s, max tilt {log.tilt_max(freeze, freeze + 10e6):.1f} deg"
         if safe.size and left.size else "stale attitude: no reaction found",

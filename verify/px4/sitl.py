@@ -129,6 +129,7 @@ def install(generated: Path, tree: Path, test_reference: bool = False, board: st
         raise PX4Error(f"{tree}: --board {board}: no such board ({board_cfg} does not exist)")
     if test_reference and board != SITL:
         raise PX4Error(f"--board {board}: the SITL test's reference module is for {SITL} only")
+    _check_anchors(generated, tree)  # every edit's anchor first: a tree hexagen does not know is left untouched
     done = []
     lib = tree / "src/lib/hexa_control"
     _sync_tree(generated, lib, skip=("hexa_robust_control", "msg", "ROMFS"))
@@ -153,6 +154,30 @@ def install(generated: Path, tree: Path, test_reference: bool = False, board: st
     _add_line(tree / "src/modules/logger/logged_topics.cpp", LOG_LINE, after=LOG_ANCHOR)
     done.append(f"msg/{MSG}")
     return done
+
+
+def _check_anchors(generated: Path, tree: Path) -> None:
+    """Every PX4 file `install` edits, with the text it anchors on (or hexagen's own line, on a tree
+    it has already edited): PX4Error naming the first that is missing, before anything is written."""
+    _, kind, _ = romfs_airframe(generated)
+    receiver = tree / RECEIVER
+    checks = [
+        (tree / "msg/CMakeLists.txt", ("set(msg_files\n",)),
+        (tree / "src/modules/logger/logged_topics.cpp", (LOG_ANCHOR, LOG_LINE)),
+        (tree / AIRFRAMES / "CMakeLists.txt", (AIRFRAME_ANCHOR[kind],)),
+        (tree / MC_APPS, (MC_APPS_ANCHOR, MC_APPS_BLOCK)),
+        (tree / "src/lib/CMakeLists.txt", ("",)),
+    ]
+    for path, anchors in checks:
+        text = path.read_text() if path.is_file() else None
+        if text is None or not any(a in text for a in anchors):
+            what = "does not exist" if text is None else f"has no {anchors[0].strip()!r}"
+            raise PX4Error(f"{path}: {what}: not the PX4 version hexagen was written for")
+    text = receiver.read_text() if receiver.is_file() else ""
+    if "offboard_replaced(vehicle_status)" not in text and (text.count(RECEIVER_GATE) != 2
+                                                            or RECEIVER_ANCHOR not in text):
+        raise PX4Error(f"{receiver}: the offboard setpoint gates are not PX4 main 02e73e3b's: "
+                       "not the PX4 version hexagen was written for")
 
 
 def romfs_airframe(generated: Path) -> tuple[str, str, bytes]:

@@ -9,15 +9,20 @@
 # Copy this folder to src/modules/hexa_robust_control/ of a PX4-Autopilot tree and set
 # CONFIG_MODULES_HEXA_ROBUST_CONTROL=y in the board's .px4board file. It links the library
 # target hexa_control (generated px4/CMakeLists.txt, under src/lib/hexa_control/).
-# HEXA_SIM_IN (ground truth or a test relay as the input) exists only in SITL builds.
+# HEXA_SIM_IN (ground truth or a test relay as the input) exists only in SITL builds (PX4's SITL
+# board, not every POSIX one: Linux flight controllers are POSIX too).
 set(hexa_module_config module.yaml)
-if(${PX4_PLATFORM} STREQUAL "posix")
+set(hexa_module_flags)
+if("${PX4_BOARD}" STREQUAL "px4_sitl")
 	list(APPEND hexa_module_config module_sitl.yaml)
+	list(APPEND hexa_module_flags -DHEXA_SITL)
 endif()
 
 px4_add_module(
 	MODULE modules__hexa_robust_control
 	MAIN hexa_robust_control
+	COMPILE_FLAGS
+		${hexa_module_flags}
 	SRCS
 		HexaRobustControl.cpp
 		HexaRobustControl.hpp

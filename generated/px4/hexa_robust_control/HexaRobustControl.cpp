@@ -72,14 +72,22 @@ bool HexaRobustControl::init()
 	/* Latched for the life of the module (module.yaml: reboot_required). */
 	_output_mode = (_param_hexa_out_mode.get() == 1) ? 1 : 0;
 	_replace_offboard = _param_hexa_offb.get();
-	const param_t loss = param_find("COM_OF_LOSS_T");
-
-	if (loss != PARAM_INVALID) {
-		param_get(loss, &_offboard_loss_timeout_s);
-	}
-
 	_param_bat_scale_en = param_find("MC_BAT_SCALE_EN");
 
+	if (!check_geometry()) {
+		PX4_ERR("not registering the mode");
+		return false;
+	}
+
+	update_gammas();
+	/* The design's own period, on the rate-control work queue: not on the gyro callback,
+	 * whose rate (250 Hz in SITL) is not a multiple of the design's. */
+	ScheduleOnInterval(PERIOD_US);
+	return true;
+}
+
+bool HexaRobustControl::check_geometry()
+{
 	/* The thrust and torque scales were computed for the airframe's rotor layout: PX4's allocator
 	 * must have a layout of the same shape, or every normalised setpoint means another wrench. */
 	int32_t count = 0;
@@ -99,11 +107,11 @@ bool HexaRobustControl::init()
 		ct[i] = ca_rotor_param(i, "CT");
 	}
 
-	const hexa_status_t geometry = hexa_px4_check_geometry(n, px, py, km, ct, _shape);
+	const bool ok = hexa_px4_check_geometry(n, px, py, km, ct, _shape) == HEXA_OK;
 
-	if (geometry != HEXA_OK) {
-		PX4_ERR("CA_ROTOR* layout (%" PRId32 " rotors, shape %.4f %.4f %.4f) is not the design's (%" PRIu32 " rotors, shape %.4f %.4f %.4f): "
-			"not registering the mode", count, (double)_shape[0], (double)_shape[1], (double)_shape[2],
+	if (!ok && (_geometry_ok || !_geometry_checked)) { /* reported once per change to a wrong layout */
+		PX4_ERR("CA_ROTOR* layout (%" PRId32 " rotors, shape %.4f %.4f %.4f) is not the design's (%" PRIu32
+			" rotors, shape %.4f %.4f %.4f)", count, (double)_shape[0], (double)_shape[1], (double)_shape[2],
 			(uint32_t)HEXA_NUM_ROTORS, (double)HEXA_PX4_SHAPE_ROLL_PITCH, (double)HEXA_PX4_SHAPE_YAW,
 			(double)HEXA_PX4_SHAPE_THRUST);
 		/* EVENT
@@ -114,14 +122,11 @@ bool HexaRobustControl::init()
 		 */
 		events::send(events::ID("hexa_robust_control_geometry"), events::Log::Error,
 			     "hexagen robust: rotor geometry does not match the design");
-		return false;
 	}
 
-	update_gammas();
-	/* The design's own period, on the rate-control work queue: not on the gyro callback,
-	 * whose rate (250 Hz in SITL) is not a multiple of the design's. */
-	ScheduleOnInterval(PERIOD_US);
-	return true;
+	_geometry_ok = ok;
+	_geometry_checked = true;
+	return ok;
 }
 
 void HexaRobustControl::update_gammas()
@@ -130,7 +135,13 @@ void HexaRobustControl::update_gammas()
 	hexa_controller_set_gamma(&_config, HEXA_SUBSYSTEM_PSI, _param_hexa_gamma_psi.get());
 	hexa_controller_set_gamma(&_config, HEXA_SUBSYSTEM_THETA, _param_hexa_gamma_theta.get());
 	hexa_controller_set_gamma(&_config, HEXA_SUBSYSTEM_PHI, _param_hexa_gamma_phi.get());
-#if defined(__PX4_POSIX)
+	const param_t loss = param_find("COM_OF_LOSS_T");
+
+	if (loss == PARAM_INVALID || param_get(loss, &_offboard_loss_timeout_s) != PX4_OK) {
+		_offboard_loss_timeout_s = 1.0f; /* PX4's default */
+	}
+
+#if defined(HEXA_SITL)
 	const param_t sim = param_find("HEXA_SIM_IN");
 
 	if (sim == PARAM_INVALID || param_get(sim, &_sim_input) != PX4_OK) {
@@ -207,7 +218,8 @@ void HexaRobustControl::reply_arming_check(int8_t request_id)
 	/* Tied to the inputs: a stale or invalid estimate, an error of the last step or, standing in
 	 * for Offboard, a lost offboard signal makes the commander leave the mode (its failsafe for a
 	 * mode that cannot run) and refuse to select it. */
-	reply.can_arm_and_run = (_inhibit == 0);
+	reply.can_arm_and_run = ((_inhibit | _inhibit_since_reply) == 0); /* a flapping input counts too */
+	_inhibit_since_reply = 0;
 	/* the commander's own checks leave the mode when any of these is lost */
 	reply.mode_req_angular_velocity = true;
 	reply.mode_req_attitude = true;
@@ -216,6 +228,25 @@ void HexaRobustControl::reply_arming_check(int8_t request_id)
 	/* never armed into: take off in another mode, then switch (no spool-up or takeoff here) */
 	reply.mode_req_prevent_arming = true;
 	_arming_check_reply_pub.publish(reply);
+}
+
+uint32_t HexaRobustControl::shared_inhibit(hrt_abstime now) const
+{
+	uint32_t inhibit = _geometry_ok ? 0u : INHIBIT_GEOMETRY;
+	const hrt_abstime loss_us = static_cast<hrt_abstime>(1e6f * _offboard_loss_timeout_s);
+
+	if (_replace_offboard && (_offboard_signal_at == 0 || (now > _offboard_signal_at && now - _offboard_signal_at > loss_us))) {
+		inhibit |= INHIBIT_OFFBOARD_SIGNAL;
+	}
+
+	return inhibit;
+}
+
+void HexaRobustControl::update_inhibit(uint32_t inhibit)
+{
+	_inhibit = inhibit;
+	_inhibit_since_reply |= inhibit;
+	report_inhibit(inhibit);
 }
 
 void HexaRobustControl::report_inhibit(uint32_t inhibit)
@@ -235,12 +266,13 @@ void HexaRobustControl::report_inhibit(uint32_t inhibit)
 		return;
 	}
 
-	PX4_WARN("cannot run:%s%s%s%s%s%s", (raised & INHIBIT_ATTITUDE) ? " attitude stale" : "",
+	PX4_WARN("cannot run:%s%s%s%s%s%s%s", (raised & INHIBIT_ATTITUDE) ? " attitude stale" : "",
 		 (raised & INHIBIT_RATES) ? " angular velocity stale" : "",
 		 (raised & INHIBIT_POSITION) ? " position stale or invalid" : "",
 		 (raised & INHIBIT_VELOCITY) ? " velocity invalid" : "",
 		 (raised & INHIBIT_CONTROLLER) ? " controller error" : "",
-		 (raised & INHIBIT_OFFBOARD_SIGNAL) ? " offboard signal lost" : "");
+		 (raised & INHIBIT_OFFBOARD_SIGNAL) ? " offboard signal lost" : "",
+		 (raised & INHIBIT_GEOMETRY) ? " CA_ROTOR* geometry" : "");
 
 	if (_mode_active) {
 		/* EVENT
@@ -260,7 +292,7 @@ uint32_t HexaRobustControl::read_estimate(hrt_abstime now, hexa_px4_estimate_t &
 	uORB::Subscription *lp = &_local_position_sub;
 	uORB::Subscription *att = &_attitude_sub;
 	uORB::Subscription *rates = &_angular_velocity_sub;
-#if defined(__PX4_POSIX)
+#if defined(HEXA_SITL)
 
 	if (_sim_input == 1) {
 		lp = &_local_position_gt_sub;
@@ -279,7 +311,8 @@ uint32_t HexaRobustControl::read_estimate(hrt_abstime now, hexa_px4_estimate_t &
 	rates->update(&_angular_velocity);
 
 	/* age by sample time: an estimator that still publishes, but old samples, is stale too */
-	auto stale = [now](hrt_abstime t, hrt_abstime timeout) { return t == 0 || t > now || now - t > timeout; };
+	/* a sample stamped after `now` (another thread published between the two reads) is fresh */
+	auto stale = [now](hrt_abstime t, hrt_abstime timeout) { return t == 0 || (now > t && now - t > timeout); };
 	uint32_t inhibit = 0;
 
 	if (stale(_attitude.timestamp_sample, ATTITUDE_TIMEOUT_US)) {
@@ -358,7 +391,7 @@ void HexaRobustControl::publish_idle_status(hrt_abstime now)
 	hexa_control_status_s s{};
 	s.timestamp = now;
 	s.engaged = false;
-#if defined(__PX4_POSIX)
+#if defined(HEXA_SITL)
 	s.ground_truth = (_sim_input == 1);
 #endif
 	s.output_mode = _output_mode;
@@ -468,7 +501,7 @@ void HexaRobustControl::step(hrt_abstime now)
 
 	hexa_control_status_s s{};
 	s.timestamp_sample = sample;
-#if defined(__PX4_POSIX)
+#if defined(HEXA_SITL)
 	s.ground_truth = (_sim_input == 1);
 #endif
 	s.output_mode = _output_mode;
@@ -492,10 +525,7 @@ void HexaRobustControl::step(hrt_abstime now)
 		_setpoint.yawspeed = tsp.yawspeed;
 	}
 
-	if (_replace_offboard && (_offboard_signal_at == 0 || now - _offboard_signal_at > (hrt_abstime)(1e6f *
-				  _offboard_loss_timeout_s))) {
-		inhibit |= INHIBIT_OFFBOARD_SIGNAL; /* the reference holds (stale setpoint); the commander is told */
-	}
+	inhibit |= shared_inhibit(now); /* offboard signal (the reference holds on a stale setpoint), geometry */
 
 	const bool attitude_lost = (inhibit & (INHIBIT_ATTITUDE | INHIBIT_RATES)) != 0;
 	hexa_state_t state{};
@@ -551,17 +581,17 @@ void HexaRobustControl::step(hrt_abstime now)
 		s.safe_output = true;
 		s.timestamp = hrt_absolute_time();
 		_status_pub.publish(s);
-		_inhibit = inhibit;
-		report_inhibit(inhibit);
+		update_inhibit(inhibit);
 		return;
 	}
 
-	if (st_ctrl == HEXA_SATURATED || st_ctrl == HEXA_OK) {
-		publish_output(out.wrench, sample, s);
+	publish_output(out.wrench, sample, s);
+
+	if (s.status_output < 0) { /* the normalisation or the mixer refused the wrench (its safe output went out) */
+		inhibit |= INHIBIT_CONTROLLER;
 	}
 
-	_inhibit = inhibit;
-	report_inhibit(inhibit);
+	update_inhibit(inhibit);
 	s.engaged = true;
 	s.inhibit = inhibit;
 	s.position_error[0] = state.x - ref.position[0];
@@ -608,6 +638,7 @@ void HexaRobustControl::Run()
 		_parameter_update_sub.copy(&pu);
 		updateParams();
 		update_gammas(); /* the gammas change live; HEXA_EN, HEXA_OUT_MODE and HEXA_OFFB at reboot */
+		check_geometry(); /* the allocator reads CA_ROTOR* live: a new layout of another shape inhibits the mode */
 	}
 
 	if (!_registration_sent) {
@@ -627,14 +658,14 @@ void HexaRobustControl::Run()
 	offboard_control_mode_s ocm;
 
 	if (_offboard_mode_sub.update(&ocm) && (ocm.position || ocm.velocity || ocm.acceleration)) {
-		_offboard_signal_at = ocm.timestamp;
+		_offboard_signal_at = now; /* its receive time: a source's own clock (uXRCE-DDS's timesync) may be ahead */
 	}
 
 	vehicle_status_s vs;
 
 	if (_vehicle_status_sub.update(&vs)) {
-		_mode_active = _mode_id >= 0 && vs.nav_state == _mode_id
-			       && vs.arming_state == vehicle_status_s::ARMING_STATE_ARMED;
+		_armed = vs.arming_state == vehicle_status_s::ARMING_STATE_ARMED;
+		_mode_active = _mode_id >= 0 && vs.nav_state == _mode_id && _armed;
 	}
 
 	if (_mode_active) {
@@ -657,13 +688,8 @@ void HexaRobustControl::Run()
 		hrt_abstime sample = 0;
 		uint32_t inhibit = read_estimate(now, est, position_ned, velocity_ned, q, rates_frd, sample);
 
-		if (_replace_offboard && (_offboard_signal_at == 0 || now - _offboard_signal_at > (hrt_abstime)(1e6f *
-					  _offboard_loss_timeout_s))) {
-			inhibit |= INHIBIT_OFFBOARD_SIGNAL;
-		}
-
-		_inhibit = inhibit;
-		report_inhibit(inhibit);
+		inhibit |= shared_inhibit(now);
+		update_inhibit(inhibit);
 		trajectory_setpoint_s drained;
 		_trajectory_setpoint_sub.update(&drained); /* drain: what is published now is not for us */
 		publish_idle_status(now);
@@ -750,7 +776,7 @@ the design's shape; HEXA_EN, HEXA_OUT_MODE and HEXA_OFFB take effect at the next
 - HEXA_OFFB 1: no offboard_control_mode for COM_OF_LOSS_T holds position and reports the mode
   cannot run.
 - Integrators hold while landed; thrust and torque are scaled by the battery with MC_BAT_SCALE_EN.
-- `stop` is refused while the mode is active.
+- `stop` is refused while the vehicle is armed.
 )DESCR_STR");
 
 	PRINT_MODULE_USAGE_NAME("hexa_robust_control", "controller");
@@ -764,10 +790,11 @@ extern "C" __EXPORT int hexa_robust_control_main(int argc, char *argv[])
 	if (argc > 1 && strcmp(argv[1], "stop") == 0) {
 		HexaRobustControl *instance = static_cast<HexaRobustControl *>(HexaRobustControl::desc.object.load());
 
-		if (instance != nullptr && instance->active()) {
-			/* the commander ignores an external mode's unregistration while armed: stopping now
-			 * would leave the motors on the allocator's last command */
-			PX4_ERR("refused: the mode is active; switch to another mode first");
+		if (instance != nullptr && instance->armed()) {
+			/* the commander ignores an external mode's unregistration while armed: stopped now, the
+			 * mode would stay selectable with nothing behind it, and while active the motors would
+			 * stay on the allocator's last command */
+			PX4_ERR("refused: the vehicle is armed%s; disarm first", instance->active() ? " and the mode is active" : "");
 			return PX4_ERROR;
 		}
 	}

@@ -80,7 +80,12 @@ public:
 		INHIBIT_VELOCITY = 1u << 3,        /* velocity invalid */
 		INHIBIT_CONTROLLER = 1u << 4,      /* the last step returned an error status */
 		INHIBIT_OFFBOARD_SIGNAL = 1u << 5, /* standing in for Offboard: no offboard_control_mode stream */
+		INHIBIT_GEOMETRY = 1u << 6,        /* CA_ROTOR* changed to a layout of another shape */
 	};
+
+	/** Armed (in any mode): `stop` is refused, since the commander ignores an external mode's
+	 *  unregistration while armed and would keep the mode selectable. */
+	bool armed() const { return _armed; }
 
 private:
 	void Run() override;
@@ -96,6 +101,9 @@ private:
 	void publish_output(const hexa_wrench_t &wrench, hrt_abstime sample, hexa_control_status_s &s);
 	void publish_idle_status(hrt_abstime now);
 	void report_inhibit(uint32_t inhibit);
+	bool check_geometry();
+	void update_inhibit(uint32_t inhibit);
+	uint32_t shared_inhibit(hrt_abstime now) const;
 	float battery_scale();
 
 	static constexpr uint32_t PERIOD_US = 10000u; /* HEXA_CONTROLLER_PERIOD_S */
@@ -120,7 +128,7 @@ private:
 	uORB::Subscription _local_position_sub{ORB_ID(vehicle_local_position)};
 	uORB::Subscription _attitude_sub{ORB_ID(vehicle_attitude)};
 	uORB::Subscription _angular_velocity_sub{ORB_ID(vehicle_angular_velocity)};
-#if defined(__PX4_POSIX)
+#if defined(HEXA_SITL)
 	uORB::Subscription _local_position_gt_sub{ORB_ID(vehicle_local_position_groundtruth)};
 	uORB::Subscription _attitude_gt_sub{ORB_ID(vehicle_attitude_groundtruth)};
 	uORB::Subscription _angular_velocity_gt_sub{ORB_ID(vehicle_angular_velocity_groundtruth)};
@@ -158,17 +166,21 @@ private:
 	bool _engaged{false};
 	bool _landed{true};
 	uint32_t _inhibit{0};                /* Inhibit bits of the latest inputs and step */
+	uint32_t _inhibit_since_reply{0};    /* every bit raised since the last arming-check reply */
+	bool _geometry_ok{false};
+	bool _geometry_checked{false};
+	bool _armed{false};
 	uint32_t _inhibit_reported{0};       /* the bits last reported to the log and the ground station */
 	hrt_abstime _engaged_at{0};          /* setpoints published before this are ignored */
 	hrt_abstime _last_step{0};
 	hrt_abstime _last_idle_status{0};
-	hrt_abstime _offboard_signal_at{0};
+	hrt_abstime _offboard_signal_at{0};  /* when this module last received an offboard_control_mode */
 
 	/* Latched at start (reboot_required in module.yaml): the commander is told once which
 	 * controllers the mode disables and whether it replaces Offboard. */
 	uint8_t _output_mode{0};
 	bool _replace_offboard{false};
-	float _offboard_loss_timeout_s{1.0f}; /* COM_OF_LOSS_T, read at start */
+	float _offboard_loss_timeout_s{1.0f}; /* COM_OF_LOSS_T, read on every parameter update */
 	param_t _param_bat_scale_en{PARAM_INVALID};
 
 	perf_counter_t _cycle_perf{perf_alloc(PC_ELAPSED, MODULE_NAME ": cycle")};
