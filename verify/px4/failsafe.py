@@ -232,11 +232,13 @@ def judge_arming_refused(log: Log) -> list[str]:
 
 
 THRUST_STEP_MAX = 0.10  # of the hover thrust
-STEP_WINDOW_S = 1.0
-"""A hand-over's step is the change of the mean thrust across the switch, over 1 s either side: on
-EKF2 hexagen's thrust varies by 10-28 % of hover from one sample to the next (its noise, measured
-in these flights, 2026-12-17), so single samples cannot show a step; the 1-s means carry the level
-a hand-over moves when it is not bumpless (a wrong hover-thrust model, a stale integral action)."""
+STEP_WINDOW_S = 2.0
+"""A hand-over's step is the change of the mean thrust across the switch, over 2 s (half the dwell)
+either side. On EKF2 hexagen's thrust varies by 10-28 % of hover from one sample to the next (its
+noise, measured in these flights, 2026-12-17), with a slow wander: over one boot's 20 switches the
+largest change of the means was 6 % over 0.5 s, 7.5 % over 1 s and 3 % over 2 s. A hand-over that is
+not bumpless (a wrong hover-thrust model, a stale integral action) moves the level for seconds,
+which the 2-s means see; a bump shorter than that is diluted (a 0.2-s one by 10x)."""
 
 
 def handover_steps(log: Log, hover_thrust: float) -> list[float]:
