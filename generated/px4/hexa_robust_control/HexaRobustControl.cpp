@@ -232,7 +232,7 @@ void HexaRobustControl::reply_arming_check(int8_t request_id)
 
 uint32_t HexaRobustControl::shared_inhibit(hrt_abstime now) const
 {
-	uint32_t inhibit = _geometry_ok ? 0u : INHIBIT_GEOMETRY;
+	uint32_t inhibit = _geometry_ok ? 0u : static_cast<uint32_t>(INHIBIT_GEOMETRY);
 	const hrt_abstime loss_us = static_cast<hrt_abstime>(1e6f * _offboard_loss_timeout_s);
 
 	if (_replace_offboard && (_offboard_signal_at == 0 || (now > _offboard_signal_at && now - _offboard_signal_at > loss_us))) {
