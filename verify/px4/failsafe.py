@@ -232,13 +232,15 @@ def judge_arming_refused(log: Log) -> list[str]:
 
 
 THRUST_STEP_MAX = 0.10  # of the hover thrust
-STEP_WINDOW_S = 2.0
-"""A hand-over's step is the change of the mean thrust across the switch, over 2 s (half the dwell)
-either side. On EKF2 hexagen's thrust varies by 10-28 % of hover from one sample to the next (its
-noise, measured in these flights, 2026-12-17), with a slow wander: over one boot's 20 switches the
-largest change of the means was 6 % over 0.5 s, 7.5 % over 1 s and 3 % over 2 s. A hand-over that is
-not bumpless (a wrong hover-thrust model, a stale integral action) moves the level for seconds,
-which the 2-s means see; a bump shorter than that is diluted (a 0.2-s one by 10x)."""
+STEP_WINDOW_S = 0.5
+"""A hand-over's step is the change of the mean thrust across the switch, over 0.5 s either side.
+On EKF2 hexagen's thrust varies by 10-28 % of hover from one sample to the next (its noise, issue
+of its own), so single samples cannot show a step. Measured here (2026-12-17), the largest of the 20
+switches of a boot was, with 0.3 / 0.5 / 1 / 2-s means: 7.5-9.8 / 6.0-6.8 / 4.7-7.5 / 2.5-3.0 % over
+four boots; and in a boot where hexagen, on ground truth, engaged holding a point 0.5 m from the
+reference the stock controller held (a hand-over that is not bumpless), 37.6 / 21.5 / 9.3 / 2.9 %.
+0.5 s separates the two: the noise stays below 10 % with a margin of 1.5, the bump exceeds it
+twice; longer means hide the bump."""
 
 
 def handover_steps(log: Log, hover_thrust: float) -> list[float]:
