@@ -116,9 +116,16 @@ def ca_rotors(d: Design) -> list[dict]:
     rows = []
     for i in sorted(range(len(d.rotor_channels)), key=lambda i: d.rotor_channels[i]):
         y_flu, x_flu = M[1][i], -M[2][i]
-        # + 0.0: a zero is written "0.0000", never "-0.0000"
-        rows.append({"px": x_flu + 0.0, "py": -y_flu + 0.0, "km": -M[3][i] + 0.0, "ct": d.rotor_thrust_max_n})
+        rows.append({k: _param(v) for k, v in (("px", x_flu), ("py", -y_flu), ("km", -M[3][i]))}
+                    | {"ct": d.rotor_thrust_max_n})
     return rows
+
+
+def _param(v: float) -> float:
+    """A PX4 parameter value as the airframe writes it: 6 significant digits (as `%.6g`), far from
+    the design's last digits (L cos 60 deg = 0.13375 sits on a 4-decimal rounding boundary), and a
+    zero that is one (sin 180 deg is 1e-17 of either sign, following those digits) written "0"."""
+    return 0.0 if abs(v) < 1e-9 else float(f"{v:.6g}")
 
 
 INTEGRAL_RULE = ("integral_limit (airframe) x the largest steady disturbance the vehicle can balance: z "
