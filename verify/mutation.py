@@ -86,6 +86,11 @@ def _run(tests: tuple[str, ...], fault: Fault | None) -> tuple[int, str, float]:
         return rc, why, time.perf_counter() - t0
 
 
+def _selections(faults: list[Fault]) -> tuple[str, ...]:
+    """The faults' test selections, each once, in order: what a baseline runs."""
+    return tuple(dict.fromkeys(t for f in faults for t in f.tests))
+
+
 def main(jobs: int | None = None) -> int:
     if not (ROOT / "tests").is_dir():
         print("error: the mutation gate needs the source checkout (its tests are not in the wheel)", file=sys.stderr)
@@ -98,7 +103,7 @@ def main(jobs: int | None = None) -> int:
         return 2
     jobs = jobs or os.cpu_count() or 2
     t_start = time.perf_counter()
-    union = tuple(dict.fromkeys(t for f in faults for t in f.tests))
+    union = _selections(faults)
     print(f"mutation gate: {len(faults)} faults ({sum(f.px4 for f in faults)} flown in PX4's SIH, one at a time), "
           f"{jobs} in parallel; baseline = {len(union)} selections", flush=True)
     width = max(len(f.name) for f in faults)
@@ -115,7 +120,7 @@ def main(jobs: int | None = None) -> int:
     local = [f for f in faults if not f.px4]
     px4 = [f for f in faults if f.px4]
     with ThreadPoolExecutor(max_workers=jobs) as pool:
-        base = pool.submit(_run, tuple(dict.fromkeys(t for f in local for t in f.tests)), None)
+        base = pool.submit(_run, _selections(local), None)
         futures = {pool.submit(_run, f.tests, f): f for f in local}
         for fut in as_completed(futures):
             report(futures[fut], *fut.result())
@@ -131,7 +136,7 @@ def main(jobs: int | None = None) -> int:
     elif px4:
         # one PX4 tree: the PX4 faults one after the other, each installing, building and flying its
         # mutant; their baseline is the same selection on an unmodified copy, first
-        union_px4 = tuple(dict.fromkeys(t for f in px4 for t in f.tests))
+        union_px4 = _selections(px4)
         rc, why, dt = _run(union_px4, None)
         ok_base = ok_base and rc == 0
         print(f"PX4 baseline (unmodified copy): {'passed' if rc == 0 else 'FAILED: ' + why} ({dt:.0f} s)", flush=True)

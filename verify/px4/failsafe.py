@@ -45,14 +45,9 @@ MARK = {  # console lines (PX4_INFO/ERR of the test's commands) that mark each s
 def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None) -> Path:
     """The boot described in the module docstring; returns its ULog."""
     with SIHSession(tree, setup, console) as px4:
-        px4.cmd("param", "set", "HEXA_EN", 1)
-        px4.cmd("param", "set", "HEXA_SIM_IN", 2)
         px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
-        px4.cmd("param", "set", "RTL_RETURN_ALT", altitude)
-        px4.cmd("param", "set", "RTL_DESCEND_ALT", altitude)
         px4.cmd("hexa_sitl_relay", "start")
-        px4.cmd("hexa_robust_control", "start")
-        _wait_ready(px4, 90)
+        _start_module(px4, altitude, HEXA_SIM_IN=2)
         # 1. arming in hexagen's mode
         px4.cmd("commander", "mode", "ext1")
         time.sleep(1)
@@ -104,25 +99,31 @@ def _take_off(px4: SIHSession, altitude: float) -> None:
     time.sleep(4)
 
 
-def _wait_ready(px4: SIHSession, timeout: float) -> None:
-    """Until the commander's preflight checks pass, so that a refusal to arm is the mode's."""
-    t = time.monotonic()
-    while time.monotonic() - t < timeout:
-        if "pre_flight_checks_pass: True" in px4.cmd("listener", "vehicle_status", "-n", 1):
-            time.sleep(1)
-            return
-        time.sleep(1)
-    raise PX4Error("the preflight checks did not pass: cannot test the arming refusal")
+def _start_module(px4: SIHSession, altitude: float, **params) -> None:
+    """hexagen's module started with `params` (RTL at the flight's altitude, so that a failsafe
+    lands nearby), once the commander's preflight checks pass: a refusal to arm is then the mode's."""
+    for k, v in {"HEXA_EN": 1, "RTL_RETURN_ALT": altitude, "RTL_DESCEND_ALT": altitude, **params}.items():
+        px4.cmd("param", "set", k, v)
+    px4.cmd("hexa_robust_control", "start")
+    if not _wait_status(px4, r"pre_flight_checks_pass: True", 90):
+        raise PX4Error("the preflight checks did not pass: cannot test the arming refusal")
+    time.sleep(1)
 
 
 def _wait_landed(px4: SIHSession, timeout: float) -> None:
     """Until the commander has disarmed after landing (or `timeout` s)."""
-    t = time.monotonic()
     time.sleep(2)
+    _wait_status(px4, r"arming_state: 1\b", timeout - 2)
+
+
+def _wait_status(px4: SIHSession, pattern: str, timeout: float) -> bool:
+    """Poll vehicle_status (PX4's `listener`) each second until it matches `pattern`; False on timeout."""
+    t = time.monotonic()
     while time.monotonic() - t < timeout:
-        if re.search(r"arming_state: 1\b", px4.cmd("listener", "vehicle_status", "-n", 1)):
-            return
+        if re.search(pattern, px4.cmd("listener", "vehicle_status", "-n", 1)):
+            return True
         time.sleep(1)
+    return False
 
 
 @dataclass
@@ -172,6 +173,16 @@ class Log:
         q1, q2 = a["q[1]"][w], a["q[2]"][w]
         cos_tilt = 1 - 2 * (q1 ** 2 + q2 ** 2)  # body z against NED z
         return float(np.degrees(np.arccos(np.clip(cos_tilt, -1, 1))).max()) if cos_tilt.size else float("nan")
+
+    def left_mode(self, t: int) -> np.ndarray:
+        """Times (us) from `t` on at which hexagen's mode was not the active one (the first: when it was left)."""
+        st = self.status
+        return st["timestamp"][(st["timestamp"] >= t) & (st["nav_state"] != NAV_EXTERNAL1)]
+
+    def safe_outputs(self, t: int) -> np.ndarray:
+        """Times (us) after `t` of the steps in which the module published its safe output."""
+        h = self.hexa
+        return h["timestamp"][(h["timestamp"] > t) & (h["safe_output"] > 0)]
 
     def landed_after(self, t: int) -> bool:
         """Landed after `t` and before the vehicle was next armed (a later flight's landing does not count)."""
@@ -296,7 +307,7 @@ def judge_stale_attitude(log: Log, hover_thrust_n: float) -> list[str]:
     t = log.mark(MARK["freeze"])
     h = log.hexa
     is_safe = (h["timestamp"] > t) & (h["safe_output"] > 0)
-    safe = h["timestamp"][is_safe]
+    safe = log.safe_outputs(t)
     out = []
     wrench = np.stack([h["thrust"][is_safe] - hover_thrust_n, *(h[f"torque[{i}]"][is_safe] for i in range(3))])
     if wrench.size and float(np.abs(wrench).max()) > 1e-3 * hover_thrust_n:
@@ -305,7 +316,7 @@ def judge_stale_attitude(log: Log, hover_thrust_n: float) -> list[str]:
     if not safe.size or (safe[0] - t) * 1e-6 > timeout + 2 * PERIOD_S:
         out.append("no safe output within the attitude timeout plus two periods of the freeze"
                    + (f" (first after {(safe[0] - t) * 1e-6:.3f} s)" if safe.size else ""))
-    left = log.status["timestamp"][(log.status["timestamp"] > t) & (log.status["nav_state"] != NAV_EXTERNAL1)]
+    left = log.left_mode(t)
     if not left.size or (left[0] - t) * 1e-6 > FAILSAFE_WITHIN_S + timeout:
         out.append("the commander did not leave hexagen's mode within 0.5 s"
                    + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
@@ -336,7 +347,7 @@ def judge_position_lost(log: Log) -> list[str]:
     out = []
     if log.nav_at(t - 0.5e6) != NAV_EXTERNAL1:
         out.append("hexagen's mode was not active when the position was lost")
-    left = log.status["timestamp"][(log.status["timestamp"] >= t) & (log.status["nav_state"] != NAV_EXTERNAL1)]
+    left = log.left_mode(t)
     if not left.size or (left[0] - t) * 1e-6 > FAILSAFE_WITHIN_S:
         out.append("the commander's failsafe did not engage within 0.5 s of the position loss"
                    + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
@@ -351,9 +362,7 @@ def summary(log: Log, hover_thrust: float) -> str:
         freeze = log.mark(MARK["freeze"])
     except PX4Error as exc:
         return f"{first}\n{exc}"
-    h = log.hexa
-    safe = h["timestamp"][(h["timestamp"] > freeze) & (h["safe_output"] > 0)]
-    left = log.status["timestamp"][(log.status["timestamp"] > freeze) & (log.status["nav_state"] != NAV_EXTERNAL1)]
+    safe, left = log.safe_outputs(freeze), log.left_mode(freeze)
     lines = [
         first,
         f"stale attitude: safe output after {(safe[0] - freeze) * 1e-6:.3f} s, mode left after "
@@ -382,12 +391,7 @@ def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
     from mavsdk.plugins.offboard import Offboard, PositionNedYaw
 
     with SIHSession(tree, setup, console) as px4:
-        px4.cmd("param", "set", "HEXA_EN", 1)
-        px4.cmd("param", "set", "HEXA_OFFB", 1)
-        px4.cmd("param", "set", "RTL_RETURN_ALT", altitude)
-        px4.cmd("param", "set", "RTL_DESCEND_ALT", altitude)
-        px4.cmd("hexa_robust_control", "start")
-        _wait_ready(px4, 90)
+        _start_module(px4, altitude, HEXA_OFFB=1)
         mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         try:
             mavsdk.add_any_connection(MAVLINK_URL)
@@ -461,8 +465,7 @@ def judge_stream_loss(log: Log, stream: dict, loss_timeout_s: float = 1.0) -> li
     worst = float(drift.max()) if drift.size else math.nan
     if not worst <= CORNER_TOL_M:
         out.append(f"did not hold after the stream stopped: {worst:.2f} m from the last setpoint")
-    st = log.status
-    left = st["timestamp"][(st["timestamp"] > t) & (st["nav_state"] != NAV_EXTERNAL1)]
+    left = log.left_mode(t)
     limit = loss_timeout_s + FAILSAFE_WITHIN_S
     if not left.size or (left[0] - t) * 1e-6 > limit:
         out.append(f"the commander's failsafe did not follow within {limit:g} s of the stream's end"

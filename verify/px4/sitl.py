@@ -159,7 +159,7 @@ def install(generated: Path, tree: Path, test_reference: bool = False, board: st
 def _check_anchors(generated: Path, tree: Path) -> None:
     """Every PX4 file `install` edits, with the text it anchors on (or hexagen's own line, on a tree
     it has already edited): PX4Error naming the first that is missing, before anything is written."""
-    _, kind, _ = romfs_airframe(generated)
+    _, kind = romfs_airframe(generated)
     receiver = tree / RECEIVER
     checks = [
         (tree / "msg/CMakeLists.txt", ("set(msg_files\n",)),
@@ -180,54 +180,47 @@ def _check_anchors(generated: Path, tree: Path) -> None:
                        "not the PX4 version hexagen was written for")
 
 
-def romfs_airframe(generated: Path) -> tuple[str, str, bytes]:
-    """(file name in PX4's airframes folder, its layout type, content) of the generated PX4
-    airframe: ``<SYS_AUTOSTART>_hexagen_<airframe name>``."""
-    data = (Path(generated) / "px4" / "ROMFS" / "airframe").read_bytes()
-    text = data.decode()
+ROMFS_AIRFRAME = "px4/ROMFS/airframe"  # in the generated folder
+
+
+def romfs_airframe(generated: Path) -> tuple[str, str]:
+    """(file name in PX4's airframes folder, layout type) of the generated PX4 airframe:
+    ``<SYS_AUTOSTART>_hexagen_<airframe name>``."""
+    text = (Path(generated) / ROMFS_AIRFRAME).read_text()
     name = re.search(r"^# @name hexagen (\S+)$", text, re.M).group(1)
     kind = re.search(r"^# @type (.+)$", text, re.M).group(1)
     autostart = re.search(r"select it with SYS_AUTOSTART (\d+)", text).group(1)
-    return f"{autostart}_hexagen_{name}", kind, data
+    return f"{autostart}_hexagen_{name}", kind
 
 
 def _install_airframe(generated: Path, tree: Path) -> str:
     """The generated airframe into PX4's ROMFS, listed in its airframes CMakeLists beside PX4's own
-    of the same layout (one hexagen airframe at a time: an earlier one is replaced)."""
-    fname, kind, data = romfs_airframe(generated)
+    of the same layout (one hexagen airframe at a time: an earlier one is replaced). Its anchor
+    was checked by `_check_anchors`."""
+    fname, kind = romfs_airframe(generated)
     folder = tree / AIRFRAMES
     for old in folder.glob("*_hexagen_*"):
         if old.name != fname:
             old.unlink()
-    _sync_file_bytes(data, folder / fname)
+    _sync_file(Path(generated) / ROMFS_AIRFRAME, folder / fname)
     (folder / fname).chmod(0o644)
     cm = folder / "CMakeLists.txt"
     text = re.sub(r"\t\t\d+_hexagen_\S+  # hexagen\n", "", cm.read_text())
     anchor = AIRFRAME_ANCHOR[kind]
-    if anchor not in text:
-        raise PX4Error(f"{cm}: cannot find {anchor.strip()!r}: not the PX4 version hexagen was written for")
     text = text.replace(anchor, anchor + f"\t\t{fname}  # hexagen\n", 1)
     if cm.read_text() != text:
         cm.write_text(text)
     return f"{AIRFRAMES}/{fname}"
 
 
-def _sync_file_bytes(data: bytes, dst: Path) -> None:
-    if not dst.is_file() or dst.read_bytes() != data:
-        dst.parent.mkdir(parents=True, exist_ok=True)
-        dst.write_bytes(data)
-
-
 def _patch_receiver(path: Path) -> None:
     """MAVLink's offboard setpoints to an external mode that stands in for Offboard (HEXA_OFFB):
     the two trajectory_setpoint gates of the receiver (SET_POSITION_TARGET_LOCAL_NED and
-    _GLOBAL_INT) also open for it. Idempotent; refuses a receiver it does not recognise."""
+    _GLOBAL_INT) also open for it. Idempotent; `_check_anchors` refused a receiver it does not
+    recognise."""
     text = path.read_text()
     if "offboard_replaced(vehicle_status)" in text:
         return
-    if text.count(RECEIVER_GATE) != 2 or RECEIVER_ANCHOR not in text:
-        raise PX4Error(f"{path}: the offboard setpoint gates are not PX4 main 02e73e3b's: "
-                       "not the PX4 version hexagen was written for")
     text = text.replace(RECEIVER_GATE, RECEIVER_PATCHED).replace(RECEIVER_ANCHOR, RECEIVER_ANCHOR + RECEIVER_HELPER, 1)
     path.write_text(text)
 
