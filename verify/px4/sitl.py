@@ -416,8 +416,8 @@ class SIHSession:
 def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 30.0, radius: float = 4.0,
             rate: float = 0.09, altitude: float = 3.0, laps: float = 1.0,
             console: Path | None = None) -> Path:
-    """One headless SIH boot: take off with PX4's own Takeoff mode, then per segment restart the
-    reference generator (hover at the origin, 3 m up, then the circle from there: every segment flies the
+    """One headless SIH boot: take off with PX4's own Takeoff mode, then per segment switch to Hold,
+    restart the reference generator (hover at the origin, 3 m up, then the circle from there: every segment flies the
     same reference, and a lap ends where it began) and switch to hexagen's
     mode (External 1) or to Offboard (PX4's stock controllers); return the ULog's path."""
     with SIHSession(tree, setup, console) as px4:
@@ -429,6 +429,11 @@ def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 30.
         px4.cmd("commander", "takeoff")
         time.sleep(12)
         for controller, ground_truth in segments:
+            # from Hold: restarting the reference in Offboard starves it for about COM_OF_LOSS_T (1 s), and
+            # the commander's failsafe then leaves Offboard and comes back to it on its own (seen in CI),
+            # which is a switch the test did not make
+            px4.cmd("commander", "mode", "auto:loiter")
+            time.sleep(1)
             px4.cmd("hexa_sitl_reference", "stop")
             px4.cmd("param", "set", "HEXA_SIM_IN", 1 if ground_truth else 0)
             px4.cmd("hexa_sitl_reference", "start", hover_s, radius, rate, altitude, 0, 0)  # same for every segment
@@ -506,8 +511,8 @@ def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), th
         want = NAV_EXTERNAL1 if controller == "hexagen" else NAV_OFFBOARD
         if mode != want:
             raise PX4Error(f"{ulog_path}: segment {n} flew nav_state {mode}, not {want}")
-        later = t_st[(t_st > t_on) & (nav != mode)]  # the segment ends when the mode changes,
-        t_end = (later[0] if later.size else min(ts[-1], tg[-1])) - 1.5e6  # less the reference's restart
+        later = t_st[(t_st > t_on) & (nav != mode)]  # the segment ends when the mode changes (to Hold),
+        t_end = (later[0] if later.size else min(ts[-1], tg[-1])) - 1.5e6  # less 1.5 s of margin
         moving = (np.hypot(sp["velocity[0]"], sp["velocity[1]"]) > 1e-3) & (ts > t_on) & (ts < t_end)
         t_circle = ts[np.argmax(moving)] if moving.any() else t_end
 
