@@ -24,12 +24,12 @@ mixer MIXER_STRATA; for hexa_state_from_px4 PX4_STRATA.
 
 import math
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from conftest import AIRFRAME_NAMES, EQUIV_NAMES
-from hexagen.verify.oracle import integrator as reference_integrator
 from hexagen.verify.oracle import reference as R
 
 pytestmark = pytest.mark.verify  # part of `hexagen verify`
@@ -579,24 +579,199 @@ def test_gamma_runtime_clamp(built, designs):
     assert g.lib.hexa_controller_set_gamma(ctypes.byref(cfg), 1, 3.0) == 0 and cfg.gamma[1] == 3.0
 
 
-# ----------------------------------------------------------------- the integrator (running-error reference)
+# ----------------------------------------------------------------- the integrator
 
 
-N = 10_000
+INTEGRATOR_STRATA = {
+    "inside_limit": 1500,  # normal flight: position error inside the limit, no clamp, no flag: all integrate
+    "limit_reached": 150,  # an action pushed onto its limit stops there
+    "beyond_limit": 100,  # an action beyond its (lowered) limit may shrink, never grow
+    "thrust_high": 100,  # z held up: the thrust beyond the collective range
+    "thrust_low": 100,
+    "tilt": 100,  # z held up: the tilt compensation at its limit, the thrust inside its range
+    **{f"torque_{ax}_{d}": 60 for ax in "xyz" for d in ("pos", "neg")},  # ψ, θ, φ held by their torque clamp
+    **{f"mixer_{f}": 50 for f in ("thrust_high", "thrust_low", "roll_pos", "roll_neg", "pitch_pos", "pitch_neg",
+                                   "yaw_pos", "yaw_neg")},  # held by the last mixer step's flag alone
+    "held_position": 150,  # x, y held: the error limited and closing at the hold speed or faster
+    "push": 150,  # limited and closing slower: x, y integrate the limited error
+}
+"""Integrator cases per stratum (airframes with integral action), each accepted only when the
+reference's own branches say it is that case; the counts are asserted."""
+
+_MIXER_FLAG = {"thrust_high": R.SAT_THRUST_HIGH, "thrust_low": R.SAT_THRUST_LOW, "roll_pos": R.SAT_ROLL_POS,
+               "roll_neg": R.SAT_ROLL_NEG, "pitch_pos": R.SAT_PITCH_POS, "pitch_neg": R.SAT_PITCH_NEG,
+               "yaw_pos": R.SAT_YAW_POS, "yaw_neg": R.SAT_YAW_NEG}
+_AXIS_SUBSYSTEM = {"x": "phi", "y": "theta", "z": "psi", "roll": "phi", "pitch": "theta", "yaw": "psi"}
+_ROW = {n: i for i, n in enumerate(R.SUBSYSTEM_ORDER)}
 
 
-def random_case(rng, d):
-    x = f32(np.concatenate([[rng.uniform(-50, 50), rng.uniform(-10, 10), rng.uniform(-50, 50),
-                              rng.uniform(-10, 10), rng.uniform(-5, 60), rng.uniform(-10, 10)],
-                             [rng.uniform(-0.9, 0.9), rng.uniform(-4, 4), rng.uniform(-0.9, 0.9),
-                              rng.uniform(-4, 4), rng.uniform(-math.pi, math.pi), rng.uniform(-4, 4)]]))
-    ref = {"position": f32(rng.uniform(-50, 50, 3)), "velocity": f32(rng.uniform(-10, 10, 3)),
-           "acceleration": f32(rng.uniform(-5, 5, 3) * (rng.random() < 0.7)),
-           "yaw": float(f32(rng.uniform(-math.pi, math.pi))), "yaw_rate": float(f32(rng.uniform(-2, 2)))}
-    om = float(f32(rng.uniform(-1, 1) * 2 * math.sqrt(d["rotor_thrust_max_n"] / d["thrust_coefficient"])))
-    gmax = [s["gamma_max"] for s in d["subsystems"]]
-    gamma = f32([rng.uniform(0, 1.2 * g) for g in gmax])  # also beyond γ_max: clamped
-    return x, ref, om, gamma
+def _integrator_proposal(rng, lw, stratum):
+    """(x, ref, Ω, γ, action, mixer flags) aimed at `stratum` (near hover unless the stratum needs more)."""
+    ref = {"position": rng.uniform(-50, 50, 3), "velocity": rng.uniform(-3, 3, 3),
+           "acceleration": rng.uniform(-1, 1, 3) * (rng.random() < 0.5)}
+    x = np.empty(12)
+    e = {"p": 0.25, "v": 0.3, "a": 0.05, "r": 0.2}
+    if stratum.startswith("torque"):
+        e["r"] = 0.5
+    x[[0, 2, 4]] = ref["position"] + rng.uniform(-e["p"], e["p"], 3)
+    x[[1, 3, 5]] = ref["velocity"] + rng.uniform(-e["v"], e["v"], 3)
+    x[[6, 8]] = rng.uniform(-e["a"], e["a"], 2)
+    x[[7, 9]] = rng.uniform(-e["r"], e["r"], 2)
+    x[10] = rng.uniform(-math.pi, math.pi)
+    ref["yaw"] = x[10] + rng.uniform(-0.02, 0.02)
+    ref["yaw_rate"] = rng.uniform(-0.5, 0.5)
+    x[11] = ref["yaw_rate"] + rng.uniform(-0.05, 0.05)
+    gamma = np.array([lw.af.tunings[n].gamma * rng.uniform(0.5, 1.0) for n in R.SUBSYSTEM_ORDER])
+    lims = np.array([R.integral_limit(lw, n, g) if n in lw.integral else 1.0
+                     for n, g in zip(R.SUBSYSTEM_ORDER, gamma, strict=True)])
+    action = rng.uniform(-0.5, 0.5, 4) * lims
+    flags = 0
+    side = rng.choice([-1.0, 1.0])
+    if stratum in ("limit_reached", "beyond_limit"):
+        i = rng.integers(4)
+        action[i] = side * lims[i] * (rng.uniform(0.9999, 0.99999) if stratum == "limit_reached"
+                                      else rng.uniform(1.05, 1.5))
+    elif stratum == "thrust_high":
+        x[4], x[5] = ref["position"][2] - rng.uniform(0.5, 5), ref["velocity"][2] - rng.uniform(1, 8)
+    elif stratum == "thrust_low":
+        x[4], x[5] = ref["position"][2] + rng.uniform(0.5, 5), ref["velocity"][2] + rng.uniform(1, 8)
+    elif stratum == "tilt":
+        x[[6, 8]] = rng.uniform(-1.2, 1.2, 2)
+    elif stratum.startswith("torque"):
+        _, ax, _d = stratum.split("_")
+        if ax == "z":
+            x[11] = ref["yaw_rate"] + side * rng.uniform(2, 8)
+        else:  # roll and pitch have 10 times yaw's torque: a fast rotation away from level
+            angle, rate = {"x": (8, 9), "y": (6, 7)}[ax]
+            x[angle], x[rate] = side * rng.uniform(0.2, 0.6), side * rng.uniform(10, 20)
+        x[{"x": 2, "y": 0, "z": 10}[ax]] += rng.uniform(-0.5, 0.5)  # the tracked output's error, either sign
+    elif stratum.startswith("mixer"):
+        flags = _MIXER_FLAG[stratum[len("mixer_"):]]
+    elif stratum in ("held_position", "push"):
+        lim = lw.position_error_limit
+        r, th = rng.uniform(1.2 * lim, 10 * lim), rng.uniform(-math.pi, math.pi)
+        u = np.array([math.cos(th), math.sin(th)])
+        x[[0, 2]] = ref["position"][:2] + r * u
+        fast = stratum == "held_position"
+        speed = (rng.uniform(1.05, 4) if fast else rng.uniform(-2, 0.95)) * lw.hold_speed
+        x[[1, 3]] = ref["velocity"][:2] - speed * u + rng.uniform(-0.02, 0.02, 2)
+    for k in ("position", "velocity", "acceleration"):
+        ref[k] = f32(ref[k])
+    ref["yaw"], ref["yaw_rate"] = float(f32(ref["yaw"])), float(f32(ref["yaw_rate"]))
+    om = float(f32(rng.uniform(-0.1, 0.1) * 2 * math.sqrt(lw.af.thrust_max / lw.af.thrust_coefficient)))
+    return f32(x), ref, om, f32(gamma), f32(action), flags
+
+
+def _is_integrator_stratum(lw, ir, action, flags, stratum) -> bool:
+    """Whether the reference's own branches make this case one of `stratum`."""
+    if any(ir.ambiguous):
+        return False
+    res, b = ir.controller, dict(zip(R.SUBSYSTEM_ORDER, ir.branch, strict=True))
+    quiet = res.status == R.OK  # no clamp of any kind (nor the position limit)
+    has = [n for n in R.SUBSYSTEM_ORDER if n in lw.integral]
+    within = all(abs(action[_ROW[n]]) <= ir.limit[_ROW[n]] for n in has)
+    w, (lo, hi) = res.raw_wrench, lw.thrust_range
+    if stratum == "inside_limit":
+        return quiet and flags == 0 and within and all(b[n] == "integrate" for n in has)
+    if stratum == "limit_reached":
+        return quiet and flags == 0 and within and any(b[n] == "limit" for n in has)
+    if stratum == "beyond_limit":
+        return quiet and flags == 0 and not within
+    if flags == 0 and stratum in ("thrust_high", "thrust_low", "tilt"):
+        if stratum == "thrust_high":
+            return b.get("z") == "held_pos" and w[0] > hi
+        if stratum == "thrust_low":
+            return b.get("z") == "held_neg" and w[0] < lo
+        return b.get("z") == "held_pos" and res.clamps["tilt"] and lo <= w[0] <= hi
+    if stratum.startswith("torque") and flags == 0:
+        _, ax, d = stratum.split("_")
+        i = "xyz".index(ax)
+        beyond = w[1 + i] > lw.torque_limit[i] if d == "pos" else w[1 + i] < -lw.torque_limit[i]
+        return b.get(_AXIS_SUBSYSTEM[ax]) == f"held_{d}" and beyond
+    if stratum.startswith("mixer"):
+        what, d = stratum[len("mixer_"):].rsplit("_", 1)
+        n = "z" if what == "thrust" else _AXIS_SUBSYSTEM[what]
+        return quiet and b.get(n) == f"held_{'pos' if d == 'high' or d == 'pos' else 'neg'}"
+    if stratum == "held_position":
+        return flags == 0 and b.get("theta") == b.get("phi") == "held_position"
+    if stratum == "push":
+        return (flags == 0 and res.clamps["position"] and res.closing < lw.hold_speed
+                and all(b.get(n) in ("integrate", "limit") for n in ("theta", "phi")))
+    return False
+
+
+def integrator_cases(lw, seed):
+    """Yields (stratum, x, ref, Ω, γ, action, flags, reference result) until every quota is filled."""
+    rng = np.random.default_rng(seed)
+    strata = {k: v for k, v in INTEGRATOR_STRATA.items()
+              if lw.position_error_limit > 0 or k not in ("held_position", "push")}
+    for stratum, quota in strata.items():
+        need, tries = quota, 0
+        while need > 0:
+            tries += 1
+            assert tries < 100 * quota, f"integrator stratum {stratum} cannot be filled ({quota - need} of {quota})"
+            x, ref, om, gamma, action, flags = _integrator_proposal(rng, lw, stratum)
+            ir = R.integrate(lw, gamma, x, ref, om, action, flags)
+            if _is_integrator_stratum(lw, ir, action, flags, stratum):
+                need -= 1
+                yield stratum, x, ref, om, gamma, action, flags, ir
+
+
+INTEGRAL_NAMES = tuple(n for n in EQUIV_NAMES if n.endswith("-integral"))
+
+
+@pytest.mark.parametrize("name", INTEGRAL_NAMES)
+def test_integrator_matches_reference_per_stratum(built, laws, name):
+    """The C's wrench (with the integral action) and its new action against the independent reference
+    (verify/oracle/reference.py: the integral state's update from the augmented chain, the anti-windup
+    from the documented rules on the reference's own clamps), stratified over normal flight and every
+    anti-windup branch; the new action within 64 ε of |action| + |Δ| + limit."""
+    g, lw = built[name], laws[name]
+    cfg = g.config()
+    counts = Counter()
+    for stratum, x, ref, om, gamma, action, flags, ir in integrator_cases(lw, 70 + EQUIV_NAMES.index(name)):
+        for i, gm in enumerate(gamma):
+            cfg.gamma[i] = gm
+        integ = g.integrator()
+        for i in range(4):
+            integ.action[i] = action[i]
+        status, out = g.controller(cfg, x, ref, om, integ, flags)
+        case = (stratum, x.tolist(), ref, om, gamma.tolist(), action.tolist(), flags, ir.branch)
+        check_controller(lw, ir.controller, status, np.array([out.wrench.thrust, *out.wrench.torque]),
+                         np.array(out.virtual_input), case)
+        new = np.array(integ.action)
+        assert np.all(np.abs(new - ir.action) <= ir.tol), (case, new.tolist(), ir.action.tolist())
+        counts[stratum] += 1
+    want = {k: v for k, v in INTEGRATOR_STRATA.items()
+            if lw.position_error_limit > 0 or k not in ("held_position", "push")}
+    assert dict(counts) == want
+    print(f"{name}: integrator cases per stratum {dict(counts)}")
+
+
+@pytest.mark.parametrize("method", ["euler", "zoh"])
+def test_design_integrator_is_the_augmented_chains(tmp_path, method):
+    """The Design's integrator update (what the C integrates), its limits and the hold speed against the
+    reference's, computed from the continuous chains (scipy's expm for a zero-order hold)."""
+    from dataclasses import asdict
+
+    from conftest import airframe_path
+    from hexagen.codegen.design import build_design
+    from hexagen.model.airframe import load_airframe
+
+    text = Path(airframe_path("s550-integral")).read_text()
+    assert 'discretisation = "euler"' in text
+    path = tmp_path / "s550-integral.toml"
+    path.write_text(text.replace('discretisation = "euler"', f'discretisation = "{method}"'))
+    af = load_airframe(path)
+    d = asdict(build_design(af))
+    lw = R.law(af, d)
+    assert set(lw.integral) == {"z", "psi", "theta", "phi"}
+    for s in d["subsystems"]:
+        it, ref = s["integral"], lw.integral[s["name"]]
+        assert np.allclose(it["update_state"], ref.update_state, rtol=1e-12, atol=1e-15), s["name"]
+        assert it["update_input"] == pytest.approx(ref.update_input, rel=1e-12, abs=1e-18), s["name"]
+        assert it["limit_at_design_gamma"] == pytest.approx(R.integral_limit(lw, s["name"], s["gamma"]), rel=1e-12)
+    assert d["position_hold_speed_mps"] == pytest.approx(lw.hold_speed, rel=1e-12)
 
 
 def integral_limits(d, gamma):
@@ -613,50 +788,6 @@ def integral_limits(d, gamma):
             lim *= abs(s["K"][it["tilt_state"]] - gm * s["L"][it["tilt_state"]])
         out.append(lim)
     return out
-
-
-@pytest.mark.parametrize("name", AIRFRAME_NAMES)
-def test_integrator_matches_float64_reference(built, designs, name):
-    """Random states, integrator actions (also beyond their limits) and mixer saturation flags:
-    the wrench with the integral action and the new action agree with the float64 reference
-    within 64 ε of their scales. Where the reference's anti-windup decision is within rounding
-    of its boundary (margin < 1e-4) float32 may take the other branch: those few cases are
-    counted, not compared."""
-    from dataclasses import asdict
-
-    d = asdict(designs[name])
-    g = built[name]
-    cfg = g.config()
-    rng = np.random.default_rng(40 + AIRFRAME_NAMES.index(name))
-    ambiguous = 0
-    n_cases = N // 2
-    for _ in range(n_cases):
-        x, ref, om, gamma = random_case(rng, d)
-        x[4] = ref["position"][2] + f32(rng.uniform(-3, 3))  # keep z errors moderate: thrust not always clamped
-        for i, gm in enumerate(gamma):
-            cfg.gamma[i] = gm
-        lims = integral_limits(d, gamma)
-        action = f32(np.clip([rng.uniform(-1.3, 1.3) * (lim if lim else 1.0) for lim in lims],
-                             -d["limit_accel_mps2"], d["limit_accel_mps2"]))  # within the documented input range
-        flags = int(rng.integers(0, 0x800)) & int(rng.choice([0, 0x7F8]))
-        integ = g.integrator()
-        for i in range(4):
-            integ.action[i] = action[i]
-        status, out = g.controller(cfg, x, ref, om, integ, flags)
-        assert status in (0, 1)
-        r = reference_integrator.step(d, gamma, x, ref, om, action, flags)
-        got = np.array([out.wrench.thrust, *out.wrench.torque])
-        assert np.all(np.abs(got - r["wrench"]) <= 64 * EPS * r["scale"] + 1e-30), (x, ref, action, got, r)
-        new = np.array(integ.action)
-        for i, lim in enumerate(lims):
-            if lim is None:
-                assert new[i] == action[i]  # no integral action: the field is never touched
-            elif r["margin"][i] < 1e-4:
-                ambiguous += 1
-            else:
-                assert abs(new[i] - r["action"][i]) <= 64 * EPS * r["action_scale"][i], (i, x, ref, action, flags)
-    print(f"{name}: {ambiguous} of {n_cases * 4} integrator updates at a branch boundary")
-    assert ambiguous <= 0.01 * n_cases * 4
 
 
 def _hover(d, z=3.0):
@@ -767,3 +898,50 @@ def asdict_design(d):
     from dataclasses import asdict
 
     return asdict(d)
+
+
+def test_docs_count_the_integrator_strata():
+    """docs/verification.md's integrator case and stratum counts are INTEGRATOR_STRATA's."""
+    import re
+
+    from conftest import ROOT
+
+    text = (ROOT / "docs" / "verification.md").read_text()
+    m = re.search(r"over ([\d,]+) cases in (\d+) asserted strata: normal flight inside the position\s+"
+                  r"limit \(([\d,]+)\)", text)
+    assert m, "docs/verification.md: the integrator strata sentence is gone"
+    cases, strata, inside = (int(g.replace(",", "")) for g in m.groups())
+    assert (cases, strata, inside) == (sum(INTEGRATOR_STRATA.values()), len(INTEGRATOR_STRATA),
+                                       INTEGRATOR_STRATA["inside_limit"])
+
+
+def test_docs_count_the_equivalence_strata():
+    """docs/verification.md's airframe and case counts of the controller, mixer and PX4-conversion
+    comparisons are the quotas above (each asserted by its test)."""
+    import re
+
+    from conftest import ROOT
+
+    text = " ".join((ROOT / "docs" / "verification.md").read_text().split())
+
+    def num(pattern):
+        m = re.search(pattern, text)
+        assert m, f"docs/verification.md: no match for {pattern!r}"
+        return [int(g.replace(",", "")) for g in m.groups()]
+
+    words = {"four": 4, "five": 5, "six": 6}
+    m = re.search(r"on (\w+) airframes \(the shipped (\w+) and", text)
+    assert m and (words[m.group(1)], words[m.group(2)]) == (len(EQUIV_NAMES), len(AIRFRAME_NAMES))
+    total, linear = num(r"per airframe ([\d,]+) controller cases \(([\d,]+) in the linear region")
+    assert (total, linear) == (sum(CONTROLLER_STRATA.values()), CONTROLLER_STRATA["linear"])
+    assert num(r"(\d+) more beyond the position error limit") == [POSITION_LIMIT_STRATUM]
+    assert num(r"plus (\d+) NaN/Inf/out-of-range cases") == [72 + 48 + 24]
+    mixer, inside = num(r"([\d,]+) mixer cases \((\d+) inside the rotor box")
+    assert (mixer, inside) == (sum(MIXER_STRATA.values()), MIXER_STRATA["inside"])
+    assert num(r"thrust low, yaw\) plus (\d+) non-finite") == [12 + 8]
+    assert num(r"(\d+) `hexa_state_from_px4` cases \((\d+) ordinary, (\d+) yaw windings, (\d+) around") == [
+        sum(PX4_STRATA.values()), PX4_STRATA["normal"], PX4_STRATA["yaw_wrap"], PX4_STRATA["near_singular"]]
+    assert num(r"pitch threshold\) plus (\d+) non-finite") == [36 + 24]
+    assert num(r"(\d+) `hexa_state_from_px4_quat` cases against scipy's quaternion rotation \((\d+) unit, "
+               r"(\d+) scaled by ±5 %, (\d+) near ±90° pitch, (\d+) that are no rotation\) plus (\d+) non-finite") == [
+        sum(QUAT_STRATA.values()), *QUAT_STRATA.values(), 12]

@@ -1,8 +1,9 @@
 """The oracle: float64 references the generated C is checked against, written from the mathematics.
 
 Owns the independent float64 law (`reference`: one gain matrix on the rotated world-frame error,
-the mixer's priority as linear programs), the integral action's reference (`integrator`) and the
-same law as one CasADi expression (`casadi_law`, for the benchmark against CasADi's own C).
+the mixer's priority as linear programs, the integral action from the augmented chains and the
+documented anti-windup rules) and the same law as one CasADi expression (`casadi_law`, for the
+benchmark against CasADi's own C).
 
 What it takes from the code under test, and nothing else: the design model's feedback
 linearisation (`hexagen.model.design_model`, with the airframe it reads, `hexagen.model.airframe`,

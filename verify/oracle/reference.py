@@ -35,7 +35,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import pinv
+from scipy.linalg import expm, pinv
 from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
@@ -116,6 +116,8 @@ class Law:
     position_error_limit: float  # m, radius of the disc the horizontal error is projected on; 0: off
     pitch_singular: float  # hexa_state_from_px4 refuses |cos pitch| below this
     quat_norm2: tuple[float, float]  # hexa_state_from_px4_quat: open range of the squared norm
+    integral: dict = field(default_factory=dict)  # name -> IntegralLaw, subsystems with integral action
+    hold_speed: float = 0.0  # m/s: x, y integrators held while limited and closing at least this fast
 
 
 def allocation_from_geometry(af: Airframe) -> np.ndarray:
@@ -167,6 +169,8 @@ def law(af: Airframe, design: dict) -> Law:
         position_error_limit=af.position_error_limit,
         pitch_singular=design["pitch_singular_rad"],
         quat_norm2=(design["quat_norm2_min"], design["quat_norm2_max"]),
+        integral=_integral_laws(af, design, _box_range(af, M[0]), torque_limit),
+        hold_speed=_hold_speed(af, gains),
     )
 
 
@@ -183,6 +187,12 @@ class ControllerResult:
     status_ambiguous: bool = False  # a clamp is within float32 rounding of its threshold
     clamps: dict = field(default_factory=dict)  # tilt, thrust_high, thrust_low, torque (3 bools)
     alternatives: list = field(default_factory=list)  # other admissible results (yaw error at ±π)
+    error: np.ndarray | None = None  # the 12 errors the laws act on (heading frame, position limited)
+    error_mag: np.ndarray | None = None  # their magnitudes (tolerance)
+    raw_wrench: np.ndarray | None = None  # the wrench before the thrust and torque clamps
+    tol_raw: np.ndarray | None = None
+    closing: float | None = None  # m/s toward the setpoint while the position error is limited
+    closing_mag: float = 0.0
 
 
 def controller_inputs(x, ref: dict, omega: float) -> np.ndarray:
@@ -220,7 +230,7 @@ def _safe_controller(lw: Law, status: int) -> ControllerResult:
 
 def controller(lw: Law, gamma, x, ref: dict, omega: float, action=(0.0, 0.0, 0.0, 0.0)) -> ControllerResult:
     """What hexa_controller_step must output for integrator `action` (added to u of the
-    subsystems with integral action; its update is `reference_integrator.step`'s), with its
+    subsystems with integral action; its update is `integrate`'s), with its
     float32 tolerance."""
     inputs = controller_inputs(x, ref, omega)
     limits = [lw.limits[k] for k in CONTROLLER_INPUT_KINDS]
@@ -279,6 +289,7 @@ def _controller_at(lw: Law, gamma, x, ref, omega, e_psi, action) -> ControllerRe
     mag_x[8] = abs(x[8]) + np.abs(ref["acceleration"][:2]).sum() / g
     mag_e = np.abs(_heading_transform(psi)) @ mag_x
     mag_e[10] = abs(x[10]) + abs(ref["yaw"]) + 2 * math.pi
+    e_full, mag_full = e, mag_e
     e, mag_e, limited, ambiguous = _limit_position_error(lw.position_error_limit, e, mag_e)
     u = G @ e + np.asarray(action, dtype=float)
     Gmag = np.zeros((4, 12))
@@ -328,7 +339,194 @@ def _controller_at(lw: Law, gamma, x, ref, omega, e_psi, action) -> ControllerRe
             tol[i] = TOL_FACTOR * EPS * abs(out[i]) + tol[i] * (abs(abs(wrench[i]) - abs(out[i])) <= tol[i])
     saturated = (clamps["position"] or clamps["tilt"] or clamps["thrust_high"] or clamps["thrust_low"]
                  or any(clamps["torque"]))
-    return ControllerResult(SATURATED if saturated else OK, out, u, tol, tol_u, bool(ambiguous), clamps)
+    closing, closing_mag = None, 0.0
+    if limited:  # the speed at which the horizontal error shrinks: -d|e|/dt = -(e · ė) / |e|
+        h, hv = np.array([e_full[0], e_full[2]]), np.array([e_full[1], e_full[3]])
+        closing = float(-(h @ hv) / np.linalg.norm(h))
+        closing_mag = float(mag_full[1] + mag_full[3])
+    return ControllerResult(SATURATED if saturated else OK, out, u, tol, tol_u, bool(ambiguous), clamps,
+                            error=e, error_mag=mag_e, raw_wrench=wrench, tol_raw=TOL_FACTOR * EPS * mag_wrench,
+                            closing=closing, closing_mag=closing_mag)
+
+
+# ---------------------------------------------------------------- integral action
+
+
+@dataclass(frozen=True)
+class IntegralLaw:
+    """One subsystem's integrator, from the augmented system's mathematics (not from the Design's
+    update vectors, which are checked against it)."""
+
+    k: float  # K_ξ: the LQR gain of the integral state (the Design's, last entry)
+    l: float  # L_ξ
+    update_state: np.ndarray  # ξ⁺ - ξ = update_state · e + update_input · u, from the continuous chain
+    update_input: float
+    fraction: float  # the airframe's integral_limit
+    authority: float  # the largest steady disturbance the vehicle balances (the documented rule)
+    angle: int | None  # index, within the subsystem's states, of the angle (x-θ, y-φ): the limit's |K - γL|
+
+
+def chain_model(name: str, n: int, g: float) -> tuple[np.ndarray, np.ndarray]:
+    """The continuous subsystem after exact feedback linearisation, linearised at hover (the paper's
+    eqs 10-11): a chain of integrators from the virtual input to the tracked output, z̈ = v, ψ̈ = u,
+    and for the horizontal loops ẍ = g θ (x-θ) and ÿ = -g φ (y-φ) before θ̈ = u, φ̈ = u."""
+    A = np.zeros((n, n))
+    for k in range(n - 1):
+        A[k, k + 1] = 1.0
+    if n == 4:  # position, velocity, angle, rate: the velocity is driven by the angle
+        A[1, 2] = g if name == "theta" else -g
+    B = np.zeros((n, 1))
+    B[-1, 0] = 1.0
+    return A, B
+
+
+def integrator_row(A: np.ndarray, B: np.ndarray, h: float, method: str) -> tuple[np.ndarray, float]:
+    """(a, b) of the discrete integral state ξ⁺ = ξ + a · e + b u, ξ̇ = e[0] (the tracked output is
+    each chain's first state): forward Euler ξ⁺ = ξ + h e[0]; zero-order hold the exact integral
+    ∫₀ʰ e[0](t) dt of the chain under a held u, from scipy's matrix exponential of the whole augmented
+    system (the design uses its own extended-precision one)."""
+    n = A.shape[0]
+    if method == "euler":
+        a = np.zeros(n)
+        a[0] = h
+        return a, 0.0
+    if method != "zoh":
+        raise ValueError(f"unknown discretisation {method!r}")
+    M = np.zeros((n + 2, n + 2))  # [e; ξ; u]
+    M[:n, :n], M[:n, n + 1:] = A, B
+    M[n, 0] = 1.0
+    E = expm(h * M)
+    return E[n, :n].copy(), float(E[n, n + 1])
+
+
+def _integral_laws(af: Airframe, design: dict, thrust_range, torque_limit) -> dict:
+    out = {}
+    for s in design["subsystems"]:
+        if not s.get("integral"):
+            continue
+        name, n = s["name"], len(s["states"])
+        t = af.tunings[name]
+        A, B = chain_model(name, n, af.gravity)
+        a, b = integrator_row(A, B, af.h, af.discretisation)
+        if name == "z":  # the vertical acceleration the rotors can add to or remove from hover
+            authority = min(thrust_range[1] / af.mass - af.gravity, af.gravity - thrust_range[0] / af.mass)
+        elif name == "psi":  # the yaw torque limit over Iz
+            authority = torque_limit[2] / af.inertia[2]
+        else:  # the tilt limit (times |K - γL| of the angle at the γ in use)
+            authority = math.radians(af.max_tilt_deg)
+        angle = 2 if n == 4 else None  # the chain [position, velocity, angle, rate] of a horizontal loop
+        out[name] = IntegralLaw(float(s["K"][n]), float(s["L"][n]), a, b, float(t.integral_limit), float(authority),
+                                angle)
+    return out
+
+
+def _hold_speed(af: Airframe, gains: dict) -> float:
+    """Half the slower horizontal loop's cruise speed at the limit ℓ (docs/design.md, section 5): at rest
+    in angle and rate, u = 0 needs |K - γL|_x ℓ = |K - γL|_v v, at the airframe's γ."""
+    if not af.position_error_limit > 0:
+        return 0.0
+    speeds = []
+    for name in ("theta", "phi"):
+        _, K, L, _, _ = gains[name]
+        G = K - af.tunings[name].gamma * L
+        speeds.append(abs(G[0] / G[1]) * af.position_error_limit)
+    return 0.5 * min(speeds)
+
+
+@dataclass
+class IntegralResult:
+    action: np.ndarray  # the new integral action per subsystem (SUBSYSTEM_ORDER); untouched without one
+    tol: np.ndarray
+    branch: list  # per subsystem: "none", "integrate", "held_pos", "held_neg", "held_position", "limit"
+    ambiguous: list  # per subsystem: float32 may take another branch (the deciding quantity is within rounding)
+    limit: np.ndarray  # the action's limit at γ (0 without integral action)
+    controller: ControllerResult
+
+
+def integral_limit(lw: Law, name: str, gamma_s: float) -> float:
+    it = lw.integral[name]
+    lim = it.fraction * it.authority
+    if it.angle is not None:
+        _, K, L, _, _ = lw.gains[name]
+        lim *= abs(K[it.angle] - gamma_s * L[it.angle])
+    return float(lim)
+
+
+def _clamped_gamma(lw: Law, name: str, g: float) -> float:
+    return 0.0 if not g > 0 else min(float(g), lw.gains[name][3])
+
+
+def integrate(lw: Law, gamma, x, ref: dict, omega: float, action, mixer_saturation: int) -> IntegralResult:
+    """What hexa_controller_step must leave in the integrator (docs/c-api.md, "Integral action"): the
+    action grows by (K_ξ - γ L_ξ)(ξ⁺ - ξ) with ξ the integral of the tracked output's error,
+    except toward an output saturated in that direction (the reference's own clamps: the thrust beyond
+    the collective range of the rotor box, the tilt at its limit, a torque beyond its box limit, or the
+    mixer's directional flag of the last step), or, for x and y, in either direction while the error is
+    limited and the vehicle closes at the hold speed or faster; then kept within ±limit (or within the
+    action itself where that is already beyond). On an input error nothing changes."""
+    action = np.asarray(action, dtype=float)
+    res = controller(lw, gamma, x, ref, omega, action)
+    new, tol = action.copy(), np.zeros(4)
+    branch, amb, limits = ["none"] * 4, [False] * 4, np.zeros(4)
+    if res.status < 0:
+        return IntegralResult(new, tol, ["error"] * 4, amb, limits, res)
+    flags = int(mixer_saturation)
+    for row, name in enumerate(SUBSYSTEM_ORDER):
+        if name not in lw.integral:
+            continue
+        it = lw.integral[name]
+        states = lw.gains[name][0]
+        gm = _clamped_gamma(lw, name, gamma[row])
+        k = it.k - gm * it.l
+        e, me = res.error[states], res.error_mag[states]
+        d_xi = float(it.update_state @ e + it.update_input * res.virtual[row])
+        delta = k * d_xi
+        mag_u = res.tol_virtual[row] / (TOL_FACTOR * EPS)
+        mag_delta = (abs(it.k) + gm * abs(it.l)) * float(np.abs(it.update_state) @ me + abs(it.update_input) * mag_u)
+        lim = integral_limit(lw, name, gm)
+        limits[row] = lim
+        # the output this subsystem drives, and in which direction a larger action pushes it: from the
+        # Jacobian of the feedback linearisation (which wrench entry the virtual input moves)
+        col = np.array(lw.fl_jac(np.asarray(x, float), np.zeros(4), omega))[:, 12 + lw.gains[name][4]]
+        out_i = int(np.argmax(np.abs(col)))
+        sign = math.copysign(1.0, col[out_i])
+        w, tw = res.raw_wrench[out_i], res.tol_raw[out_i]
+        if out_i == 0:
+            hi, lo = lw.thrust_range[1], lw.thrust_range[0]
+            up_sat = w > hi or res.clamps["tilt"] or bool(flags & SAT_THRUST_HIGH)
+            down_sat = w < lo or bool(flags & SAT_THRUST_LOW)
+            close = min(abs(w - hi), abs(w - lo)) <= tw
+        else:
+            L_ = lw.torque_limit[out_i - 1]
+            pos_flag, neg_flag = {1: (SAT_ROLL_POS, SAT_ROLL_NEG), 2: (SAT_PITCH_POS, SAT_PITCH_NEG),
+                                  3: (SAT_YAW_POS, SAT_YAW_NEG)}[out_i]
+            up_sat = w > L_ or bool(flags & pos_flag)
+            down_sat = w < -L_ or bool(flags & neg_flag)
+            close = abs(abs(w) - L_) <= tw
+        if sign < 0:
+            up_sat, down_sat = down_sat, up_sat
+        held_position = False
+        if name in ("theta", "phi") and res.closing is not None:
+            held_position = res.closing >= lw.hold_speed
+            close |= abs(res.closing - lw.hold_speed) <= TOL_FACTOR * EPS * (res.closing_mag + lw.hold_speed)
+        a0 = float(action[row])
+        tol_delta = TOL_FACTOR * EPS * mag_delta
+        if held_position:
+            branch[row] = "held_position"
+        elif delta > 0 and up_sat:
+            branch[row] = "held_pos"
+        elif delta < 0 and down_sat:
+            branch[row] = "held_neg"
+        else:
+            nxt = a0 + delta
+            top, bottom = max(lim, a0), min(-lim, a0)
+            new[row] = min(max(nxt, bottom), top)
+            branch[row] = "limit" if (nxt > top or nxt < bottom) else "integrate"
+        # float32 may decide otherwise where delta's sign or a threshold is within rounding
+        amb[row] = bool((abs(delta) <= tol_delta and (up_sat or down_sat)) or close or res.status_ambiguous
+                        or res.alternatives)
+        tol[row] = TOL_FACTOR * EPS * (abs(a0) + mag_delta + lim)
+    return IntegralResult(new, tol, branch, amb, limits, res)
 
 
 # ---------------------------------------------------------------- mixer
