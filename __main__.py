@@ -40,6 +40,7 @@ float32 C, and proves that C in closed loop against a compiled nonlinear truth p
   hexagen generate --airframe F --out DIR  render the C, PX4 files and design.json into DIR
   hexagen verify                           every check: golden, equivalence, plant, scenarios
   hexagen scenarios                        fly every scenario, one table
+  hexagen scenarios --spread wind-gusts    a gust scenario over 20 other seeds: its thresholds' source
   hexagen fly      --scenario NAME         fly one scenario and print its metrics
   hexagen bench                            timing, code size, stack and campaign throughput
   hexagen campaign FILE --runs N --seed S  a Monte-Carlo campaign on Dask: table and report
@@ -116,6 +117,10 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
     sc.add_argument("--generated", help="folder of generated C (default: a fresh generation)")
     sc.add_argument("--markdown", action="store_true",
                     help="print the summary table of the README (Markdown) instead of the full table")
+    sc.add_argument("--spread", metavar="SCENARIO",
+                    help="instead: fly SCENARIO over 20 other gust seeds and print each metric's mean, "
+                         "sigma and the bounds its gust thresholds are taken from")
+    sc.add_argument("--airframe", help="with --spread: the airframe (default: the scenario's)")
     sc.set_defaults(run=_scenarios_cmd)
     f = sub.add_parser("fly", help="fly one scenario and print its metrics",
                        description="Fly one scenario of the truth plant against the generated C.")
@@ -162,6 +167,7 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
                                    "project and run the tests meant to catch it; print a table; non-zero "
                                    "exit if any fault survives.")
     m.add_argument("--jobs", type=int, help="faults run in parallel (default: one per core)")
+    m.add_argument("--only", metavar="TEXT", help="only the faults whose name contains TEXT")
     m.set_defaults(run=_mutation)
 
 
@@ -178,6 +184,18 @@ def _scenarios(names=None, generated=None, markdown=False) -> int:
 
 
 def _scenarios_cmd(args) -> int:
+    if args.spread:
+        from hexagen.verify.flight import scenarios as S
+        from hexagen.verify.flight.fly import format_spread, seed_spread
+
+        known = S.load_scenarios()
+        if args.spread not in known:
+            print(f"error: --spread: unknown scenario {args.spread!r}; one of {', '.join(known)}", file=sys.stderr)
+            return 2
+        sc = known[args.spread]
+        af = S.airframe(args.airframe or sc.airframe)
+        print(format_spread(sc.name, af, seed_spread(sc, af), len(sc.runs())))
+        return 0
     return _scenarios(generated=args.generated, markdown=args.markdown)
 
 
@@ -294,7 +312,7 @@ def _px4(args) -> int:
 def _mutation(args) -> int:
     from hexagen.verify.mutation import main as mutation
 
-    return mutation(args.jobs)
+    return mutation(args.jobs, args.only)
 
 
 def _report(args) -> int:

@@ -47,6 +47,7 @@ BROKEN = [
      "vehicle.inertia", "triangle inequality"),
     ("too-weak", edit("thrust_max = 9.0", "thrust_max = 2.0"), "motor.thrust_max", "cannot lift"),
     ("thrust-order", edit("thrust_min = 0.0", "thrust_min = 9.5"), "motor.thrust_min", "< motor.thrust_max"),
+    ("thrust-equal", edit("thrust_min = 0.0", "thrust_min = 9.0"), "motor.thrust_min", "< motor.thrust_max"),
     ("thr-mdl-fac", edit("thrust_model_factor = 0.3", "thrust_model_factor = 1.5"),
      "motor.thrust_model_factor", "in [0, 1]"),
     ("five-rotors", drop_rotor, "rotor", "exactly 6"),

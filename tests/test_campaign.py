@@ -18,7 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 from scipy import stats
 
-from conftest import ROOT, figures_close
+from conftest import ROOT
 from hexagen.verify.campaign.montecarlo import CampaignError, draw, fly_run, load_campaign, shipped_campaigns
 from hexagen.verify.campaign.report import success_rate
 from hexagen.verify.campaign.runner import Job, RunnerError, execute, results, write_results
@@ -296,6 +296,13 @@ def test_a_rerun_with_another_seed_into_the_same_folder_is_refused(tmp_path):
 README_CAMPAIGN = re.compile(r"<!-- campaign circle-gusts -->\n(.*?)\n<!-- end of campaign -->", re.DOTALL)
 
 
+def _last_digit(figure: str) -> float:
+    """One unit of a printed figure's last digit: 0.03763 -> 1e-5, 99.60 -> 0.01, 996 -> 1, 3.2e-05 -> 1e-06."""
+    mantissa, _, exp = figure.lower().partition("e")
+    decimals = len(mantissa.partition(".")[2])
+    return 10.0 ** (-decimals + (int(exp) if exp else 0))
+
+
 def _figures(text: str) -> list[str]:
     return re.findall(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?", text)
 
@@ -320,5 +327,9 @@ def test_readme_campaign_figures_are_current(tmp_path):
     fresh = success + "\n\n" + table
     want, got = _figures(block.group(1)), _figures(fresh)
     assert len(want) == len(got), (block.group(1), fresh)
-    for a, b in zip(want, got, strict=True):  # printed to 4 significant digits: 2 % (or 1e-4) is a change
-        assert figures_close(a, b, floor=1e-4), f"README {a} vs fresh {b}\n{fresh}"
+    # A campaign of a given seed is deterministic (the same draws, the same compiled C and plant): only
+    # the last bits of libm's and NumPy's transcendental functions may differ between CPUs, which move
+    # a figure printed to 4 significant digits by at most its own rounding, one unit of its last digit.
+    # One vehicle changing its verdict moves the rate by 0.1 %: that is a change, and fails here.
+    for a, b in zip(want, got, strict=True):
+        assert abs(float(a) - float(b)) <= _last_digit(a) * (1 + 1e-9), f"README {a} vs fresh {b}\n{fresh}"

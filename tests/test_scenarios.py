@@ -253,3 +253,41 @@ def test_far_step_matches_the_design_analysis(results, designs):
     # without the limit the linear law answers 20 m with |K - γL|_x 20 / |K - γL|_theta rad of tilt
     g = d.subsystem("theta").robust_gain
     assert np.degrees(abs(g[0] / g[2]) * 20.0) > 5 * tilt
+
+
+GUST_JUDGED = (("wind", "s550"), ("wind-gusts", "s550"))
+"""The paper's law in gusts: judged on thresholds taken from the spread over other gust seeds."""
+
+
+@pytest.mark.parametrize(("name", "airframe"), GUST_JUDGED, ids=[f"{n}-{a}" for n, a in GUST_JUDGED])
+def test_gust_thresholds_follow_the_measured_spread(name, airframe):
+    """Each threshold of a gust row lies between the mean + 4 and + 5 σ of the spread that
+    `hexagen scenarios --spread` measures over 20 seeds it is not judged on (of one flight; of the
+    mean of the scenario's flights where it judges their mean, the worst tilt of one): a spread that
+    moves, or a threshold loosened or tightened by hand, fails here."""
+    from hexagen.verify.flight import scenarios as S
+    from hexagen.verify.flight.fly import SPREAD_SIGMAS, seed_spread, spread_bound
+
+    sc = SCENARIOS[name]
+    af = S.airframe(airframe)
+    th = sc.thresholds_for(af)
+    assert not sc.report_only_for(af)
+    assert not set(sc.seeds) & set(range(101, 121))  # the spread's seeds are not the judged ones
+    spread = seed_spread(sc, af)
+    n = len(sc.runs()) if sc.judge == "mean" else 1
+    for metric, values in spread.items():
+        k = 1 if metric == "tilt_deg" else n  # the worst tilt is judged, not the mean
+        lo, hi = spread_bound(values, k, SPREAD_SIGMAS), spread_bound(values, k, SPREAD_SIGMAS + 1)
+        assert lo <= th[metric] <= hi, f"{name}: {metric} threshold {th[metric]} outside [{lo:.4g}, {hi:.4g}]"
+
+
+def test_mean_judged_wind_offset_fails_a_wrong_prediction(monkeypatch):
+    """wind-gusts judges the mean of its five flights' offsets: with the prediction moved by 30 % the
+    scenario fails on that mean, and on nothing else."""
+    from hexagen.verify.flight import fly as F
+    from hexagen.verify.flight import scenarios as S
+
+    true = S.steady_wind_offset
+    monkeypatch.setattr(S, "steady_wind_offset", lambda af, sc, d: 1.3 * true(af, sc, d))
+    r = F.run_scenario("wind-gusts", S.airframe("s550"))
+    assert r.failures and all(f.startswith("mean of 5 flights: mean offset") for f in r.failures), r.failures

@@ -38,13 +38,21 @@ class Fault:
     new: str
     tests: tuple[str, ...]
     px4: bool = False  # flown in PX4's SIH: needs HEXAGEN_PX4_DIR, runs alone (one PX4 tree)
-    killer: str | None = None  # the test that must fail (its id, or the end of it); None: any of `tests`
+    killer: str = ""  # the test that must fail (its id, or the end of it)
 
 
 def load_catalogue(path: Path = CATALOGUE) -> list[Fault]:
+    """The faults; each names the test that must kill it: `killer`, or, where `tests` is one test id,
+    that test (a fault killed only by some other test is not killed)."""
     data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
-    return [Fault(f["name"], f["file"], f["old"], f["new"], tuple(f["tests"]), bool(f.get("px4", False)),
-                  f.get("killer")) for f in data["fault"]]
+    faults = []
+    for f in data["fault"]:
+        tests = tuple(f["tests"])
+        killer = f.get("killer") or (tests[0] if len(tests) == 1 and "::" in tests[0] else "")
+        if not killer:
+            raise ValueError(f"{path}: fault {f['name']!r}: killer: required where tests is not one test id")
+        faults.append(Fault(f["name"], f["file"], f["old"], f["new"], tests, bool(f.get("px4", False)), killer))
+    return faults
 
 
 def check_applies(fault: Fault, root: Path = ROOT) -> str | None:
@@ -78,12 +86,17 @@ def _run(tests: tuple[str, ...], fault: Fault | None) -> tuple[int, str, float]:
         failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", r.stdout, flags=re.M)
         why = failed[0] if failed else (r.stdout.strip().splitlines() or ["(no output)"])[-1]
         rc = r.returncode
-        if fault is not None and fault.killer and rc == 1:
+        if fault is not None and rc == 1:
             # killed only by the test meant for it, as a failure (an ERROR, e.g. a build that broke, is none)
             meant = re.findall(r"^FAILED (\S+)", r.stdout, flags=re.M)
-            if not any(m.split(" ")[0].endswith(fault.killer) for m in meant):
+            if not any(_is_killer(m.split(" ")[0], fault.killer) for m in meant):
                 rc, why = 6, f"not by {fault.killer} (first: {why})"
         return rc, why, time.perf_counter() - t0
+
+
+def _is_killer(test_id: str, killer: str) -> bool:
+    """`killer` names `test_id`: the same id, its end, or its function (any parameter)."""
+    return test_id.endswith(killer) or test_id.split("[")[0].endswith(killer)
 
 
 def _selections(faults: list[Fault]) -> tuple[str, ...]:
@@ -91,11 +104,18 @@ def _selections(faults: list[Fault]) -> tuple[str, ...]:
     return tuple(dict.fromkeys(t for f in faults for t in f.tests))
 
 
-def main(jobs: int | None = None) -> int:
+def main(jobs: int | None = None, only: str | None = None) -> int:
+    """The gate over the whole catalogue, or over the faults whose name contains `only` (a developer's
+    check of the faults being written; CI runs them all)."""
     if not (ROOT / "tests").is_dir():
         print("error: the mutation gate needs the source checkout (its tests are not in the wheel)", file=sys.stderr)
         return 2
     faults = load_catalogue()
+    if only:
+        faults = [f for f in faults if only in f.name]
+        if not faults:
+            print(f"error: {CATALOGUE}: no fault's name contains {only!r}", file=sys.stderr)
+            return 2
     bad = [(f.name, why) for f in faults if (why := check_applies(f))]
     if bad:
         for name, why in bad:
@@ -107,7 +127,7 @@ def main(jobs: int | None = None) -> int:
     print(f"mutation gate: {len(faults)} faults ({sum(f.px4 for f in faults)} flown in PX4's SIH, one at a time), "
           f"{jobs} in parallel; baseline = {len(union)} selections", flush=True)
     width = max(len(f.name) for f in faults)
-    print(f"{'fault':<{width}}  {'result':<8}  killed by (first failing test)", flush=True)
+    print(f"{'fault':<{width}}  {'result':<8}  killed by (the first failing test: the fault's killer)", flush=True)
     survived = 0
 
     def report(f: Fault, rc: int, why: str, dt: float) -> None:

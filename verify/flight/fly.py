@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import pickle
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,6 +78,7 @@ class Flight:
     direction_deg: float = 0.0
     seed: int = 1
     anti_windup: bool = True
+    predicted_offset: tuple | None = None  # m, x y: wind_offset scenarios, S.steady_wind_offset
 
     @property
     def passed(self) -> bool:
@@ -100,7 +102,9 @@ def fly(scenario: S.Scenario | str, airframe: Airframe | None = None, generated:
     traj = loop.fly(p, s0, w0, ref, wind, S.noise(sc, ref.shape[0]), sc.delay)
     m = M.compute(traj, sc.settle_time, sc.step, sc.step_time)
     th = sc.thresholds_for(af)
-    return Flight(sc, af, traj, m, M.judge(m, th, sc.report_only_for(af)), direction_deg, seed, anti_windup)
+    pred = tuple(S.steady_wind_offset(af, sc, direction_deg).tolist()) if "wind_offset" in th else None
+    return Flight(sc, af, traj, m, M.judge(m, th, sc.report_only_for(af), pred), direction_deg, seed, anti_windup,
+                  pred)
 
 
 @dataclass
@@ -157,6 +161,10 @@ def run_scenario(scenario: S.Scenario | str, airframe: Airframe | None = None,
                 fails.append(f"mean rms_z {sm['rms_z_mean']:.4f} m >= {th['rms_z']} m")
             if sm["tilt_worst"] >= th["tilt_deg"]:
                 fails.append(f"tilt {sm['tilt_worst']:.1f} deg >= {th['tilt_deg']} deg")
+            if "wind_offset" in th:  # the flights' mean offset against the (one) steady prediction
+                mean_xy = np.mean([f.metrics.mean_xy for f in flights], axis=0)
+                fails += [f"mean of {len(flights)} flights: {x}"
+                          for x in M.offset_failures(mean_xy, flights[0].predicted_offset, th["wind_offset"])]
     result = Result(sc, af, flights, fails)
     if "overshoot_ratio" in th:
         plain = fly(sc, af, generated, anti_windup=False)
@@ -264,6 +272,8 @@ def _threshold_text(r: Result) -> str:
     parts = [f"{100 * th['rms_xy']:g} cm", f"{100 * th['rms_z']:g} cm", f"{th['tilt_deg']:g}°"]
     if "offset_z" in th:
         parts.append(f"offset {1000 * th['offset_z']:g} mm")
+    if "wind_offset" in th:
+        parts.append(f"mean offset within {100 * th['wind_offset']:g} % of the trim's")
     if "overshoot_ratio" in th:
         parts.append(f"overshoot ≤ {th['overshoot_ratio']:g} × and recovery ≤ without anti-windup")
     if "no_worse_than" in th:
@@ -291,6 +301,18 @@ def markdown_table(results: list[Result]) -> str:
         th = r.scenario.thresholds_for(r.airframe)
         if "offset_z" in th:
             other.append(f"offset z {1000 * m.offset_z:.2f} mm")
+        if "wind_offset" in th:
+            def rel(mean_xy, pred):
+                return math.hypot(mean_xy[0] - pred[0], mean_xy[1] - pred[1]) / math.hypot(*pred)
+
+            size = sorted({round(math.hypot(*f.predicted_offset), 2) for f in r.flights})
+            text = f"{size[0]:.2f}" + (f"-{size[-1]:.2f}" if len(size) > 1 else "")
+            if r.scenario.judge == "mean" and len(r.flights) > 1:
+                mean_xy = np.mean([f.metrics.mean_xy for f in r.flights], axis=0)
+                flown = f"their mean within {100 * rel(mean_xy, r.flights[0].predicted_offset):.1f} %"
+            else:
+                flown = f"flown within {100 * max(rel(f.metrics.mean_xy, f.predicted_offset) for f in r.flights):.1f} %"
+            other.append(f"offset predicted {text} m, {flown}")
         if r.without_anti_windup is not None:
             off = r.without_anti_windup.metrics
             other.append(f"overshoot {m.overshoot:.2f} m, recovery {m.recovery_s:.1f} s "
@@ -303,4 +325,53 @@ def markdown_table(results: list[Result]) -> str:
             other.append(f"{len(r.flights)} seeds")
         lines.append(f"| `{r.scenario.name}` | `{r.airframe.stem}` | {xy} | {z} | {sm['tilt_worst']:.1f}° | "
                      f"{'; '.join(other)} | {_threshold_text(r)} | {'pass' if r.passed else 'FAIL'} |")
+    return "\n".join(lines)
+
+
+SPREAD_SEEDS = tuple(range(101, 121))
+"""The gust seeds a spread is measured over: twenty, none of them a seed a scenario is judged on (1-5)."""
+
+SPREAD_SIGMAS = 4.0
+"""A gust threshold is the measured mean plus this many standard deviations (of one flight, or of
+the mean of a scenario's n flights: σ/√n); `test_gust_thresholds_follow_the_measured_spread`
+keeps each between SPREAD_SIGMAS and SPREAD_SIGMAS + 1 of them, so that a change of the spread
+shows up and no threshold is loosened unseen."""
+
+
+def seed_spread(scenario: S.Scenario | str, airframe: Airframe | None = None, seeds=SPREAD_SEEDS) -> dict:
+    """Per metric, the values over `seeds` of the scenario's first wind direction: rms_xy, rms_z (m),
+    max tilt (deg) and, where the scenario has a mean wind, the mean horizontal error's distance from
+    `steady_wind_offset` relative to its size (a steady wind's law-and-trim prediction)."""
+    sc = S.load_scenarios()[scenario] if isinstance(scenario, str) else scenario
+    af = airframe or S.airframe(sc.airframe)
+    direction = sc.runs()[0][0]
+    pred = S.steady_wind_offset(af, sc, direction) if sc.wind_mean > 0 else None
+    out = {"rms_xy": [], "rms_z": [], "tilt_deg": [], "wind_offset": []}
+    for seed in seeds:
+        m = fly(sc, af, None, direction, seed).metrics
+        out["rms_xy"].append(m.rms_xy)
+        out["rms_z"].append(m.rms[2])
+        out["tilt_deg"].append(m.max_tilt_deg)
+        if pred is not None:
+            out["wind_offset"].append(math.hypot(m.mean_xy[0] - pred[0], m.mean_xy[1] - pred[1])
+                                      / math.hypot(pred[0], pred[1]))
+    return {k: np.array(v) for k, v in out.items() if v}
+
+
+def spread_bound(values: np.ndarray, n: int = 1, sigmas: float = SPREAD_SIGMAS) -> float:
+    """mean + sigmas x the standard deviation of one flight (n = 1) or of the mean of n flights."""
+    return float(np.mean(values) + sigmas * np.std(values, ddof=1) / math.sqrt(n))
+
+
+def format_spread(name: str, af: Airframe, spread: dict, n: int) -> str:
+    """The table `hexagen scenarios --spread` prints: per metric mean, σ, max, and the bounds."""
+    lines = [f"{name} on {af.stem}: {len(next(iter(spread.values())))} gust seeds "
+             f"({SPREAD_SEEDS[0]}-{SPREAD_SEEDS[-1]}); bounds: mean + {SPREAD_SIGMAS:g} and "
+             f"{SPREAD_SIGMAS + 1:g} sigma, of one flight and of the mean of the scenario's {n}",
+             f"{'metric':<12} {'mean':>10} {'sigma':>10} {'max':>10} {'bound 1':>10} {'bound 1+':>10} "
+             f"{'bound n':>10} {'bound n+':>10}"]
+    for k, v in spread.items():
+        lines.append(f"{k:<12} {np.mean(v):10.4g} {np.std(v, ddof=1):10.4g} {np.max(v):10.4g} "
+                     f"{spread_bound(v):10.4g} {spread_bound(v, 1, SPREAD_SIGMAS + 1):10.4g} "
+                     f"{spread_bound(v, n):10.4g} {spread_bound(v, n, SPREAD_SIGMAS + 1):10.4g}")
     return "\n".join(lines)

@@ -29,6 +29,7 @@ class Metrics:
     offset_z: float = 0.0  # m, mean altitude error over the last OFFSET_WINDOW_S of the flight
     overshoot: float = 0.0  # m, step trajectories: largest travel beyond the target along the step
     recovery_s: float = 0.0  # s, step trajectories: from the step until the error stays < RECOVERY_BAND
+    mean_xy: tuple[float, float] = (0.0, 0.0)  # m, mean horizontal error after settle (a steady wind's offset)
 
     def as_row(self) -> dict:
         return {"rms_x": self.rms[0], "rms_y": self.rms[1], "rms_z": self.rms[2],
@@ -84,11 +85,27 @@ def compute(traj: Trajectory, settle_time: float, step=(), step_time: float = 0.
                    rms_yaw_deg=float(np.degrees(np.sqrt(np.mean(yaw_err**2)))),
                    mean_tilt_deg=float(np.mean(tilt[:-1][after])) if after.any() else float(tilt[-1]),
                    saturated_fraction=float(np.mean(sat)),
-                   diverged=bool(diverged))
+                   diverged=bool(diverged),
+                   mean_xy=(float(np.mean(e[:, 0])), float(np.mean(e[:, 1]))))
 
 
-def judge(m: Metrics, thresholds: dict, report_only: bool) -> list[str]:
-    """Failures, as readable lines (empty: pass). Every scenario must stay bounded."""
+def offset_failures(mean_xy, predicted_offset, tolerance: float) -> list[str]:
+    """The wind_offset rule: the mean horizontal error (m, x y) within `tolerance` times the predicted
+    offset's size of it (as a readable line, else nothing)."""
+    if predicted_offset is None:
+        return ["wind_offset: no predicted offset to judge against"]
+    pred = np.asarray(predicted_offset, dtype=float)
+    off = math.hypot(mean_xy[0] - pred[0], mean_xy[1] - pred[1])
+    size = math.hypot(pred[0], pred[1])
+    if off <= tolerance * size:
+        return []
+    return [f"mean offset ({mean_xy[0]:.3f}, {mean_xy[1]:.3f}) m is {off:.3f} m from the predicted "
+            f"({pred[0]:.3f}, {pred[1]:.3f}) m > {tolerance:g} x {size:.3f} m"]
+
+
+def judge(m: Metrics, thresholds: dict, report_only: bool, predicted_offset=None) -> list[str]:
+    """Failures, as readable lines (empty: pass). Every scenario must stay bounded. `predicted_offset`
+    (m, x y): what `wind_offset` compares the mean horizontal error with."""
     fails = []
     if m.diverged:
         fails.append("diverged")
@@ -107,6 +124,8 @@ def judge(m: Metrics, thresholds: dict, report_only: bool) -> list[str]:
     if "min_mean_tilt_deg" in thresholds and m.mean_tilt_deg < thresholds["min_mean_tilt_deg"]:
         fails.append(f"mean tilt after settling {m.mean_tilt_deg:.1f} deg < {thresholds['min_mean_tilt_deg']} deg "
                      "(the scenario must keep the tilt compensation in use)")
+    if "wind_offset" in thresholds:
+        fails += offset_failures(m.mean_xy, predicted_offset, thresholds["wind_offset"])
     if "rms_yaw_deg" in thresholds and m.rms_yaw_deg >= thresholds["rms_yaw_deg"]:
         fails.append(f"rms yaw {m.rms_yaw_deg:.3f} deg >= {thresholds['rms_yaw_deg']} deg")
     return fails

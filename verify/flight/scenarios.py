@@ -12,7 +12,7 @@ import numpy as np
 
 from hexagen import resource
 from hexagen.model.airframe import Airframe, load_airframe
-from hexagen.model.truth_plant import PARAM_NAMES, default_params
+from hexagen.model.truth_plant import PARAM_NAMES, default_params, truth_function
 from hexagen.verify.flight.plant import PLANT_DT
 from hexagen.verify.flight.wind import wind_series
 
@@ -23,8 +23,9 @@ _KEYS = {"airframe", "description", "trajectory", "radius", "angular_rate", "alt
          "thresholds", "directions_deg", "seeds", "step", "step_time", "variants", "judge", "rotor_drag",
          "heading", "climb_amplitude", "climb_rate", "yaw_amplitude", "yaw_frequency"}
 THRESHOLD_KEYS = {"rms_xy", "rms_z", "tilt_deg", "offset_z", "overshoot_ratio", "no_worse_than",
-                  "rms_yaw_deg", "min_mean_tilt_deg"}
-"""rms_xy, rms_z, tilt_deg always; offset_z (|mean z error| over the last 10 s),
+                  "rms_yaw_deg", "min_mean_tilt_deg", "wind_offset"}
+"""rms_xy, rms_z, tilt_deg always; wind_offset (a steady wind: the mean horizontal error after
+settling within this fraction of `steady_wind_offset`'s prediction); offset_z (|mean z error| over the last 10 s),
 overshoot_ratio (windup: overshoot with / without anti-windup), no_worse_than (an airframe
 whose rms_xy in the same scenario this one must not exceed) where a scenario names them."""
 JUDGES = ("every", "mean")
@@ -202,3 +203,37 @@ def noise(sc: Scenario, n_ctrl: int) -> np.ndarray | None:
     pos, vel, ang, rate = sc.noise_std
     std = np.array([pos, vel, pos, vel, pos, vel, ang, rate, ang, rate, ang, rate])
     return np.random.default_rng(sc.seed + 1000).standard_normal((n_ctrl, 12)) * std
+
+
+def steady_wind_offset(af: Airframe, sc: Scenario, direction_deg: float) -> np.ndarray:
+    """The horizontal position offset (m, world x, y) the law settles at in the scenario's steady mean
+    wind, without integral action: the truth plant's trim at hover in that wind (level in yaw, the
+    tilt (φ, θ) and thrust T at which its acceleration is zero, by scipy's fsolve) and the steady
+    state of the x-θ and y-φ laws there: at rest u = 0 leaves only the position and angle errors,
+    (K - γL)_x e_x + (K - γL)_θ θ = 0, and likewise for y and φ. The feedback linearisation's 1/cos
+    tilt compensation makes that exact for the law at any tilt, not only near hover; what it leaves
+    out is the circle's own tracking error (its mean over the settled part of a lap)."""
+    from scipy.optimize import fsolve
+
+    from hexagen.codegen.design import build_design
+
+    p = plant_params(af, sc)
+    P = dict(zip(PARAM_NAMES, p, strict=True))
+    truth = truth_function(af)
+    d = math.radians(direction_deg)
+    w = sc.wind_mean * np.array([math.cos(d), math.sin(d), 0.0])
+
+    def acceleration(z):
+        phi, theta, thrust = z
+        s = np.zeros(12)
+        s[6], s[7] = phi, theta
+        omega = np.full(6, math.sqrt(max(thrust, 0.0) / (6 * P["k"])))
+        return np.array(truth(s, omega, w, p)).ravel()[3:6]
+
+    (phi, theta, _), _info, ok, msg = fsolve(acceleration, [0.0, 0.0, P["mass"] * P["g"]], xtol=1e-13,
+                                             full_output=True)
+    if ok != 1:
+        raise RuntimeError(f"scenario {sc.name}: no hover trim in a {sc.wind_mean:g} m/s wind ({msg})")
+    G = {s.name: np.asarray(s.K[:4]) - s.gamma * np.asarray(s.L[:4])
+         for s in build_design(af).subsystems if s.name in ("theta", "phi")}
+    return np.array([-G["theta"][2] * theta / G["theta"][0], -G["phi"][2] * phi / G["phi"][0]])
