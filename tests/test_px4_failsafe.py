@@ -54,11 +54,23 @@ def test_stop_while_active_is_refused_and_the_vehicle_flies_on(flight):
     assert judge_stop_refused(flight[0]) == []
 
 
+def test_estimator_reset_moves_the_held_point(flight):
+    from hexagen.verify.px4.failsafe import judge_position_reset
+
+    assert judge_position_reset(flight[0]) == []
+
+
 def test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe(flight):
     from hexagen.verify.px4.failsafe import judge_stale_attitude
 
     log, af = flight
     assert judge_stale_attitude(log, af.mass * af.gravity) == []
+
+
+def test_stale_position_the_module_flies_on_and_tells_the_commander(flight):
+    from hexagen.verify.px4.failsafe import judge_stale_position
+
+    assert judge_stale_position(flight[0]) == []
 
 
 def test_position_lost_in_flight_the_commanders_failsafe_lands(flight):

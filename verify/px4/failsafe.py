@@ -11,12 +11,18 @@ it leaves (`logged_messages`):
    stock, 4 s each.
 4. **stop while active**: ``hexa_robust_control stop`` in hexagen's mode: refused, the vehicle
    keeps flying in the mode.
+4b. **estimator reset**: holding (the reference stopped), the relay moves the position it passes on
+   by (2, -1) m and counts an xy reset, as EKF2 does; 6 s later the opposite: the module must move
+   its held point by each, so that the vehicle stays where it is.
 5. **stale attitude**: the module reads the estimate through a test relay (``HEXA_SIM_IN 2``,
    ``hexa_sitl_relay``) that stops relaying ``vehicle_attitude``: PX4's own estimate stays healthy,
    the commander does not see the loss, only the module can. Within one period it must stop
    flying on the stale attitude (safe output: hover thrust, no torque) and tell the commander,
    whose failsafe (RTL, then land) must take over within 0.5 s, with no flip.
-6. after landing, re-arm and take off, back in hexagen's mode.
+6. after landing, re-arm and take off, back in hexagen's mode; **stale position**: the relay
+   stops relaying ``vehicle_local_position`` (EKF2's own stays valid, so only the module can see
+   it): the module keeps flying on the attitude and tells the commander, whose failsafe must take
+   over within 0.5 s of the module's position timeout; no flip, lands. Then take off again.
 7. **position lost**: ``EKF2_GPS_CTRL 0`` in flight (SIH injects no sensor failure; ``ekf2 stop``
    hangs the shell): EKF2 dead-reckons, then drops ``xy_valid``; the commander's failsafe
    (Descend) must engage within 0.5 s of that, with no flip, and the vehicle land.
@@ -38,8 +44,13 @@ HANDOVERS = 10
 HANDOVER_DWELL_S = 4.0
 MARK = {  # console lines (PX4_INFO/ERR of the test's commands) that mark each step in the ULog
     "stop": "refused: the vehicle is armed",
+    "reset": "position reset by",
     "freeze": "frozen: attitude",
+    "freeze position": "frozen: position",
 }
+RESET_XY = (2.0, -1.0)
+"""m, NED: the estimator reset the relay plays (then its opposite), far beyond the hover's noise."""
+RESET_DWELL_S = 6.0
 
 
 def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None) -> Path:
@@ -69,12 +80,27 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
         time.sleep(2)
         px4.cmd("hexa_robust_control", "stop")
         time.sleep(3)
+        # 4b. an estimator reset while holding: the module's estimate (the relay's) jumps, then jumps back
+        px4.cmd("hexa_sitl_reference", "stop")
+        time.sleep(3)
+        px4.cmd("hexa_sitl_relay", "reset", RESET_XY[0], RESET_XY[1])
+        time.sleep(RESET_DWELL_S)
+        px4.cmd("hexa_sitl_relay", "reset", -RESET_XY[0], -RESET_XY[1])
+        time.sleep(RESET_DWELL_S)
         # 5. stale attitude
         px4.cmd("hexa_sitl_relay", "freeze", "attitude")
         _wait_landed(px4, 60)
         px4.cmd("hexa_sitl_relay", "resume")
         time.sleep(2)
-        # 6. again
+        # 6. again, and the position lost to the module alone
+        px4.cmd("hexa_sitl_reference", "stop")
+        _take_off(px4, altitude)
+        px4.cmd("commander", "mode", "ext1")
+        time.sleep(4)
+        px4.cmd("hexa_sitl_relay", "freeze", "position")
+        _wait_landed(px4, 60)
+        px4.cmd("hexa_sitl_relay", "resume")
+        time.sleep(2)
         px4.cmd("hexa_sitl_reference", "stop")
         _take_off(px4, altitude)
         px4.cmd("commander", "mode", "ext1")
@@ -300,6 +326,67 @@ TILT_MAX_DEG = 35.0
 PERIOD_S = 0.01
 
 
+RESET_MOVE_MAX = 0.5
+"""m: how far EKF2's own (unreset) position, averaged over the last 4 s of the RESET_DWELL_S after a
+reset, may lie from its average over the 2 s before, while the module holds. On EKF2 hexagen's hover
+wanders with about 0.13 m standard deviation (codegen/noise.py predicts 0.13 m for x; its largest
+excursion in 6 s reached 0.25 m in a boot here), so two such means differ by about 0.15 m (1 σ); a
+reset the module ignored moves the vehicle by the reset itself, 2.24 m, most of it in those 4 s."""
+
+
+def judge_position_reset(log: Log) -> list[str]:
+    """Holding in hexagen's mode, the estimate the module reads jumps by RESET_XY (the relay's
+    reset: xy_reset_counter + 1, delta_xy), then back: the module moves its held point by each
+    reset (its status flags HEXA_PX4_EST_RESET, its position error does not jump), so the vehicle
+    stays where it was (EKF2's own position, which the relay does not touch, moves on average less
+    than RESET_MOVE_MAX)."""
+    times = [t for t, m in log.messages if MARK["reset"] in m]
+    if len(times) != 2:
+        return [f"{len(times)} estimator resets in the log, 2 expected"]
+    out = []
+    h, lp = log.hexa, log.local
+    est_reset = 0x400  # HEXA_PX4_EST_RESET (hexa_px4.h)
+    size = math.hypot(*RESET_XY)
+    for k, t in enumerate(times):
+        if log.nav_at(t) != NAV_EXTERNAL1:
+            out.append(f"reset {k + 1}: hexagen's mode was not active")
+            continue
+        w = (h["timestamp"] > t) & (h["timestamp"] < t + 0.5e6)
+        if not np.any(h["reference_flags"][w].astype(np.int64) & est_reset):
+            out.append(f"reset {k + 1}: the module did not report the estimator reset")
+        ex, ey, ht = h["position_error[0]"], h["position_error[1]"], h["timestamp"]
+        b, a = (ht > t - 0.3e6) & (ht <= t), (ht > t) & (ht < t + 0.3e6)
+        if np.any(a) and np.any(b):
+            jump = math.hypot(ex[a].mean() - ex[b].mean(), ey[a].mean() - ey[b].mean())
+            if jump > 0.5 * size:
+                out.append(f"reset {k + 1}: the position error jumped by {jump:.2f} m: the held point did not "
+                           "move with the reset")
+        move = _move_after(lp, t)
+        if move is None:
+            out.append(f"reset {k + 1}: no local position around it")
+        elif not move < RESET_MOVE_MAX:
+            out.append(f"reset {k + 1}: the vehicle moved {move:.2f} m (max {RESET_MOVE_MAX} m) after an estimator "
+                       f"reset of {size:.2f} m")
+    return out
+
+
+def _move_after(lp: dict, t: int) -> float | None:
+    """How far the vehicle (m, EKF2's position) was, on average over the last 4 s of the RESET_DWELL_S
+    after `t`, from where it was on average in the 2 s before (None: no samples)."""
+    ts = lp["timestamp"]
+    at = (ts > t - 2e6) & (ts <= t)
+    later = (ts > t + (RESET_DWELL_S - 4.0) * 1e6) & (ts < t + RESET_DWELL_S * 1e6)
+    if not np.any(at) or not np.any(later):
+        return None
+    return math.hypot(lp["x"][later].mean() - lp["x"][at].mean(), lp["y"][later].mean() - lp["y"][at].mean())
+
+
+def reset_moves(log: Log) -> list[float]:
+    """The move after each reset, for the summary."""
+    moves = [_move_after(log.local, t) for t, m in log.messages if MARK["reset"] in m]
+    return [m for m in moves if m is not None]
+
+
 def judge_stale_attitude(log: Log, hover_thrust_n: float) -> list[str]:
     """From the relay's freeze: the safe output (hover thrust `hover_thrust_n`, no torque, as the
     module's status records what it published) within the module's timeout plus two periods, the
@@ -337,9 +424,28 @@ def judge_stale_attitude(log: Log, hover_thrust_n: float) -> list[str]:
     return out + _no_flip_and_lands(log, t, "the attitude was lost")
 
 
+def judge_stale_position(log: Log) -> list[str]:
+    """From the relay's position freeze: the module keeps flying on what is still valid (no safe
+    output), its arming-check reply makes the commander leave the mode within 0.5 s of the module's
+    position timeout (10 periods), no flip, landed."""
+    t = log.mark(MARK["freeze position"])
+    out = []
+    if log.nav_at(t) != NAV_EXTERNAL1:
+        return ["hexagen's mode was not active when its position froze"]
+    timeout = 10 * PERIOD_S  # POSITION_TIMEOUT_US of the module
+    left = log.left_mode(t)
+    if not left.size or (left[0] - t) * 1e-6 > FAILSAFE_WITHIN_S + timeout:
+        out.append("the commander did not leave hexagen's mode within 0.5 s of the position timeout"
+                   + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
+    safe = log.safe_outputs(t)
+    if left.size and safe.size and safe[0] < left[0]:
+        out.append("the module gave up the attitude (safe output) on a lost position: it should fly on the attitude")
+    return out + _no_flip_and_lands(log, t, "the position froze")
+
+
 def judge_position_lost(log: Log) -> list[str]:
     lp = log.local
-    freeze = log.mark(MARK["freeze"])
+    freeze = log.mark(MARK["freeze position"])
     invalid = lp["timestamp"][(lp["timestamp"] > freeze + 20e6) & (lp["xy_valid"] == 0)]
     if not invalid.size:
         return ["the horizontal position estimate never became invalid (EKF2_GPS_CTRL 0)"]
@@ -363,12 +469,22 @@ def summary(log: Log, hover_thrust: float) -> str:
     except PX4Error as exc:
         return f"{first}\n{exc}"
     safe, left = log.safe_outputs(freeze), log.left_mode(freeze)
+    moves = reset_moves(log)
     lines = [
         first,
+        f"estimator resets of {math.hypot(*RESET_XY):.2f} m: the vehicle moved "
+        + ", ".join(f"{m:.3f}" for m in moves) + " m" if moves else "estimator resets: none found",
         f"stale attitude: safe output after {(safe[0] - freeze) * 1e-6:.3f} s, mode left after "
         f"{(left[0] - freeze) * 1e-6:.2f} s, max tilt {log.tilt_max(freeze, freeze + 10e6):.1f} deg"
         if safe.size and left.size else "stale attitude: no reaction found",
     ]
+    try:
+        t = log.mark(MARK["freeze position"])
+        left = log.left_mode(t)
+        lines.append(f"stale position: mode left after {(left[0] - t) * 1e-6:.2f} s, max tilt "
+                     f"{log.tilt_max(t, t + 10e6):.1f} deg" if left.size else "stale position: no reaction found")
+    except PX4Error as exc:
+        lines.append(str(exc))
     return "\n".join(lines)
 
 

@@ -7,6 +7,10 @@
  *   hexa_sitl_relay freeze attitude  stop relaying vehicle_attitude (an estimator that stops
  *                                    publishing its attitude); `freeze position` and `freeze rates`
  *                                    likewise, `resume` relays everything again
+ *   hexa_sitl_relay reset DX DY      from now on relay the horizontal position moved by (DX, DY) m
+ *                                    more, as an estimator reset does: xy_reset_counter counts one
+ *                                    more and delta_xy is (DX, DY) (EKF2 resets in SIH only when
+ *                                    its GPS fusion restarts, with no control over the size)
  *
  * Why a relay: SIH injects no sensor failures, and stopping EKF2 in flight hangs the shell; a stale
  * input is one the commander does not see at once, the case a module owning the motors must handle. */
@@ -57,6 +61,18 @@ public:
 			return 0;
 		}
 
+		if (argc >= 3 && strcmp(argv[0], "reset") == 0) {
+			const float dx = strtof(argv[1], nullptr);
+			const float dy = strtof(argv[2], nullptr);
+			r->_reset_dx = dx;
+			r->_reset_dy = dy;
+			r->_offset_x = r->_offset_x + dx; /* (no compound assignment on a volatile) */
+			r->_offset_y = r->_offset_y + dy;
+			r->_resets = r->_resets + 1u;
+			PX4_INFO("position reset by (%.2f, %.2f)", (double)dx, (double)dy);
+			return 0;
+		}
+
 		if (argc >= 1 && strcmp(argv[0], "resume") == 0) {
 			r->_freeze_attitude = r->_freeze_position = r->_freeze_rates = false;
 			PX4_INFO("relaying everything");
@@ -76,6 +92,7 @@ public:
 		PRINT_MODULE_USAGE_COMMAND("start");
 		PRINT_MODULE_USAGE_COMMAND("freeze");
 		PRINT_MODULE_USAGE_COMMAND("resume");
+		PRINT_MODULE_USAGE_COMMAND("reset");
 		PRINT_MODULE_USAGE_DEFAULT_COMMANDS();
 		return 0;
 	}
@@ -99,7 +116,17 @@ private:
 		vehicle_attitude_s att;
 		vehicle_angular_velocity_s rates;
 
-		if (_lp_sub.update(&lp) && !_freeze_position) { _lp_pub.publish(lp); }
+		if (_lp_sub.update(&lp) && !_freeze_position) {
+			if (_resets > 0) { /* the estimator's own resets, and ours on top */
+				lp.x += _offset_x;
+				lp.y += _offset_y;
+				lp.xy_reset_counter = (uint8_t)(lp.xy_reset_counter + _resets);
+				lp.delta_xy[0] = _reset_dx;
+				lp.delta_xy[1] = _reset_dy;
+			}
+
+			_lp_pub.publish(lp);
+		}
 
 		if (_att_sub.update(&att) && !_freeze_attitude) { _att_pub.publish(att); }
 
@@ -115,6 +142,11 @@ private:
 	volatile bool _freeze_attitude{false};
 	volatile bool _freeze_position{false};
 	volatile bool _freeze_rates{false};
+	volatile float _offset_x{0.0f};
+	volatile float _offset_y{0.0f};
+	volatile float _reset_dx{0.0f};
+	volatile float _reset_dy{0.0f};
+	volatile unsigned _resets{0};
 };
 
 ModuleBase::Descriptor HexaSitlRelay::desc{task_spawn, custom_command, print_usage};
