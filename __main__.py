@@ -46,7 +46,7 @@ float32 C, and proves that C in closed loop against a compiled nonlinear truth p
   hexagen campaign FILE --runs N --seed S  a Monte-Carlo campaign on Dask: table and report
   hexagen fly      --campaign F --run I    re-fly one run of a campaign alone
   hexagen study    FILE --gamma z          sweep gamma (or a Q scale): the robustness trade-off
-  hexagen px4      install|sitl|analyse    put the module into a PX4 tree; fly it in PX4's SIH
+  hexagen px4      install|sitl|analyse|noise  put the module into a PX4 tree; fly it in SIH; measure EKF2
   hexagen report                           the README's Cortex-M4F figures (QEMU)
   hexagen mutation                         the mutation gate: every seeded fault must be caught
 
@@ -145,7 +145,7 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
                                    "the module's failure paths in SIH and judge them. sitl: install, "
                                    "build px4_sitl_default, fly hexagen's module (on ground truth and on EKF2) "
                                    "and PX4's stock controllers in SIH, print the figures.")
-    p.add_argument("action", choices=["install", "build", "size", "sitl", "failsafe", "analyse"])
+    p.add_argument("action", choices=["install", "build", "size", "sitl", "failsafe", "analyse", "noise"])
     p.add_argument("--tree", default=os.environ.get("HEXAGEN_PX4_DIR"),
                    help="PX4-Autopilot tree (default: $HEXAGEN_PX4_DIR)")
     p.add_argument("--airframe", default="s550", help="airframe file or shipped name (default: s550)")
@@ -155,7 +155,9 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
                         "(default px4_sitl_default; e.g. px4_fmu-v6x_default, px4_fmu-v5_default); "
                         "size: repeat for each board of the table")
     p.add_argument("--laps", type=float, default=1.0, help="circle laps per flight (sitl)")
-    p.add_argument("--ulog", help="analyse: the ULog of an earlier `hexagen px4 sitl` flight")
+    p.add_argument("--ulog", action="append",
+                   help="analyse: the ULog of an earlier `hexagen px4 sitl` flight; noise: a SIH ULog "
+                        "(repeat to pool boots), whose estimate error is printed as an airframe's [noise] table")
     p.add_argument("--record", metavar="JSON", help="write the figures to this file (sitl; the README's table)")
     p.set_defaults(run=_px4)
 
@@ -263,7 +265,18 @@ def _px4(args) -> int:
 
     if args.action == "analyse" and not args.ulog:
         return _error("--ulog: analyse needs the ULog of a `hexagen px4 sitl` flight")
-    if not args.tree and args.action != "analyse":
+    if args.action == "noise":
+        from hexagen.verify.px4.noise import format_table, measure
+
+        if not args.ulog:
+            return _error("--ulog: noise needs at least one SIH ULog")
+        paths = [Path(u) for u in args.ulog]
+        try:
+            print(format_table(measure(paths), paths))
+        except (OSError, PX4Error) as exc:
+            return _error(str(exc))
+        return 0
+    if not args.tree and args.action not in ("analyse", "noise"):
         return _error("--tree: name a PX4-Autopilot tree (or set HEXAGEN_PX4_DIR)")
     try:
         af = load_airframe(args.airframe)  # read once, passed on as a value
@@ -293,7 +306,7 @@ def _px4(args) -> int:
             return 1 if failures else 0
         if args.action == "analyse":
             design = json.loads((gen / "design.json").read_text())
-            results = analyse(Path(args.ulog), SEGMENTS, design["px4_torque_scale"], design["px4_thrust_scale"])
+            results = analyse(Path(args.ulog[0]), SEGMENTS, design["px4_torque_scale"], design["px4_thrust_scale"])
         else:
             results = sitl_campaign(Path(args.tree), gen, af, laps=args.laps,
                                     build_log=Path(args.tree) / "build" / "hexagen-px4-build.log")

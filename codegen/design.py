@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hexagen.codegen import GENERATOR, __version__, exact, px4
+from hexagen.codegen import GENERATOR, __version__, exact, noise, px4
 from hexagen.codegen.discretise import discretise
 from hexagen.codegen.linearise import linearise_at_hover
 from hexagen.codegen.riccati import (
@@ -185,6 +185,7 @@ class Design:
     A_continuous: list[list[float]]
     B_continuous: list[list[float]]
     subsystems: list[SubsystemDesign]
+    noise_prediction: dict | None = None  # codegen/noise.py `predict` of the airframe's [noise]; None without one
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2, sort_keys=False, allow_nan=False) + "\n"
@@ -479,7 +480,7 @@ def _check_thrust_direction(af: Airframe, Mp: np.ndarray) -> None:
 
 NOT_IN_C = {"generator", "version", "generator_version", "airframe", "airframe_id", "discretisation",
             "max_tilt_deg", "max_tilt_rad", "rotor_angles_deg", "rotor_spins", "rotor_channels", "allocation",
-            "A_continuous", "B_continuous", "subsystems", "position_error_step"}
+            "A_continuous", "B_continuous", "subsystems", "position_error_step", "noise_prediction"}
 """Design fields the C does not hold as numbers (names, comments, the design's own matrices)."""
 
 
@@ -598,6 +599,7 @@ def build_design(af: Airframe) -> Design:
         position_error_limit_m=af.position_error_limit, position_hold_speed_mps=hold_speed,
         position_error_step=position_error_analysis(af, subs, hold_speed),
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
+        noise_prediction=noise.predict(af, subs, Ac, Bc) if af.noise else None,
     )
     _check_float32(af, d)
     _check_c_range(af, d)

@@ -104,6 +104,20 @@ def _solve_vec(K: mpmath.matrix, Q: mpmath.matrix) -> mpmath.matrix:
     return _sym(P)
 
 
+def stationary_covariance(F, W, max_doublings: int = 80) -> np.ndarray:
+    """Σ = F Σ Fᵀ + W (the stationary covariance of z⁺ = F z + w, cov w = W, F Schur), correctly
+    rounded: Σ = Σₖ Fᵏ W Fᵏᵀ summed by doubling (Σ ← Σ + A Σ Aᵀ, A ← A², after j steps the first 2ʲ
+    terms), until A is below the working precision; a loop that is not Schur never gets there."""
+    A, S = to_mp(F), to_mp(W)
+    tol = mp.mpf(10) ** (-DIGITS)
+    for _ in range(max_doublings):
+        S = _sym(S + A * S * A.T)
+        A = A * A
+        if _norm(A) < tol:
+            return to_np(S)
+    raise ValueError("stationary_covariance: F is not Schur stable (the doubling did not converge)")
+
+
 def lyapunov(Abar, Q) -> np.ndarray:
     """P solving Āᵀ P Ā - P + Q = 0, correctly rounded."""
     return to_np(_lyap(to_mp(Abar), to_mp(Q)))

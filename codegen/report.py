@@ -79,4 +79,21 @@ def format_report(d: Design) -> str:
                        f"{q['peak_speed_mps']:.3g} m/s, cruise {q['cruise_speed_mps']:.3g} m/s, holding tilt "
                        f"{q['holding_tilt_deg']:.2f} deg; the peak reaches max_tilt_deg at a limit of "
                        f"{q['admissible_limit_m']:.4g} m")
+    out += noise_report(d)
     return "\n".join(out) + "\n"
+
+
+def noise_report(d: Design) -> list[str]:
+    """The predicted control effort and tracking error caused by the estimate's noise ([noise])."""
+    if d.noise_prediction is None:
+        return ["", "Noise: the airframe gives no [noise] table: no prediction."]
+    p = d.noise_prediction
+    w = p["wrench"]
+    out = ["", "Noise (the airframe's [noise]: the estimate's error as Gauss-Markov processes), predicted "
+               "standard deviations in steady state (linear loops at hover, codegen/noise.py):",
+           f"  wrench: thrust {w['thrust_std_n']:.4g} N, torque x / y / z "
+           + " / ".join(f"{t:.4g}" for t in w["torque_std_nm"]) + " N m"]
+    for name, s in p["subsystems"].items():
+        out.append(f"  {SUBSYSTEM_BY_NAME[name].title}: u {s['u_std']:.4g}; true error "
+                   + ", ".join(f"{n} {e:.4g}" for n, e in zip(s["state_names"], s["error_std"], strict=True)))
+    return out

@@ -87,6 +87,7 @@ class Airframe:
     max_tilt_deg: float
     tunings: dict[str, Tuning]
     position_error_limit: float = 0.0  # m, norm of the horizontal error the law sees; 0: off (the paper's law)
+    noise: dict | None = None  # the estimate's noise, [noise]: NOISE_KEYS -> (x, y, z) or (roll, pitch, yaw)
 
     @property
     def omega_max(self) -> float:
@@ -294,6 +295,20 @@ def _check_consistency(ck: _Checker, veh: dict, mot: dict, ctl: dict) -> None:
         raise ck.fail("vehicle.inertia", "principal moments must satisfy the triangle inequality (Ix + Iy >= Iz, ...)")
 
 
+NOISE_KEYS = ("position_std", "position_tau", "velocity_std", "velocity_tau", "angle_std", "angle_tau",
+              "rate_std", "rate_tau")
+"""The optional [noise] table: the estimate's error per state as first-order Gauss-Markov processes,
+standard deviation (m, m/s, rad, rad/s) and correlation time (s; 0: white), each a list over x, y, z
+(position, velocity; world axes) or roll, pitch, yaw (angle, rate)."""
+
+
+def _noise(ck: _Checker, raw) -> dict | None:
+    if raw is None:
+        return None
+    t = ck.table(raw, "noise", set(NOISE_KEYS))
+    return {k: ck.kind(t[k], f"noise.{k}", "vec3nonneg") for k in NOISE_KEYS}
+
+
 def _tunings(ck: _Checker, ctl: dict) -> dict[str, Tuning]:
     tunings = {}
     for sub in SUBSYSTEMS:
@@ -338,7 +353,7 @@ def load_airframe(path: str | Path) -> Airframe:
     path = resolve_airframe(path)
     data, raw = _read_toml(path)
     ck = _Checker(str(path))
-    ck.table(data, "", set(_SCHEMA) | {"rotor"})
+    ck.table(data, "", set(_SCHEMA) | {"rotor"} | ({"noise"} if "noise" in data else set()))
     sec = {}
     for name, fields in _SCHEMA.items():
         if name == "controller" and isinstance(data.get(name), dict):
@@ -362,4 +377,5 @@ def load_airframe(path: str | Path) -> Airframe:
         h=ctl["h"], discretisation=ctl["discretisation"], max_tilt_deg=ctl["max_tilt_deg"],
         tunings=_tunings(ck, ctl),
         position_error_limit=ctl.get("position_error_limit", 0.0),
+        noise=_noise(ck, data.get("noise")),
     )

@@ -21,7 +21,7 @@ _KEYS = {"airframe", "description", "trajectory", "radius", "angular_rate", "alt
          "settle_time", "feedforward", "initial_attitude_deg", "wind_mean", "wind_direction_deg",
          "turbulence_w20", "noise_std", "delay", "seed", "report_only", "plant", "absolute",
          "thresholds", "directions_deg", "seeds", "step", "step_time", "variants", "judge", "rotor_drag",
-         "heading", "climb_amplitude", "climb_rate", "yaw_amplitude", "yaw_frequency"}
+         "heading", "climb_amplitude", "climb_rate", "yaw_amplitude", "yaw_frequency", "noise_model"}
 THRESHOLD_KEYS = {"rms_xy", "rms_z", "tilt_deg", "offset_z", "overshoot_ratio", "no_worse_than",
                   "rms_yaw_deg", "min_mean_tilt_deg", "wind_offset"}
 """rms_xy, rms_z, tilt_deg always; wind_offset (a steady wind: the mean horizontal error after
@@ -67,6 +67,7 @@ class Scenario:
     variants: dict = field(default_factory=dict)  # airframe -> thresholds, flown as well
     judge: str = "every"
     rotor_drag: bool = False  # the airframe's rotor drag in the plant (the wind scenarios); else 0
+    noise_model: str = ""  # "airframe": the estimate's noise is the airframe's [noise] (Gauss-Markov); "": noise_std
 
     def airframes(self) -> list[str]:
         """The airframes this scenario is flown on: its own, then its variants'."""
@@ -197,7 +198,36 @@ def _wind(n: int, mean: float, direction: float, w20: float, altitude: float, se
     return w
 
 
-def noise(sc: Scenario, n_ctrl: int) -> np.ndarray | None:
+NOISE_SLOTS = (("position", 0), ("velocity", 0), ("position", 1), ("velocity", 1), ("position", 2),
+               ("velocity", 2), ("angle", 1), ("rate", 1), ("angle", 0), ("rate", 0), ("angle", 2), ("rate", 2))
+"""The [noise] entry of each of the paper's states x, vx, y, vy, z, vz, θ, θ̇, φ, φ̇, ψ, ψ̇ (θ is pitch,
+φ roll: the table's (roll, pitch, yaw) entries 1, 0, 2). The table's horizontal axes are the heading
+frame's (forward, left); the noise is added to the world-frame state, the same at ψ = 0."""
+
+
+def gauss_markov_noise(noise_table: dict, n_ctrl: int, h: float, seed: int) -> np.ndarray:
+    """(n_ctrl, 12) samples of the estimate's error, each state a first-order Gauss-Markov process
+    ν_k+1 = a ν_k + σ √(1 - a²) w_k, a = exp(-h/τ) (white for τ = 0), started in its stationary
+    distribution; the recursion written out (no filter routine: the same numbers on every machine)."""
+    sigma = np.array([noise_table[f"{k}_std"][i] for k, i in NOISE_SLOTS])
+    tau = np.array([noise_table[f"{k}_tau"][i] for k, i in NOISE_SLOTS])
+    a = np.where(tau > 0, np.exp(-h / np.where(tau > 0, tau, 1.0)), 0.0)
+    b = sigma * np.sqrt(1.0 - a * a)
+    w = np.random.default_rng(seed).standard_normal((n_ctrl, 12))
+    out = np.empty((n_ctrl, 12))
+    out[0] = sigma * w[0]
+    for k in range(1, n_ctrl):
+        out[k] = a * out[k - 1] + b * w[k]
+    return out
+
+
+def noise(sc: Scenario, n_ctrl: int, af: Airframe | None = None) -> np.ndarray | None:
+    """The estimate's error fed to the controller: the airframe's [noise] (noise_model "airframe")
+    or white noise of the scenario's noise_std (position, velocity, angle, rate)."""
+    if sc.noise_model == "airframe":
+        if af is None or af.noise is None:
+            raise ValueError(f"scenario {sc.name}: noise_model = \"airframe\" needs an airframe with a [noise] table")
+        return gauss_markov_noise(af.noise, n_ctrl, af.h, sc.seed + 1000)
     if not any(sc.noise_std):
         return None
     pos, vel, ang, rate = sc.noise_std

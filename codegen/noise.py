@@ -1,0 +1,140 @@
+"""Control effort caused by the estimate's noise, predicted at design time (docs/design.md, "Noise").
+
+The estimate the law acts on is the state plus noise: per state a first-order Gauss-Markov process
+ν⁺ = a ν + σ √(1 - a²) w, a = exp(-h/τ), w white with unit variance (τ = 0: white, a = 0), with
+standard deviation σ and correlation time τ. Per subsystem (the split of the design, each linear
+and decoupled at hover) the loop as it flies, with the noise's shaping filter, is one linear system
+
+    p⁺ = A p + B u,                      u = G (x + ν) + k ξ      (k ξ: the integral action)
+    ξ⁺ = ξ + a_ξ · (x + ν) + b_ξ u       (the augmented design's integrator row, as the C runs it)
+    ν⁺ = Φ ν + Γ w
+
+where p is the subsystem's continuous chain (x) and, with a motor time constant τ_m, the lagged
+virtual input (u̇_a = (u - u_a)/τ_m: the motors' first-order lag, linearised at hover), both held
+over a period and discretised exactly (zero-order hold): the vehicle, not the design model (without
+the 20 ms lag the thrust σ of s550-integral comes out 28 % low). Driven by
+white noise, its stationary covariance Σ solves one discrete Lyapunov equation Σ = F Σ Fᵀ + Γ Γᵀ
+(in extended precision, `exact.stationary_covariance`: the same numbers on every machine). From Σ:
+the standard deviation of the virtual input u, of each state's true tracking error (what the
+vehicle does, not what the estimate says) and, through the feedback linearisation at hover
+(T = m (v + g), τx = Ix u_φ, τy = Iy u_θ, τz = Iz u_ψ), of the thrust and each torque.
+
+What it leaves out: the couplings the split drops (the heading rotation, the tilt compensation's
+second order, gyroscopic terms), the clamps, the truth plant's drag. The compiled loop against the
+truth plant checks it (tests/test_noise.py).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from hexagen.codegen import exact
+from hexagen.model.airframe import Airframe
+
+STATE_KIND_AXIS = {  # the paper's state -> (kind, axis index) of the airframe's [noise] table
+    0: ("position", 0), 1: ("velocity", 0), 2: ("position", 1), 3: ("velocity", 1),
+    4: ("position", 2), 5: ("velocity", 2), 6: ("angle", 1), 7: ("rate", 1),
+    8: ("angle", 0), 9: ("rate", 0), 10: ("angle", 2), 11: ("rate", 2),
+}
+"""x, vx, y, vy, z, vz: the table's forward, left, up entries (the heading frame the x-θ and y-φ
+laws act in; at ψ = 0 the world's x, y); θ, θ̇ (pitch), φ, φ̇ (roll), ψ, ψ̇ (yaw): its roll, pitch,
+yaw entries."""
+
+TORQUE_OF = {"phi": 0, "theta": 1, "psi": 2}
+"""The torque axis (x, y, z) each attitude subsystem's virtual input drives."""
+
+
+def state_noise(af: Airframe, state: int) -> tuple[float, float]:
+    """(σ, τ) of the estimate's noise on the paper's state `state` (0..11)."""
+    kind, axis = STATE_KIND_AXIS[state]
+    return af.noise[f"{kind}_std"][axis], af.noise[f"{kind}_tau"][axis]
+
+
+def gauss_markov(sigma: float, tau: float, h: float) -> tuple[float, float]:
+    """(a, b) of ν⁺ = a ν + b w with unit white w: a = exp(-h/τ) (0 for τ = 0), b = σ √(1 - a²), so
+    that the stationary standard deviation is σ."""
+    a = math.exp(-h / tau) if tau > 0 else 0.0
+    return a, sigma * math.sqrt(1.0 - a * a)
+
+
+def flown_plant(Ac, Bc, h: float, tau_motor: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A, B) of the subsystem's continuous chain (Ac, Bc: n x n, n x 1), with the motors' lag as one
+    more state when tau_motor > 0, over one period of held input (zero-order hold, `exact.expm`)."""
+    Ac, Bc = np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float).reshape(-1, 1)
+    if tau_motor > 0:
+        n = Ac.shape[0]
+        A2 = np.zeros((n + 1, n + 1))
+        A2[:n, :n], A2[:n, n:] = Ac, Bc
+        A2[n, n] = -1.0 / tau_motor
+        B2 = np.zeros((n + 1, 1))
+        B2[n, 0] = 1.0 / tau_motor
+        Ac, Bc = A2, B2
+    q = Ac.shape[0]
+    M = np.zeros((q + 1, q + 1))
+    M[:q, :q], M[:q, q:] = Ac, Bc
+    E = exact.expm(h * M)
+    return E[:q, :q], E[:q, q]
+
+
+def closed_loop_with_noise(sub, A: np.ndarray, B: np.ndarray, noise: list[tuple[float, float]], h: float):
+    """(F, W, c_u) of one subsystem flown on plant (A, B) (`flown_plant`: its first n states are the
+    subsystem's, the estimate's): the state [p; ξ; ν] (ξ only with integral action), its update F,
+    the covariance W of its white drive, and the row c_u with u = c_u · state."""
+    n = len(sub.states)
+    q = A.shape[0]
+    G = np.asarray(sub.robust_gain, dtype=float)
+    Gp, k = G[:n], (G[n] if sub.integral else None)
+    m = q + (1 if sub.integral else 0)
+    N = m + n
+    F = np.zeros((N, N))
+    c_u = np.zeros(N)
+    c_u[:n], c_u[m:] = Gp, Gp
+    if sub.integral:
+        c_u[q] = k
+    F[:q, :] = np.outer(B, c_u)
+    F[:q, :q] += A
+    if sub.integral:
+        a_xi = np.asarray(sub.integral["update_state"], dtype=float)
+        b_xi = float(sub.integral["update_input"])
+        F[q, :] = b_xi * c_u
+        F[q, :n] += a_xi
+        F[q, q] += 1.0
+        F[q, m:] += a_xi
+    W = np.zeros((N, N))
+    for i, (sigma, tau) in enumerate(noise):
+        a, b = gauss_markov(sigma, tau, h)
+        F[m + i, m + i] = a
+        W[m + i, m + i] = b * b
+    return F, W, c_u
+
+
+def predict(af: Airframe, subsystems, Ac, Bc) -> dict:
+    """The noise figures of `design.json` (`noise_prediction`): per subsystem the standard
+    deviation of its virtual input and of each state's true tracking error, and of the wrench.
+    Ac, Bc: the design's continuous 12-state model at hover (the subsystems' chains)."""
+    from hexagen.model.vocabulary import VIRTUAL_INPUTS
+
+    out = {"subsystems": {}, "wrench": {}}
+    torque = [0.0, 0.0, 0.0]
+    thrust = 0.0
+    Ac, Bc = np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float)
+    for sub in subsystems:
+        n = len(sub.states)
+        idx = list(sub.states)
+        A, B = flown_plant(Ac[np.ix_(idx, idx)], Bc[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])],
+                           af.h, af.time_constant)
+        noise = [state_noise(af, i) for i in sub.states]
+        F, W, c_u = closed_loop_with_noise(sub, A, B, noise, af.h)
+        S = exact.stationary_covariance(F, W)
+        N = len(c_u)  # c_uᵀ Σ c_u, products in a fixed order, summed exactly: the same on every machine
+        u_std = math.sqrt(max(math.fsum(c_u[i] * S[i, j] * c_u[j] for i in range(N) for j in range(N)), 0.0))
+        err = [math.sqrt(max(S[i, i], 0.0)) for i in range(n)]
+        out["subsystems"][sub.name] = {"u_std": u_std, "error_std": err, "state_names": sub.state_names[:n]}
+        if sub.name == "z":
+            thrust = af.mass * u_std
+        else:
+            torque[TORQUE_OF[sub.name]] = af.inertia[TORQUE_OF[sub.name]] * u_std
+    out["wrench"] = {"thrust_std_n": thrust, "torque_std_nm": torque}
+    return out

@@ -1,0 +1,122 @@
+"""The estimate's noise as PX4's estimator makes it, measured from SIH ULogs (`hexagen px4 noise`).
+
+SIH logs its ground truth beside EKF2's estimate (`vehicle_local_position_groundtruth`,
+`vehicle_attitude_groundtruth`, `vehicle_angular_velocity_groundtruth`). The error of each of the
+paper's twelve states (estimate minus truth, both resampled at the controller's 100 Hz, in flight:
+more than 1 m up, from 5 s after take-off) is summarised as a first-order Gauss-Markov process:
+its standard deviation about its mean over the flight (the mean, a bias, is no noise: it moves
+the vehicle, it does not shake it) and its correlation time, where its autocorrelation first
+falls below 1/e (below two samples: white, 0). Pooled over several boots: σ from the mean
+variance, τ the median. Printed as the airframe's [noise] table (docs/airframes.md).
+
+Axes as the laws see them: x, y, z of position and velocity in the heading frame (forward, left,
+up: the x-θ and y-φ laws act on the heading-frame errors), roll, pitch, yaw the body's.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from hexagen.model.airframe import NOISE_KEYS
+from hexagen.verify.px4.sitl import PX4Error
+
+DT = 0.01
+AIRBORNE_M = 1.0
+SETTLE_S = 5.0
+STATES = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate")
+
+
+def errors(ulog: Path) -> dict[str, np.ndarray]:
+    """Per state the estimate's error series (100 Hz, in flight) of one SIH ULog."""
+    from pyulog import ULog
+    from scipy.spatial.transform import Rotation
+
+    u = ULog(str(ulog))
+
+    def topic(name):
+        d = [x for x in u.data_list if x.name == name and x.multi_id == 0]
+        if not d:
+            raise PX4Error(f"{ulog}: no {name} (a SIH log has its ground truth)")
+        return d[0].data
+
+    lp, lpg = topic("vehicle_local_position"), topic("vehicle_local_position_groundtruth")
+    at, atg = topic("vehicle_attitude"), topic("vehicle_attitude_groundtruth")
+    av, avg = topic("vehicle_angular_velocity"), topic("vehicle_angular_velocity_groundtruth")
+    topics = (lp, lpg, at, atg, av, avg)
+    t0, t1 = max(d["timestamp"][0] for d in topics), min(d["timestamp"][-1] for d in topics)
+    t = np.arange(t0, t1, DT * 1e6)
+    airborne = -np.interp(t, lpg["timestamp"], lpg["z"]) > AIRBORNE_M
+    if not airborne.any():
+        raise PX4Error(f"{ulog}: the vehicle never flew above {AIRBORNE_M} m")
+    t = t[airborne & (t > t[airborne][0] + SETTLE_S * 1e6)]
+
+    def at_t(d, k):
+        return np.interp(t, d["timestamp"], d[k])
+
+    def euler(d):  # yaw, pitch, roll (ZYX) of the FRD body in NED
+        return Rotation.from_quat(np.stack([at_t(d, f"q[{k}]") for k in (1, 2, 3, 0)], axis=1)).as_euler("ZYX")
+
+    truth = euler(atg)
+    # horizontal errors in the heading frame the x-θ and y-φ laws act in: forward (north at a
+    # NED yaw of 0), left; NED's north-east rotated by the true heading
+    c, s = np.cos(truth[:, 0]), np.sin(truth[:, 0])
+    out = {}
+    for pre in ("", "v"):
+        dn = at_t(lp, pre + "x") - at_t(lpg, pre + "x")
+        de_ = at_t(lp, pre + "y") - at_t(lpg, pre + "y")
+        out[pre + "x"] = c * dn + s * de_  # forward
+        out[pre + "y"] = -(-s * dn + c * de_)  # left (FRD's right, reversed)
+        out[pre + "z"] = -(at_t(lp, pre + "z") - at_t(lpg, pre + "z"))  # up
+    de = np.angle(np.exp(1j * (euler(at) - truth)))
+    out["yaw"], out["pitch"], out["roll"] = de[:, 0], de[:, 1], de[:, 2]
+    for name, k in (("roll_rate", 0), ("pitch_rate", 1), ("yaw_rate", 2)):
+        out[name] = at_t(av, f"xyz[{k}]") - at_t(avg, f"xyz[{k}]")
+    return {k: out[k] for k in STATES}
+
+
+def gauss_markov_fit(e: np.ndarray) -> tuple[float, float]:
+    """(σ about the mean, τ where the autocorrelation first drops below 1/e; 0 below two samples)."""
+    v = e - e.mean()
+    n = v.size
+    spec = np.fft.rfft(v, 2 * n)
+    acf = np.fft.irfft(spec * np.conj(spec), 2 * n)[:n] / float(v @ v)
+    below = np.flatnonzero(acf < math.exp(-1.0))
+    lag = int(below[0]) if below.size else n
+    return float(v.std()), (lag * DT if lag >= 2 else 0.0)
+
+
+def measure(ulogs: list[Path]) -> dict[str, list[float]]:
+    """The [noise] table (NOISE_KEYS -> three values) pooled over `ulogs`."""
+    fits = {s: [] for s in STATES}
+    for path in ulogs:
+        for s, e in errors(path).items():
+            fits[s].append(gauss_markov_fit(e))
+    pooled = {s: (math.sqrt(float(np.mean([f[0] ** 2 for f in v]))), float(np.median([f[1] for f in v])))
+              for s, v in fits.items()}
+    kinds = {"position": ("x", "y", "z"), "velocity": ("vx", "vy", "vz"), "angle": ("roll", "pitch", "yaw"),
+             "rate": ("roll_rate", "pitch_rate", "yaw_rate")}
+    table = {}
+    for kind, names in kinds.items():
+        table[f"{kind}_std"] = [pooled[n][0] for n in names]
+        table[f"{kind}_tau"] = [pooled[n][1] for n in names]
+    assert set(table) == set(NOISE_KEYS)
+    return table
+
+
+def _g(x: float) -> str:
+    return repr(float(f"{x:.2g}"))
+
+
+def format_table(table: dict, sources: list[Path]) -> str:
+    """The airframe's [noise] table, two significant digits."""
+    units = {"position": "m", "velocity": "m/s", "angle": "rad", "rate": "rad/s"}
+    lines = [f"[noise]  # `hexagen px4 noise` over {len(sources)} SIH boot(s): {', '.join(p.name for p in sources)}"]
+    for key in NOISE_KEYS:
+        kind, what = key.rsplit("_", 1)
+        axes = "forward left up" if kind in ("position", "velocity") else "roll pitch yaw"
+        unit = units[kind] if what == "std" else "s"
+        lines.append(f"{key:<13}= [{', '.join(_g(v) for v in table[key])}]  # {unit}, {axes}")
+    return "\n".join(lines)
