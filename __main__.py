@@ -46,6 +46,7 @@ float32 C, and proves that C in closed loop against a compiled nonlinear truth p
   hexagen campaign FILE --runs N --seed S  a Monte-Carlo campaign on Dask: table and report
   hexagen fly      --campaign F --run I    re-fly one run of a campaign alone
   hexagen study    FILE --gamma z          sweep gamma (or a Q scale): the robustness trade-off
+  hexagen tune     --airframe F --budget B Q scale and gamma inside a noise budget: a tuned airframe
   hexagen px4      install|sitl|analyse|noise  put the module into a PX4 tree; fly it in SIH; measure EKF2
   hexagen report                           the README's Cortex-M4F figures (QEMU)
   hexagen mutation                         the mutation gate: every seeded fault must be caught
@@ -360,6 +361,22 @@ def _add_campaign_commands(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--out", help="output folder (default: campaign-NAME-seedS)")
     _cluster_args(c)
     c.set_defaults(run=_campaign)
+    t = sub.add_parser("tune", help="Q scale and gamma per subsystem: the least predicted tracking error inside a "
+                                    "noise budget",
+                       description="From the airframe's [noise], predict per subsystem (codegen/noise.py) the "
+                                   "control effort and tracking error over Q scales and gamma; pick, inside the "
+                                   "budget, the least tracking error; print the choice and the trade-off fronts; "
+                                   "write the tuned airframe file (a comment per changed value). Exit 2 when the "
+                                   "budget cannot be met.")
+    t.add_argument("--airframe", required=True, help="airframe file or shipped name (with a [noise] table)")
+    t.add_argument("--budget", required=True,
+                   help="noise budget, e.g. thrust=0.63N,torque=0.42/0.22/0.0079 (N m, x/y/z; one value for all)")
+    t.add_argument("--out", help="the tuned airframe file to write (default: print only)")
+    t.add_argument("--name", help="the tuned airframe's name (default: the --out file's stem)")
+    t.add_argument("--plot", metavar="PNG", help="save the trade-off fronts as a figure (needs matplotlib)")
+    t.add_argument("--check", action="store_true",
+                   help="then fly the wind-gusts scenario on the tuned airframe (mean of five seeds <= 10 cm)")
+    t.set_defaults(run=_tune)
     s = sub.add_parser("study", help="sweep gamma per subsystem (and/or a Q scale): a small campaign per point",
                        description="Each point of the sweep is the campaign FILE with the swept value fixed; "
                                    "every point flies the same runs. Reports tracking RMS, tilt, saturation, "
@@ -438,6 +455,47 @@ def _campaign(args) -> int:
 
     report = write_report(job, pq.read_table(path))
     print(f"wrote {path} and {report}")
+    return 0
+
+
+def _tune(args) -> int:
+    import tempfile
+
+    from hexagen.verify.campaign import tune as T
+
+    out = Path(args.out) if args.out else None
+    try:
+        af = load_airframe(args.airframe)
+        budget = T.parse_budget(args.budget)
+        with tempfile.TemporaryDirectory(prefix="hexagen-tune-") as work:
+            # the tuned file is written to a scratch folder, loaded and flown there; only then does it
+            # replace --out (nothing half-written)
+            result, text, flown = T.tune_and_fly(af, budget, args.budget, args.name or (out.stem if out else "tuned"),
+                                                 Path(work))
+    except (AirframeError, T.TuneError) as exc:
+        return _error(str(exc))
+    print(T.format_tuned(result, budget))
+    print("flown (the tuned airframe's compiled C, 600 s of noisy hover): "
+          + ", ".join(f"{k} {v:.4g}" for k, v in flown.items()))
+    print()
+    print(T.format_fronts(result))
+    if args.plot:
+        T.plot_fronts(result, Path(args.plot))
+        print(f"wrote {args.plot}")
+    if out is None:
+        return 0
+    out.write_text(text, encoding="utf-8")
+    print(f"wrote {out}")
+    if args.check:
+        from hexagen.verify.flight.fly import run_scenario
+
+        r = run_scenario("wind-gusts", load_airframe(out))
+        sm = r.summary()
+        ok = sm["rms_xy_mean"] <= 0.10
+        verdict = "ok" if ok else "FAIL (> 10 cm)"
+        print(f"wind-gusts on {out.stem}: rms xy {100 * sm['rms_xy_mean']:.2f} cm mean, "
+              f"{100 * sm['rms_xy_worst']:.2f} cm worst over {len(r.flights)} seeds: {verdict}")
+        return 0 if ok else EXIT_RUN_FAILED
     return 0
 
 

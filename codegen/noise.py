@@ -59,38 +59,43 @@ def gauss_markov(sigma: float, tau: float, h: float) -> tuple[float, float]:
     return a, sigma * math.sqrt(1.0 - a * a)
 
 
-def flown_plant(Ac, Bc, h: float, tau_motor: float) -> tuple[np.ndarray, np.ndarray]:
-    """(A, B) of the subsystem's continuous chain (Ac, Bc: n x n, n x 1), with the motors' lag as one
-    more state when tau_motor > 0, over one period of held input (zero-order hold, `exact.expm`)."""
+def flown_plant(Ac, Bc, h: float, tau_motor: float, Ec=None):
+    """(A, B, E) of the subsystem's continuous chain (Ac, Bc: n x n, n x 1), with the motors' lag as
+    one more state when tau_motor > 0, over one period of held inputs (zero-order hold,
+    `exact.expm`); E: the same for a disturbance entering as Ec (n,), None without one."""
     Ac, Bc = np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float).reshape(-1, 1)
+    n = Ac.shape[0]
+    Ec = np.zeros(n) if Ec is None else np.asarray(Ec, dtype=float)
     if tau_motor > 0:
-        n = Ac.shape[0]
         A2 = np.zeros((n + 1, n + 1))
         A2[:n, :n], A2[:n, n:] = Ac, Bc
         A2[n, n] = -1.0 / tau_motor
         B2 = np.zeros((n + 1, 1))
         B2[n, 0] = 1.0 / tau_motor
-        Ac, Bc = A2, B2
+        Ac, Bc, Ec = A2, B2, np.concatenate([Ec, [0.0]])
     q = Ac.shape[0]
-    M = np.zeros((q + 1, q + 1))
-    M[:q, :q], M[:q, q:] = Ac, Bc
+    M = np.zeros((q + 2, q + 2))
+    M[:q, :q], M[:q, q], M[:q, q + 1] = Ac, Bc[:, 0], Ec
     E = exact.expm(h * M)
-    return E[:q, :q], E[:q, q]
+    return E[:q, :q], E[:q, q], E[:q, q + 1]
 
 
-def closed_loop_with_noise(sub, A: np.ndarray, B: np.ndarray, noise: list[tuple[float, float]], h: float):
+def closed_loop_with_noise(sub, A: np.ndarray, B: np.ndarray, noise: list[tuple[float, float]], h: float,
+                           gain=None, disturbance=None):
     """(F, W, c_u) of one subsystem flown on plant (A, B) (`flown_plant`: its first n states are the
-    subsystem's, the estimate's): the state [p; ξ; ν] (ξ only with integral action), its update F,
-    the covariance W of its white drive, and the row c_u with u = c_u · state."""
+    subsystem's, the estimate's): the state [p; ξ; ν; d] (ξ only with integral action, d only with a
+    disturbance), its update F, the covariance W of its white drive, and the row c_u with
+    u = c_u · state. gain: the robust gain K - γL (default the design's); disturbance: (E, σ, τ), a
+    Gauss-Markov process d entering the plant as E d (`flown_plant`'s E)."""
     n = len(sub.states)
     q = A.shape[0]
-    G = np.asarray(sub.robust_gain, dtype=float)
+    G = np.asarray(sub.robust_gain if gain is None else gain, dtype=float)
     Gp, k = G[:n], (G[n] if sub.integral else None)
     m = q + (1 if sub.integral else 0)
-    N = m + n
+    N = m + n + (1 if disturbance else 0)
     F = np.zeros((N, N))
     c_u = np.zeros(N)
-    c_u[:n], c_u[m:] = Gp, Gp
+    c_u[:n], c_u[m:m + n] = Gp, Gp
     if sub.integral:
         c_u[q] = k
     F[:q, :] = np.outer(B, c_u)
@@ -101,40 +106,65 @@ def closed_loop_with_noise(sub, A: np.ndarray, B: np.ndarray, noise: list[tuple[
         F[q, :] = b_xi * c_u
         F[q, :n] += a_xi
         F[q, q] += 1.0
-        F[q, m:] += a_xi
+        F[q, m:m + n] += a_xi
     W = np.zeros((N, N))
     for i, (sigma, tau) in enumerate(noise):
         a, b = gauss_markov(sigma, tau, h)
         F[m + i, m + i] = a
         W[m + i, m + i] = b * b
+    if disturbance:
+        E, sigma, tau = disturbance
+        a, b = gauss_markov(sigma, tau, h)
+        F[:q, N - 1] = E
+        F[N - 1, N - 1] = a
+        W[N - 1, N - 1] = b * b
     return F, W, c_u
+
+
+def subsystem_sigma(af: Airframe, sub, Ac, Bc, gain=None, disturbance=None) -> tuple[float, list[float]]:
+    """(σ of the virtual input u, σ of each of the subsystem's true errors) in steady state, the
+    estimate's noise the airframe's [noise]. Ac, Bc: the design's continuous 12-state model;
+    gain: K - γL (default the design's); disturbance: (state index in the chain it accelerates,
+    σ, τ) of a Gauss-Markov acceleration (a gust), or None."""
+    from hexagen.model.vocabulary import VIRTUAL_INPUTS
+
+    Ac, Bc = np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float)
+    n = len(sub.states)
+    idx = list(sub.states)
+    Ec = None
+    if disturbance:
+        Ec = np.zeros(n)
+        Ec[disturbance[0]] = 1.0
+    A, B, E = flown_plant(Ac[np.ix_(idx, idx)], Bc[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])],
+                          af.h, af.time_constant, Ec)
+    noise = [state_noise(af, i) for i in sub.states]
+    F, W, c_u = closed_loop_with_noise(sub, A, B, noise, af.h, gain,
+                                       (E, disturbance[1], disturbance[2]) if disturbance else None)
+    S = exact.stationary_covariance(F, W)
+    N = len(c_u)  # c_uᵀ Σ c_u, products in a fixed order, summed exactly: the same on every machine
+    u_std = math.sqrt(max(math.fsum(c_u[i] * S[i, j] * c_u[j] for i in range(N) for j in range(N)), 0.0))
+    return u_std, [math.sqrt(max(S[i, i], 0.0)) for i in range(n)]
+
+
+def effort(af: Airframe, name: str, u_std: float) -> float:
+    """The wrench's σ a subsystem's σ of u makes at hover: thrust m σ (z), torque I σ (ψ, θ, φ)."""
+    return af.mass * u_std if name == "z" else af.inertia[TORQUE_OF[name]] * u_std
 
 
 def predict(af: Airframe, subsystems, Ac, Bc) -> dict:
     """The noise figures of `design.json` (`noise_prediction`): per subsystem the standard
     deviation of its virtual input and of each state's true tracking error, and of the wrench.
     Ac, Bc: the design's continuous 12-state model at hover (the subsystems' chains)."""
-    from hexagen.model.vocabulary import VIRTUAL_INPUTS
-
     out = {"subsystems": {}, "wrench": {}}
     torque = [0.0, 0.0, 0.0]
     thrust = 0.0
-    Ac, Bc = np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float)
     for sub in subsystems:
         n = len(sub.states)
-        idx = list(sub.states)
-        A, B = flown_plant(Ac[np.ix_(idx, idx)], Bc[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])],
-                           af.h, af.time_constant)
-        noise = [state_noise(af, i) for i in sub.states]
-        F, W, c_u = closed_loop_with_noise(sub, A, B, noise, af.h)
-        S = exact.stationary_covariance(F, W)
-        N = len(c_u)  # c_uᵀ Σ c_u, products in a fixed order, summed exactly: the same on every machine
-        u_std = math.sqrt(max(math.fsum(c_u[i] * S[i, j] * c_u[j] for i in range(N) for j in range(N)), 0.0))
-        err = [math.sqrt(max(S[i, i], 0.0)) for i in range(n)]
+        u_std, err = subsystem_sigma(af, sub, Ac, Bc)
         out["subsystems"][sub.name] = {"u_std": u_std, "error_std": err, "state_names": sub.state_names[:n]}
         if sub.name == "z":
-            thrust = af.mass * u_std
+            thrust = effort(af, "z", u_std)
         else:
-            torque[TORQUE_OF[sub.name]] = af.inertia[TORQUE_OF[sub.name]] * u_std
+            torque[TORQUE_OF[sub.name]] = effort(af, sub.name, u_std)
     out["wrench"] = {"thrust_std_n": thrust, "torque_std_nm": torque}
     return out

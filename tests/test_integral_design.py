@@ -152,15 +152,16 @@ def test_integrator_limit_rule(designs, airframes):
         assert s.state_names[s.integral["tilt_state"]] == name
 
 
-def test_far_step_analysis_scales_with_the_limit(designs):
+def test_far_step_analysis_scales_with_the_limit():
     """The limited loop is positively homogeneous in (state, limit, hold speed): a step of 30
     limits flown here with the limit written out (ℓ = 0.37 m, the hold speed scaled with it; a
     loop of this test's own) peaks at ℓ times what the design's unit-limit analysis gives; the
     hold speed is half the slower loop's cruise speed |K - γL|_x ℓ / |K - γL|_v; and
     s550-integral's 0.6 m is admissible."""
-    from hexagen.codegen.design import clipped_step
+    from hexagen.codegen.design import build_design, clipped_step
+    from hexagen.model.airframe import load_airframe
 
-    d = designs["s550-integral"]
+    d = build_design(load_airframe("s550-integral"))  # in the body: a design that refuses fails here
     cruise = min(abs(d.subsystem(n).robust_gain[0] / d.subsystem(n).robust_gain[1]) for n in ("theta", "phi"))
     assert d.position_hold_speed_mps == pytest.approx(0.5 * 0.6 * cruise, rel=1e-12)
     unit_hold = d.position_hold_speed_mps / 0.6
@@ -190,5 +191,6 @@ def test_far_step_analysis_scales_with_the_limit(designs):
         q = d.position_error_step[name]
         assert q["peak_tilt_deg"] == pytest.approx(np.degrees(q["peak_tilt_rad_per_m"] * 0.6), rel=1e-12)
         assert q["peak_tilt_deg"] < d.max_tilt_deg and q["admissible_limit_m"] > 0.6
-    assert designs["s550"].position_error_step is None and designs["s550"].position_error_limit_m == 0.0
-    assert designs["s550"].position_hold_speed_mps == 0.0
+    s550 = build_design(load_airframe("s550"))
+    assert s550.position_error_step is None and s550.position_error_limit_m == 0.0
+    assert s550.position_hold_speed_mps == 0.0

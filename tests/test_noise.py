@@ -15,7 +15,7 @@ from hexagen.codegen.design import build_design
 from hexagen.model.airframe import load_airframe
 from hexagen.model.vocabulary import VIRTUAL_INPUTS
 
-PREDICTED = ("s550-integral", "s550", "typhoon-h480")
+PREDICTED = ("s550-integral", "s550", "typhoon-h480", "s550-tuned")
 
 
 def _flown_plant_scipy(Ac, Bc, h, tau_motor):

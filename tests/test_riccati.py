@@ -72,3 +72,24 @@ def test_theorem1_margin():
     assert th.gamma1_max == pytest.approx((-1 + np.sqrt(3)) / 2, rel=1e-12)
     th0 = theorem1(np.array([[1.0]]), np.array([[1.0]]), np.array([[0.5]]), np.array([[2.0]]), 1.0)
     assert th0.gamma1_max == 0.0
+
+
+def test_lqr_gain_against_scipy_on_a_double_integrator():
+    """exact.dlqr on z's chain at h = 10 ms (Euler), against scipy's DARE solution and the gain
+    -(R + BᵀXB)⁻¹BᵀXA written out here (the design's convention u = K e): gain and solution to
+    1e-9, and the closed loop Schur. Built in the test's body, so a wrong gain fails here, not in a
+    fixture."""
+    from scipy.linalg import solve_discrete_are
+
+    from hexagen.codegen import exact
+
+    h = 0.01
+    A = np.array([[1.0, h], [0.0, 1.0]])
+    B = np.array([[0.0], [h]])
+    Q, R = np.diag([57.31, 16.35]), np.array([[1.0]])
+    X_ref = solve_discrete_are(A, B, Q, R)
+    K_ref = -np.linalg.solve(R + B.T @ X_ref @ B, B.T @ X_ref @ A)
+    K, X = exact.dlqr(A, B, Q, R, X_ref)
+    np.testing.assert_allclose(K, K_ref, rtol=1e-9)
+    np.testing.assert_allclose(X, X_ref, rtol=1e-9)
+    assert spectral_radius(A + B @ K) < 1

@@ -1,0 +1,356 @@
+"""`hexagen tune`: per subsystem the Q scale and γ with the least predicted tracking error inside a
+noise budget (issue: control effort a real vehicle tolerates).
+
+What it optimises, per subsystem (they are decoupled: the thrust noise is z's, each torque's one
+attitude loop's): over Q scales (Q and the integral weight times c, R kept: a softer or stiffer LQR)
+and γ in [0, GAMMA_MARGIN γ_max) of each, the loop as it flies (codegen/noise.py: the chain, the
+motors' lag, zero-order hold) with the airframe's [noise] gives the σ of the wrench it drives; the
+tracking error is the σ of the true tracked output (z, ψ, x, y) under that noise and, for x and y,
+the wind-gusts scenario's gusts (Dryden u at its altitude and W20, as an acceleration: the body's
+and the rotors' drag slope at its mean wind times the gust's σ over the mass, correlation time L_u/V).
+It keeps the candidates whose flown loop is Schur and whose effort is inside the budget and picks
+the least tracking error; the wind-gusts scenario itself is then flown with the result (`--check`).
+
+The budget: `thrust=0.63N,torque=0.42/0.22/0.0079` (N, N m per axis x/y/z; a single torque value
+for all three). One the search cannot meet is one line, exit 2.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from hexagen.codegen import noise as N
+from hexagen.codegen.design import build_design
+from hexagen.model.airframe import Airframe, AirframeError
+
+Q_SCALES = (0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
+GAMMA_POINTS = 12
+GAMMA_MARGIN = 0.9
+"""γ stays below this fraction of each design's γ_max (the robustness margin kept)."""
+DRIVES = {"z": "thrust", "phi": "torque x", "theta": "torque y", "psi": "torque z"}
+ROBUST_LAGS = (0.01, 0.05)
+"""s: the motor time constants a tuned loop must stay stable over (the circle-gusts campaign's range)."""
+ROBUST_GAINS = (1 / 1.2, 1 / 0.8)
+"""Input gain factors it must stay stable over: inertia ±20 % (the campaign's), 1/I on the attitude
+loops; for z the thrust constant's -10..+5 % lies inside."""
+ROBUST_RHO = 1.0
+"""The loop must stay Schur (spectral radius below this) at every corner, with one period of delay or none."""
+GUST_AXIS = {"theta": 0, "phi": 1}  # the drag area (body x, y) each horizontal loop's gust acts through
+
+
+class TuneError(ValueError):
+    """A budget or airframe the tuning cannot use, or a budget it cannot meet (one line)."""
+
+
+def parse_budget(text: str) -> dict[str, float]:
+    """'thrust=0.63N,torque=0.42/0.22/0.0079' -> {'thrust': 0.63, 'torque x': 0.42, ...}."""
+    out = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        key, _, value = part.partition("=")
+        key = key.strip()
+        unit = {"thrust": "N", "torque": "Nm"}.get(key)
+        if unit is None:
+            raise TuneError(f"--budget: {part!r}: unknown key {key!r} (thrust=..N, torque=..Nm or x/y/z)")
+        nums = value.replace(" ", "").removesuffix("Nm").removesuffix("N m").removesuffix("N").split("/")
+        try:
+            vals = [float(v) for v in nums]
+        except ValueError:
+            raise TuneError(f"--budget: {part!r}: not a number") from None
+        if not all(v > 0 and math.isfinite(v) for v in vals):
+            raise TuneError(f"--budget: {part!r}: must be > 0")
+        if key == "thrust":
+            if len(vals) != 1:
+                raise TuneError(f"--budget: {part!r}: thrust takes one value")
+            out["thrust"] = vals[0]
+        else:
+            if len(vals) not in (1, 3):
+                raise TuneError(f"--budget: {part!r}: torque takes one value or three (x/y/z)")
+            for ax, v in zip("xyz", vals * 3 if len(vals) == 1 else vals, strict=False):
+                out[f"torque {ax}"] = v
+    if not out:
+        raise TuneError("--budget: empty (thrust=..N, torque=..Nm)")
+    return out
+
+
+def gust_disturbance(af: Airframe, name: str, scenario: str = "wind-gusts"):
+    """(chain index, σ, τ) of the gust acceleration on a horizontal loop's velocity, else None."""
+    if name not in GUST_AXIS:
+        return None
+    from hexagen.verify.flight.scenarios import load_scenarios
+    from hexagen.verify.flight.wind import dryden_low_altitude
+
+    sc = load_scenarios()[scenario]
+    u_axis = dryden_low_altitude(sc.altitude, sc.turbulence_w20)[0]
+    V = sc.wind_mean
+    omega_hover = math.sqrt(af.mass * af.gravity / (6 * af.thrust_coefficient))
+    slope = af.air_density * af.drag_area[GUST_AXIS[name]] * V + 6 * omega_hover * af.rotor_drag  # dF/dV, N s/m
+    return 1, slope * u_axis.sigma / af.mass, u_axis.length / V
+
+
+@dataclass(frozen=True)
+class Candidate:
+    q_scale: float
+    gamma: float
+    gamma_max: float | None
+    effort: float  # σ of the wrench entry this subsystem drives (N or N m)
+    tracking: float  # σ of the true tracked output (m or rad): noise, and gusts for x and y
+    current: bool = False  # the airframe's own tuning
+
+
+def scaled(af: Airframe, q_scale: float) -> Airframe:
+    """Every subsystem's Q (and integral weight) times q_scale, γ 0 (R kept)."""
+    return dataclasses.replace(af, tunings={n: dataclasses.replace(t, Q=t.Q * q_scale, gamma=0.0,
+                                                                 integral=t.integral * q_scale)
+                                            for n, t in af.tunings.items()})
+
+
+def robust(af: Airframe, sub, Ac, Bc, gain) -> bool:
+    """Whether the flown loop with gain K - γL stays Schur (ρ < ROBUST_RHO) at every corner of the
+    campaign's uncertainty: motor lag ROBUST_LAGS x input gain ROBUST_GAINS x no delay or one period
+    of measurement delay (the estimate one period old). numpy's eigenvalues: a decision, not a
+    published number (a candidate within 1e-12 of the bound is all it could flip)."""
+    from hexagen.model.vocabulary import VIRTUAL_INPUTS
+
+    idx = list(sub.states)
+    n = len(idx)
+    Ac, Bc = np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float)
+    Acs, Bcs = Ac[np.ix_(idx, idx)], Bc[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])]
+    G = np.asarray(gain, dtype=float)
+    Gp = G[:n]
+    k = G[n] if sub.integral else 0.0
+    a_xi = np.asarray(sub.integral["update_state"]) if sub.integral else np.zeros(n)
+    b_xi = float(sub.integral["update_input"]) if sub.integral else 0.0
+    for lag in ROBUST_LAGS:
+        for scale in ROBUST_GAINS:
+            A, B, _ = N.flown_plant(Acs, Bcs * scale, af.h, lag)
+            q = A.shape[0]
+            for delay in (0, 1):
+                # state [p (q); ξ (1); x_prev (n)]: the law acts on x (delay 0) or on last period's x
+                M = np.zeros((q + 1 + n, q + 1 + n))
+                meas = np.zeros(q + 1 + n)  # which entries the law's x is
+                sel = (slice(0, n) if delay == 0 else slice(q + 1, q + 1 + n))
+                u = np.zeros(q + 1 + n)
+                u[sel] = Gp
+                u[q] = k
+                M[:q, :] = np.outer(B, u)
+                M[:q, :q] += A
+                M[q, :] = b_xi * u
+                M[q, sel] += a_xi
+                M[q, q] += 1.0
+                M[q + 1:, :n] = np.eye(n)  # x_prev <- x
+                del meas
+                if not sub.integral:
+                    M[q, :], M[:, q] = 0.0, 0.0
+                if max(abs(np.linalg.eigvals(M))) >= ROBUST_RHO:
+                    return False
+    return True
+
+
+def candidates(af: Airframe) -> dict[str, list[Candidate]]:
+    """Per subsystem every (Q scale, γ) point whose flown loop is Schur, with its effort and tracking."""
+    if af.noise is None:
+        raise TuneError(f"{af.path}: noise: the airframe has no [noise] table to tune against")
+    out = {n: [] for n in DRIVES}
+    base = build_design(af)
+    designs = [(1.0, base, True)]
+    for c in Q_SCALES:
+        try:
+            designs.append((c, build_design(scaled(af, c)), False))
+        except AirframeError:
+            continue  # that scale has no admissible design (e.g. the position limit's far step)
+    for c, d, current in designs:
+        for sub in d.subsystems:
+            gmax = sub.gamma_max
+            top = GAMMA_MARGIN * (gmax if gmax is not None else 4 * max(sub.gamma, 1.0))
+            grid = [top * i / GAMMA_POINTS for i in range(GAMMA_POINTS)]
+            if current:
+                grid = [sub.gamma]
+            dist = gust_disturbance(af, sub.name)
+            K, L = np.asarray(sub.K), np.asarray(sub.L)
+            for g in grid:
+                if not current and not robust(af, sub, d.A_continuous, d.B_continuous, K - g * L):
+                    continue  # unstable somewhere in the campaign's uncertainty
+                try:
+                    u, err = N.subsystem_sigma(af, sub, d.A_continuous, d.B_continuous, K - g * L, dist)
+                except ValueError:
+                    continue  # the flown loop (lag, hold) is not Schur at this γ
+                out[sub.name].append(Candidate(c, g, gmax, N.effort(af, sub.name, u), err[0], current))
+    return out
+
+
+def front(cands: list[Candidate]) -> list[Candidate]:
+    """The trade-off front: no other candidate has both less effort and less tracking error."""
+    pts = sorted(cands, key=lambda k: (k.effort, k.tracking))
+    out, best = [], math.inf
+    for k in pts:
+        if k.tracking < best:
+            out.append(k)
+            best = k.tracking
+    return out
+
+
+@dataclass
+class Tuned:
+    chosen: dict[str, Candidate]
+    current: dict[str, Candidate]
+    fronts: dict[str, list[Candidate]]
+    candidates: dict[str, list[Candidate]]
+    target: dict[str, float]  # the budget the choice was made inside (tightened where a flight overshot)
+
+
+def tune(af: Airframe, budget: dict[str, float], cands: dict | None = None) -> Tuned:
+    """The least predicted tracking error inside `budget`, per subsystem (`cands`: `candidates(af)`)."""
+    cands = candidates(af) if cands is None else cands
+    chosen, current, fronts = {}, {}, {}
+    for name, what in DRIVES.items():
+        cur = next(k for k in cands[name] if k.current)
+        current[name] = cur
+        fronts[name] = front([k for k in cands[name] if not k.current])
+        if what not in budget:
+            chosen[name] = cur
+            continue
+        ok = [k for k in cands[name] if k.effort <= budget[what]]
+        if not ok:
+            least = min(cands[name], key=lambda k: k.effort)
+            unit = "N" if what == "thrust" else "N m"
+            raise TuneError(f"{af.path}: --budget {what} {budget[what]:g} {unit} cannot be met: the least predicted "
+                            f"{what} sigma is {least.effort:.4g} {unit} (Q x {least.q_scale:g}, "
+                            f"gamma {least.gamma:.4g})")
+        chosen[name] = min(ok, key=lambda k: (k.tracking, k.effort))
+    return Tuned(chosen, current, fronts, cands, dict(budget))
+
+
+VERIFY_S = 600.0
+"""s of noisy hover the tuned airframe's compiled C flies before it is accepted."""
+ROUNDS = 4
+
+
+def flown_efforts(af: Airframe) -> dict[str, float]:
+    """σ of the thrust and each torque in VERIFY_S of hover (3 m, still air) of the airframe's compiled
+    C on the truth plant with its [noise] (after 30 s)."""
+    from hexagen.verify.flight import scenarios as S
+    from hexagen.verify.flight.fly import fly
+
+    sc = dataclasses.replace(S.load_scenarios()["hover"], airframe=af.stem, duration=VERIFY_S, settle_time=30.0,
+                             noise_model="airframe")
+    tr = fly(sc, af).trajectory
+    w = tr.wrench[tr.t >= sc.settle_time].astype(float)
+    return {"thrust": float(w[:, 0].std()), **{f"torque {a}": float(w[:, 1 + i].std()) for i, a in enumerate("xyz")}}
+
+
+def tune_and_fly(af: Airframe, budget: dict[str, float], budget_text: str, name: str, workdir: Path):
+    """(Tuned, the tuned file's text, its flown efforts): `tune`, then the tuned airframe's compiled C
+    flown in noisy hover (`flown_efforts`). The prediction leaves out couplings the split drops (the
+    attitude kinematics carry stiff roll and pitch loops into yaw); where a flown effort exceeds the
+    budget, that entry is tightened by the excess and the choice made again, up to ROUNDS times."""
+    from hexagen.model.airframe import load_airframe
+
+    cands = candidates(af)
+    target = dict(budget)
+    for _ in range(ROUNDS):
+        t = tune(af, target, cands)
+        text = tuned_text(af, t, budget_text, name)
+        path = workdir / f"{name}.toml"
+        path.write_text(text, encoding="utf-8")
+        flown = flown_efforts(load_airframe(path))
+        over = {w: flown[w] for w in budget if flown[w] > budget[w]}
+        if not over:
+            return t, text, flown
+        drives = {v: k for k, v in DRIVES.items()}
+        for w, f in over.items():  # what the choice predicted, scaled by how far the flight overshot the budget
+            target[w] = t.chosen[drives[w]].effort * budget[w] / f
+    worst = ", ".join(f"{w} flown {flown[w]:.4g} > {budget[w]:g}" for w in over)
+    raise TuneError(f"{af.path}: --budget: the tuned airframe's compiled loop stays over budget after {ROUNDS} "
+                    f"rounds ({worst})")
+
+
+def _fmt(x: float) -> str:
+    """A TOML float with 6 significant digits (the file's own style: 200.0, 11.462, 0.0)."""
+    return repr(float(f"{x:.6g}"))
+
+
+def tuned_text(af: Airframe, t: Tuned, budget_text: str, out_name: str) -> str:
+    """The airframe file with each changed Q, integral weight and γ replaced, a comment on each saying why."""
+    text = Path(af.path).read_text(encoding="utf-8")
+    lines = text.split("\n")
+    section = None
+    for i, line in enumerate(lines):
+        m = re.match(r"\s*\[([\w.]+)\]", line)
+        if m:
+            section = m.group(1)
+            continue
+        if section == "airframe" and re.match(r"\s*name\s*=", line):
+            lines[i] = f'name = "{out_name}"  # tuned by `hexagen tune --budget {budget_text}` from "{af.name}"'
+        if section == "airframe" and re.match(r"\s*description\s*=", line):
+            lines[i] = f'description = "{af.description}; tuned to a noise budget by hexagen tune"'
+        name = section.split(".", 1)[1] if section and section.startswith("controller.") else None
+        if name not in t.chosen:
+            continue
+        k, cur = t.chosen[name], t.current[name]
+        what = DRIVES[name]
+        why = (f"predicted {what} sigma {cur.effort:.3g} -> {k.effort:.3g}, tracking sigma {cur.tracking:.3g} -> "
+               f"{k.tracking:.3g}")
+        key = re.match(r"\s*(\w+)\s*=", line)
+        if not key:
+            continue
+        tuning = af.tunings[name]
+        if key.group(1) == "gamma" and k.gamma != tuning.gamma:
+            lines[i] = f"gamma = {_fmt(k.gamma)}  # tuned: was {tuning.gamma!r}; {why}"
+        elif key.group(1) == "Q" and k.q_scale != 1.0:
+            q = tuning.Q * k.q_scale
+            diag = np.allclose(q, np.diag(np.diag(q)))
+            body = (", ".join(_fmt(v) for v in np.diag(q)) if diag
+                    else ", ".join("[" + ", ".join(_fmt(v) for v in row) + "]" for row in q))
+            lines[i] = f"Q = [{body}]  # tuned: {k.q_scale:g} x the original; {why}"
+        elif key.group(1) == "integral" and k.q_scale != 1.0:
+            lines[i] = f"integral = {_fmt(tuning.integral * k.q_scale)}  # tuned: {k.q_scale:g} x the original (with Q)"
+    head = (f"# Written by `hexagen tune --airframe {Path(af.path).name} --budget {budget_text}`: the Q, integral\n"
+            f"# weight and gamma of each tuned subsystem say why they changed; every other line, and the comments\n"
+            f"# below, are {Path(af.path).name}'s. Re-run the command rather than edit the tuned values.\n")
+    return head + "\n".join(lines)
+
+
+def format_tuned(t: Tuned, budget: dict[str, float]) -> str:
+    rows = [f"{'subsystem':<9} {'drives':<9} {'budget':>9} {'Q x':>6} {'gamma':>9} {'effort':>10} {'tracking':>10}"
+            f"   (was: Q x 1, gamma, effort, tracking)"]
+    for name, what in DRIVES.items():
+        k, c = t.chosen[name], t.current[name]
+        b = f"{budget[what]:.4g}" if what in budget else "-"
+        rows.append(f"{name:<9} {what:<9} {b:>9} {k.q_scale:>6g} {k.gamma:>9.4g} {k.effort:>10.4g} {k.tracking:>10.4g}"
+                    f"   ({c.gamma:.4g}, {c.effort:.4g}, {c.tracking:.4g})")
+    return "\n".join(rows)
+
+
+def format_fronts(t: Tuned) -> str:
+    rows = []
+    for name, pts in t.fronts.items():
+        rows.append(f"{name} ({DRIVES[name]} sigma vs tracking sigma), the trade-off front:")
+        rows += [f"  Q x {k.q_scale:<5g} gamma {k.gamma:<10.4g} effort {k.effort:<10.4g} tracking {k.tracking:.4g}"
+                 for k in pts]
+    return "\n".join(rows)
+
+
+def plot_fronts(t: Tuned, path: Path) -> None:
+    from hexagen.verify.campaign.report import _plt
+
+    plt = _plt()
+    fig, axes = plt.subplots(1, 4, figsize=(16, 4))
+    for ax, (name, pts) in zip(axes, t.fronts.items(), strict=True):
+        ax.plot([k.effort for k in pts], [k.tracking for k in pts], "o-", label="front")
+        c, k = t.current[name], t.chosen[name]
+        ax.plot([c.effort], [c.tracking], "s", label="airframe")
+        ax.plot([k.effort], [k.tracking], "*", markersize=12, label="tuned")
+        ax.set_xscale("log")
+        ax.set_xlabel(f"{DRIVES[name]} sigma [{'N' if name == 'z' else 'N m'}]")
+        ax.set_ylabel(f"tracking sigma [{'rad' if name == 'psi' else 'm'}]")
+        ax.set_title(name)
+        ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
