@@ -23,13 +23,28 @@ def px4_built(tmp_path_factory):
     return tree, af
 
 
+STEP_OF = {  # the failure boot's step each test judges (fly_failure_paths flies only those selected)
+    "test_arming_in_the_mode_is_refused": "arming",
+    "test_ten_handovers_without_a_thrust_step": "handovers",
+    "test_stop_while_active_is_refused_and_the_vehicle_flies_on": "stop",
+    "test_estimator_reset_moves_the_held_point": "reset",
+    "test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe": "attitude",
+    "test_stale_position_the_module_flies_on_and_tells_the_commander": "position",
+    "test_position_lost_in_flight_the_commanders_failsafe_lands": "gps",
+}
+
+
 @pytest.fixture(scope="module")
-def flight(px4_built):
+def flight(px4_built, request):
+    """One boot flying the steps of the selected tests (all of them in a full run; a mutant's one
+    killer flies its own step alone, which keeps the mutation gate's PX4 faults short)."""
     from hexagen.verify.px4 import failsafe
     from hexagen.verify.px4.sitl import SIHSetup
 
     tree, af = px4_built
-    ulog = failsafe.fly_failure_paths(tree, SIHSetup.for_airframe(af, 0.36))
+    selected = {item.originalname for item in request.session.items}
+    steps = [s for s in failsafe.STEPS if any(STEP_OF.get(t) == s for t in selected)]
+    ulog = failsafe.fly_failure_paths(tree, SIHSetup.for_airframe(af, 0.36), steps=steps)
     log = failsafe.Log.read(ulog)
     print("\n" + failsafe.summary(log, af.mass * af.gravity / (6 * af.thrust_max)))
     return log, af

@@ -47,69 +47,98 @@ MARK = {  # console lines (PX4_INFO/ERR of the test's commands) that mark each s
     "reset": "position reset by",
     "freeze": "frozen: attitude",
     "freeze position": "frozen: position",
+    "gps": "mark: gps-off",
 }
 RESET_XY = (2.0, -1.0)
 """m, NED: the estimator reset the relay plays (then its opposite), far beyond the hover's noise."""
 RESET_DWELL_S = 6.0
 
 
-def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None) -> Path:
-    """The boot described in the module docstring; returns its ULog."""
+STEPS = ("arming", "handovers", "stop", "reset", "attitude", "position", "gps")
+"""The failure boot's steps, in flying order (the module docstring's 1-7)."""
+
+
+def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None,
+                      steps=STEPS) -> Path:
+    """The boot described in the module docstring, or only `steps` of it (each judge needs its own
+    step alone: the mutation gate flies a fault's step, not the whole boot); returns its ULog."""
+    steps = set(steps)
+    if steps - set(STEPS):
+        raise ValueError(f"unknown failure-boot steps {sorted(steps - set(STEPS))}; known: {STEPS}")
     with SIHSession(tree, setup, console) as px4:
         px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
         px4.cmd("hexa_sitl_relay", "start")
         _start_module(px4, altitude, HEXA_SIM_IN=2)
-        # 1. arming in hexagen's mode
-        px4.cmd("commander", "mode", "ext1")
-        time.sleep(1)
-        px4.cmd("commander", "arm")
-        time.sleep(2)
-        px4.cmd("commander", "mode", "auto:loiter")
-        time.sleep(1)
+        if "arming" in steps:  # 1. arming in hexagen's mode
+            px4.cmd("commander", "mode", "ext1")
+            time.sleep(1)
+            px4.cmd("commander", "arm")
+            time.sleep(2)
+            px4.cmd("commander", "mode", "auto:loiter")
+            time.sleep(1)
         # 2. take off with PX4, hold on the reference
         _take_off(px4, altitude)
-        # 3. hand-overs (both controllers on EKF2's estimate: on ground truth hexagen would hold
-        # another point, EKF2's bias away)
-        for _ in range(HANDOVERS):
-            px4.cmd("commander", "mode", "ext1")
-            time.sleep(HANDOVER_DWELL_S)
-            px4.cmd("commander", "mode", "offboard")
-            time.sleep(HANDOVER_DWELL_S)
-        # 4. stop while active
+        if "handovers" in steps:
+            # 3. hand-overs (both controllers on EKF2's estimate: on ground truth hexagen would hold
+            # another point, EKF2's bias away)
+            for _ in range(HANDOVERS):
+                px4.cmd("commander", "mode", "ext1")
+                time.sleep(HANDOVER_DWELL_S)
+                px4.cmd("commander", "mode", "offboard")
+                time.sleep(HANDOVER_DWELL_S)
         px4.cmd("commander", "mode", "ext1")
         time.sleep(2)
-        px4.cmd("hexa_robust_control", "stop")
-        time.sleep(3)
-        # 4b. an estimator reset while holding: the module's estimate (the relay's) jumps, then jumps back
-        px4.cmd("hexa_sitl_reference", "stop")
-        time.sleep(3)
-        px4.cmd("hexa_sitl_relay", "reset", RESET_XY[0], RESET_XY[1])
-        time.sleep(RESET_DWELL_S)
-        px4.cmd("hexa_sitl_relay", "reset", -RESET_XY[0], -RESET_XY[1])
-        time.sleep(RESET_DWELL_S)
-        # 5. stale attitude
-        px4.cmd("hexa_sitl_relay", "freeze", "attitude")
-        _wait_landed(px4, 60)
-        px4.cmd("hexa_sitl_relay", "resume")
-        time.sleep(2)
-        # 6. again, and the position lost to the module alone
-        px4.cmd("hexa_sitl_reference", "stop")
-        _take_off(px4, altitude)
-        px4.cmd("commander", "mode", "ext1")
-        time.sleep(4)
-        px4.cmd("hexa_sitl_relay", "freeze", "position")
-        _wait_landed(px4, 60)
-        px4.cmd("hexa_sitl_relay", "resume")
-        time.sleep(2)
-        px4.cmd("hexa_sitl_reference", "stop")
-        _take_off(px4, altitude)
-        px4.cmd("commander", "mode", "ext1")
-        time.sleep(4)
-        # 7. position lost
-        px4.cmd("param", "set", "EKF2_GPS_CTRL", 0)
-        time.sleep(8)
-        _wait_landed(px4, 60)
+        if "stop" in steps:  # 4. stop while active
+            px4.cmd("hexa_robust_control", "stop")
+            time.sleep(3)
+        if "reset" in steps:
+            # 4b. an estimator reset while holding: the module's estimate (the relay's) jumps, then back
+            px4.cmd("hexa_sitl_reference", "stop")
+            time.sleep(3)
+            px4.cmd("hexa_sitl_relay", "reset", RESET_XY[0], RESET_XY[1])
+            time.sleep(RESET_DWELL_S)
+            px4.cmd("hexa_sitl_relay", "reset", -RESET_XY[0], -RESET_XY[1])
+            time.sleep(RESET_DWELL_S)
+        landed = False
+        if "attitude" in steps:  # 5. stale attitude
+            px4.cmd("hexa_sitl_relay", "freeze", "attitude")
+            _wait_landed(px4, 60)
+            px4.cmd("hexa_sitl_relay", "resume")
+            time.sleep(2)
+            landed = True
+        if "position" in steps:  # 6. (again, after a landing) the position lost to the module alone
+            if landed:
+                _again_in_the_mode(px4, altitude)
+            px4.cmd("hexa_sitl_relay", "freeze", "position")
+            _wait_landed(px4, 60)
+            px4.cmd("hexa_sitl_relay", "resume")
+            time.sleep(2)
+            landed = True
+        if "gps" in steps:  # 7. position lost: from the same start as in the whole boot (just taken off,
+            # the reference running, 4 s in hexagen's mode), whichever steps came before
+            if landed:
+                _again_in_the_mode(px4, altitude)
+            else:
+                px4.cmd("hexa_sitl_reference", "stop")
+                px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, altitude)
+                time.sleep(1)
+                px4.cmd("commander", "mode", "offboard")
+                time.sleep(4)
+                px4.cmd("commander", "mode", "ext1")
+                time.sleep(4)
+            px4.cmd("hexa_sitl_relay", "mark", "gps-off")
+            px4.cmd("param", "set", "EKF2_GPS_CTRL", 0)
+            time.sleep(8)
+            _wait_landed(px4, 60)
     return px4.ulog
+
+
+def _again_in_the_mode(px4: SIHSession, altitude: float) -> None:
+    """After a failsafe landing: take off again with PX4 and switch to hexagen's mode."""
+    px4.cmd("hexa_sitl_reference", "stop")
+    _take_off(px4, altitude)
+    px4.cmd("commander", "mode", "ext1")
+    time.sleep(4)
 
 
 def _take_off(px4: SIHSession, altitude: float) -> None:
@@ -445,8 +474,8 @@ def judge_stale_position(log: Log) -> list[str]:
 
 def judge_position_lost(log: Log) -> list[str]:
     lp = log.local
-    freeze = log.mark(MARK["freeze position"])
-    invalid = lp["timestamp"][(lp["timestamp"] > freeze + 20e6) & (lp["xy_valid"] == 0)]
+    off = log.mark(MARK["gps"])
+    invalid = lp["timestamp"][(lp["timestamp"] > off) & (lp["xy_valid"] == 0)]
     if not invalid.size:
         return ["the horizontal position estimate never became invalid (EKF2_GPS_CTRL 0)"]
     t = invalid[0]

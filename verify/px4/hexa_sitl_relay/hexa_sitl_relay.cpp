@@ -11,6 +11,7 @@
  *                                    more, as an estimator reset does: xy_reset_counter counts one
  *                                    more and delta_xy is (DX, DY) (EKF2 resets in SIH only when
  *                                    its GPS fusion restarts, with no control over the size)
+ *   hexa_sitl_relay mark TEXT        log "mark: TEXT" (a console line the test finds in the ULog)
  *
  * Why a relay: SIH injects no sensor failures, and stopping EKF2 in flight hangs the shell; a stale
  * input is one the commander does not see at once, the case a module owning the motors must handle. */
@@ -73,6 +74,11 @@ public:
 			return 0;
 		}
 
+		if (argc >= 2 && strcmp(argv[0], "mark") == 0) { /* a console line the test finds in the log */
+			PX4_INFO("mark: %s", argv[1]);
+			return 0;
+		}
+
 		if (argc >= 1 && strcmp(argv[0], "resume") == 0) {
 			r->_freeze_attitude = r->_freeze_position = r->_freeze_rates = false;
 			PX4_INFO("relaying everything");
@@ -93,6 +99,7 @@ public:
 		PRINT_MODULE_USAGE_COMMAND("freeze");
 		PRINT_MODULE_USAGE_COMMAND("resume");
 		PRINT_MODULE_USAGE_COMMAND("reset");
+		PRINT_MODULE_USAGE_COMMAND("mark");
 		PRINT_MODULE_USAGE_DEFAULT_COMMANDS();
 		return 0;
 	}
