@@ -139,15 +139,17 @@ def main(jobs: int | None = None, only: str | None = None) -> int:
 
     local = [f for f in faults if not f.px4]
     px4 = [f for f in faults if f.px4]
-    with ThreadPoolExecutor(max_workers=jobs) as pool:
-        base = pool.submit(_run, _selections(local), None)
-        futures = {pool.submit(_run, f.tests, f): f for f in local}
-        for fut in as_completed(futures):
-            report(futures[fut], *fut.result())
-        base_rc, base_why, base_t = base.result()
-    ok_base = base_rc == 0
-    print(f"baseline (unmodified copy, every selection): {'passed' if ok_base else 'FAILED: ' + base_why} "
-          f"({base_t:.0f} s)")
+    ok_base = True
+    if local:  # (with --only, there may be none: an empty selection would be the whole suite)
+        with ThreadPoolExecutor(max_workers=jobs) as pool:
+            base = pool.submit(_run, _selections(local), None)
+            futures = {pool.submit(_run, f.tests, f): f for f in local}
+            for fut in as_completed(futures):
+                report(futures[fut], *fut.result())
+            base_rc, base_why, base_t = base.result()
+        ok_base = base_rc == 0
+        print(f"baseline (unmodified copy, every selection): {'passed' if ok_base else 'FAILED: ' + base_why} "
+              f"({base_t:.0f} s)")
     not_run = 0
     if px4 and not os.environ.get("HEXAGEN_PX4_DIR"):
         not_run = len(px4)
