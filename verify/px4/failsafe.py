@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hexagen.verify.px4.sitl import NAV_EXTERNAL1, NAV_OFFBOARD, PX4Error, SIHSession, SIHSetup
+from hexagen.verify.px4.sitl import NAV_EXTERNAL1, NAV_OFFBOARD, PX4Error, SIHSession, SIHSetup, ulog_topic
 
 HANDOVERS = 10
 HANDOVER_DWELL_S = 4.0
@@ -199,23 +199,20 @@ class Log:
         from pyulog import ULog
 
         u = ULog(str(path))
-
-        def topic(name):
-            d = [x for x in u.data_list if x.name == name and x.multi_id == 0]
-            if not d:
-                raise PX4Error(f"{path}: no {name} in the log")
-            return d[0].data
-
         names = ("vehicle_status", "hexa_control_status", "vehicle_thrust_setpoint", "vehicle_torque_setpoint",
                  "vehicle_local_position", "vehicle_attitude_groundtruth", "vehicle_land_detected")
-        return cls(*(topic(n) for n in names), [(m.timestamp, m.message) for m in u.logged_messages])
+        return cls(*(ulog_topic(u, n, path) for n in names), [(m.timestamp, m.message) for m in u.logged_messages])
+
+    def marks(self, text: str) -> list[int]:
+        """Times (us) of the console lines containing `text`."""
+        return [t for t, m in self.messages if text in m]
 
     def mark(self, text: str) -> int:
         """Time (us) of the first console line containing `text`."""
-        for t, m in self.messages:
-            if text in m:
-                return t
-        raise PX4Error(f"the log has no console line {text!r}: that step of the flight did not happen")
+        times = self.marks(text)
+        if not times:
+            raise PX4Error(f"the log has no console line {text!r}: that step of the flight did not happen")
+        return times[0]
 
     def nav_at(self, t: int) -> int:
         k = np.searchsorted(self.status["timestamp"], t, side="right") - 1
@@ -369,7 +366,7 @@ def judge_position_reset(log: Log) -> list[str]:
     reset (its status flags HEXA_PX4_EST_RESET, its position error does not jump), so the vehicle
     stays where it was (EKF2's own position, which the relay does not touch, moves on average less
     than RESET_MOVE_MAX)."""
-    times = [t for t, m in log.messages if MARK["reset"] in m]
+    times = log.marks(MARK["reset"])
     if len(times) != 2:
         return [f"{len(times)} estimator resets in the log, 2 expected"]
     out = []
@@ -412,7 +409,7 @@ def _move_after(lp: dict, t: int) -> float | None:
 
 def reset_moves(log: Log) -> list[float]:
     """The move after each reset, for the summary."""
-    moves = [_move_after(log.local, t) for t, m in log.messages if MARK["reset"] in m]
+    moves = [_move_after(log.local, t) for t in log.marks(MARK["reset"])]
     return [m for m in moves if m is not None]
 
 

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from hexagen.model.airframe import NOISE_KEYS
-from hexagen.verify.px4.sitl import PX4Error
+from hexagen.verify.px4.sitl import PX4Error, ulog_topic
 
 DT = 0.01
 AIRBORNE_M = 1.0
@@ -37,10 +37,7 @@ def errors(ulog: Path) -> dict[str, np.ndarray]:
     u = ULog(str(ulog))
 
     def topic(name):
-        d = [x for x in u.data_list if x.name == name and x.multi_id == 0]
-        if not d:
-            raise PX4Error(f"{ulog}: no {name} (a SIH log has its ground truth)")
-        return d[0].data
+        return ulog_topic(u, name, ulog, "(a SIH log has its ground truth)")
 
     lp, lpg = topic("vehicle_local_position"), topic("vehicle_local_position_groundtruth")
     at, atg = topic("vehicle_attitude"), topic("vehicle_attitude_groundtruth")

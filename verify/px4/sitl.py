@@ -477,6 +477,14 @@ HEADER = (f"{'ctrl':<8} {'state':<12} {'hov xy':>8} {'hov z':>8} {'circ xy':>9} 
           f"{'':<21}{'cm RMS (truth; est.: on the estimate)':^46}{'cm':>9} {'N':>9} {'N m':>20}")
 
 
+def ulog_topic(u, name: str, path: Path, missing: str = "in the log"):
+    """The data of instance 0 of topic `name` in pyulog's `u` (read from `path`); PX4Error when absent."""
+    d = [x for x in u.data_list if x.name == name and x.multi_id == 0]
+    if not d:
+        raise PX4Error(f"{path}: no {name} {missing}")
+    return d[0].data
+
+
 def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), thrust_scale: float = 1.0,
             settle_s: float = 20.0, hover_skip_s: float = 10.0) -> list[SIHResult]:
     """Per segment: the ground-truth position against the logged trajectory_setpoint, hover from
