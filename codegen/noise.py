@@ -31,16 +31,7 @@ import math
 import numpy as np
 
 from hexagen.codegen import exact
-from hexagen.model.airframe import Airframe
-
-STATE_KIND_AXIS = {  # the paper's state -> (kind, axis index) of the airframe's [noise] table
-    0: ("position", 0), 1: ("velocity", 0), 2: ("position", 1), 3: ("velocity", 1),
-    4: ("position", 2), 5: ("velocity", 2), 6: ("angle", 1), 7: ("rate", 1),
-    8: ("angle", 0), 9: ("rate", 0), 10: ("angle", 2), 11: ("rate", 2),
-}
-"""x, vx, y, vy, z, vz: the table's forward, left, up entries (the heading frame the x-θ and y-φ
-laws act in; at ψ = 0 the world's x, y); θ, θ̇ (pitch), φ, φ̇ (roll), ψ, ψ̇ (yaw): its roll, pitch,
-yaw entries."""
+from hexagen.model.airframe import NOISE_SLOTS, Airframe
 
 TORQUE_OF = {"phi": 0, "theta": 1, "psi": 2}
 """The torque axis (x, y, z) each attitude subsystem's virtual input drives."""
@@ -48,7 +39,7 @@ TORQUE_OF = {"phi": 0, "theta": 1, "psi": 2}
 
 def state_noise(af: Airframe, state: int) -> tuple[float, float]:
     """(σ, τ) of the estimate's noise on the paper's state `state` (0..11)."""
-    kind, axis = STATE_KIND_AXIS[state]
+    kind, axis = NOISE_SLOTS[state]
     return af.noise[f"{kind}_std"][axis], af.noise[f"{kind}_tau"][axis]
 
 

@@ -302,6 +302,13 @@ standard deviation (m, m/s, rad, rad/s) and correlation time (s; 0: white), each
 (position, velocity; world axes) or roll, pitch, yaw (angle, rate)."""
 
 
+NOISE_SLOTS = (("position", 0), ("velocity", 0), ("position", 1), ("velocity", 1), ("position", 2),
+               ("velocity", 2), ("angle", 1), ("rate", 1), ("angle", 0), ("rate", 0), ("angle", 2), ("rate", 2))
+"""The [noise] entry (kind, axis index) of each of the paper's states x, vx, y, vy, z, vz, θ, θ̇, φ, φ̇,
+ψ, ψ̇: x, y, z are the table's forward, left, up (the heading frame the x-θ and y-φ laws act in;
+at ψ = 0 the world's x, y); θ is pitch, φ roll, ψ yaw (the table's roll, pitch, yaw are 0, 1, 2)."""
+
+
 def _noise(ck: _Checker, raw) -> dict | None:
     if raw is None:
         return None

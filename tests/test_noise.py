@@ -37,7 +37,7 @@ def _simulate_law(af, d, sub, chains=400, steps=4000, burn=600, seed=0):
     """u and the true errors of one subsystem, flown as the C runs its law: u = (K - γL)(x + ν)
     (+ the integral action, updated by K_ξ - γL_ξ times the integrator row of x + ν and u), the noise
     Gauss-Markov per state started stationary; `chains` independent flights side by side."""
-    from hexagen.verify.flight.scenarios import NOISE_SLOTS
+    from hexagen.model.airframe import NOISE_SLOTS
 
     rng = np.random.default_rng(seed)
     idx = list(sub.states)
@@ -128,7 +128,8 @@ def test_prediction_against_the_compiled_loop(noisy_flights, name):
 def test_flight_noise_is_the_gauss_markov_process():
     """The flight's generator: each state's standard deviation and lag-1 correlation exp(-h/τ),
     within 4 standard errors of an AR(1)'s sample statistics (σ: √((1 + a²) / (1 - a²) / 2n))."""
-    from hexagen.verify.flight.scenarios import NOISE_SLOTS, gauss_markov_noise
+    from hexagen.model.airframe import NOISE_SLOTS
+    from hexagen.verify.flight.scenarios import gauss_markov_noise
 
     af = load_airframe("s550-integral")
     n = 200_000

@@ -288,6 +288,6 @@ def test_mean_judged_wind_offset_fails_a_wrong_prediction(monkeypatch):
     from hexagen.verify.flight import scenarios as S
 
     true = S.steady_wind_offset
-    monkeypatch.setattr(S, "steady_wind_offset", lambda af, sc, d: 1.3 * true(af, sc, d))
+    monkeypatch.setattr(S, "steady_wind_offset", lambda af, sc, d, design=None: 1.3 * true(af, sc, d, design))
     r = F.run_scenario("wind-gusts", S.airframe("s550"))
     assert r.failures and all(f.startswith("mean of 5 flights: mean offset") for f in r.failures), r.failures

@@ -133,7 +133,6 @@ def robust(af: Airframe, sub, Ac, Bc, gain) -> bool:
             for delay in (0, 1):
                 # state [p (q); ξ (1); x_prev (n)]: the law acts on x (delay 0) or on last period's x
                 M = np.zeros((q + 1 + n, q + 1 + n))
-                meas = np.zeros(q + 1 + n)  # which entries the law's x is
                 sel = (slice(0, n) if delay == 0 else slice(q + 1, q + 1 + n))
                 u = np.zeros(q + 1 + n)
                 u[sel] = Gp
@@ -144,7 +143,6 @@ def robust(af: Airframe, sub, Ac, Bc, gain) -> bool:
                 M[q, sel] += a_xi
                 M[q, q] += 1.0
                 M[q + 1:, :n] = np.eye(n)  # x_prev <- x
-                del meas
                 if not sub.integral:
                     M[q, :], M[:, q] = 0.0, 0.0
                 if max(abs(np.linalg.eigvals(M))) >= ROBUST_RHO:
@@ -253,6 +251,7 @@ def tune_and_fly(af: Airframe, budget: dict[str, float], budget_text: str, name:
 
     cands = candidates(af)
     target = dict(budget)
+    drives = {v: k for k, v in DRIVES.items()}
     for _ in range(ROUNDS):
         t = tune(af, target, cands)
         text = tuned_text(af, t, budget_text, name)
@@ -262,7 +261,6 @@ def tune_and_fly(af: Airframe, budget: dict[str, float], budget_text: str, name:
         over = {w: flown[w] for w in budget if flown[w] > budget[w]}
         if not over:
             return t, text, flown
-        drives = {v: k for k, v in DRIVES.items()}
         for w, f in over.items():  # what the choice predicted, scaled by how far the flight overshot the budget
             target[w] = t.chosen[drives[w]].effort * budget[w] / f
     worst = ", ".join(f"{w} flown {flown[w]:.4g} > {budget[w]:g}" for w in over)

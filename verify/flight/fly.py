@@ -102,7 +102,10 @@ def fly(scenario: S.Scenario | str, airframe: Airframe | None = None, generated:
     traj = loop.fly(p, s0, w0, ref, wind, S.noise(sc, ref.shape[0], af), sc.delay)
     m = M.compute(traj, sc.settle_time, sc.step, sc.step_time)
     th = sc.thresholds_for(af)
-    pred = tuple(S.steady_wind_offset(af, sc, direction_deg).tolist()) if "wind_offset" in th else None
+    pred = None
+    if "wind_offset" in th:  # the law's gains from the generated design the loop flies (no second design)
+        design = json.loads((generated_for(af, generated) / "design.json").read_text())
+        pred = tuple(S.steady_wind_offset(af, sc, direction_deg, design).tolist())
     return Flight(sc, af, traj, m, M.judge(m, th, sc.report_only_for(af), pred), direction_deg, seed, anti_windup,
                   pred)
 
@@ -303,7 +306,8 @@ def markdown_table(results: list[Result]) -> str:
             other.append(f"offset z {1000 * m.offset_z:.2f} mm")
         if "wind_offset" in th:
             def rel(mean_xy, pred):
-                return math.hypot(mean_xy[0] - pred[0], mean_xy[1] - pred[1]) / math.hypot(*pred)
+                off, size = M.offset_error(mean_xy, pred)
+                return off / size
 
             size = sorted({round(math.hypot(*f.predicted_offset), 2) for f in r.flights})
             text = f"{size[0]:.2f}" + (f"-{size[-1]:.2f}" if len(size) > 1 else "")
@@ -353,8 +357,8 @@ def seed_spread(scenario: S.Scenario | str, airframe: Airframe | None = None, se
         out["rms_z"].append(m.rms[2])
         out["tilt_deg"].append(m.max_tilt_deg)
         if pred is not None:
-            out["wind_offset"].append(math.hypot(m.mean_xy[0] - pred[0], m.mean_xy[1] - pred[1])
-                                      / math.hypot(pred[0], pred[1]))
+            off, size = M.offset_error(m.mean_xy, pred)
+            out["wind_offset"].append(off / size)
     return {k: np.array(v) for k, v in out.items() if v}
 
 

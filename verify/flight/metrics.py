@@ -89,14 +89,19 @@ def compute(traj: Trajectory, settle_time: float, step=(), step_time: float = 0.
                    mean_xy=(float(np.mean(e[:, 0])), float(np.mean(e[:, 1]))))
 
 
+def offset_error(mean_xy, predicted_offset) -> tuple[float, float]:
+    """(m) how far the mean horizontal error lies from the predicted offset, and the offset's size."""
+    return (math.hypot(mean_xy[0] - predicted_offset[0], mean_xy[1] - predicted_offset[1]),
+            math.hypot(predicted_offset[0], predicted_offset[1]))
+
+
 def offset_failures(mean_xy, predicted_offset, tolerance: float) -> list[str]:
     """The wind_offset rule: the mean horizontal error (m, x y) within `tolerance` times the predicted
     offset's size of it (as a readable line, else nothing)."""
     if predicted_offset is None:
         return ["wind_offset: no predicted offset to judge against"]
     pred = np.asarray(predicted_offset, dtype=float)
-    off = math.hypot(mean_xy[0] - pred[0], mean_xy[1] - pred[1])
-    size = math.hypot(pred[0], pred[1])
+    off, size = offset_error(mean_xy, pred)
     if off <= tolerance * size:
         return []
     return [f"mean offset ({mean_xy[0]:.3f}, {mean_xy[1]:.3f}) m is {off:.3f} m from the predicted "

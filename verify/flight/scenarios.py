@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from hexagen import resource
-from hexagen.model.airframe import Airframe, load_airframe
+from hexagen.model.airframe import NOISE_SLOTS, Airframe, load_airframe
 from hexagen.model.truth_plant import PARAM_NAMES, default_params, truth_function
 from hexagen.verify.flight.plant import PLANT_DT
 from hexagen.verify.flight.wind import wind_series
@@ -198,17 +198,12 @@ def _wind(n: int, mean: float, direction: float, w20: float, altitude: float, se
     return w
 
 
-NOISE_SLOTS = (("position", 0), ("velocity", 0), ("position", 1), ("velocity", 1), ("position", 2),
-               ("velocity", 2), ("angle", 1), ("rate", 1), ("angle", 0), ("rate", 0), ("angle", 2), ("rate", 2))
-"""The [noise] entry of each of the paper's states x, vx, y, vy, z, vz, θ, θ̇, φ, φ̇, ψ, ψ̇ (θ is pitch,
-φ roll: the table's (roll, pitch, yaw) entries 1, 0, 2). The table's horizontal axes are the heading
-frame's (forward, left); the noise is added to the world-frame state, the same at ψ = 0."""
-
-
 def gauss_markov_noise(noise_table: dict, n_ctrl: int, h: float, seed: int) -> np.ndarray:
     """(n_ctrl, 12) samples of the estimate's error, each state a first-order Gauss-Markov process
     ν_k+1 = a ν_k + σ √(1 - a²) w_k, a = exp(-h/τ) (white for τ = 0), started in its stationary
-    distribution; the recursion written out (no filter routine: the same numbers on every machine)."""
+    distribution; the recursion written out (no filter routine: the same numbers on every machine).
+    The table's horizontal axes are the heading frame's (forward, left); the noise is added to the
+    world-frame state, the same at ψ = 0."""
     sigma = np.array([noise_table[f"{k}_std"][i] for k, i in NOISE_SLOTS])
     tau = np.array([noise_table[f"{k}_tau"][i] for k, i in NOISE_SLOTS])
     a = np.where(tau > 0, np.exp(-h / np.where(tau > 0, tau, 1.0)), 0.0)
@@ -235,14 +230,17 @@ def noise(sc: Scenario, n_ctrl: int, af: Airframe | None = None) -> np.ndarray |
     return np.random.default_rng(sc.seed + 1000).standard_normal((n_ctrl, 12)) * std
 
 
-def steady_wind_offset(af: Airframe, sc: Scenario, direction_deg: float) -> np.ndarray:
+def steady_wind_offset(af: Airframe, sc: Scenario, direction_deg: float, design: dict | None = None) -> np.ndarray:
     """The horizontal position offset (m, world x, y) the law settles at in the scenario's steady mean
     wind, without integral action: the truth plant's trim at hover in that wind (level in yaw, the
     tilt (φ, θ) and thrust T at which its acceleration is zero, by scipy's fsolve) and the steady
     state of the x-θ and y-φ laws there: at rest u = 0 leaves only the position and angle errors,
     (K - γL)_x e_x + (K - γL)_θ θ = 0, and likewise for y and φ. The feedback linearisation's 1/cos
     tilt compensation makes that exact for the law at any tilt, not only near hover; what it leaves
-    out is the circle's own tracking error (its mean over the settled part of a lap)."""
+    out is the circle's own tracking error (its mean over the settled part of a lap). `design`: the
+    airframe's design.json as a dict (default: designed here)."""
+    from dataclasses import asdict
+
     from scipy.optimize import fsolve
 
     from hexagen.codegen.design import build_design
@@ -264,6 +262,7 @@ def steady_wind_offset(af: Airframe, sc: Scenario, direction_deg: float) -> np.n
                                              full_output=True)
     if ok != 1:
         raise RuntimeError(f"scenario {sc.name}: no hover trim in a {sc.wind_mean:g} m/s wind ({msg})")
-    G = {s.name: np.asarray(s.K[:4]) - s.gamma * np.asarray(s.L[:4])
-         for s in build_design(af).subsystems if s.name in ("theta", "phi")}
+    design = asdict(build_design(af)) if design is None else design
+    G = {s["name"]: np.asarray(s["K"][:4]) - s["gamma"] * np.asarray(s["L"][:4])
+         for s in design["subsystems"] if s["name"] in ("theta", "phi")}
     return np.array([-G["theta"][2] * theta / G["theta"][0], -G["phi"][2] * phi / G["phi"][0]])
