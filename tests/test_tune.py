@@ -26,8 +26,16 @@ def tuned(tmp_path_factory):
     """What `hexagen tune` computes for the shipped file: (airframe, budget, Tuned, text, flown)."""
     af = load_airframe("s550-integral")
     budget = T.parse_budget(_shipped_budget())
-    t, text, flown = T.tune_and_fly(af, budget, _shipped_budget(), "s550-tuned", tmp_path_factory.mktemp("tune"))
+    try:  # a tuning that refuses is the tests' failure, not a fixture error
+        t, text, flown = T.tune_and_fly(af, budget, _shipped_budget(), "s550-tuned", tmp_path_factory.mktemp("tune"))
+    except T.TuneError as exc:
+        return exc
     return af, budget, t, text, flown
+
+
+def _ok(tuned):
+    assert not isinstance(tuned, Exception), f"hexagen tune refused the shipped budget: {tuned}"
+    return tuned
 
 
 def test_budget_parses_and_refuses_in_one_line():
@@ -59,7 +67,7 @@ def test_shipped_budget_is_the_rule_on_the_sih_record():
 def test_choice_is_the_least_tracking_error_inside_the_budget(tuned):
     """Per subsystem the least tracking error inside the budget it was chosen in (the budget, or where
     the compiled loop overshot it, the tightened one), and the compiled loop inside the budget."""
-    _af, budget, t, _text, flown = tuned
+    _af, budget, t, _text, flown = _ok(tuned)
     cands = t.candidates
     for name, what in T.DRIVES.items():
         k = t.chosen[name]
@@ -74,7 +82,7 @@ def test_choice_is_the_least_tracking_error_inside_the_budget(tuned):
 def test_shipped_tuned_airframe_is_what_tune_writes(tuned):
     """`hexagen tune --airframe s550-integral --budget ... --out model/airframes/s550-tuned.toml`
     reproduces the shipped file byte for byte, and its design meets the budget."""
-    _af, budget, _t, text, _flown = tuned
+    _af, budget, _t, text, _flown = _ok(tuned)
     assert text == SHIPPED.read_text()
     w = build_design(load_airframe(SHIPPED)).noise_prediction["wrench"]
     assert w["thrust_std_n"] <= budget["thrust"]
