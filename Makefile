@@ -40,13 +40,15 @@ fly: $(VENV)/.installed
 bench: $(VENV)/.installed
 	$(HEXAGEN) bench
 
-# hexagen's module flown in PX4's SIH next to PX4's own controllers (needs a PX4 tree).
+# hexagen's module flown in PX4's SIH next to PX4's own controllers (needs a PX4 tree), one boot
+# recorded as docs/px4-sitl-s550-tuned-boot-$(BOOT).json (docs/px4.md's table: `hexagen px4 boots`).
+BOOT ?= 1
 px4-sitl: $(VENV)/.installed
-	$(HEXAGEN) px4 sitl --tree "$(HEXAGEN_PX4_DIR)" --airframe s550-integral --record docs/px4-sitl-s550-integral.json
+	$(HEXAGEN) px4 sitl --tree "$(HEXAGEN_PX4_DIR)" --airframe s550-tuned --record docs/px4-sitl-s550-tuned-boot-$(BOOT).json
 
 # The module's failure paths flown in SIH (stale attitude, lost position, arming, stop, hand-overs, MAVSDK)
 px4-failsafe: $(VENV)/.installed
-	$(HEXAGEN) px4 failsafe --tree "$(HEXAGEN_PX4_DIR)" --airframe s550-integral
+	$(HEXAGEN) px4 failsafe --tree "$(HEXAGEN_PX4_DIR)" --airframe s550-tuned
 
 # A Monte-Carlo campaign on a local Dask cluster (rerun to resume): `make campaign RUNS=10000`
 campaign: $(VENV)/.installed

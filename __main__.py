@@ -145,8 +145,9 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
                                    "--board built there and print the README's flash table. failsafe: fly "
                                    "the module's failure paths in SIH and judge them. sitl: install, "
                                    "build px4_sitl_default, fly hexagen's module (on ground truth and on EKF2) "
-                                   "and PX4's stock controllers in SIH, print the figures.")
-    p.add_argument("action", choices=["install", "build", "size", "sitl", "failsafe", "analyse", "noise"])
+                                   "and PX4's stock controllers in SIH, print the figures. boots: the table of "
+                                   "recorded boots (--record, repeated) with the design's predicted noise, judged.")
+    p.add_argument("action", choices=["install", "build", "size", "sitl", "failsafe", "analyse", "noise", "boots"])
     p.add_argument("--tree", default=os.environ.get("HEXAGEN_PX4_DIR"),
                    help="PX4-Autopilot tree (default: $HEXAGEN_PX4_DIR)")
     p.add_argument("--airframe", default="s550", help="airframe file or shipped name (default: s550)")
@@ -159,7 +160,9 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--ulog", action="append",
                    help="analyse: the ULog of an earlier `hexagen px4 sitl` flight; noise: a SIH ULog "
                         "(repeat to pool boots), whose estimate error is printed as an airframe's [noise] table")
-    p.add_argument("--record", metavar="JSON", help="write the figures to this file (sitl; the README's table)")
+    p.add_argument("--record", metavar="JSON", action="append",
+                   help="sitl, analyse: write the figures to this file (one boot's record); boots: a record "
+                        "to tabulate (repeat, one per boot)")
     p.set_defaults(run=_px4)
 
     _add_campaign_commands(sub)
@@ -277,6 +280,8 @@ def _px4(args) -> int:
         except (OSError, PX4Error) as exc:
             return _error(str(exc))
         return 0
+    if args.action == "boots":
+        return _px4_boots(args)
     if not args.tree and args.action not in ("analyse", "noise"):
         return _error("--tree: name a PX4-Autopilot tree (or set HEXAGEN_PX4_DIR)")
     try:
@@ -315,9 +320,33 @@ def _px4(args) -> int:
         return _error(str(exc))
     print(format_results(results))
     if args.record:
-        Path(args.record).write_text(json.dumps([asdict(r) | {"ulog": Path(r.ulog).name} for r in results],
+        Path(args.record[-1]).write_text(json.dumps([asdict(r) | {"ulog": Path(r.ulog).name} for r in results],
                                                 indent=2) + "\n")
     failures = judge(results)
+    for f in failures:
+        print(f"FAIL: {f}")
+    return 1 if failures else 0
+
+
+def _px4_boots(args) -> int:
+    """`hexagen px4 boots --airframe A --record R1 --record R2 ...`: docs/px4.md's table of SIH boots,
+    each judged (tracking, and the control-effort criteria of a law for real motors)."""
+    from hexagen.verify.flight.fly import generated_for
+    from hexagen.verify.px4.sitl import format_boots, judge, judge_effort
+
+    if not args.record:
+        return _error("--record: boots needs at least one record of `hexagen px4 sitl --record`")
+    try:
+        af = load_airframe(args.airframe)
+        design = json.loads((generated_for(af, args.generated) / "design.json").read_text())
+        records = [json.loads(Path(r).read_text()) for r in args.record]
+    except (AirframeError, ValueError, OSError) as exc:
+        return _error(str(exc))
+    if design.get("noise_prediction") is None:
+        return _error(f"{af.path}: noise: the airframe has no [noise] table, so no predicted σ to show")
+    print(format_boots(records, design["noise_prediction"]))
+    failures = [f"{r}: {f}" for r, rec in zip(args.record, records, strict=True)
+                for f in judge(rec) + judge_effort(rec, design["torque_limit_nm"])]
     for f in failures:
         print(f"FAIL: {f}")
     return 1 if failures else 0

@@ -11,13 +11,13 @@ from conftest import px4_tree, require_module
 
 @pytest.fixture(scope="module")
 def px4_built(tmp_path_factory):
-    """The PX4 tree with this checkout's module (s550-integral) and the test modules, built."""
+    """The PX4 tree with this checkout's module (FLY_AIRFRAME) and the test modules, built."""
     from hexagen.model.airframe import load_airframe
     from hexagen.verify.flight.fly import generated_for
-    from hexagen.verify.px4.sitl import build, install
+    from hexagen.verify.px4.sitl import FLY_AIRFRAME, build, install
 
     tree = px4_tree()
-    af = load_airframe("s550-integral")
+    af = load_airframe(FLY_AIRFRAME)
     install(generated_for(af), tree, test_reference=True)
     build(tree, tmp_path_factory.mktemp("px4") / "build.log")
     return tree, af
@@ -25,7 +25,7 @@ def px4_built(tmp_path_factory):
 
 STEP_OF = {  # the failure boot's step each test judges (fly_failure_paths flies only those selected)
     "test_arming_in_the_mode_is_refused": "arming",
-    "test_ten_handovers_without_a_thrust_step": "handovers",
+    "test_ten_handovers_one_writer_and_no_thrust_step": "handovers",
     "test_stop_while_active_is_refused_and_the_vehicle_flies_on": "stop",
     "test_estimator_reset_moves_the_held_point": "reset",
     "test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe": "attitude",
@@ -56,7 +56,7 @@ def test_arming_in_the_mode_is_refused(flight):
     assert judge_arming_refused(flight[0]) == []
 
 
-def test_ten_handovers_without_a_thrust_step(flight):
+def test_ten_handovers_one_writer_and_no_thrust_step(flight):
     from hexagen.verify.px4.failsafe import judge_handovers
 
     log, af = flight
@@ -103,7 +103,12 @@ def mavsdk_flight(px4_built):
 
     tree, af = px4_built
     ulog = failsafe.fly_mavsdk_square(tree, SIHSetup.for_airframe(af, 0.36))
-    return failsafe.Log.read(ulog), failsafe.offboard_stream(ulog)
+    log, stream = failsafe.Log.read(ulog), failsafe.offboard_stream(ulog)
+    try:
+        print("\n" + failsafe.stream_loss(log, stream).line())
+    except failsafe.PX4Error as exc:  # judged (and failed) by the test
+        print(f"\n{exc}")
+    return log, stream
 
 
 def test_mavsdk_offboard_flies_a_square_on_hexagens_law(mavsdk_flight):

@@ -18,10 +18,10 @@ from conftest import ROOT, px4_tree
 def test_module_flies_in_px4_sih(tmp_path):
     from hexagen.model.airframe import load_airframe
     from hexagen.verify.flight.fly import generated_for
-    from hexagen.verify.px4.sitl import format_results, judge, sitl_campaign
+    from hexagen.verify.px4.sitl import FLY_AIRFRAME, format_results, judge, sitl_campaign
 
     # the airframe the README says to fly (the paper's law, s550, is recorded beside it)
-    af = load_airframe("s550-integral")
+    af = load_airframe(FLY_AIRFRAME)
     results = sitl_campaign(px4_tree(), generated_for(af), af,
                             build_log=tmp_path / "build.log")
     print("\n" + format_results(results))

@@ -301,7 +301,9 @@ On EKF2 hexagen's thrust varies by 10-28 % of hover from one sample to the next,
 (its noise: issue of its own), so short means cannot judge a 10 % step. Measured here (2026-12-17),
 the largest of the 20 switches of a boot was 5.2-9.9 % of hover with 0.5-s means and 4.7-7.8 %
 with 1-s ones (ten boots), and 3.5-5.5 % with 1.5-s ones (eleven): 1.5 s is the shortest window
-whose noise stays well inside 10 % (a margin of 1.8). What it catches is a level that moves for seconds (a wrong
+whose noise stays well inside 10 % (a margin of 1.8). On s550-tuned, the airframe PX4 flies now
+(3.7 times quieter in thrust), one boot gave 6.2 % with 0.5-s means, 4.2 % with 1-s and 3.4 %
+with 1.5-s ones: too few boots yet to shorten the window. What it catches is a level that moves for seconds (a wrong
 hover-thrust model, a stale integral action); it does not catch a short bump: a boot where hexagen,
 on ground truth, engaged 0.5 m from the stock controller's reference gave 21.5 % over 0.5 s but
 9.3 % over 1 s. Judging those needs a quieter law first."""
@@ -326,13 +328,46 @@ def handover_steps(log: Log, hover_thrust: float) -> list[float]:
     return out
 
 
+HANDOFF_S = 0.03
+"""s: the module gives up or takes the setpoints within this of the commander's switch (its step
+follows the vehicle_status that carries the switch; one 10-ms period plus the 4-ms SIH tick and
+the work queue's scheduling)."""
+
+
+def writer_overlaps(log: Log) -> list[float]:
+    """Per hand-over window (from the first switch to Offboard on): the seconds in which the module
+    published engaged steps (its setpoints) while another mode was active, beyond HANDOFF_S after
+    the switch away from its mode. A hand-over has one writer at a time: PX4's rate controller runs
+    only in its own modes, hexagen's only in its own."""
+    st, h = log.status, log.hexa
+    first = switches(log, NAV_OFFBOARD)
+    if not first.size:
+        return []
+    nav = st["nav_state"].astype(int)
+    out = []
+    for k in np.flatnonzero((nav[1:] != NAV_EXTERNAL1) & (nav[:-1] == NAV_EXTERNAL1)) + 1:
+        t_out = st["timestamp"][k]
+        if t_out < first[0]:
+            continue
+        later = st["timestamp"][(st["timestamp"] > t_out) & (nav == NAV_EXTERNAL1)]
+        t_back = later[0] if later.size else st["timestamp"][-1]
+        w = (h["timestamp"] > t_out + HANDOFF_S * 1e6) & (h["timestamp"] < t_back) & (h["engaged"] > 0)
+        out.append(float((h["timestamp"][w][-1] - t_out) * 1e-6) if np.any(w) else 0.0)
+    return out
+
+
 def judge_handovers(log: Log, hover_thrust: float) -> list[str]:
     steps = handover_steps(log, hover_thrust)
     if len(steps) < 2 * HANDOVERS - 1:
         return [f"{len(steps)} hand-overs found, {2 * HANDOVERS - 1} expected"]
     worst = max(steps)
-    return [] if worst < THRUST_STEP_MAX else [f"thrust step {100 * worst:.1f} % of hover at a hand-over (max "
-                                                 f"{100 * THRUST_STEP_MAX:.0f} %)"]
+    out = [] if worst < THRUST_STEP_MAX else [f"thrust step {100 * worst:.1f} % of hover at a hand-over (max "
+                                                f"{100 * THRUST_STEP_MAX:.0f} %)"]
+    late = max(writer_overlaps(log), default=0.0)
+    if late > 0:
+        out.append(f"hexagen still published its setpoints {late:.2f} s after a hand-over to another mode "
+                   f"(two writers; allowed {HANDOFF_S:g} s)")
+    return out
 
 
 def judge_stop_refused(log: Log) -> list[str]:
@@ -489,7 +524,8 @@ def judge_position_lost(log: Log) -> list[str]:
 def summary(log: Log, hover_thrust: float) -> str:
     """What was measured, one line per path (printed by the test and by `hexagen px4 failsafe`)."""
     steps = handover_steps(log, hover_thrust)
-    first = f"hand-overs: {len(steps)}, largest thrust step {100 * max(steps, default=math.nan):.1f} % of hover"
+    first = (f"hand-overs: {len(steps)}, largest thrust step {100 * max(steps, default=math.nan):.1f} % of hover, "
+             f"hexagen writing after a switch away: {max(writer_overlaps(log), default=0.0):.2f} s")
     try:
         freeze = log.mark(MARK["freeze"])
     except PX4Error as exc:
@@ -520,20 +556,35 @@ SQUARE = ((0.0, 0.0), (4.0, 0.0), (4.0, 4.0), (0.0, 4.0), (0.0, 0.0))  # m, NED 
 CORNER_S = 8.0
 CORNER_TOL_M = 0.3  # on the estimate the law sees: EKF2's bias is not the law's error
 MAVLINK_URL = "udpin://0.0.0.0:14540"  # PX4 SITL's onboard MAVLink instance sends to 14540
+RUN_OUT_MPS = 1.0
+"""m/s north: after the square the client streams velocity setpoints only (no position), then stops
+while the vehicle moves. Taken as fresh, the last one would carry it on at this speed until the
+commander acts; held, the vehicle stops where the setpoint went stale."""
+RUN_OUT_S = 3.0
+STREAM_LOSS_T_S = 3.0
+"""COM_OF_LOSS_T for the MAVSDK boot. PX4's default (1 s) leaves half a second between hexagen's
+setpoint timeout (0.5 s) and the commander's failsafe: too short to tell a hold from a run-on. 3 s
+leaves 2.5 s, in which running on at RUN_OUT_MPS would cover 2.5 m."""
+HOLD_TOL_M = 0.75
+"""m: how far from where the setpoint went stale a hold may carry the vehicle: braking from
+RUN_OUT_MPS (the law's position loop, ~6 m/s^2 per metre, overshoots a few decimetres) plus
+EKF2's wander; running on covers 2.5 m."""
 
 
 def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None) -> Path:
     """One boot with hexagen's mode standing in for Offboard (``HEXA_OFFB 1``): a MAVSDK client
     (PyPI ``mavsdk``, its own C library) arms, takes off (PX4's Takeoff mode), starts Offboard,
     flies SQUARE at `altitude` streaming position setpoints, then stops streaming altogether (the
-    client closes): hexagen holds, then the commander's failsafe lands the vehicle."""
+    client closes) while flying north on velocity setpoints alone (RUN_OUT_MPS): hexagen holds once
+    the last one is stale, then the commander's failsafe (COM_OF_LOSS_T = STREAM_LOSS_T_S) lands the
+    vehicle."""
     from mavsdk.component_type import ComponentType
     from mavsdk.mavsdk import Configuration, Mavsdk
     from mavsdk.plugins.action import Action
-    from mavsdk.plugins.offboard import Offboard, PositionNedYaw
+    from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityNedYaw
 
     with SIHSession(tree, setup, console) as px4:
-        _start_module(px4, altitude, HEXA_OFFB=1)
+        _start_module(px4, altitude, HEXA_OFFB=1, COM_OF_LOSS_T=STREAM_LOSS_T_S)
         mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         try:
             mavsdk.add_any_connection(MAVLINK_URL)
@@ -557,9 +608,13 @@ def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
                 while time.monotonic() - t_corner < CORNER_S:
                     offboard.set_position_ned(PositionNedYaw(north, east, -altitude, 0.0))
                     time.sleep(0.05)
+            t_run = time.monotonic()  # velocity only: the reference moves with the vehicle's estimate
+            while time.monotonic() - t_run < RUN_OUT_S:
+                offboard.set_velocity_ned(VelocityNedYaw(RUN_OUT_MPS, 0.0, 0.0, 0.0))
+                time.sleep(0.05)
         finally:
             mavsdk.destroy()  # the stream stops: no more setpoints, no offboard_control_mode
-        time.sleep(3)
+        time.sleep(STREAM_LOSS_T_S + 2)
         _wait_landed(px4, 60)
     return px4.ulog
 
@@ -592,27 +647,65 @@ def judge_mavsdk_square(log: Log, stream: dict) -> list[str]:
     return out
 
 
-def judge_stream_loss(log: Log, stream: dict, loss_timeout_s: float = 1.0) -> list[str]:
-    """After the client's last message (the last offboard_control_mode MAVLink's receiver published
-    for it): hexagen holds at the last corner (within CORNER_TOL_M) until the setpoint is stale, and
-    the commander's failsafe takes over within COM_OF_LOSS_T + 0.5 s; the vehicle lands."""
+@dataclass
+class StreamLoss:
+    """What followed the client's stop (times from its last offboard_control_mode)."""
+
+    left_after_s: float  # the commander's failsafe took over (nan: never)
+    moved_m: float       # furthest from where the last setpoint went stale, until then
+    landed: bool
+
+    def line(self) -> str:
+        return (f"setpoint stream lost: mode left after {self.left_after_s:.2f} s, carried {self.moved_m:.2f} m on "
+                "after the setpoint went stale"
+                + ("" if self.landed else ", did not land"))
+
+
+def stream_loss(log: Log, stream: dict, setpoint_timeout_s: float = 0.5) -> StreamLoss:
+    """The client stopped while its velocity setpoints carried the vehicle north; hexagen's timeout
+    makes the last trajectory_setpoint stale `setpoint_timeout_s` after it arrived (PX4Error when
+    the log does not show that flight)."""
     lp = log.local
     t = stream["offboard_control_mode"]["timestamp"][-1]
-    out = []
-    last = SQUARE[-1]
     if log.nav_at(t) != NAV_EXTERNAL1:
-        return ["the stream did not stop in hexagen's mode"]
-    w = (lp["timestamp"] > t) & (lp["timestamp"] < t + loss_timeout_s * 1e6)
-    drift = np.hypot(lp["x"][w] - last[0], lp["y"][w] - last[1])
-    worst = float(drift.max()) if drift.size else math.nan
-    if not worst <= CORNER_TOL_M:
-        out.append(f"did not hold after the stream stopped: {worst:.2f} m from the last setpoint")
+        raise PX4Error("the stream did not stop in hexagen's mode")
+    sp = stream["trajectory_setpoint"]
+    running = (sp["timestamp"] <= t) & np.isnan(sp["position[0]"]) & (sp["velocity[0]"] > 0.5 * RUN_OUT_MPS)
+    if not np.any(running):
+        raise PX4Error("the client's last setpoints were not the velocity run-out")
+    t_stale = sp["timestamp"][running][-1] + setpoint_timeout_s * 1e6
     left = log.left_mode(t)
+    t_end = left[0] if left.size else lp["timestamp"][-1]
+    at = np.searchsorted(lp["timestamp"], t_stale)
+    w = (lp["timestamp"] >= t_stale) & (lp["timestamp"] < t_end)
+    if at >= lp["timestamp"].size or not np.any(w):
+        raise PX4Error("no position estimate between the setpoint going stale and the commander's failsafe")
+    return StreamLoss(
+        left_after_s=(left[0] - t) * 1e-6 if left.size else math.nan,
+        moved_m=float(np.hypot(lp["x"][w] - lp["x"][at], lp["y"][w] - lp["y"][at]).max()),
+        landed=log.landed_after(t))
+
+
+def judge_stream_loss(log: Log, stream: dict, loss_timeout_s: float = STREAM_LOSS_T_S,
+                      setpoint_timeout_s: float = 0.5) -> list[str]:
+    """Once the last setpoint is stale hexagen holds: until the commander takes over, the estimate
+    stays within HOLD_TOL_M of where it was then (EKF2's velocity estimate wanders by 0.3-0.5 m/s
+    about a held point here, so the position is the measure). The commander's failsafe follows
+    within `loss_timeout_s` (COM_OF_LOSS_T) + 0.5 s of the last offboard_control_mode; the vehicle
+    lands. Measured here (s550-tuned): carried 0.29 m on, mode left 3.03 s after the stream's end;
+    with the last setpoint aged on its own clock (never stale) 2.75 m."""
+    try:
+        r = stream_loss(log, stream, setpoint_timeout_s)
+    except PX4Error as exc:
+        return [str(exc)]
+    out = []
     limit = loss_timeout_s + FAILSAFE_WITHIN_S
-    if not left.size or (left[0] - t) * 1e-6 > limit:
+    if not r.left_after_s <= limit:
         out.append(f"the commander's failsafe did not follow within {limit:g} s of the stream's end"
-                   + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
-    if not log.landed_after(t):
+                   f" (after {r.left_after_s:.2f} s)")
+    if not r.moved_m <= HOLD_TOL_M:
+        out.append(f"did not hold once the setpoint was stale: carried {r.moved_m:.2f} m on (max {HOLD_TOL_M:g})")
+    if not r.landed:
         out.append("did not land after the stream stopped")
     return out
 
@@ -642,8 +735,13 @@ def failure_paths(tree: Path, generated: Path, airframe, build_log: Path | None 
     hover_n = airframe.mass * airframe.gravity
     hover = hover_n / (6 * airframe.thrust_max)
     failures = (judge_arming_refused(log) + judge_handovers(log, hover) + judge_stop_refused(log)
-                + judge_stale_attitude(log, hover_n) + judge_position_lost(log))
+                + judge_position_reset(log) + judge_stale_attitude(log, hover_n) + judge_stale_position(log)
+                + judge_position_lost(log))
     ulog = fly_mavsdk_square(tree, setup)
     mav, stream = Log.read(ulog), offboard_stream(ulog)
     failures += judge_mavsdk_square(mav, stream) + judge_stream_loss(mav, stream)
-    return summary(log, hover), failures
+    try:
+        lost = stream_loss(mav, stream).line()
+    except PX4Error as exc:
+        lost = f"setpoint stream lost: {exc}"
+    return summary(log, hover) + "\n" + lost, failures

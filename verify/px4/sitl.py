@@ -23,6 +23,10 @@ import numpy as np
 
 from hexagen import resource
 
+FLY_AIRFRAME = "s550-tuned"
+"""The airframe PX4 flies (tests/test_px4_sitl.py, tests/test_px4_failsafe.py, `make px4-sitl`, CI's
+builds): s550-integral tuned by `hexagen tune` to the noise budget real motors tolerate (its thrust
+and torque noise on EKF2 within that of PX4's stock cascade, docs/px4.md)."""
 BOARD = "boards/px4/sitl/default.px4board"
 SITL = "px4_sitl_default"
 
@@ -573,9 +577,9 @@ EKF_RATIO_MAX = 1.2  # on EKF2, no worse than 1.2 x PX4's stock controllers in t
 def judge(results: list[SIHResult]) -> list[str]:
     """The SITL criteria: on ground truth as `make verify`; on EKF2 within 1.2x of stock; no failsafe."""
     out = []
-    by = {(r.controller, r.ground_truth): r for r in results}
+    by = _by(results)
     gt, ekf, stock = by.get(("hexagen", True)), by.get(("hexagen", False)), by.get(("stock", False))
-    for r in results:
+    for r in by.values():
         if r.failsafe:
             out.append(f"{r.controller} ({'ground truth' if r.ground_truth else 'EKF2'}): failsafe or mode lost")
     if gt:
@@ -592,6 +596,68 @@ def judge(results: list[SIHResult]) -> list[str]:
             if not a <= EKF_RATIO_MAX * b:
                 out.append(f"hexagen on EKF2: {what} RMS {100 * a:.1f} cm > {EKF_RATIO_MAX} x stock {100 * b:.1f} cm")
     return out
+
+
+EFFORT_THRUST_RATIO = 1.5
+"""On EKF2 hexagen's thrust σ at most this times the stock cascade's in the same boot."""
+EFFORT_TORQUE_RATIO = 2.0
+EFFORT_TORQUE_FLOOR = 0.02
+"""Each torque axis' σ at most EFFORT_TORQUE_RATIO times the stock's, or this fraction of the axis'
+torque limit (design.json torque_limit_nm) where that is larger: the stock cascade's yaw torque
+noise (~0.001 N m) is far below anything a motor feels."""
+ESTIMATE_CIRCLE_RATIO = 0.7
+"""hexagen's circle error on the estimate (what a law can act on) at most this times the stock's."""
+
+
+def _by(results) -> dict:
+    rows = [r if isinstance(r, SIHResult) else SIHResult(**r) for r in results]
+    return {(r.controller, r.ground_truth): r for r in rows}
+
+
+def judge_effort(results, torque_limit_nm) -> list[str]:
+    """The control-effort criteria of a law tuned for real motors, on EKF2 against the stock
+    cascade of the same boot: thrust σ, each torque σ, the circle error on the estimate; tracking
+    is `judge`'s."""
+    by = _by(results)
+    ekf, stock = by.get(("hexagen", False)), by.get(("stock", False))
+    if ekf is None or stock is None:
+        return ["no hexagen and stock flights on EKF2 in the record"]
+    out = []
+    if not ekf.thrust_std_n <= EFFORT_THRUST_RATIO * stock.thrust_std_n:
+        out.append(f"thrust σ {ekf.thrust_std_n:.3f} N > {EFFORT_THRUST_RATIO} x stock {stock.thrust_std_n:.3f} N")
+    for axis, a, b, lim in zip("xyz", ekf.torque_std_nm, stock.torque_std_nm, torque_limit_nm, strict=True):
+        allowed = max(EFFORT_TORQUE_RATIO * b, EFFORT_TORQUE_FLOOR * lim)
+        if not a <= allowed:
+            out.append(f"torque {axis} σ {a:.4f} N m > {allowed:.4f} N m (the larger of {EFFORT_TORQUE_RATIO} x stock "
+                       f"{b:.4f} and {100 * EFFORT_TORQUE_FLOOR:g} % of the {lim:.3f} N m limit)")
+    if not ekf.circle_rms_xy_estimate <= ESTIMATE_CIRCLE_RATIO * stock.circle_rms_xy_estimate:
+        out.append(f"circle on the estimate {100 * ekf.circle_rms_xy_estimate:.1f} cm > {ESTIMATE_CIRCLE_RATIO} x "
+                   f"stock {100 * stock.circle_rms_xy_estimate:.1f} cm")
+    return out
+
+
+BOOTS_HEADER = ("| boot (ULog) | thrust σ, N: hexagen (predicted) / stock | torque σ x, y, z, N m: hexagen "
+                "(predicted) / stock | tracking vs stock, hover / circle | circle on the estimate, cm: hexagen / "
+                "stock |\n|---|---|---|---|---|")
+
+
+def format_boots(records: list, prediction: dict) -> str:
+    """The table of SIH boots (records of `hexagen px4 sitl --record`, one per boot): hexagen's
+    thrust and torque σ on EKF2 beside the design's prediction (design.json noise_prediction) and
+    the stock cascade's, the tracking ratios `judge` uses (root-sum-square of xy and z) and the
+    circle errors on the estimate."""
+    w = prediction["wrench"]
+    lines = [BOOTS_HEADER]
+    for i, rec in enumerate(records, 1):
+        by = _by(rec)
+        e, s = by[("hexagen", False)], by[("stock", False)]
+        hover = math.hypot(e.hover_rms_xy, e.hover_rms_z) / math.hypot(s.hover_rms_xy, s.hover_rms_z)
+        circle = math.hypot(e.circle_rms_xy, e.circle_rms_z) / math.hypot(s.circle_rms_xy, s.circle_rms_z)
+        torque = ", ".join(f"{a:.4f} ({p:.4f})" for a, p in zip(e.torque_std_nm, w["torque_std_nm"], strict=True))
+        lines.append(f"| {i} ({e.ulog}) | {e.thrust_std_n:.3f} ({w['thrust_std_n']:.3f}) / {s.thrust_std_n:.3f} | "
+                     f"{torque} / {', '.join(f'{b:.4f}' for b in s.torque_std_nm)} | {hover:.2f}x / {circle:.2f}x | "
+                     f"{100 * e.circle_rms_xy_estimate:.1f} / {100 * s.circle_rms_xy_estimate:.1f} |")
+    return "\n".join(lines)
 
 
 def format_results(results) -> str:
