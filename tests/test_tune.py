@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from conftest import ROOT
@@ -49,10 +50,16 @@ def test_budget_parses_and_refuses_in_one_line():
         assert "\n" not in str(e.value)
 
 
+SIH_MARGIN = 0.9
+"""The shipped budget is the SIH rule times this: the prediction's error against SIH (the first boot
+of the earlier tuning flew its yaw torque 8 % above the prediction, docs/px4.md)."""
+
+
 def test_shipped_budget_is_the_rule_on_the_sih_record():
-    """The shipped budget: thrust 1.5 x the stock cascade's σ, each torque 2 x the stock's or 2 % of
-    that axis's torque limit, whichever is larger, the stock figures from the recorded SIH boot
-    (docs/px4-sitl-s550-integral.json), two significant digits."""
+    """The shipped budget: SIH_MARGIN times the SIH criteria (thrust 1.5 x the stock cascade's σ,
+    each torque 2 x the stock's or 2 % of that axis's torque limit, whichever is larger), the stock
+    figures from the recorded SIH boot of s550-integral (docs/px4-sitl-s550-integral.json), two
+    significant digits."""
     rec = next(r for r in json.loads((ROOT / "docs" / "px4-sitl-s550-integral.json").read_text())
                if r["controller"] == "stock")
     limit = build_design(load_airframe("s550-integral")).torque_limit_nm
@@ -61,30 +68,38 @@ def test_shipped_budget_is_the_rule_on_the_sih_record():
     got = T.parse_budget(_shipped_budget())
     assert set(got) == set(want)
     for k, v in want.items():
-        assert got[k] == float(f"{v:.2g}"), (k, got[k], v)
+        assert got[k] == float(f"{SIH_MARGIN * v:.2g}"), (k, got[k], v)
 
 
 def test_choice_is_the_least_tracking_error_inside_the_budget(tuned):
     """Per subsystem the least tracking error inside the budget it was chosen in (the budget, or where
-    the compiled loop overshot it, the tightened one), and the compiled loop inside the budget."""
+    the compiled loop overshot it, the tightened one) among the points that keep Theorem 1's
+    admissible uncertainty at least the airframe's own, and the compiled loop inside the budget."""
     _af, budget, t, _text, flown = _ok(tuned)
     cands = t.candidates
     for name, what in T.DRIVES.items():
         k = t.chosen[name]
         assert k.effort <= t.target[what] <= budget[what]
         assert flown[what] <= budget[what]
-        inside = [c for c in cands[name] if c.effort <= t.target[what]]
+        keeps = t.current[name].theorem1
+        inside = [c for c in cands[name] if c.effort <= t.target[what] and c.theorem1 >= keeps]
         assert k.tracking == min(c.tracking for c in inside)
+        assert k.theorem1 >= keeps
         assert k.gamma <= T.GAMMA_MARGIN * (k.gamma_max or math.inf)
         assert k in t.fronts[name] or k.current  # on the trade-off front
 
 
 def test_shipped_tuned_airframe_is_what_tune_writes(tuned):
     """`hexagen tune --airframe s550-integral --budget ... --out model/airframes/s550-tuned.toml`
-    reproduces the shipped file byte for byte, and its design meets the budget."""
+    reproduces the shipped file byte for byte, and its design meets the budget and keeps Theorem 1's
+    admissible uncertainty per subsystem."""
     _af, budget, _t, text, _flown = _ok(tuned)
     assert text == SHIPPED.read_text()
-    w = build_design(load_airframe(SHIPPED)).noise_prediction["wrench"]
+    tuned = build_design(load_airframe(SHIPPED))
+    own = build_design(load_airframe("s550-integral"))
+    for sub in tuned.subsystems:  # Theorem 1's admissible uncertainty kept (codegen/riccati.py, the design's own)
+        assert sub.theorem1["gamma1_max"] >= own.subsystem(sub.name).theorem1["gamma1_max"], sub.name
+    w = tuned.noise_prediction["wrench"]
     assert w["thrust_std_n"] <= budget["thrust"]
     for i, a in enumerate("xyz"):
         assert w["torque_std_nm"][i] <= budget[f"torque {a}"]
@@ -110,3 +125,66 @@ def test_design_notes_quote_the_tuned_file():
     assert len(quotes) == 2
     for q in quotes:
         assert q in SHIPPED.read_text(), q
+
+
+def _corner_loop(sub, Ac, Bc, gain, h, lag, scale, delay):
+    """The subsystem's loop at one corner of the campaign's uncertainty, assembled here from
+    scipy's zero-order hold (scipy.signal.cont2discrete) of the chain with the motors' lag: state
+    [plant and lag; integrator; last period's measured state]."""
+    from scipy.signal import cont2discrete
+
+    from hexagen.model.vocabulary import VIRTUAL_INPUTS
+
+    idx = list(sub.states)
+    n = len(idx)
+    A = np.asarray(Ac, float)[np.ix_(idx, idx)]
+    B = np.asarray(Bc, float)[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])] * scale
+    Al = np.block([[A, B], [np.zeros((1, n)), np.array([[-1.0 / lag]])]])
+    Bl = np.vstack([np.zeros((n, 1)), np.array([[1.0 / lag]])])
+    Ad, Bd, *_ = cont2discrete((Al, Bl, np.eye(n + 1), np.zeros((n + 1, 1))), h, method="zoh")
+    q = n + 1
+    G = np.asarray(gain, float)
+    k = G[n] if sub.integral else 0.0
+    a = np.asarray(sub.integral["update_state"]) if sub.integral else np.zeros(n)
+    b = float(sub.integral["update_input"]) if sub.integral else 0.0
+    # u = G x_meas + k ξ, with x_meas the plant's first n states now (delay 0) or one period ago
+    meas = np.zeros((n, q + 1 + n))
+    if delay:
+        meas[:, q + 1:] = np.eye(n)
+    else:
+        meas[:, :n] = np.eye(n)
+    u = G[:n] @ meas
+    u[q] += k
+    M = np.zeros((q + 1 + n, q + 1 + n))
+    M[:q] = Ad @ np.eye(q, q + 1 + n) + np.outer(Bd[:, 0], u)
+    M[q] = (a @ meas) + b * u
+    M[q, q] += 1.0
+    M[q + 1:, :n] = np.eye(n)
+    if not sub.integral:
+        M[q], M[:, q] = 0.0, 0.0
+    return M
+
+
+def test_every_candidate_is_stable_at_the_campaigns_corners(tuned):
+    """Every point tune may choose settles at each corner of the circle-gusts campaign's uncertainty
+    (motor lag 10 and 50 ms, input gain 1/1.2 and 1/0.8, no delay or one period): the corner's loop
+    (assembled with scipy's zero-order hold, not tune's) run for 2^16 periods shrinks every initial
+    state (the norm of its power, by repeated squaring, not its eigenvalues)."""
+    _af, _budget, t, _text, _flown = _ok(tuned)
+    af = load_airframe("s550-integral")
+    designs = {1.0: build_design(af)}
+    for name, cands in t.candidates.items():
+        for c in cands:
+            if c.current:
+                continue
+            if c.q_scale not in designs:
+                designs[c.q_scale] = build_design(T.scaled(af, c.q_scale))
+            d = designs[c.q_scale]
+            sub = d.subsystem(name)
+            gain = np.asarray(sub.K) - c.gamma * np.asarray(sub.L)
+            for lag in (0.01, 0.05):
+                for scale in (1 / 1.2, 1 / 0.8):
+                    for delay in (0, 1):
+                        M = _corner_loop(sub, d.A_continuous, d.B_continuous, gain, af.h, lag, scale, delay)
+                        P = np.linalg.matrix_power(M, 2 ** 16)
+                        assert np.linalg.norm(P, 2) < 1.0, (name, c.q_scale, c.gamma, lag, scale, delay)

@@ -27,6 +27,7 @@ import numpy as np
 
 from hexagen.codegen import noise as N
 from hexagen.codegen.design import build_design
+from hexagen.codegen.riccati import theorem1
 from hexagen.model.airframe import Airframe, AirframeError
 
 Q_SCALES = (0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
@@ -100,6 +101,7 @@ class Candidate:
     gamma_max: float | None
     effort: float  # σ of the wrench entry this subsystem drives (N or N m)
     tracking: float  # σ of the true tracked output (m or rad): noise, and gusts for x and y
+    theorem1: float = 0.0  # Theorem 1's admissible uncertainty γ₁ at this γ (0: no guarantee)
     current: bool = False  # the airframe's own tuning
 
 
@@ -150,6 +152,17 @@ def robust(af: Airframe, sub, Ac, Bc, gain) -> bool:
     return True
 
 
+def theorem1_range(Q, B, P, L) -> float:
+    """The γ below which Theorem 1 guarantees a positive uncertainty bound (codegen/riccati.py
+    theorem1: its constant term λmax(BᵀPB) (γ‖L‖)² - λmin(Q) is negative), 0 for L = 0."""
+    from hexagen.codegen import exact
+
+    lq = exact.eigvalsh(Q)[0]
+    b = exact.eigvalsh(exact.matmul(B.T, P, B))[-1]
+    nL = exact.norm2(L[None, :])
+    return math.sqrt(lq / b) / nL if nL > 0 and b > 0 and lq > 0 else 0.0
+
+
 def candidates(af: Airframe) -> dict[str, list[Candidate]]:
     """Per subsystem every (Q scale, γ) point whose flown loop is Schur, with its effort and tracking."""
     if af.noise is None:
@@ -167,6 +180,9 @@ def candidates(af: Airframe) -> dict[str, list[Candidate]]:
             gmax = sub.gamma_max
             top = GAMMA_MARGIN * (gmax if gmax is not None else 4 * max(sub.gamma, 1.0))
             grid = [top * i / GAMMA_POINTS for i in range(GAMMA_POINTS)]
+            Q, B, P, L = (np.asarray(m, dtype=float) for m in (sub.Q, sub.B, sub.P, sub.L))
+            g_t = theorem1_range(Q, B, P, L)  # and where Theorem 1 guarantees something, as finely
+            grid += [g_t * i / GAMMA_POINTS for i in range(1, GAMMA_POINTS) if g_t * i / GAMMA_POINTS < top]
             if current:
                 grid = [sub.gamma]
             dist = gust_disturbance(af, sub.name)
@@ -178,7 +194,8 @@ def candidates(af: Airframe) -> dict[str, list[Candidate]]:
                     u, err = N.subsystem_sigma(af, sub, d.A_continuous, d.B_continuous, K - g * L, dist)
                 except ValueError:
                     continue  # the flown loop (lag, hold) is not Schur at this γ
-                out[sub.name].append(Candidate(c, g, gmax, N.effort(af, sub.name, u), err[0], current))
+                th = theorem1(Q, B, P, L[None, :], g).gamma1_max
+                out[sub.name].append(Candidate(c, g, gmax, N.effort(af, sub.name, u), err[0], th, current))
     return out
 
 
@@ -213,9 +230,11 @@ def tune(af: Airframe, budget: dict[str, float], cands: dict | None = None) -> T
         if what not in budget:
             chosen[name] = cur
             continue
-        ok = [k for k in cands[name] if k.effort <= budget[what]]
+        # the robustness margins kept: γ below GAMMA_MARGIN γ_max (the grid), Schur over the campaign's
+        # uncertainty (`robust`), and Theorem 1's admissible uncertainty no smaller than the airframe's own
+        ok = [k for k in cands[name] if k.effort <= budget[what] and k.theorem1 >= cur.theorem1]
         if not ok:
-            least = min(cands[name], key=lambda k: k.effort)
+            least = min((k for k in cands[name] if k.theorem1 >= cur.theorem1), key=lambda k: k.effort)
             unit = "N" if what == "thrust" else "N m"
             raise TuneError(f"{af.path}: --budget {what} {budget[what]:g} {unit} cannot be met: the least predicted "
                             f"{what} sigma is {least.effort:.4g} {unit} (Q x {least.q_scale:g}, "
