@@ -380,8 +380,8 @@ def _cluster_args(p: argparse.ArgumentParser) -> None:
 def _add_campaign_commands(sub: argparse._SubParsersAction) -> None:
     c = sub.add_parser("campaign", help="fly a Monte-Carlo campaign on Dask and write its table and report",
                        description="Fly RUNS flights of a campaign file (a TOML naming a base scenario and a "
-                                   "distribution per uncertain parameter; shipped: circle-gusts, circle-wind, "
-                                   "gamma-study), "
+                                   "distribution per uncertain parameter; shipped: circle-gusts, circle-gusts-tuned, "
+                                   "circle-wind, gamma-study), "
                                    "in batches on a Dask cluster. Each finished batch is written to OUT/parts; "
                                    "rerunning the same command resumes. Writes OUT/results.parquet (one row per "
                                    "flight) and OUT/report.md with its figures.")

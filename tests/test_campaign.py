@@ -99,6 +99,9 @@ BAD = [
     ("scenario = 'wind'\nduration = 5\nsettle_time = 6\n", "settle_time", "must be < duration"),
     ("scenario = 'wind'\n[report]\nenvelope = ['mass', 'k']\n", "report.envelope", "two different parameters"),
     ("scenario = 'wind'\n[success]\nrms_xy = 0\n", "success.rms_xy", "must be > 0"),
+    ("scenario = 'wind'\nnoise_model = 'pink'\n", "noise_model", "must be one of"),
+    ("scenario = 'wind'\nnoise_model = 'airframe'\n[parameters.noise_pos]\ndist = 'constant'\nvalue = 0.01\n",
+     "parameters.noise_pos", "white-noise sigma"),
     ("scenario = 'wind\n", "(toml)", ""),
 ]
 
@@ -126,7 +129,7 @@ def test_bad_campaign_file_exits_2_and_writes_nothing(tmp_path):
 
 
 def test_shipped_campaigns_load():
-    assert {"circle-gusts", "circle-wind", "gamma-study"} <= set(shipped_campaigns())
+    assert {"circle-gusts", "circle-gusts-tuned", "circle-wind", "gamma-study"} <= set(shipped_campaigns())
     for name in shipped_campaigns():
         c = load_campaign(name)
         assert c.parameters and c.path == name
@@ -293,7 +296,8 @@ def test_a_rerun_with_another_seed_into_the_same_folder_is_refused(tmp_path):
         execute([Job(dataclasses.replace(c, seed=99), 2, tmp_path / "o")], None, progress=False)
 
 
-README_CAMPAIGN = re.compile(r"<!-- campaign circle-gusts -->\n(.*?)\n<!-- end of campaign -->", re.DOTALL)
+def _block(name: str) -> re.Pattern:
+    return re.compile(rf"<!-- campaign {name} -->\n(.*?)\n<!-- end of campaign -->", re.DOTALL)
 
 
 def _last_digit(figure: str) -> float:
@@ -307,17 +311,19 @@ def _figures(text: str) -> list[str]:
     return re.findall(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?", text)
 
 
-def test_readme_campaign_figures_are_current(tmp_path):
-    """The README's circle-gusts figures (the airframe to fly, 1000 uncertain vehicles in gusty
-    wind with rotor drag) are what `hexagen campaign circle-gusts --runs 1000 --seed 1` writes
-    into report.md: its success line and percentile table, flown again here (in this process)."""
+@pytest.mark.parametrize("name", ["circle-gusts", "circle-gusts-tuned"])
+def test_readme_campaign_figures_are_current(tmp_path, name):
+    """docs/campaigns.md's figures of the airframe to fly (circle-gusts: s550-integral; circle-gusts-
+    tuned: s550-tuned with EKF2's noise; 1000 uncertain vehicles in gusty wind with rotor drag) are
+    what `hexagen campaign NAME --runs 1000 --seed 1` writes into report.md: its success line and
+    percentile table, flown again here (in this process)."""
     from hexagen.verify.campaign.report import write_report
 
     readme = (ROOT / "docs" / "campaigns.md").read_text()
-    assert "hexagen campaign circle-gusts --runs 1000 --seed 1" in readme
-    block = README_CAMPAIGN.search(readme)
-    assert block, "docs/campaigns.md has no <!-- campaign circle-gusts --> block"
-    c = dataclasses.replace(load_campaign("circle-gusts"), seed=1)
+    assert f"hexagen campaign {name} --runs 1000 --seed 1" in readme
+    block = _block(name).search(readme)
+    assert block, f"docs/campaigns.md has no <!-- campaign {name} --> block"
+    c = dataclasses.replace(load_campaign(name), seed=1)
     job = Job(c, 1000, tmp_path / "cg")
     execute([job], None, progress=False)
     write_results(job)
@@ -333,3 +339,64 @@ def test_readme_campaign_figures_are_current(tmp_path):
     # One vehicle changing its verdict moves the rate by 0.1 %: that is a change, and fails here.
     for a, b in zip(want, got, strict=True):
         assert abs(float(a) - float(b)) <= _last_digit(a) * (1 + 1e-9), f"README {a} vs fresh {b}\n{fresh}"
+
+
+# -- the airframe's [noise] (Gauss-Markov, EKF2's) ---------------------------------------------
+
+GM = """\
+name = "gm"
+scenario = "wind"
+noise_model = "airframe"
+duration = {duration}
+settle_time = 1.0
+
+[parameters.noise_scale]
+dist = "constant"
+value = {scale}
+"""
+
+
+def gm_campaign(tmp_path, duration=4.0, scale=0.5):
+    path = tmp_path / "gm.toml"
+    path.write_text(GM.format(duration=duration, scale=scale))
+    return load_campaign(path)
+
+
+def test_airframe_noise_campaign_feeds_gauss_markov_processes(tmp_path):
+    """noise_model "airframe": each state's error is a first-order Gauss-Markov process of the
+    airframe's τ and noise_scale times its σ. Against its closed forms (not the generator): the
+    stationary σ, and the lag-1 autocorrelation exp(-h/τ) (0: white, for τ = 0). 2,000 s: the
+    sample σ of a process of τ ≤ 2.1 s is then within ~3 % (476 correlation times), the 13-s yaw
+    angle's within ~8 %; the lag-1 correlation within ~0.005."""
+    from hexagen.model.airframe import NOISE_SLOTS
+    from hexagen.verify.campaign.montecarlo import inputs
+
+    c = gm_campaign(tmp_path, duration=2000.0, scale=0.5)
+    af = c.airframe
+    x = inputs(c, af, draw(c, 0))
+    assert x.noise is not None and x.noise.shape == (x.ref.shape[0], 12)
+    for j, (kind, axis) in enumerate(NOISE_SLOTS):
+        sigma, tau = 0.5 * af.noise[f"{kind}_std"][axis], af.noise[f"{kind}_tau"][axis]
+        v = x.noise[:, j]
+        rho = float(np.corrcoef(v[:-1], v[1:])[0, 1])
+        assert abs(rho - (math.exp(-af.h / tau) if tau > 0 else 0.0)) < 0.01, (kind, axis, rho)
+        tol = 0.25 if tau > 5 else 0.1
+        assert abs(float(np.std(v)) / sigma - 1) < tol, (kind, axis, float(np.std(v)), sigma)
+
+
+def test_airframe_noise_campaign_judges_the_wind_share_and_the_noise_share(tmp_path):
+    """The error splits into the noise-free twin's (the wind's share) and the rest (the noise's): with
+    noise_scale 0 the noise's share is nothing and the wind's the whole error; with noise, a
+    prediction made too small fails the run on the noise's share, and the twin is the same run
+    without noise."""
+    c0 = gm_campaign(tmp_path, scale=0.0)
+    row0, _ = fly_run(c0, 0)
+    assert row0["rms_xy_noise"] == 0.0 and row0["rms_z_noise"] == 0.0
+    assert row0["rms_xy_wind"] == pytest.approx(row0["rms_xy"], rel=1e-12)
+    c = gm_campaign(tmp_path, scale=1.0)
+    row, _ = fly_run(c, 0)
+    assert row["rms_xy_noise"] > 0 and row["rms_z_noise"] > 0
+    assert row["rms_xy_wind"] == pytest.approx(row0["rms_xy_wind"], rel=1e-12)  # the same twin
+    small = dataclasses.replace(c, noise_error=(row["rms_xy_noise"] / 2, row["rms_z_noise"] / 2))
+    bad, _ = fly_run(small, 0)
+    assert not bad["success"] and "noise's share rms_xy" in bad["failure"] and "noise's share rms_z" in bad["failure"]

@@ -105,7 +105,9 @@ DISTRIBUTIONS = {"uniform": ({"low", "high"}, set()), "normal": ({"mean", "std"}
 (exactly, by inverse CDF), never clipped."""
 
 _TOP = {"name", "description", "scenario", "airframe", "seed", "batch", "duration", "settle_time",
-        "effort_noise", "success", "report", "parameters"}
+        "effort_noise", "noise_model", "success", "report", "parameters"}
+WHITE_NOISE = ("noise_pos", "noise_vel", "noise_angle", "noise_rate")
+"""The white-noise parameters (σ per state kind); with noise_model "airframe" only noise_scale."""
 _SUCCESS = {"rms_xy", "rms_z", "tilt_deg"}
 _REPORT = {"envelope", "versus"}
 DEFAULT_BATCH = 20
@@ -163,12 +165,15 @@ class Campaign:
     seed: int
     batch: int
     effort_noise: bool
+    noise_model: str  # "white" (the scenario's noise_std and the noise_* draws) or "airframe" ([noise])
     success: dict
     parameters: dict[str, Distribution]
     envelope: tuple[str, str] | None
     versus: str | None
     gamma_design: tuple[float, ...]  # the design's γ per subsystem (order of SUBSYSTEM_NAMES)
     gamma_limit: tuple[float, ...]  # the C clamp (largest float32 below γ_max)
+    noise_error: tuple[float, float] = (0.0, 0.0)  # m, (xy, z): noise_model "airframe", the design's
+    # predicted steady-state tracking error σ that the [noise] alone causes at noise_scale 1 (codegen/noise.py)
     overrides: dict = field(default_factory=dict)  # parameters fixed by a study point
     q_scale: float = 1.0  # a study's factor on every subsystem's Q (R fixed): a redesign
 
@@ -312,6 +317,12 @@ def load_campaign(spec: str | Path) -> Campaign:
     effort = data.get("effort_noise", False)
     if not isinstance(effort, bool):
         raise CampaignError(path, "effort_noise", "must be true or false")
+    noise_model = data.get("noise_model", sc.noise_model)
+    if noise_model not in S.NOISE_MODELS:
+        raise CampaignError(path, "noise_model", f"must be one of {', '.join(map(repr, S.NOISE_MODELS))}, "
+                                                 f"got {noise_model!r}")
+    if noise_model == "airframe" and af.noise is None:
+        raise CampaignError(path, "noise_model", f"\"airframe\" needs a [noise] table in {af.path}")
     success = {"rms_xy": sc.thresholds["rms_xy"], "rms_z": sc.thresholds["rms_z"],
                "tilt_deg": sc.thresholds["tilt_deg"]}
     succ = data.get("success", {})
@@ -333,11 +344,14 @@ def load_campaign(spec: str | Path) -> Campaign:
         f = f"parameters.{name}"
         if name not in PARAMETERS:
             raise CampaignError(path, f, f"unknown parameter (known: {', '.join(PARAMETERS)})")
+        if noise_model == "airframe" and name in WHITE_NOISE:
+            raise CampaignError(path, f, "a white-noise sigma: with noise_model = \"airframe\" draw noise_scale "
+                                         "(a factor on the airframe's [noise] sigmas)")
         params[name] = _distribution(path, f, pspec, PARAMETERS[name])
         _check_gamma(path, f, name, params[name], gamma_design, gamma_limit)
     groups = [("inertia", ("Ix", "Iy", "Iz")), ("drag", ("CdA_x", "CdA_y", "CdA_z")),
               ("gamma_scale", tuple(f"gamma_{s}" for s in SUBSYSTEM_NAMES)),
-              ("noise_scale", ("noise_pos", "noise_vel", "noise_angle", "noise_rate"))]
+              ("noise_scale", WHITE_NOISE)]
     for group, members in groups:
         for m in members:
             if group in params and m in params:
@@ -357,10 +371,15 @@ def load_campaign(spec: str | Path) -> Campaign:
         if rep["versus"] not in params:
             raise CampaignError(path, "report.versus", "must name a parameter of [parameters]")
         versus = rep["versus"]
+    noise_error = (0.0, 0.0)
+    if noise_model == "airframe":
+        e = {n: d["error_std"][0] for n, d in design.noise_prediction["subsystems"].items()}
+        noise_error = (math.hypot(e["theta"], e["phi"]), e["z"])  # x is x-theta's, y y-phi's first state
     shown = str(spec) if path.parent == CAMPAIGNS and str(spec) == path.stem else str(path)
-    return Campaign(path=shown, name=data.get("name", path.stem), description=data.get("description", ""),
+    return Campaign(noise_error=noise_error, path=shown, name=data.get("name", path.stem),
+                    description=data.get("description", ""),
                     sha256=hashlib.sha256(raw).hexdigest(), scenario=sc, airframe=af, seed=seed, batch=batch,
-                    effort_noise=effort,
+                    effort_noise=effort, noise_model=noise_model,
                     success=success, parameters=params, envelope=envelope, versus=versus,
                     gamma_design=gamma_design, gamma_limit=gamma_limit)
 
@@ -455,7 +474,11 @@ def inputs(c: Campaign, af, values: dict) -> RunInputs:
     n = ref.shape[0]
     s0, w0 = S.initial_state(af, sc, p)
     noise = None
-    if any(noise_std):
+    if c.noise_model == "airframe":  # the estimate's error as EKF2's: Gauss-Markov per state, σ scaled
+        scale = v.get("noise_scale", 1.0)
+        table = {k: ([x * scale for x in val] if k.endswith("_std") else val) for k, val in af.noise.items()}
+        noise = S.gauss_markov_noise(table, n, af.h, v["noise_seed"]) if scale > 0 else None
+    elif any(noise_std):
         pos, vel, ang, rate = noise_std
         std = np.array([pos, vel, pos, vel, pos, vel, ang, rate, ang, rate, ang, rate])
         noise = np.random.default_rng(v["noise_seed"]).standard_normal((n, 12)) * std
@@ -512,6 +535,43 @@ def loop_for(c: Campaign):
     return _LOOPS[key]
 
 
+NOISE_SHARE_MARGIN = 1.5
+"""With the airframe's [noise], a run's noise share (the RMS of its error minus its noise-free
+twin's) may be at most this times the design's predicted σ at the run's noise_scale. The share's
+spread over 1000 runs of circle-gusts-tuned at another seed (2) is argued in that campaign file."""
+NOISE_SHARE_NAMES = ("rms_xy_wind", "rms_z_wind", "rms_xy_noise", "rms_z_noise")
+"""noise_model "airframe": the RMS errors of the noise-free twin (the wind's share) and of the
+run's error minus the twin's (the noise's share), after the settle time."""
+
+
+def noise_shares(c: Campaign, traj, twin, settle_time: float, scale: float) -> tuple[dict, list[str]]:
+    """(the four NOISE_SHARE_NAMES figures, failures) of a run flown with the airframe's [noise].
+    EKF2's errors are correlated over seconds: the loop follows them, no law removes them, and
+    the truth's error is theirs as much as the law's (12 cm horizontally and 5.5 cm vertically
+    for s550-tuned, predicted). In the linear regime the error is the sum of the wind's share,
+    exactly the noise-free twin's, and the noise's, the difference: the twin is judged by the
+    campaign's limits (the wind still holds), the difference by the design's prediction of it
+    (the noise did what the design said, nothing nonlinear added to it)."""
+    k = min(len(traj.t), len(twin.t))
+    after = traj.t[:k] >= settle_time
+    e = (traj.s[:k, 0:3] - traj.ref[:k, 0:3])[after]
+    e_twin = (twin.s[:k, 0:3] - twin.ref[:k, 0:3])[after]
+    d = e - e_twin
+    rms = lambda x: float(np.sqrt(np.mean(x))) if x.size else math.nan  # noqa: E731
+    out = {"rms_xy_wind": rms(np.sum(e_twin[:, :2] ** 2, axis=1)), "rms_z_wind": rms(e_twin[:, 2] ** 2),
+           "rms_xy_noise": rms(np.sum(d[:, :2] ** 2, axis=1)), "rms_z_noise": rms(d[:, 2] ** 2)}
+    fails = []
+    for axis, lim in (("xy", c.success["rms_xy"]), ("z", c.success["rms_z"])):
+        if not out[f"rms_{axis}_wind"] < lim:
+            fails.append(f"wind's share rms_{axis} {out[f'rms_{axis}_wind']:.4f} m >= {lim} m")
+    for axis, pred in (("xy", c.noise_error[0]), ("z", c.noise_error[1])):
+        lim = NOISE_SHARE_MARGIN * scale * pred
+        if not out[f"rms_{axis}_noise"] <= lim:
+            fails.append(f"noise's share rms_{axis} {out[f'rms_{axis}_noise']:.4f} m > {NOISE_SHARE_MARGIN} x the "
+                         f"predicted {scale * pred:.4f} m")
+    return out, fails
+
+
 def fly_run(c: Campaign, run: int, seed: int | None = None):
     """Fly run `run`: (row, trajectory). The row holds the drawn values, the metrics, the
     verdict against the campaign's success criteria, and, with effort_noise, the effort noise."""
@@ -520,18 +580,31 @@ def fly_run(c: Campaign, run: int, seed: int | None = None):
     x = inputs(c, loop.af, values)
     traj = loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, x.noise, x.delay, x.gamma)
     m = M.compute(traj, x.scenario.settle_time)
-    fails = M.judge(m, c.success, report_only=False)
+    twin = None
+    if c.noise_model == "airframe":  # the tracking limits judge the wind's share (noise_shares)
+        fails = M.judge(m, c.success, report_only=True)
+        if m.max_tilt_deg >= c.success["tilt_deg"]:
+            fails.append(f"tilt {m.max_tilt_deg:.1f} deg >= {c.success['tilt_deg']} deg")
+        if x.noise is not None or c.effort_noise:
+            twin = loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, None, x.delay, x.gamma)
+        shares, more = noise_shares(c, traj, twin if twin is not None else traj, x.scenario.settle_time,
+                                    values.get("noise_scale", 1.0))
+        fails += more
+    else:
+        fails = M.judge(m, c.success, report_only=False)
     row = {"run": run, **{k: values[k] for k in c.parameters}, "gust_seed": values["gust_seed"],
            "noise_seed": values["noise_seed"], **m.as_row(), "success": not fails,
            "failure": "; ".join(fails)}
     after = traj.t >= x.scenario.settle_time
     w = traj.wrench[after].astype(float)
     row["thrust_std"] = float(np.std(w[:, 0])) if len(w) else math.nan
+    if c.noise_model == "airframe":
+        row.update(shares)
     if c.effort_noise:
         if x.noise is None:
             row.update(dict.fromkeys(EFFORT_NAMES, 0.0))
         else:
-            twin = loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, None, x.delay, x.gamma)
+            twin = twin if twin is not None else loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, None, x.delay, x.gamma)
             k = min(len(twin.t), len(traj.t))
             d = (traj.wrench[:k] - twin.wrench[:k]).astype(float)[traj.t[:k] >= x.scenario.settle_time]
             row.update({n: float(np.std(d[:, i])) if len(d) else math.nan for i, n in enumerate(EFFORT_NAMES)})
@@ -548,7 +621,8 @@ def columns(c: Campaign) -> list[str]:
     """Column order of the results table."""
     cols = ["run", *c.parameters, "gust_seed", "noise_seed", "rms_x", "rms_y", "rms_z", "max_x", "max_y",
             "max_z", "rms_xy", "tilt_deg", "saturated", "diverged", "success", "failure", "thrust_std"]
-    return cols + (list(EFFORT_NAMES) if c.effort_noise else [])
+    return (cols + (list(NOISE_SHARE_NAMES) if c.noise_model == "airframe" else [])
+            + (list(EFFORT_NAMES) if c.effort_noise else []))
 
 
 def refly_command(c: Campaign, run: int, seed: int | None = None) -> str:

@@ -16,7 +16,7 @@ import numpy as np
 import pyarrow as pa
 from scipy.stats import binomtest
 
-from hexagen.verify.campaign.montecarlo import refly_command
+from hexagen.verify.campaign.montecarlo import NOISE_SHARE_MARGIN, refly_command
 
 PERCENTILES = (50, 90, 95, 99)
 WORST = 10
@@ -76,7 +76,13 @@ def write_report(job, table: pa.Table) -> Path:
              f"metrics after {c.scenario.settle_time:g} s.",
              "", "## Success", "",
              f"A flight succeeds when it stays bounded and rms_xy < {c.success['rms_xy']:g} m, "
-             f"rms_z < {c.success['rms_z']:g} m, max tilt < {c.success['tilt_deg']:g} deg.", "",
+             f"rms_z < {c.success['rms_z']:g} m, max tilt < {c.success['tilt_deg']:g} deg"
+             + (f". The sensor noise is the airframe's [noise] (Gauss-Markov, EKF2's): the rms limits judge the "
+                "wind's share of the error (the run's noise-free twin), and the noise's share (the run's error minus "
+                f"the twin's) must stay within {NOISE_SHARE_MARGIN:g} x the design's prediction at the run's "
+                "noise_scale "
+                f"({100 * c.noise_error[0]:.1f} cm horizontally, {100 * c.noise_error[1]:.1f} cm vertically at 1)."
+                if c.noise_model == "airframe" else "."), "",
              f"**Success rate {100 * r.rate:.2f} %** ({r.successes} of {r.n}); 95 % interval "
              f"{100 * r.exact[0]:.2f}-{100 * r.exact[1]:.2f} % (Clopper-Pearson), "
              f"{100 * r.wilson[0]:.2f}-{100 * r.wilson[1]:.2f} % (Wilson). "

@@ -67,7 +67,7 @@ class Scenario:
     variants: dict = field(default_factory=dict)  # airframe -> thresholds, flown as well
     judge: str = "every"
     rotor_drag: bool = False  # the airframe's rotor drag in the plant (the wind scenarios); else 0
-    noise_model: str = ""  # "airframe": the estimate's noise is the airframe's [noise] (Gauss-Markov); "": noise_std
+    noise_model: str = "white"  # "airframe": the airframe's [noise] (Gauss-Markov); "white": noise_std
 
     def airframes(self) -> list[str]:
         """The airframes this scenario is flown on: its own, then its variants'."""
@@ -106,6 +106,8 @@ def load_scenarios(path: Path = SCENARIO_FILE) -> dict[str, Scenario]:
                                  f"may have {sorted(THRESHOLD_KEYS)}")
         if merged.get("judge", "every") not in JUDGES:
             raise ValueError(f"{path}: scenario.{name}.judge: must be one of {JUDGES}")
+        if merged.get("noise_model", "white") not in NOISE_MODELS:
+            raise ValueError(f"{path}: scenario.{name}.noise_model: must be one of {NOISE_MODELS}")
         out[name] = Scenario(name=name, **merged)
     return out
 
@@ -196,6 +198,11 @@ def _wind(n: int, mean: float, direction: float, w20: float, altitude: float, se
     w = wind_series(n, PLANT_DT, mean, direction, w20, altitude, seed)
     w.setflags(write=False)
     return w
+
+
+NOISE_MODELS = ("white", "airframe")
+"""The estimate's error: white of the scenario's noise_std (the Gauss-Markov model's τ = 0 case,
+per state kind), or the airframe's [noise] table (first-order Gauss-Markov per state, EKF2's)."""
 
 
 def gauss_markov_noise(noise_table: dict, n_ctrl: int, h: float, seed: int) -> np.ndarray:
