@@ -140,6 +140,12 @@ def theorem1(Q, B, P, L, gamma) -> Theorem1:
     lq = exact.eigvalsh(Q)[0]
     b = exact.eigvalsh(exact.matmul(B.T, P, B))[-1]
     nL = exact.norm2(L)
+    return Theorem1(lq, b, nL, admissible_uncertainty(lq, b, nL, gamma))
+
+
+def admissible_uncertainty(lambda_min_Q: float, lambda_max_BPB: float, norm_L: float, gamma: float) -> float:
+    """Theorem 1's γ₁max at `gamma` from its γ-free invariants (a `Theorem1`'s first three fields)."""
+    lq, b, nL = lambda_min_Q, lambda_max_BPB, norm_L
     g1 = 0.0
     if gamma > 0:
         # λmin(Q) - b(γ‖L‖ + γ₁)² - γ₁²/(2γ) > 0: quadratic a γ₁² + β γ₁ + c0 < 0 in γ₁.
@@ -148,4 +154,11 @@ def theorem1(Q, B, P, L, gamma) -> Theorem1:
         c0 = b * (gamma * nL) ** 2 - lq
         if c0 < 0:
             g1 = float((-beta + math.sqrt(beta**2 - 4 * a * c0)) / (2 * a))
-    return Theorem1(lq, b, nL, g1)
+    return g1
+
+
+def guarantee_range(lambda_min_Q: float, lambda_max_BPB: float, norm_L: float) -> float:
+    """The γ below which Theorem 1 guarantees a positive γ₁ (the constant term of
+    `admissible_uncertainty`'s quadratic, λmax(BᵀPB)(γ‖L‖)² - λmin(Q), is negative); 0 for L = 0."""
+    lq, b, nL = lambda_min_Q, lambda_max_BPB, norm_L
+    return math.sqrt(lq / b) / nL if nL > 0 and b > 0 and lq > 0 else 0.0

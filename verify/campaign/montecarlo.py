@@ -580,15 +580,15 @@ def fly_run(c: Campaign, run: int, seed: int | None = None):
     x = inputs(c, loop.af, values)
     traj = loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, x.noise, x.delay, x.gamma)
     m = M.compute(traj, x.scenario.settle_time)
-    twin = None
+    # the noise-free twin (without noise, the run itself), flown once for whichever needs it
+    twin = traj
+    if x.noise is not None and (c.noise_model == "airframe" or c.effort_noise):
+        twin = loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, None, x.delay, x.gamma)
     if c.noise_model == "airframe":  # the tracking limits judge the wind's share (noise_shares)
         fails = M.judge(m, c.success, report_only=True)
         if m.max_tilt_deg >= c.success["tilt_deg"]:
             fails.append(f"tilt {m.max_tilt_deg:.1f} deg >= {c.success['tilt_deg']} deg")
-        if x.noise is not None or c.effort_noise:
-            twin = loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, None, x.delay, x.gamma)
-        shares, more = noise_shares(c, traj, twin if twin is not None else traj, x.scenario.settle_time,
-                                    values.get("noise_scale", 1.0))
+        shares, more = noise_shares(c, traj, twin, x.scenario.settle_time, values.get("noise_scale", 1.0))
         fails += more
     else:
         fails = M.judge(m, c.success, report_only=False)
@@ -604,7 +604,6 @@ def fly_run(c: Campaign, run: int, seed: int | None = None):
         if x.noise is None:
             row.update(dict.fromkeys(EFFORT_NAMES, 0.0))
         else:
-            twin = twin if twin is not None else loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, None, x.delay, x.gamma)
             k = min(len(twin.t), len(traj.t))
             d = (traj.wrench[:k] - twin.wrench[:k]).astype(float)[traj.t[:k] >= x.scenario.settle_time]
             row.update({n: float(np.std(d[:, i])) if len(d) else math.nan for i, n in enumerate(EFFORT_NAMES)})

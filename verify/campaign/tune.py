@@ -27,7 +27,7 @@ import numpy as np
 
 from hexagen.codegen import noise as N
 from hexagen.codegen.design import build_design
-from hexagen.codegen.riccati import theorem1
+from hexagen.codegen.riccati import admissible_uncertainty, guarantee_range
 from hexagen.model.airframe import Airframe, AirframeError
 
 Q_SCALES = (0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0)
@@ -152,17 +152,6 @@ def robust(af: Airframe, sub, Ac, Bc, gain) -> bool:
     return True
 
 
-def theorem1_range(Q, B, P, L) -> float:
-    """The γ below which Theorem 1 guarantees a positive uncertainty bound (codegen/riccati.py
-    theorem1: its constant term λmax(BᵀPB) (γ‖L‖)² - λmin(Q) is negative), 0 for L = 0."""
-    from hexagen.codegen import exact
-
-    lq = exact.eigvalsh(Q)[0]
-    b = exact.eigvalsh(exact.matmul(B.T, P, B))[-1]
-    nL = exact.norm2(L[None, :])
-    return math.sqrt(lq / b) / nL if nL > 0 and b > 0 and lq > 0 else 0.0
-
-
 def candidates(af: Airframe) -> dict[str, list[Candidate]]:
     """Per subsystem every (Q scale, γ) point whose flown loop is Schur, with its effort and tracking."""
     if af.noise is None:
@@ -180,8 +169,9 @@ def candidates(af: Airframe) -> dict[str, list[Candidate]]:
             gmax = sub.gamma_max
             top = GAMMA_MARGIN * (gmax if gmax is not None else 4 * max(sub.gamma, 1.0))
             grid = [top * i / GAMMA_POINTS for i in range(GAMMA_POINTS)]
-            Q, B, P, L = (np.asarray(m, dtype=float) for m in (sub.Q, sub.B, sub.P, sub.L))
-            g_t = theorem1_range(Q, B, P, L)  # and where Theorem 1 guarantees something, as finely
+            # and as finely where Theorem 1 guarantees something (its invariants do not depend on γ)
+            t1 = (sub.theorem1["lambda_min_Q"], sub.theorem1["lambda_max_BPB"], sub.theorem1["norm_L"])
+            g_t = guarantee_range(*t1)
             grid += [g_t * i / GAMMA_POINTS for i in range(1, GAMMA_POINTS) if g_t * i / GAMMA_POINTS < top]
             if current:
                 grid = [sub.gamma]
@@ -194,8 +184,8 @@ def candidates(af: Airframe) -> dict[str, list[Candidate]]:
                     u, err = N.subsystem_sigma(af, sub, d.A_continuous, d.B_continuous, K - g * L, dist)
                 except ValueError:
                     continue  # the flown loop (lag, hold) is not Schur at this γ
-                th = theorem1(Q, B, P, L[None, :], g).gamma1_max
-                out[sub.name].append(Candidate(c, g, gmax, N.effort(af, sub.name, u), err[0], th, current))
+                out[sub.name].append(Candidate(c, g, gmax, N.effort(af, sub.name, u), err[0],
+                                               admissible_uncertainty(*t1, g), current))
     return out
 
 

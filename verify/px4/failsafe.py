@@ -120,10 +120,7 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
                 _again_in_the_mode(px4, altitude)
             else:
                 px4.cmd("hexa_sitl_reference", "stop")
-                px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, altitude)
-                time.sleep(1)
-                px4.cmd("commander", "mode", "offboard")
-                time.sleep(4)
+                _hold_in_offboard(px4, altitude)
                 px4.cmd("commander", "mode", "ext1")
                 time.sleep(4)
             px4.cmd("hexa_sitl_relay", "mark", "gps-off")
@@ -148,7 +145,12 @@ def _take_off(px4: SIHSession, altitude: float) -> None:
     time.sleep(1)
     px4.cmd("commander", "takeoff")
     time.sleep(12)
-    px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, altitude)  # hold where it is, at altitude
+    _hold_in_offboard(px4, altitude)
+
+
+def _hold_in_offboard(px4: SIHSession, altitude: float) -> None:
+    """The test's reference holding where the vehicle is, at `altitude`, flown 4 s by PX4 in Offboard."""
+    px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, altitude)
     time.sleep(1)
     px4.cmd("commander", "mode", "offboard")
     time.sleep(4)
@@ -660,6 +662,20 @@ class StreamLoss:
                 "after the setpoint went stale"
                 + ("" if self.landed else ", did not land"))
 
+    def failures(self, loss_timeout_s: float = STREAM_LOSS_T_S) -> list[str]:
+        """`judge_stream_loss`'s verdict on these figures."""
+        out = []
+        limit = loss_timeout_s + FAILSAFE_WITHIN_S
+        if not self.left_after_s <= limit:
+            out.append(f"the commander's failsafe did not follow within {limit:g} s of the stream's end"
+                       f" (after {self.left_after_s:.2f} s)")
+        if not self.moved_m <= HOLD_TOL_M:
+            out.append(f"did not hold once the setpoint was stale: carried {self.moved_m:.2f} m on "
+                       f"(max {HOLD_TOL_M:g})")
+        if not self.landed:
+            out.append("did not land after the stream stopped")
+        return out
+
 
 def stream_loss(log: Log, stream: dict, setpoint_timeout_s: float = 0.5) -> StreamLoss:
     """The client stopped while its velocity setpoints carried the vehicle north; hexagen's timeout
@@ -695,19 +711,9 @@ def judge_stream_loss(log: Log, stream: dict, loss_timeout_s: float = STREAM_LOS
     lands. Measured here (s550-tuned): carried 0.29 m on, mode left 3.03 s after the stream's end;
     with the last setpoint aged on its own clock (never stale) 2.75 m."""
     try:
-        r = stream_loss(log, stream, setpoint_timeout_s)
+        return stream_loss(log, stream, setpoint_timeout_s).failures(loss_timeout_s)
     except PX4Error as exc:
         return [str(exc)]
-    out = []
-    limit = loss_timeout_s + FAILSAFE_WITHIN_S
-    if not r.left_after_s <= limit:
-        out.append(f"the commander's failsafe did not follow within {limit:g} s of the stream's end"
-                   f" (after {r.left_after_s:.2f} s)")
-    if not r.moved_m <= HOLD_TOL_M:
-        out.append(f"did not hold once the setpoint was stale: carried {r.moved_m:.2f} m on (max {HOLD_TOL_M:g})")
-    if not r.landed:
-        out.append("did not land after the stream stopped")
-    return out
 
 
 def offboard_stream(path: Path) -> dict:
@@ -715,13 +721,7 @@ def offboard_stream(path: Path) -> dict:
     from pyulog import ULog
 
     u = ULog(str(path))
-    out = {}
-    for name in ("trajectory_setpoint", "offboard_control_mode"):
-        d = [x for x in u.data_list if x.name == name]
-        if not d:
-            raise PX4Error(f"{path}: no {name} in the log")
-        out[name] = d[0].data
-    return out
+    return {name: ulog_topic(u, name, path) for name in ("trajectory_setpoint", "offboard_control_mode")}
 
 
 def failure_paths(tree: Path, generated: Path, airframe, build_log: Path | None = None) -> tuple[str, list[str]]:
@@ -739,9 +739,12 @@ def failure_paths(tree: Path, generated: Path, airframe, build_log: Path | None 
                 + judge_position_lost(log))
     ulog = fly_mavsdk_square(tree, setup)
     mav, stream = Log.read(ulog), offboard_stream(ulog)
-    failures += judge_mavsdk_square(mav, stream) + judge_stream_loss(mav, stream)
+    failures += judge_mavsdk_square(mav, stream)
     try:
-        lost = stream_loss(mav, stream).line()
+        lost = stream_loss(mav, stream)
+        failures += lost.failures()
+        line = lost.line()
     except PX4Error as exc:
-        lost = f"setpoint stream lost: {exc}"
-    return summary(log, hover) + "\n" + lost, failures
+        failures.append(str(exc))
+        line = f"setpoint stream lost: {exc}"
+    return summary(log, hover) + "\n" + line, failures

@@ -589,13 +589,18 @@ def judge(results: list[SIHResult]) -> list[str]:
             if not v < lim:
                 out.append(f"hexagen on ground truth: {what} RMS {100 * v:.2f} cm >= {100 * lim:.0f} cm")
     if ekf and stock:
-        for what, a, b in (("hover", math.hypot(ekf.hover_rms_xy, ekf.hover_rms_z),
-                            math.hypot(stock.hover_rms_xy, stock.hover_rms_z)),
-                           ("circle", math.hypot(ekf.circle_rms_xy, ekf.circle_rms_z),
-                            math.hypot(stock.circle_rms_xy, stock.circle_rms_z))):
+        for what, (a, b) in tracking(ekf, stock).items():
             if not a <= EKF_RATIO_MAX * b:
                 out.append(f"hexagen on EKF2: {what} RMS {100 * a:.1f} cm > {EKF_RATIO_MAX} x stock {100 * b:.1f} cm")
     return out
+
+
+def tracking(ekf: SIHResult, stock: SIHResult) -> dict[str, tuple[float, float]]:
+    """{"hover", "circle"}: (hexagen's, the stock's) error on EKF2 as `judge` compares them, the
+    root-sum-square of the xy and z RMS (m)."""
+    return {"hover": (math.hypot(ekf.hover_rms_xy, ekf.hover_rms_z), math.hypot(stock.hover_rms_xy, stock.hover_rms_z)),
+            "circle": (math.hypot(ekf.circle_rms_xy, ekf.circle_rms_z),
+                       math.hypot(stock.circle_rms_xy, stock.circle_rms_z))}
 
 
 EFFORT_THRUST_RATIO = 1.5
@@ -609,9 +614,13 @@ ESTIMATE_CIRCLE_RATIO = 0.7
 """hexagen's circle error on the estimate (what a law can act on) at most this times the stock's."""
 
 
+def _rows(results) -> list[SIHResult]:
+    """SIHResults, or their JSON dicts (a record), as SIHResults."""
+    return [r if isinstance(r, SIHResult) else SIHResult(**r) for r in results]
+
+
 def _by(results) -> dict:
-    rows = [r if isinstance(r, SIHResult) else SIHResult(**r) for r in results]
-    return {(r.controller, r.ground_truth): r for r in rows}
+    return {(r.controller, r.ground_truth): r for r in _rows(results)}
 
 
 def judge_effort(results, torque_limit_nm) -> list[str]:
@@ -651,8 +660,7 @@ def format_boots(records: list, prediction: dict) -> str:
     for i, rec in enumerate(records, 1):
         by = _by(rec)
         e, s = by[("hexagen", False)], by[("stock", False)]
-        hover = math.hypot(e.hover_rms_xy, e.hover_rms_z) / math.hypot(s.hover_rms_xy, s.hover_rms_z)
-        circle = math.hypot(e.circle_rms_xy, e.circle_rms_z) / math.hypot(s.circle_rms_xy, s.circle_rms_z)
+        hover, circle = (a / b for a, b in tracking(e, s).values())
         torque = ", ".join(f"{a:.4f} ({p:.4f})" for a, p in zip(e.torque_std_nm, w["torque_std_nm"], strict=True))
         lines.append(f"| {i} ({e.ulog}) | {e.thrust_std_n:.3f} ({w['thrust_std_n']:.3f}) / {s.thrust_std_n:.3f} | "
                      f"{torque} / {', '.join(f'{b:.4f}' for b in s.torque_std_nm)} | {hover:.2f}x / {circle:.2f}x | "
@@ -662,5 +670,5 @@ def format_boots(records: list, prediction: dict) -> str:
 
 def format_results(results) -> str:
     """The table `hexagen px4 sitl` prints and the README shows (results or their JSON dicts)."""
-    rows = [r if isinstance(r, SIHResult) else SIHResult(**r) for r in results]
+    rows = _rows(results)
     return "\n".join([HEADER, *(r.row() for r in rows)])
