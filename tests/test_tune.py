@@ -83,6 +83,12 @@ def test_choice_is_the_least_tracking_error_inside_the_budget(tuned):
         assert flown[what] <= budget[what]
         keeps = t.current[name].theorem1
         inside = [c for c in cands[name] if c.effort <= t.target[what] and c.theorem1 >= keeps]
+        if name in ("theta", "phi"):  # and the far step's tilt at the corners no larger than the airframe's own
+            own = _far_step_tilt(name, t.current[name].gain)
+            assert _far_step_tilt(name, k.gain) <= own + 1e-9, name
+            better = [c for c in inside if c.tracking < k.tracking]
+            assert all(_far_step_tilt(name, c.gain) > own for c in better), name
+            inside = [c for c in inside if c.tracking >= k.tracking]
         assert k.tracking == min(c.tracking for c in inside)
         assert k.theorem1 >= keeps
         assert k.gamma <= T.GAMMA_MARGIN * (k.gamma_max or math.inf)
@@ -163,6 +169,106 @@ def _corner_loop(sub, Ac, Bc, gain, h, lag, scale, delay):
     if not sub.integral:
         M[q], M[:, q] = 0.0, 0.0
     return M
+
+
+CORNERS = [(lag, scale, delay) for lag in (0.01, 0.05) for scale in (1 / 1.2, 1 / 0.8) for delay in (0, 1)]
+"""The circle-gusts campaign's corners: motor lag 10 and 50 ms, input gain 1/1.2 and 1/0.8 (inertia
++-20 %), no delay or one period."""
+STEP_RATIOS = (1.0, 1.5, 2.0, 3.0, 5.0, 10.0, 30.0, 100.0)
+"""Far steps in limits: the design report's (docs/design.md)."""
+_TILT_CACHE: dict = {}
+
+
+def _far_step_tilt(name, gain) -> float:
+    """deg of peak tilt per metre of position error limit of a far step of s550-integral's loop `name`
+    with `gain` ([K - γL, integrator]), the worst over CORNERS and STEP_RATIOS: the chain with the
+    motors' lag discretised by scipy's zero-order hold, the law seeing the error limited to one
+    limit, its integrator (ξ += h e_x) held while the vehicle closes at half the limited cruise
+    speed or faster (docs/design.md), simulated here for 60 s after the step."""
+    from scipy.signal import cont2discrete
+
+    from hexagen.model.vocabulary import VIRTUAL_INPUTS
+
+    key = (name, tuple(gain))
+    if key in _TILT_CACHE:
+        return _TILT_CACHE[key]
+    af = load_airframe("s550-integral")
+    d = build_design(af)
+    sub = d.subsystem(name)
+    idx = list(sub.states)
+    A = np.asarray(d.A_continuous, float)[np.ix_(idx, idx)]
+    G = np.asarray(gain, float)
+    hold = 0.5 * abs(G[0] / G[1])
+    worst = 0.0
+    for lag, scale, delay in CORNERS:
+        B = np.asarray(d.B_continuous, float)[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])] * scale
+        Al = np.block([[A, B], [np.zeros((1, 4)), np.array([[-1.0 / lag]])]])
+        Bl = np.vstack([np.zeros((4, 1)), np.array([[1.0 / lag]])])
+        Ad, Bd, *_ = cont2discrete((Al, Bl, np.eye(5), np.zeros((5, 1))), af.h, method="zoh")
+        for r in STEP_RATIOS:
+            x, xi, seen = np.array([r, 0, 0, 0, 0.0]), 0.0, np.array([r, 0, 0, 0.0])
+            for _ in range(round(60 / af.h)):
+                m = (seen if delay else x[:4]).copy()
+                clipped = abs(m[0]) > 1
+                held = clipped and -np.sign(m[0]) * m[1] >= hold
+                m[0] = np.clip(m[0], -1, 1)
+                u = G[:4] @ m + G[4] * xi
+                if not held:
+                    xi += af.h * m[0]
+                seen = x[:4].copy()
+                x = Ad @ x + Bd[:, 0] * u
+                worst = max(worst, abs(x[2]))
+    _TILT_CACHE[key] = math.degrees(worst)
+    return _TILT_CACHE[key]
+
+
+def _wind_tilt_deg(af) -> float:
+    """deg of tilt s550-tuned's truth plant (verify/flight's, not tune's drag algebra) trims at in
+    the wind-gusts scenario's mean wind, the worse of along x and along y: scipy's fsolve on its
+    acceleration."""
+    from scipy.optimize import fsolve
+
+    from hexagen.model.truth_plant import PARAM_NAMES, truth_function
+    from hexagen.verify.flight.scenarios import load_scenarios, plant_params
+
+    sc = load_scenarios()["wind-gusts"]
+    p = plant_params(af, sc)
+    P = dict(zip(PARAM_NAMES, p, strict=True))
+    truth = truth_function(af)
+    out = []
+    for w in ([sc.wind_mean, 0.0, 0.0], [0.0, sc.wind_mean, 0.0]):
+        def acc(z, w=w):
+            s = np.zeros(12)
+            s[6], s[7] = z[0], z[1]
+            omega = np.full(6, math.sqrt(max(z[2], 0.0) / (6 * P["k"])))
+            return np.array(truth(s, omega, np.array(w), p)).ravel()[3:6]
+
+        (phi, theta, _), _i, ok, _m = fsolve(acc, [0.0, 0.0, P["mass"] * P["g"]], xtol=1e-13, full_output=True)
+        assert ok == 1
+        out.append(math.degrees(math.acos(math.cos(phi) * math.cos(theta))))
+    return max(out)
+
+
+def test_position_limit_leaves_the_wind_its_tilt(tuned):
+    """The tuned airframe's position error limit is the largest (in 1-cm steps, at most the
+    airframe's own) at which the far step's tilt at the campaign's corners (`_far_step_tilt`) plus the
+    tilt the truth plant trims at in the wind-gusts wind stays below max_tilt_deg, and the limited
+    error alone still holds more tilt than that wind needs (|G_x / G_angle| limit)."""
+    af, _budget, t, _text, _flown = _ok(tuned)
+    shipped = load_airframe(SHIPPED)
+    limit = shipped.position_error_limit
+    assert t.limit is not None and t.limit.limit == limit
+    wind = _wind_tilt_deg(shipped)
+    # tune's drag algebra (at level) against the trim (the tilted body meets the wind at an angle): 12.8 vs 12.6 deg
+    assert abs(wind - t.limit.wind_tilt_deg) < 0.5, (wind, t.limit.wind_tilt_deg)
+    per_m = max(_far_step_tilt(n, shipped_gain) for n, shipped_gain in
+                ((n, t.chosen[n].gain) for n in ("theta", "phi")))
+    assert per_m * limit + wind < shipped.max_tilt_deg
+    assert limit == af.position_error_limit or per_m * (limit + 0.01) + wind >= shipped.max_tilt_deg
+    d = build_design(shipped)
+    for n in ("theta", "phi"):
+        G = d.subsystem(n).robust_gain
+        assert math.degrees(abs(G[0] / G[2])) * limit > wind, n
 
 
 def test_every_candidate_is_stable_at_the_campaigns_corners(tuned):

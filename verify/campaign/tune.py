@@ -11,6 +11,13 @@ and the rotors' drag slope at its mean wind times the gust's σ over the mass, c
 It keeps the candidates whose flown loop is Schur and whose effort is inside the budget and picks
 the least tracking error; the wind-gusts scenario itself is then flown with the result (`--check`).
 
+The robustness margins kept: γ below GAMMA_MARGIN γ_max; Schur at every corner of the campaign's
+uncertainty (`robust`); Theorem 1's admissible uncertainty no smaller than the airframe's own; and,
+for x-theta and y-phi, the far step's peak tilt (`far_step_tilt`, at the campaign's corners) no
+larger than the airframe's own. The position error limit is then the airframe's, or lower where the
+far step's tilt on top of the tilt the wind-gusts scenario's mean wind needs would pass max_tilt_deg
+(`position_limit`).
+
 The budget: `thrust=0.63N,torque=0.42/0.22/0.0079` (N, N m per axis x/y/z; a single torque value
 for all three). One the search cannot meet is one line, exit 2.
 """
@@ -103,6 +110,7 @@ class Candidate:
     tracking: float  # σ of the true tracked output (m or rad): noise, and gusts for x and y
     theorem1: float = 0.0  # Theorem 1's admissible uncertainty γ₁ at this γ (0: no guarantee)
     current: bool = False  # the airframe's own tuning
+    gain: tuple = dataclasses.field(default=(), compare=False, repr=False)  # K - γL (with the integrator's)
 
 
 def scaled(af: Airframe, q_scale: float) -> Airframe:
@@ -152,6 +160,101 @@ def robust(af: Airframe, sub, Ac, Bc, gain) -> bool:
     return True
 
 
+TILT_SUBSYSTEMS = {"theta": 2, "phi": 2}
+"""The horizontal loops and the index of their angle in [position, velocity, angle, rate]."""
+LIMIT_STEP = 0.01
+"""m: the position error limit tune writes is a multiple of this (rounded down)."""
+
+
+def far_step_tilt(af: Airframe, sub, Ac, Bc, gain) -> float:
+    """rad of peak tilt per metre of position error limit of a far step, the worst over the corners
+    of `robust` (motor lag ROBUST_LAGS x input gain ROBUST_GAINS x no delay or one period) and the
+    design's step sizes (POSITION_STEP_RATIOS limits): the flown loop (codegen/noise.py: the chain,
+    the motors' lag, zero-order hold) with the law seeing the position error limited to ±1 and its
+    integrator held while the vehicle closes at least at the hold speed, as the C does
+    (codegen/design.py `clipped_step`, which flies the design model alone). The loop is positively
+    homogeneous in (state, limit), so the peak per metre is the peak at a limit of 1."""
+    from hexagen.codegen.design import POSITION_HOLD_FRACTION, POSITION_STEP_RATIOS
+    from hexagen.model.vocabulary import VIRTUAL_INPUTS
+
+    idx = list(sub.states)
+    n = len(idx)
+    ang = TILT_SUBSYSTEMS[sub.name]
+    Ac, Bc = np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float)
+    Acs, Bcs = Ac[np.ix_(idx, idx)], Bc[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])]
+    G = np.asarray(gain, dtype=float)
+    Gp, k = G[:n], (G[n] if sub.integral else 0.0)
+    a_xi = np.asarray(sub.integral["update_state"]) if sub.integral else np.zeros(n)
+    b_xi = float(sub.integral["update_input"]) if sub.integral else 0.0
+    hold = POSITION_HOLD_FRACTION * abs(Gp[0] / Gp[1])  # of the cruise speed per metre (design.cruise_speed)
+    worst = 0.0
+    for lag in ROBUST_LAGS:
+        for scale in ROBUST_GAINS:
+            A, B, _ = N.flown_plant(Acs, Bcs * scale, af.h, lag)
+            for delay in (0, 1):
+                for ratio in POSITION_STEP_RATIOS:
+                    p = np.zeros(A.shape[0])
+                    p[0] = ratio
+                    prev, xi = p[:n].copy(), 0.0
+                    for _ in range(100_000):
+                        e = (prev if delay else p[:n]).copy()
+                        limited = abs(e[0]) > 1.0
+                        held = limited and -math.copysign(1.0, e[0]) * e[1] >= hold
+                        e[0] = min(max(e[0], -1.0), 1.0)
+                        u = float(Gp @ e) + k * xi
+                        if not held:
+                            xi += float(a_xi @ e) + b_xi * u
+                        prev = p[:n].copy()
+                        p = A @ p + B * u
+                        worst = max(worst, abs(p[ang]))
+                        if abs(p[0]) < 1e-3 and max(abs(p).max(), abs(xi)) < 1e-3:
+                            break
+                    else:
+                        raise TuneError(f"{af.path}: controller.{sub.name}: a far step of {ratio:g} limits did not "
+                                        f"settle at motor lag {lag:g} s, input gain {scale:.3g}, delay {delay}")
+    return worst
+
+
+def wind_tilt_deg(af: Airframe, scenario: str = "wind-gusts") -> float:
+    """deg of tilt that holding against the scenario's mean wind needs: the body's drag (the larger
+    of the x and y areas) and the rotors' drag at that wind, against the weight."""
+    from hexagen.verify.flight.scenarios import load_scenarios
+
+    V = load_scenarios()[scenario].wind_mean
+    omega_hover = math.sqrt(af.mass * af.gravity / (6 * af.thrust_coefficient))
+    force = 0.5 * af.air_density * max(af.drag_area[:2]) * V * V + 6 * omega_hover * af.rotor_drag * V
+    return math.degrees(math.atan2(force, af.mass * af.gravity))
+
+
+@dataclass(frozen=True)
+class Limit:
+    """The position error limit tune writes, and why."""
+    limit: float  # m
+    own: float  # m, the airframe's
+    tilt_deg_per_m: float  # the chosen loops' far step at the campaign's corners (`far_step_tilt`), the worse
+    wind_tilt_deg: float  # `wind_tilt_deg`
+    holding_tilt_deg: float  # at `limit`: the tilt the limited error alone holds (the worse loop)
+
+
+def position_limit(af: Airframe, tilt_deg_per_m: float, holding_deg_per_m: float) -> Limit:
+    """The airframe's position error limit, or the largest multiple of LIMIT_STEP below it at which
+    the far step's peak tilt at the campaign's corners plus the tilt the wind-gusts scenario's mean
+    wind needs stays below max_tilt_deg (they add where the step is taken into the wind). The
+    limited error alone must still hold more tilt than that wind needs (else the integrators alone
+    would answer the wind): a limit that cannot is one line."""
+    wind = wind_tilt_deg(af)
+    own = af.position_error_limit
+    room = af.max_tilt_deg - wind
+    limit = own if tilt_deg_per_m * own < room else math.floor(room / tilt_deg_per_m / LIMIT_STEP) * LIMIT_STEP
+    limit = round(limit, 6)
+    if not holding_deg_per_m * limit > wind:
+        raise TuneError(f"{af.path}: controller.position_error_limit: at {limit:g} m (a far step tilting "
+                        f"{tilt_deg_per_m * limit:.1f} deg at the campaign's corners, plus {wind:.1f} deg for the "
+                        f"wind-gusts wind, below max_tilt_deg = {af.max_tilt_deg:g}) the limited error holds only "
+                        f"{holding_deg_per_m * limit:.1f} deg of tilt, not more than that wind needs")
+    return Limit(limit, own, tilt_deg_per_m, wind, holding_deg_per_m * limit)
+
+
 def candidates(af: Airframe) -> dict[str, list[Candidate]]:
     """Per subsystem every (Q scale, γ) point whose flown loop is Schur, with its effort and tracking."""
     if af.noise is None:
@@ -185,7 +288,7 @@ def candidates(af: Airframe) -> dict[str, list[Candidate]]:
                 except ValueError:
                     continue  # the flown loop (lag, hold) is not Schur at this γ
                 out[sub.name].append(Candidate(c, g, gmax, N.effort(af, sub.name, u), err[0],
-                                               admissible_uncertainty(*t1, g), current))
+                                               admissible_uncertainty(*t1, g), current, tuple((K - g * L).tolist())))
     return out
 
 
@@ -207,12 +310,25 @@ class Tuned:
     fronts: dict[str, list[Candidate]]
     candidates: dict[str, list[Candidate]]
     target: dict[str, float]  # the budget the choice was made inside (tightened where a flight overshot)
+    tilt: dict[str, dict]  # x-theta, y-phi: far_step_tilt (deg per m of limit) of the airframe's own and the choice
+    limit: Limit | None  # the position error limit written (None: the airframe has none)
 
 
 def tune(af: Airframe, budget: dict[str, float], cands: dict | None = None) -> Tuned:
-    """The least predicted tracking error inside `budget`, per subsystem (`cands`: `candidates(af)`)."""
+    """The least predicted tracking error inside `budget`, per subsystem (`cands`: `candidates(af)`),
+    then the position error limit for the chosen horizontal loops (`position_limit`)."""
     cands = candidates(af) if cands is None else cands
-    chosen, current, fronts = {}, {}, {}
+    chosen, current, fronts, tilt = {}, {}, {}, {}
+    base = build_design(af)
+    limited = af.position_error_limit > 0
+
+    def far_tilt(name: str, k: Candidate) -> float:  # deg per metre of limit, cached on the candidate's gain
+        key = (name, k.gain)
+        if key not in _TILTS:
+            _TILTS[key] = math.degrees(far_step_tilt(af, base.subsystem(name), base.A_continuous,
+                                                     base.B_continuous, k.gain))
+        return _TILTS[key]
+
     for name, what in DRIVES.items():
         cur = next(k for k in cands[name] if k.current)
         current[name] = cur
@@ -221,7 +337,8 @@ def tune(af: Airframe, budget: dict[str, float], cands: dict | None = None) -> T
             chosen[name] = cur
             continue
         # the robustness margins kept: γ below GAMMA_MARGIN γ_max (the grid), Schur over the campaign's
-        # uncertainty (`robust`), and Theorem 1's admissible uncertainty no smaller than the airframe's own
+        # uncertainty (`robust`), Theorem 1's admissible uncertainty no smaller than the airframe's own,
+        # and for x-theta and y-phi the far step's tilt (`far_step_tilt`) no larger than the airframe's own
         ok = [k for k in cands[name] if k.effort <= budget[what] and k.theorem1 >= cur.theorem1]
         if not ok:
             least = min((k for k in cands[name] if k.theorem1 >= cur.theorem1), key=lambda k: k.effort)
@@ -229,8 +346,31 @@ def tune(af: Airframe, budget: dict[str, float], cands: dict | None = None) -> T
             raise TuneError(f"{af.path}: --budget {what} {budget[what]:g} {unit} cannot be met: the least predicted "
                             f"{what} sigma is {least.effort:.4g} {unit} (Q x {least.q_scale:g}, "
                             f"gamma {least.gamma:.4g})")
-        chosen[name] = min(ok, key=lambda k: (k.tracking, k.effort))
-    return Tuned(chosen, current, fronts, cands, dict(budget))
+        ok.sort(key=lambda k: (k.tracking, k.effort))
+        if limited and name in TILT_SUBSYSTEMS:  # and the far step's tilt no larger than the airframe's own
+            own = far_tilt(name, cur)
+            k = next((k for k in ok if k.current or far_tilt(name, k) <= own), None)  # in tracking order
+            if k is None:
+                raise TuneError(f"{af.path}: --budget {what} {budget[what]:g} N m cannot be met: no point inside it "
+                                f"keeps the far step's tilt at most the airframe's own ({own:.2f} deg per m of "
+                                f"position error limit)")
+            ok = [k]
+        chosen[name] = ok[0]
+    limit = None
+    if limited:
+        tilt = {n: {"own": far_tilt(n, current[n]), "chosen": far_tilt(n, chosen[n])} for n in TILT_SUBSYSTEMS}
+        limit = position_limit(af, max(t["chosen"] for t in tilt.values()),
+                               min(holding_tilt_deg_per_m(chosen[n]) for n in TILT_SUBSYSTEMS))
+    return Tuned(chosen, current, fronts, cands, dict(budget), tilt, limit)
+
+
+_TILTS: dict = {}
+"""(subsystem, gain) -> far_step_tilt in deg per metre: the search and its rounds ask again."""
+
+
+def holding_tilt_deg_per_m(k: Candidate) -> float:
+    """deg of tilt the limited error alone holds per metre of limit: |G_x / G_angle| (codegen/design.py)."""
+    return math.degrees(abs(k.gain[0] / k.gain[2]))
 
 
 VERIFY_S = 600.0
@@ -296,6 +436,13 @@ def tuned_text(af: Airframe, t: Tuned, budget_text: str, out_name: str) -> str:
             lines[i] = f'name = "{out_name}"  # tuned by `hexagen tune --budget {budget_text}` from "{af.name}"'
         if section == "airframe" and re.match(r"\s*description\s*=", line):
             lines[i] = f'description = "{af.description}; tuned to a noise budget by hexagen tune"'
+        if section == "controller" and t.limit and t.limit.limit != t.limit.own and re.match(
+                r"\s*position_error_limit\s*=", line):
+            lm = t.limit
+            lines[i] = (f"position_error_limit = {_fmt(lm.limit)}  # tuned: was {lm.own!r}; the far step tilts "
+                        f"{lm.tilt_deg_per_m * lm.limit:.1f} deg at the campaign's corners, plus "
+                        f"{lm.wind_tilt_deg:.1f} deg for the wind-gusts wind, below max_tilt_deg; the limited error "
+                        f"holds {lm.holding_tilt_deg:.1f} deg")
         name = section.split(".", 1)[1] if section and section.startswith("controller.") else None
         if name not in t.chosen:
             continue
@@ -318,8 +465,9 @@ def tuned_text(af: Airframe, t: Tuned, budget_text: str, out_name: str) -> str:
         elif key.group(1) == "integral" and k.q_scale != 1.0:
             lines[i] = f"integral = {_fmt(tuning.integral * k.q_scale)}  # tuned: {k.q_scale:g} x the original (with Q)"
     head = (f"# Written by `hexagen tune --airframe {Path(af.path).name} --budget {budget_text}`: the Q, integral\n"
-            f"# weight and gamma of each tuned subsystem say why they changed; every other line, and the comments\n"
-            f"# below, are {Path(af.path).name}'s. Re-run the command rather than edit the tuned values.\n")
+            f"# weight and gamma of each tuned subsystem, and the position error limit, say why they changed;\n"
+            f"# every other line, and the comments below, are {Path(af.path).name}'s. Re-run the command rather\n"
+            f"# than edit the tuned values.\n")
     return head + "\n".join(lines)
 
 
@@ -331,6 +479,14 @@ def format_tuned(t: Tuned, budget: dict[str, float]) -> str:
         b = f"{budget[what]:.4g}" if what in budget else "-"
         rows.append(f"{name:<9} {what:<9} {b:>9} {k.q_scale:>6g} {k.gamma:>9.4g} {k.effort:>10.4g} {k.tracking:>10.4g}"
                     f"   ({c.gamma:.4g}, {c.effort:.4g}, {c.tracking:.4g})")
+    for name, tl in t.tilt.items():
+        rows.append(f"{name}: far step at the campaign's corners {tl['chosen']:.2f} deg per m of position error limit "
+                    f"(the airframe's own {tl['own']:.2f})")
+    if t.limit:
+        lm = t.limit
+        rows.append(f"position error limit {lm.limit:g} m (was {lm.own:g}): far step {lm.tilt_deg_per_m * lm.limit:.2f} deg "
+                    f"+ wind-gusts wind {lm.wind_tilt_deg:.2f} deg < max tilt; the limited error holds "
+                    f"{lm.holding_tilt_deg:.2f} deg")
     return "\n".join(rows)
 
 
