@@ -95,6 +95,24 @@ def test_choice_is_the_least_tracking_error_inside_the_budget(tuned):
         assert k in t.fronts[name] or k.current  # on the trade-off front
 
 
+def test_theorem1_rule_binds_where_the_tilt_rule_is_off(tuned):
+    """Without a position error limit (no far-step rule) the x-theta and y-phi choice still keeps
+    Theorem 1's admissible uncertainty at least the airframe's own, and the rule matters there: a
+    point with less tracking error inside the budget breaks it. (For the shipped airframe the far
+    step's tilt binds first, and s550-integral's own z and psi, at their high γ, have no bound.)"""
+    af, budget, t, _text, _flown = _ok(tuned)
+    import dataclasses
+
+    t0 = T.tune(dataclasses.replace(af, position_error_limit=0.0), budget, t.candidates)
+    assert t0.limit is None and not t0.tilt
+    for name in ("theta", "phi"):
+        what, k, own = T.DRIVES[name], t0.chosen[name], t0.current[name].theorem1
+        inside = [c for c in t.candidates[name] if c.effort <= budget[what]]
+        assert own > 0 and k.theorem1 >= own, name
+        assert k.tracking == min(c.tracking for c in inside if c.theorem1 >= own), name
+        assert min(c.tracking for c in inside) < k.tracking, name  # the rule is what kept it
+
+
 def test_shipped_tuned_airframe_is_what_tune_writes(tuned):
     """`hexagen tune --airframe s550-integral --budget ... --out model/airframes/s550-tuned.toml`
     reproduces the shipped file byte for byte, and its design meets the budget and keeps Theorem 1's

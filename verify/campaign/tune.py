@@ -323,7 +323,7 @@ def tune(af: Airframe, budget: dict[str, float], cands: dict | None = None) -> T
     limited = af.position_error_limit > 0
 
     def far_tilt(name: str, k: Candidate) -> float:  # deg per metre of limit, cached on the candidate's gain
-        key = (name, k.gain)
+        key = (af.sha256, name, k.gain)
         if key not in _TILTS:
             _TILTS[key] = math.degrees(far_step_tilt(af, base.subsystem(name), base.A_continuous,
                                                      base.B_continuous, k.gain))
@@ -365,7 +365,7 @@ def tune(af: Airframe, budget: dict[str, float], cands: dict | None = None) -> T
 
 
 _TILTS: dict = {}
-"""(subsystem, gain) -> far_step_tilt in deg per metre: the search and its rounds ask again."""
+"""(airframe, subsystem, gain) -> far_step_tilt in deg per metre: the search and its rounds ask again."""
 
 
 def holding_tilt_deg_per_m(k: Candidate) -> float:
