@@ -547,7 +547,7 @@ run's error minus the twin's (the noise's share), after the settle time."""
 def noise_shares(c: Campaign, traj, twin, settle_time: float, scale: float) -> tuple[dict, list[str]]:
     """(the four NOISE_SHARE_NAMES figures, failures) of a run flown with the airframe's [noise].
     EKF2's errors are correlated over seconds: the loop follows them, no law removes them, and
-    the truth's error is theirs as much as the law's (12 cm horizontally and 5.5 cm vertically
+    the truth's error is theirs as much as the law's (12 cm horizontally and 5.4 cm vertically
     for s550-tuned, predicted). In the linear regime the error is the sum of the wind's share,
     exactly the noise-free twin's, and the noise's, the difference: the twin is judged by the
     campaign's limits (the wind still holds), the difference by the design's prediction of it
