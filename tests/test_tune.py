@@ -88,7 +88,7 @@ def test_choice_is_the_least_tracking_error_inside_the_budget(tuned):
             assert _far_step_tilt(name, k.gain) <= own + 1e-9, name
             better = [c for c in inside if c.tracking < k.tracking]
             assert all(_far_step_tilt(name, c.gain) > own for c in better), name
-            inside = [c for c in inside if c.tracking >= k.tracking]
+            inside = [c for c in inside if c.tracking >= k.tracking]  # (the min below then holds by construction)
         assert k.tracking == min(c.tracking for c in inside)
         assert k.theorem1 >= keeps
         assert k.gamma <= T.GAMMA_MARGIN * (k.gamma_max or math.inf)
@@ -202,7 +202,8 @@ def _far_step_tilt(name, gain) -> float:
     with `gain` ([K - γL, integrator]), the worst over CORNERS and STEP_RATIOS: the chain with the
     motors' lag discretised by scipy's zero-order hold, the law seeing the error limited to one
     limit, its integrator (ξ += h e_x) held while the vehicle closes at half the limited cruise
-    speed or faster (docs/design.md), simulated here for 60 s after the step."""
+    speed or faster (docs/design.md), simulated here until every state is below 1e-3 limits (at
+    most 300 s: a step that does not settle fails)."""
     from scipy.signal import cont2discrete
 
     from hexagen.model.vocabulary import VIRTUAL_INPUTS
@@ -225,7 +226,9 @@ def _far_step_tilt(name, gain) -> float:
         Ad, Bd, *_ = cont2discrete((Al, Bl, np.eye(5), np.zeros((5, 1))), af.h, method="zoh")
         for r in STEP_RATIOS:
             x, xi, seen = np.array([r, 0, 0, 0, 0.0]), 0.0, np.array([r, 0, 0, 0.0])
-            for _ in range(round(60 / af.h)):
+            for _ in range(round(300 / af.h)):
+                if max(np.abs(x).max(), abs(xi)) < 1e-3:
+                    break
                 m = (seen if delay else x[:4]).copy()
                 clipped = abs(m[0]) > 1
                 held = clipped and -np.sign(m[0]) * m[1] >= hold
@@ -236,6 +239,8 @@ def _far_step_tilt(name, gain) -> float:
                 seen = x[:4].copy()
                 x = Ad @ x + Bd[:, 0] * u
                 worst = max(worst, abs(x[2]))
+            else:
+                raise AssertionError(f"{name}: a far step of {r:g} limits did not settle at {lag, scale, delay}")
     _TILT_CACHE[key] = math.degrees(worst)
     return _TILT_CACHE[key]
 
@@ -279,11 +284,11 @@ def test_position_limit_leaves_the_wind_its_tilt(tuned):
     wind = _wind_tilt_deg(shipped)
     # tune's drag algebra (at level) against the trim (the tilted body meets the wind at an angle): 12.8 vs 12.6 deg
     assert abs(wind - t.limit.wind_tilt_deg) < 0.5, (wind, t.limit.wind_tilt_deg)
-    per_m = max(_far_step_tilt(n, shipped_gain) for n, shipped_gain in
-                ((n, t.chosen[n].gain) for n in ("theta", "phi")))
-    assert per_m * limit + wind < shipped.max_tilt_deg
-    assert limit == af.position_error_limit or per_m * (limit + 0.01) + wind >= shipped.max_tilt_deg
-    d = build_design(shipped)
+    d = build_design(shipped)  # the shipped file's own gains, not tune's
+    per_m = max(_far_step_tilt(n, d.subsystem(n).robust_gain) for n in ("theta", "phi"))
+    assert per_m * limit + wind < shipped.max_tilt_deg  # the truth plant's wind tilt: the limit is safe
+    # and the largest by the rule's own wind figure (the 1-cm step above it is outside)
+    assert limit == af.position_error_limit or per_m * (limit + 0.01) + t.limit.wind_tilt_deg >= shipped.max_tilt_deg
     for n in ("theta", "phi"):
         G = d.subsystem(n).robust_gain
         assert math.degrees(abs(G[0] / G[2])) * limit > wind, n

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 
 from hexagen.codegen import noise as N
-from hexagen.codegen.design import build_design
+from hexagen.codegen.design import TILT_STATE, build_design
 from hexagen.codegen.riccati import admissible_uncertainty, guarantee_range
 from hexagen.model.airframe import Airframe, AirframeError
 
@@ -160,10 +160,10 @@ def robust(af: Airframe, sub, Ac, Bc, gain) -> bool:
     return True
 
 
-TILT_SUBSYSTEMS = {"theta": 2, "phi": 2}
-"""The horizontal loops and the index of their angle in [position, velocity, angle, rate]."""
 LIMIT_STEP = 0.01
 """m: the position error limit tune writes is a multiple of this (rounded down)."""
+FAR_STEP_SETTLE = 1e-3
+"""`far_step_tilt` ends a step once every state is below this, in limits (the peak comes long before)."""
 
 
 def far_step_tilt(af: Airframe, sub, Ac, Bc, gain) -> float:
@@ -173,13 +173,17 @@ def far_step_tilt(af: Airframe, sub, Ac, Bc, gain) -> float:
     the motors' lag, zero-order hold) with the law seeing the position error limited to ±1 and its
     integrator held while the vehicle closes at least at the hold speed, as the C does
     (codegen/design.py `clipped_step`, which flies the design model alone). The loop is positively
-    homogeneous in (state, limit), so the peak per metre is the peak at a limit of 1."""
-    from hexagen.codegen.design import POSITION_HOLD_FRACTION, POSITION_STEP_RATIOS
+    homogeneous in (state, limit), so the peak per metre is the peak at a limit of 1. The hold
+    speed is this loop's own half cruise speed; the C holds both loops at the slower one's
+    (`position_hold_speed`), which the search cannot know before both are chosen (for s550-integral
+    the two differ by 0.4 %, and halving or doubling the hold speed moves the peak by < 0.02 deg/m).
+    math.inf where a step does not settle (that point is not admissible)."""
+    from hexagen.codegen.design import POSITION_HOLD_FRACTION, POSITION_STEP_RATIOS, TILT_STATE
     from hexagen.model.vocabulary import VIRTUAL_INPUTS
 
     idx = list(sub.states)
     n = len(idx)
-    ang = TILT_SUBSYSTEMS[sub.name]
+    ang = sub.state_names.index(TILT_STATE[sub.name])
     Ac, Bc = np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float)
     Acs, Bcs = Ac[np.ix_(idx, idx)], Bc[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])]
     G = np.asarray(gain, dtype=float)
@@ -207,11 +211,10 @@ def far_step_tilt(af: Airframe, sub, Ac, Bc, gain) -> float:
                         prev = p[:n].copy()
                         p = A @ p + B * u
                         worst = max(worst, abs(p[ang]))
-                        if abs(p[0]) < 1e-3 and max(abs(p).max(), abs(xi)) < 1e-3:
+                        if max(abs(p).max(), abs(xi)) < FAR_STEP_SETTLE:
                             break
                     else:
-                        raise TuneError(f"{af.path}: controller.{sub.name}: a far step of {ratio:g} limits did not "
-                                        f"settle at motor lag {lag:g} s, input gain {scale:.3g}, delay {delay}")
+                        return math.inf
     return worst
 
 
@@ -241,12 +244,25 @@ def position_limit(af: Airframe, tilt_deg_per_m: float, holding_deg_per_m: float
     the far step's peak tilt at the campaign's corners plus the tilt the wind-gusts scenario's mean
     wind needs stays below max_tilt_deg (they add where the step is taken into the wind). The
     limited error alone must still hold more tilt than that wind needs (else the integrators alone
-    would answer the wind): a limit that cannot is one line."""
+    would answer the wind): a limit that cannot is one line. It applies to the airframe's own
+    horizontal loops too (a budget on thrust alone still gets the limit its loops leave room for)."""
     wind = wind_tilt_deg(af)
     own = af.position_error_limit
     room = af.max_tilt_deg - wind
-    limit = own if tilt_deg_per_m * own < room else math.floor(room / tilt_deg_per_m / LIMIT_STEP) * LIMIT_STEP
-    limit = round(limit, 6)
+    if not room > 0:
+        raise TuneError(f"{af.path}: controller.max_tilt_deg: {af.max_tilt_deg:g} deg leaves no room above the "
+                        f"{wind:.1f} deg the wind-gusts wind needs")
+    if tilt_deg_per_m * own < room:
+        limit = own
+    else:
+        limit = math.floor(room / tilt_deg_per_m / LIMIT_STEP) * LIMIT_STEP
+        if not tilt_deg_per_m * limit < room:  # the floor met the bound exactly: one step below it
+            limit -= LIMIT_STEP
+        limit = round(limit, 6)
+    if not limit >= LIMIT_STEP:
+        raise TuneError(f"{af.path}: controller.position_error_limit: no limit of {LIMIT_STEP:g} m or more keeps a "
+                        f"far step ({tilt_deg_per_m:.1f} deg per m) and the wind-gusts wind ({wind:.1f} deg) below "
+                        f"max_tilt_deg = {af.max_tilt_deg:g}")
     if not holding_deg_per_m * limit > wind:
         raise TuneError(f"{af.path}: controller.position_error_limit: at {limit:g} m (a far step tilting "
                         f"{tilt_deg_per_m * limit:.1f} deg at the campaign's corners, plus {wind:.1f} deg for the "
@@ -319,14 +335,18 @@ def tune(af: Airframe, budget: dict[str, float], cands: dict | None = None) -> T
     then the position error limit for the chosen horizontal loops (`position_limit`)."""
     cands = candidates(af) if cands is None else cands
     chosen, current, fronts, tilt = {}, {}, {}, {}
-    base = build_design(af)
     limited = af.position_error_limit > 0
+    base = []  # the airframe's design, built once when a far step is first flown
 
-    def far_tilt(name: str, k: Candidate) -> float:  # deg per metre of limit, cached on the candidate's gain
-        key = (af.sha256, name, k.gain)
+    def far_tilt(name: str, k: Candidate) -> float:  # deg per metre of limit, cached on what it depends on
+        if not base:
+            base.append(build_design(af))
+        d = base[0]
+        sub = d.subsystem(name)
+        key = (name, k.gain, af.h, np.asarray(d.A_continuous).tobytes(), np.asarray(d.B_continuous).tobytes(),
+               repr(sub.integral and (sub.integral["update_state"], sub.integral["update_input"])))
         if key not in _TILTS:
-            _TILTS[key] = math.degrees(far_step_tilt(af, base.subsystem(name), base.A_continuous,
-                                                     base.B_continuous, k.gain))
+            _TILTS[key] = math.degrees(far_step_tilt(af, sub, d.A_continuous, d.B_continuous, k.gain))
         return _TILTS[key]
 
     for name, what in DRIVES.items():
@@ -347,8 +367,11 @@ def tune(af: Airframe, budget: dict[str, float], cands: dict | None = None) -> T
                             f"{what} sigma is {least.effort:.4g} {unit} (Q x {least.q_scale:g}, "
                             f"gamma {least.gamma:.4g})")
         ok.sort(key=lambda k: (k.tracking, k.effort))
-        if limited and name in TILT_SUBSYSTEMS:  # and the far step's tilt no larger than the airframe's own
+        if limited and name in TILT_STATE:  # and the far step's tilt no larger than the airframe's own
             own = far_tilt(name, cur)
+            if own == math.inf:
+                raise TuneError(f"{af.path}: controller.{name}: the airframe's own far step does not settle at "
+                                f"every corner of the campaign's uncertainty (motor lag {ROBUST_LAGS} s)")
             k = next((k for k in ok if k.current or far_tilt(name, k) <= own), None)  # in tracking order
             if k is None:
                 raise TuneError(f"{af.path}: --budget {what} {budget[what]:g} N m cannot be met: no point inside it "
@@ -358,19 +381,22 @@ def tune(af: Airframe, budget: dict[str, float], cands: dict | None = None) -> T
         chosen[name] = ok[0]
     limit = None
     if limited:
-        tilt = {n: {"own": far_tilt(n, current[n]), "chosen": far_tilt(n, chosen[n])} for n in TILT_SUBSYSTEMS}
+        tilt = {n: {"own": far_tilt(n, current[n]), "chosen": far_tilt(n, chosen[n])} for n in TILT_STATE}
         limit = position_limit(af, max(t["chosen"] for t in tilt.values()),
-                               min(holding_tilt_deg_per_m(chosen[n]) for n in TILT_SUBSYSTEMS))
+                               min(holding_tilt_deg_per_m(chosen[n], n) for n in TILT_STATE))
     return Tuned(chosen, current, fronts, cands, dict(budget), tilt, limit)
 
 
 _TILTS: dict = {}
-"""(airframe, subsystem, gain) -> far_step_tilt in deg per metre: the search and its rounds ask again."""
+"""(subsystem, gain, and the plant it flies) -> far_step_tilt in deg per metre: the search and its rounds ask again."""
 
 
-def holding_tilt_deg_per_m(k: Candidate) -> float:
-    """deg of tilt the limited error alone holds per metre of limit: |G_x / G_angle| (codegen/design.py)."""
-    return math.degrees(abs(k.gain[0] / k.gain[2]))
+def holding_tilt_deg_per_m(k: Candidate, name: str) -> float:
+    """deg of tilt the limited error alone holds per metre of limit: |G_x / G_angle|, as the design
+    report's holding tilt (codegen/design.py `position_error_analysis`)."""
+    from hexagen.model.vocabulary import SUBSYSTEM_BY_NAME
+
+    return math.degrees(abs(k.gain[0] / k.gain[SUBSYSTEM_BY_NAME[name].state_names.index(TILT_STATE[name])]))
 
 
 VERIFY_S = 600.0
@@ -423,7 +449,9 @@ def _fmt(x: float) -> str:
 
 
 def tuned_text(af: Airframe, t: Tuned, budget_text: str, out_name: str) -> str:
-    """The airframe file with each changed Q, integral weight and γ replaced, a comment on each saying why."""
+    """The airframe file with each changed Q, integral weight and γ, and the position error limit,
+    replaced, a comment on each saying why (the comments above them stay the original's, as the
+    header says)."""
     text = Path(af.path).read_text(encoding="utf-8")
     lines = text.split("\n")
     section = None
@@ -484,9 +512,9 @@ def format_tuned(t: Tuned, budget: dict[str, float]) -> str:
                     f"(the airframe's own {tl['own']:.2f})")
     if t.limit:
         lm = t.limit
-        rows.append(f"position error limit {lm.limit:g} m (was {lm.own:g}): far step {lm.tilt_deg_per_m * lm.limit:.2f} deg "
-                    f"+ wind-gusts wind {lm.wind_tilt_deg:.2f} deg < max tilt; the limited error holds "
-                    f"{lm.holding_tilt_deg:.2f} deg")
+        rows.append(f"position error limit {lm.limit:g} m (was {lm.own:g}): far step "
+                    f"{lm.tilt_deg_per_m * lm.limit:.2f} deg + wind-gusts wind {lm.wind_tilt_deg:.2f} deg < max tilt; "
+                    f"the limited error holds {lm.holding_tilt_deg:.2f} deg")
     return "\n".join(rows)
 
 
