@@ -157,6 +157,9 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
                         "(default px4_sitl_default; e.g. px4_fmu-v6x_default, px4_fmu-v5_default); "
                         "size: repeat for each board of the table")
     p.add_argument("--laps", type=float, default=1.0, help="circle laps per flight (sitl)")
+    p.add_argument("--speed", type=float,
+                   help="sitl, failsafe: SIH's speed factor (PX4_SIM_SPEED_FACTOR; default $HEXAGEN_SIH_SPEED or 1): "
+                        "SIH runs in lockstep, so the flights are the same in simulated time, only shorter in wall time")
     p.add_argument("--ulog", action="append",
                    help="analyse: the ULog of an earlier `hexagen px4 sitl` flight; noise: a SIH ULog "
                         "(repeat to pool boots), whose estimate error is printed as an airframe's [noise] table")
@@ -264,6 +267,7 @@ def _px4(args) -> int:
         format_sizes,
         install,
         judge,
+        judge_effort,
         sitl_campaign,
     )
 
@@ -305,17 +309,17 @@ def _px4(args) -> int:
         if args.action == "failsafe":
             from hexagen.verify.px4.failsafe import failure_paths
 
-            text, failures = failure_paths(Path(args.tree), gen, af)
+            text, failures = failure_paths(Path(args.tree), gen, af, speed=args.speed)
             print(text)
             for f in failures:
                 print(f"FAIL: {f}")
             return 1 if failures else 0
+        design = json.loads((gen / "design.json").read_text())
         if args.action == "analyse":
-            design = json.loads((gen / "design.json").read_text())
             results = analyse(Path(args.ulog[0]), SEGMENTS, design["px4_torque_scale"], design["px4_thrust_scale"])
         else:
             results = sitl_campaign(Path(args.tree), gen, af, laps=args.laps,
-                                    build_log=Path(args.tree) / "build" / "hexagen-px4-build.log")
+                                    build_log=Path(args.tree) / "build" / "hexagen-px4-build.log", speed=args.speed)
     except (AirframeError, ValueError, PX4Error) as exc:
         return _error(str(exc))
     print(format_results(results))
@@ -323,6 +327,8 @@ def _px4(args) -> int:
         Path(args.record[-1]).write_text(json.dumps([asdict(r) | {"ulog": Path(r.ulog).name} for r in results],
                                                 indent=2) + "\n")
     failures = judge(results)
+    if design.get("noise_prediction") is not None:  # a law with a predicted noise: its effort judged too
+        failures += judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
     for f in failures:
         print(f"FAIL: {f}")
     return 1 if failures else 0
@@ -332,7 +338,7 @@ def _px4_boots(args) -> int:
     """`hexagen px4 boots --airframe A --record R1 --record R2 ...`: docs/px4.md's table of SIH boots,
     each judged (tracking, and the control-effort criteria of a law for real motors)."""
     from hexagen.verify.flight.fly import generated_for
-    from hexagen.verify.px4.sitl import format_boots, judge, judge_effort
+    from hexagen.verify.px4.sitl import format_boots, format_spread, judge, judge_effort, pooled_effort
 
     if not args.record:
         return _error("--record: boots needs at least one record of `hexagen px4 sitl --record`")
@@ -345,8 +351,11 @@ def _px4_boots(args) -> int:
     if design.get("noise_prediction") is None:
         return _error(f"{af.path}: noise: the airframe has no [noise] table, so no predicted σ to show")
     print(format_boots(records, design["noise_prediction"]))
+    if len(records) >= 3:  # a spread needs a few boots
+        print("\n" + format_spread(records, design))
+    wrench, limit = design["noise_prediction"]["wrench"], design["torque_limit_nm"]
     failures = [f"{r}: {f}" for r, rec in zip(args.record, records, strict=True)
-                for f in judge(rec) + judge_effort(rec, design["torque_limit_nm"])]
+                for f in judge(rec) + judge_effort(rec, wrench, limit)] + pooled_effort(records, limit)
     for f in failures:
         print(f"FAIL: {f}")
     return 1 if failures else 0

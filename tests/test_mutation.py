@@ -32,3 +32,18 @@ def test_docs_count_the_catalogue():
     total = int(re.search(r"`make mutation`: (\d+) seeded faults", text).group(1))
     px4 = int(re.search(r"(\d+) of them are in the\s+PX4 module", text).group(1))
     assert (total, px4) == (len(faults), sum(f.px4 for f in faults))
+
+
+def test_px4_faults_not_run_fail_the_gate_where_px4_is_required(monkeypatch, capsys):
+    """Without a PX4 tree the gate reports its SIH faults as not run: exit 0 on a user's machine, but
+    1 where HEXAGEN_REQUIRE_PX4 is set (CI with PX4's snapshot), so a PX4 fault cannot silently skip."""
+    from hexagen.verify.mutation import main
+
+    name = next(f.name for f in load_catalogue() if f.px4)
+    monkeypatch.delenv("HEXAGEN_PX4_DIR", raising=False)
+    monkeypatch.delenv("HEXAGEN_REQUIRE_PX4", raising=False)
+    assert main(only=name) == 0
+    assert "not run" in capsys.readouterr().out
+    monkeypatch.setenv("HEXAGEN_REQUIRE_PX4", "1")
+    assert main(only=name) == 1
+    assert "did not run" in capsys.readouterr().err

@@ -25,8 +25,8 @@ def test_module_flies_in_px4_sih(tmp_path):
     gen = generated_for(af)
     results = sitl_campaign(px4_tree(), gen, af, build_log=tmp_path / "build.log")
     print("\n" + format_results(results))
-    limit = json.loads((gen / "design.json").read_text())["torque_limit_nm"]
-    assert not judge(results) + judge_effort(results, limit)
+    design = json.loads((gen / "design.json").read_text())
+    assert not judge(results) + judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
 
 
 @pytest.mark.parametrize("record", ["px4-sitl.json", "px4-sitl-s550-integral.json", "px4-sitl-s550-tuned-boot-1.json"])
@@ -37,28 +37,94 @@ def test_readme_px4_table_is_the_recorded_run(record):
     assert format_results(json.loads((ROOT / "docs" / record).read_text())) in (ROOT / "docs" / "px4.md").read_text()
 
 
-BOOTS = 5
-"""SIH boots recorded of the airframe to fly (docs/px4-sitl-<airframe>-boot-N.json), each judged."""
+BOOTS = 10
+"""SIH boots recorded of the airframe to fly (docs/px4-sitl-<airframe>-boot-N.json), each judged, and
+over which each criterion's spread is measured (issue: at least ten)."""
+
+
+def _records():
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.flight.fly import generated_for
+    from hexagen.verify.px4.sitl import FLY_AIRFRAME
+
+    paths = sorted((ROOT / "docs").glob(f"px4-sitl-{FLY_AIRFRAME}-boot-*.json"),
+                   key=lambda p: int(p.stem.rsplit("-", 1)[1]))
+    design = json.loads((generated_for(load_airframe(FLY_AIRFRAME)) / "design.json").read_text())
+    return paths, [json.loads(p.read_text()) for p in paths], design
 
 
 def test_recorded_boots_of_the_airframe_to_fly_each_meet_the_criteria():
     """At least BOOTS boots of FLY_AIRFRAME are recorded in docs/; each meets the tracking criteria
-    (judge) and the control-effort ones (judge_effort: thrust, each torque, the circle on the
-    estimate, against the stock cascade of the same boot); docs/px4.md's table is `hexagen px4
-    boots` of them, the design's predicted σ beside the measured."""
-    from hexagen.model.airframe import load_airframe
-    from hexagen.verify.flight.fly import generated_for
-    from hexagen.verify.px4.sitl import FLY_AIRFRAME, format_boots, judge, judge_effort
+    (judge) and the control-effort ones (judge_effort: thrust and each torque against the design's
+    prediction, the circle on the estimate against the stock cascade of the same boot); pooled over
+    the boots its noise is within the stated multiples of the stock cascade's (pooled_effort);
+    docs/px4.md's table is `hexagen px4 boots` of them, the design's predicted σ beside the measured."""
+    from hexagen.verify.px4.sitl import format_boots, judge, judge_effort, pooled_effort
 
-    paths = sorted((ROOT / "docs").glob(f"px4-sitl-{FLY_AIRFRAME}-boot-*.json"),
-                   key=lambda p: int(p.stem.rsplit("-", 1)[1]))
+    paths, records, design = _records()
     assert len(paths) >= BOOTS, [p.name for p in paths]
     assert [int(p.stem.rsplit("-", 1)[1]) for p in paths] == list(range(1, len(paths) + 1))
-    design = json.loads((generated_for(load_airframe(FLY_AIRFRAME)) / "design.json").read_text())
-    records = [json.loads(p.read_text()) for p in paths]
     for p, rec in zip(paths, records, strict=True):
-        assert not judge(rec) + judge_effort(rec, design["torque_limit_nm"]), p.name
+        assert not judge(rec) + judge_effort(rec, design["noise_prediction"]["wrench"], design["torque_limit_nm"]), p.name
+    assert pooled_effort(records, design["torque_limit_nm"]) == []
     assert format_boots(records, design["noise_prediction"]) in (ROOT / "docs" / "px4.md").read_text()
+
+
+def test_an_honest_boot_passes_with_the_stated_probability():
+    """From the spread of each criterion over the recorded boots, an honest boot fails none with
+    probability at least CI_PASS_TARGET; docs/px4.md's spread table is `hexagen px4 boots`'s."""
+    from hexagen.verify.px4.sitl import CI_PASS_TARGET, ci_pass_probability, format_spread
+
+    _, records, design = _records()
+    assert ci_pass_probability(records, design) >= CI_PASS_TARGET
+    assert format_spread(records, design) in (ROOT / "docs" / "px4.md").read_text()
+
+
+def test_failure_probability_is_calibrated():
+    """Spread.p_fail is a prediction: for boots drawn from one log-normal margin, the probability it
+    gives that one more boot exceeds a limit placed at that boot's own margin is uniform on (0, 1)
+    (the probability integral transform of Student's t, exact for normal draws). Checked on 4,000
+    seeded draws of 5 boots: the share below 1 %, 5 % and 50 % within binomial tolerance. A normal
+    tail in place of Student's, or the new boot's own variance left out, gives too many small ones."""
+    import numpy as np
+
+    from hexagen.verify.px4.sitl import Spread
+
+    rng = np.random.default_rng(7)
+    n, trials = 5, 4000
+    ps = []
+    for _ in range(trials):
+        x = rng.normal(-0.3, 0.1, n + 1)
+        ps.append(Spread("c", tuple(np.exp(x[:n] - x[n]))).p_fail)  # limit = the new boot's value
+    ps = np.asarray(ps)
+    for q in (0.01, 0.05, 0.5):
+        tol = 4 * np.sqrt(q * (1 - q) / trials)
+        assert abs(np.mean(ps < q) - q) <= tol, (q, np.mean(ps < q))
+
+
+def test_spread_and_pooled_judges_refuse():
+    """A criterion whose margins crowd its limit has a high failure probability, one far below it a
+    tiny one; the pooled comparison refuses hexagen's noise just above 1.5 x (thrust) or 2 x (torque)
+    the stock's mean, and passes it just below."""
+    import copy
+
+    from hexagen.verify.px4.sitl import Spread, pooled_effort
+
+    assert Spread("c", (0.9, 0.95, 1.0, 0.97, 0.93)).p_fail > 0.1
+    assert Spread("c", (0.3, 0.32, 0.31, 0.29, 0.3)).p_fail < 1e-4
+    rec = json.loads((ROOT / "docs" / "px4-sitl-s550-tuned-boot-1.json").read_text())
+
+    def pooled(thrust_ratio, torque_ratio):
+        r = copy.deepcopy(rec)
+        ekf = next(x for x in r if x["controller"] == "hexagen" and not x["ground_truth"])
+        stock = next(x for x in r if x["controller"] == "stock")
+        ekf["thrust_std_n"] = thrust_ratio * stock["thrust_std_n"]
+        ekf["torque_std_nm"] = [torque_ratio * stock["torque_std_nm"][0], 0.0, 0.0]
+        return pooled_effort([r, r], [4.0, 4.8, 0.4])
+
+    assert pooled(1.49, 1.99) == []
+    assert "thrust" in " ".join(pooled(1.51, 1.0))
+    assert "torque x" in " ".join(pooled(1.0, 2.01))
 
 
 def test_readme_size_table_is_the_boards_built():
@@ -89,30 +155,90 @@ def test_readme_size_table_is_the_boards_built():
 
 
 def test_effort_criteria_refuse_each_excess():
-    """judge_effort on a recorded boot altered one figure at a time: hexagen's thrust σ just above
-    and at 1.5 x the stock's; a torque axis above the larger of 2 x the stock's and 2 % of its
-    limit (yaw: the 2 % floor, roll: 2 x the stock); the circle on the estimate above 0.7 x."""
+    """judge_effort on a recorded boot altered one figure at a time: hexagen's thrust σ at and just
+    above 1.15 x the prediction; a torque axis above the larger of 1.15 x its prediction and 2 % of
+    its limit (x: the floor binds, y: the prediction); the circle on the estimate above 0.7 x."""
     import copy
 
     from hexagen.verify.px4.sitl import judge_effort
 
     rec = json.loads((ROOT / "docs" / "px4-sitl-s550-tuned-boot-1.json").read_text())
     limit = [4.0, 4.8, 0.4]  # N m: the floor is 0.08 / 0.096 / 0.008
+    pred = {"thrust_std_n": 0.5, "torque_std_nm": [0.05, 0.1, 0.004]}  # 1.15 x: 0.575 N; 0.0575 / 0.115 / 0.0046
 
     def altered(**kw):
         r = copy.deepcopy(rec)
         ekf = next(x for x in r if x["controller"] == "hexagen" and not x["ground_truth"])
         stock = next(x for x in r if x["controller"] == "stock")
-        ekf.update({"thrust_std_n": 0.5 * stock["thrust_std_n"], "torque_std_nm": [0.0, 0.0, 0.0],
+        ekf.update({"thrust_std_n": 0.25, "torque_std_nm": [0.0, 0.0, 0.0],
                     "circle_rms_xy_estimate": 0.5 * stock["circle_rms_xy_estimate"]})
         for k, f in kw.items():
             ekf[k] = f(stock)
-        return judge_effort(r, limit)
+        return judge_effort(r, pred, limit)
 
     assert altered() == []
-    assert altered(thrust_std_n=lambda s: 1.5 * s["thrust_std_n"]) == []
-    assert "thrust" in " ".join(altered(thrust_std_n=lambda s: 1.51 * s["thrust_std_n"]))
-    assert altered(torque_std_nm=lambda s: [2 * s["torque_std_nm"][0], 0.0, 0.0079]) == []
-    assert "torque x" in " ".join(altered(torque_std_nm=lambda s: [2.01 * s["torque_std_nm"][0], 0.0, 0.0]))
+    assert altered(thrust_std_n=lambda s: 0.575) == []
+    assert "thrust" in " ".join(altered(thrust_std_n=lambda s: 0.5751))
+    assert altered(torque_std_nm=lambda s: [0.08, 0.1149, 0.0079]) == []
+    assert "torque x" in " ".join(altered(torque_std_nm=lambda s: [0.0801, 0.0, 0.0]))
+    assert "torque y" in " ".join(altered(torque_std_nm=lambda s: [0.0, 0.1151, 0.0]))
     assert "torque z" in " ".join(altered(torque_std_nm=lambda s: [0.0, 0.0, 0.0081]))
     assert "estimate" in " ".join(altered(circle_rms_xy_estimate=lambda s: 0.71 * s["circle_rms_xy_estimate"]))
+
+
+def _fake_px4(tmp_path, rate: float):
+    """A PX4 tree whose `px4` is a stand-in: it gets ready at once, and its clock (the test relay's
+    `clock` verb) runs at `rate` x wall time, as a loaded machine's SIH may; `param` calls are kept."""
+    import stat
+
+    bindir = tmp_path / "build/px4_sitl_default/bin"
+    root = tmp_path / "build/px4_sitl_default/rootfs"
+    bindir.mkdir(parents=True)
+    root.mkdir()
+    scripts = {
+        "px4": "#!/bin/sh\necho \"factor=${PX4_SIM_SPEED_FACTOR:-none}\"\necho 'Ready for takeoff'\n"
+               "echo 'INFO [logger] Opened full log file: ./log/2026-12-21/fake.ulg'\n"
+               "python3 -c 'import time; print(time.time())' > clock0\necho $$ > px4.pid\nexec sleep 60\n",
+        "px4-hexa_sitl_relay": "#!/usr/bin/env python3\nimport time\n"
+                               f"print('clock: %d' % ((time.time() - float(open('clock0').read())) * {rate} * 1e6))\n",
+        "px4-param": "#!/bin/sh\necho \"$@\" >> params.log\n",
+        "px4-logger": "#!/bin/sh\n",
+        "px4-shutdown": "#!/bin/sh\nkill $(cat px4.pid)\n",
+    }
+    for name, text in scripts.items():
+        (bindir / name).write_text(text)
+        (bindir / name).chmod(stat.S_IRWXU)
+    return tmp_path, root
+
+
+def test_session_waits_in_simulated_time(tmp_path):
+    """SIHSession at speed factor 2 on a PX4 whose clock runs at half of wall time (a machine that
+    cannot keep up): `sleep(0.6)` returns once 0.6 s of PX4's clock have passed (1.2 s of wall time,
+    not the 0.3 s the asked factor would suggest); PX4 got PX4_SIM_SPEED_FACTOR, the link-loss
+    timeouts PX4's rcS scales by it are reset to PX4's defaults before the setup's parameters, and
+    the achieved factor is about 0.5."""
+    import time
+
+    from hexagen.verify.px4.sitl import LOSS_TIMEOUTS, SIHSession, SIHSetup
+
+    tree, root = _fake_px4(tmp_path, rate=0.5)
+    console = tmp_path / "console.log"
+    with SIHSession(tree, SIHSetup({"SIH_MASS": 1.5}), console=console, speed=2) as px4:
+        t0, c0 = time.monotonic(), px4.clock()
+        px4.sleep(0.6)
+        waited, advanced = time.monotonic() - t0, px4.clock() - c0
+    assert advanced >= 0.6 and waited >= 1.1, (advanced, waited)
+    assert "factor=2" in console.read_text()
+    calls = (root / "params.log").read_text().splitlines()
+    assert calls[0].split() == ["reset", *LOSS_TIMEOUTS] and calls[1].startswith("set SIH_MASS"), calls
+    assert 0.35 < px4.achieved < 0.6, px4.achieved
+    assert px4.ulog == root / "log/2026-12-21/fake.ulg"
+
+
+def test_speed_factor_is_checked():
+    from hexagen.verify.px4.sitl import PX4Error, sih_speed
+
+    assert sih_speed(2) == 2.0
+    for bad in (0.5, 11, float("nan")):
+        with pytest.raises(PX4Error, match="speed factor"):
+            sih_speed(bad)

@@ -169,4 +169,8 @@ def main(jobs: int | None = None, only: str | None = None) -> int:
     print(f"{ran - survived} of {ran} faults killed, {survived} not killed"
           + (f", {not_run} PX4 faults not run (no PX4 tree)" if not_run else "")
           + f" ({time.perf_counter() - t_start:.0f} s in all)")
+    if not_run and os.environ.get("HEXAGEN_REQUIRE_PX4"):  # CI with PX4's snapshot: every fault must run
+        print(f"error: HEXAGEN_REQUIRE_PX4 is set but {not_run} PX4 faults did not run (HEXAGEN_PX4_DIR unset)",
+              file=sys.stderr)
+        return 1
     return 0 if ok_base and survived == 0 else 1

@@ -59,23 +59,23 @@ STEPS = ("arming", "handovers", "stop", "reset", "attitude", "position", "gps")
 
 
 def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None,
-                      steps=STEPS) -> Path:
+                      steps=STEPS, speed: float | None = None) -> Path:
     """The boot described in the module docstring, or only `steps` of it (each judge needs its own
     step alone: the mutation gate flies a fault's step, not the whole boot); returns its ULog."""
     steps = set(steps)
     if steps - set(STEPS):
         raise ValueError(f"unknown failure-boot steps {sorted(steps - set(STEPS))}; known: {STEPS}")
-    with SIHSession(tree, setup, console) as px4:
+    with SIHSession(tree, setup, console, speed) as px4:
         px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
         px4.cmd("hexa_sitl_relay", "start")
         _start_module(px4, altitude, HEXA_SIM_IN=2)
         if "arming" in steps:  # 1. arming in hexagen's mode
             px4.cmd("commander", "mode", "ext1")
-            time.sleep(1)
+            px4.sleep(1)
             px4.cmd("commander", "arm")
-            time.sleep(2)
+            px4.sleep(2)
             px4.cmd("commander", "mode", "auto:loiter")
-            time.sleep(1)
+            px4.sleep(1)
         # 2. take off with PX4, hold on the reference
         _take_off(px4, altitude)
         if "handovers" in steps:
@@ -83,28 +83,28 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
             # another point, EKF2's bias away)
             for _ in range(HANDOVERS):
                 px4.cmd("commander", "mode", "ext1")
-                time.sleep(HANDOVER_DWELL_S)
+                px4.sleep(HANDOVER_DWELL_S)
                 px4.cmd("commander", "mode", "offboard")
-                time.sleep(HANDOVER_DWELL_S)
+                px4.sleep(HANDOVER_DWELL_S)
         px4.cmd("commander", "mode", "ext1")
-        time.sleep(2)
+        px4.sleep(2)
         if "stop" in steps:  # 4. stop while active
             px4.cmd("hexa_robust_control", "stop")
-            time.sleep(3)
+            px4.sleep(3)
         if "reset" in steps:
             # 4b. an estimator reset while holding: the module's estimate (the relay's) jumps, then back
             px4.cmd("hexa_sitl_reference", "stop")
-            time.sleep(3)
+            px4.sleep(3)
             px4.cmd("hexa_sitl_relay", "reset", RESET_XY[0], RESET_XY[1])
-            time.sleep(RESET_DWELL_S)
+            px4.sleep(RESET_DWELL_S)
             px4.cmd("hexa_sitl_relay", "reset", -RESET_XY[0], -RESET_XY[1])
-            time.sleep(RESET_DWELL_S)
+            px4.sleep(RESET_DWELL_S)
         landed = False
         if "attitude" in steps:  # 5. stale attitude
             px4.cmd("hexa_sitl_relay", "freeze", "attitude")
             _wait_landed(px4, 60)
             px4.cmd("hexa_sitl_relay", "resume")
-            time.sleep(2)
+            px4.sleep(2)
             landed = True
         if "position" in steps:  # 6. (again, after a landing) the position lost to the module alone
             if landed:
@@ -112,7 +112,7 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
             px4.cmd("hexa_sitl_relay", "freeze", "position")
             _wait_landed(px4, 60)
             px4.cmd("hexa_sitl_relay", "resume")
-            time.sleep(2)
+            px4.sleep(2)
             landed = True
         if "gps" in steps:  # 7. position lost: from the same start as in the whole boot (just taken off,
             # the reference running, 4 s in hexagen's mode), whichever steps came before
@@ -122,10 +122,10 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
                 px4.cmd("hexa_sitl_reference", "stop")
                 _hold_in_offboard(px4, altitude)
                 px4.cmd("commander", "mode", "ext1")
-                time.sleep(4)
+                px4.sleep(4)
             px4.cmd("hexa_sitl_relay", "mark", "gps-off")
             px4.cmd("param", "set", "EKF2_GPS_CTRL", 0)
-            time.sleep(8)
+            px4.sleep(8)
             _wait_landed(px4, 60)
     return px4.ulog
 
@@ -135,25 +135,25 @@ def _again_in_the_mode(px4: SIHSession, altitude: float) -> None:
     px4.cmd("hexa_sitl_reference", "stop")
     _take_off(px4, altitude)
     px4.cmd("commander", "mode", "ext1")
-    time.sleep(4)
+    px4.sleep(4)
 
 
 def _take_off(px4: SIHSession, altitude: float) -> None:
     px4.cmd("commander", "mode", "auto:loiter")  # after a failsafe landing the user's mode may be hexagen's again
-    time.sleep(1)
+    px4.sleep(1)
     px4.cmd("commander", "arm")
-    time.sleep(1)
+    px4.sleep(1)
     px4.cmd("commander", "takeoff")
-    time.sleep(12)
+    px4.sleep(12)
     _hold_in_offboard(px4, altitude)
 
 
 def _hold_in_offboard(px4: SIHSession, altitude: float) -> None:
     """The test's reference holding where the vehicle is, at `altitude`, flown 4 s by PX4 in Offboard."""
     px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, altitude)
-    time.sleep(1)
+    px4.sleep(1)
     px4.cmd("commander", "mode", "offboard")
-    time.sleep(4)
+    px4.sleep(4)
 
 
 def _start_module(px4: SIHSession, altitude: float, **params) -> None:
@@ -164,22 +164,23 @@ def _start_module(px4: SIHSession, altitude: float, **params) -> None:
     px4.cmd("hexa_robust_control", "start")
     if not _wait_status(px4, r"pre_flight_checks_pass: True", 90):
         raise PX4Error("the preflight checks did not pass: cannot test the arming refusal")
-    time.sleep(1)
+    px4.sleep(1)
 
 
 def _wait_landed(px4: SIHSession, timeout: float) -> None:
     """Until the commander has disarmed after landing (or `timeout` s)."""
-    time.sleep(2)
+    px4.sleep(2)
     _wait_status(px4, r"arming_state: 1\b", timeout - 2)
 
 
 def _wait_status(px4: SIHSession, pattern: str, timeout: float) -> bool:
-    """Poll vehicle_status (PX4's `listener`) each second until it matches `pattern`; False on timeout."""
-    t = time.monotonic()
-    while time.monotonic() - t < timeout:
+    """Poll vehicle_status (PX4's `listener`) each simulated second until it matches `pattern`; False
+    after `timeout` s of simulated time."""
+    t = px4.clock()
+    while px4.clock() - t < timeout:
         if re.search(pattern, px4.cmd("listener", "vehicle_status", "-n", 1)):
             return True
-        time.sleep(1)
+        px4.sleep(1)
     return False
 
 
@@ -573,7 +574,8 @@ RUN_OUT_MPS (the law's position loop, ~6 m/s^2 per metre, overshoots a few decim
 EKF2's wander; running on covers 2.5 m."""
 
 
-def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None) -> Path:
+def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None,
+                     speed: float | None = None) -> Path:
     """One boot with hexagen's mode standing in for Offboard (``HEXA_OFFB 1``): a MAVSDK client
     (PyPI ``mavsdk``, its own C library) arms, takes off (PX4's Takeoff mode), starts Offboard,
     flies SQUARE at `altitude` streaming position setpoints, then stops streaming altogether (the
@@ -585,7 +587,7 @@ def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
     from mavsdk.plugins.action import Action
     from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityNedYaw
 
-    with SIHSession(tree, setup, console) as px4:
+    with SIHSession(tree, setup, console, speed) as px4:
         _start_module(px4, altitude, HEXA_OFFB=1, COM_OF_LOSS_T=STREAM_LOSS_T_S)
         mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         try:
@@ -597,26 +599,26 @@ def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
             px4.cmd("param", "set", "MIS_TAKEOFF_ALT", altitude)
             action.arm()
             action.takeoff()
-            time.sleep(12)
+            px4.sleep(12)
             north, east = SQUARE[0]
             offboard.set_position_ned(PositionNedYaw(north, east, -altitude, 0.0))
-            time.sleep(1)
+            px4.sleep(1)
             offboard.start()
             for north, east in SQUARE:
                 # streamed by the client itself at 20 Hz, as a companion computer does: MAVSDK's own
                 # resending stops once the heartbeat shows a mode other than Offboard, and PX4
                 # 02e73e3b reports the mode that replaces Offboard as External 1
-                t_corner = time.monotonic()
-                while time.monotonic() - t_corner < CORNER_S:
+                corner_end = px4.clock() + CORNER_S  # simulated time, as the judges read the log
+                while px4.clock() < corner_end:
                     offboard.set_position_ned(PositionNedYaw(north, east, -altitude, 0.0))
-                    time.sleep(0.05)
-            t_run = time.monotonic()  # velocity only: the reference moves with the vehicle's estimate
-            while time.monotonic() - t_run < RUN_OUT_S:
+                    time.sleep(0.05)  # wall time: the client's stream
+            run_end = px4.clock() + RUN_OUT_S  # velocity only: the reference moves with the vehicle's estimate
+            while px4.clock() < run_end:
                 offboard.set_velocity_ned(VelocityNedYaw(RUN_OUT_MPS, 0.0, 0.0, 0.0))
-                time.sleep(0.05)
+                time.sleep(0.05)  # wall time: the client's stream
         finally:
             mavsdk.destroy()  # the stream stops: no more setpoints, no offboard_control_mode
-        time.sleep(STREAM_LOSS_T_S + 2)
+        px4.sleep(STREAM_LOSS_T_S + 2)
         _wait_landed(px4, 60)
     return px4.ulog
 
@@ -724,20 +726,21 @@ def offboard_stream(path: Path) -> dict:
     return {name: ulog_topic(u, name, path) for name in ("trajectory_setpoint", "offboard_control_mode")}
 
 
-def failure_paths(tree: Path, generated: Path, airframe, build_log: Path | None = None) -> tuple[str, list[str]]:
+def failure_paths(tree: Path, generated: Path, airframe, build_log: Path | None = None,
+                  speed: float | None = None) -> tuple[str, list[str]]:
     """`hexagen px4 failsafe`: install, build, fly both boots; (summary, failures)."""
     from hexagen.verify.px4.sitl import build, install
 
     install(generated, tree, test_reference=True)
     build(tree, build_log)
     setup = SIHSetup.for_airframe(airframe, 0.36)
-    log = Log.read(fly_failure_paths(tree, setup))
+    log = Log.read(fly_failure_paths(tree, setup, speed=speed))
     hover_n = airframe.mass * airframe.gravity
     hover = hover_n / (6 * airframe.thrust_max)
     failures = (judge_arming_refused(log) + judge_handovers(log, hover) + judge_stop_refused(log)
                 + judge_position_reset(log) + judge_stale_attitude(log, hover_n) + judge_stale_position(log)
                 + judge_position_lost(log))
-    ulog = fly_mavsdk_square(tree, setup)
+    ulog = fly_mavsdk_square(tree, setup, speed=speed)
     mav, stream = Log.read(ulog), offboard_stream(ulog)
     failures += judge_mavsdk_square(mav, stream)
     try:

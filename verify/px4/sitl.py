@@ -360,33 +360,69 @@ NAV_EXTERNAL1 = 23  # vehicle_status.nav_state of the first external mode
 NAV_OFFBOARD = 14
 
 
+SPEED_ENV = "HEXAGEN_SIH_SPEED"
+"""The environment variable that asks SIH to run faster than real time (PX4_SIM_SPEED_FACTOR); unset:
+real time. CI sets it (.ci/run): docs/px4.md has what it changes and what it does not."""
+LOSS_TIMEOUTS = ("COM_DL_LOSS_T", "COM_RC_LOSS_T", "COM_OF_LOSS_T", "COM_OBC_LOSS_T")
+"""The commander's link-loss timeouts PX4's posix rcS multiplies by PX4_SIM_SPEED_FACTOR (for peers
+that keep wall time); SIHSession resets them to PX4's defaults, so that a flight at any factor meets
+the same timeouts in simulated time, in which every judge reads the log."""
+
+
+def sih_speed(speed: float | None = None) -> float:
+    """The speed factor asked of SIH: `speed`, else $HEXAGEN_SIH_SPEED, else 1 (real time)."""
+    if speed is None:
+        text = os.environ.get(SPEED_ENV, "").strip()
+        try:
+            speed = float(text) if text else 1.0
+        except ValueError:
+            raise PX4Error(f"${SPEED_ENV}: {text!r} is not a number (a speed factor, e.g. 2)") from None
+    if not (math.isfinite(speed) and 1.0 <= speed <= 10.0):
+        raise PX4Error(f"${SPEED_ENV}: {speed:g} is outside 1 to 10 (SIH's speed factor)")
+    return float(speed)
+
+
 class SIHSession:
     """One headless SIH boot of a built tree (``with SIHSession(tree, setup) as px4:``): PX4 starts
     with the SIH hexacopter, the setup's parameters are set, ``px4.cmd(...)`` runs a PX4 shell command
-    (returning its output), ``px4.ulog`` is the boot's ULog once the session has ended."""
+    (returning its output), ``px4.sleep(s)`` waits `s` seconds of simulated time, ``px4.ulog`` is the
+    boot's ULog once the session has ended.
 
-    def __init__(self, tree: Path, setup: SIHSetup, console: Path | None = None):
+    `speed` (default: `sih_speed()`) is PX4_SIM_SPEED_FACTOR. SIH steps in lockstep with PX4's work
+    queues (``px4_lockstep_wait_for_components`` in ``sih.cpp``): every controller, the estimator and
+    hexagen's module run the same steps of simulated time at any factor, and the factor is only how
+    fast SIH may go; on a busy machine it goes slower. So the flights wait in simulated time (the test
+    relay's ``clock``), never in wall time, and ``achieved`` says what the boot reached."""
+
+    def __init__(self, tree: Path, setup: SIHSetup, console: Path | None = None, speed: float | None = None):
         self.root = Path(tree) / "build/px4_sitl_default/rootfs"
         self.bindir = self.root.parent / "bin"
         if not (self.bindir / "px4").exists():
             raise PX4Error(f"{tree}: no SITL build (bin/px4); run the build first")
         self.setup = setup
+        self.speed = sih_speed(speed)
         self.console = console or Path(tempfile.mkstemp(prefix="px4-sih-", suffix=".log")[1])
         self.ulog: Path | None = None
+        self.achieved: float | None = None  # simulated over wall time, from setup to shutdown
 
     def __enter__(self) -> SIHSession:
         for f in ("parameters.bson", "parameters_backup.bson"):
             (self.root / f).unlink(missing_ok=True)
         env = dict(os.environ, PX4_SIM_MODEL="sihsim_hex", PX4_SIMULATOR="sihsim")
+        env.pop("PX4_SIM_SPEED_FACTOR", None)
+        if self.speed != 1.0:
+            env["PX4_SIM_SPEED_FACTOR"] = f"{self.speed:g}"
         with open(self.console, "w") as out:
             self.proc = subprocess.Popen([str(self.bindir / "px4"), "-d"], cwd=self.root, env=env, stdout=out,
                                          stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
         try:
             if not _wait_for(self.console, "Ready for takeoff", self.proc, 120):
                 raise PX4Error(f"PX4 did not get ready; see {self.console}")
+            self.cmd("param", "reset", *LOSS_TIMEOUTS)
             for k, v in self.setup.params.items():
                 self.cmd("param", "set", k, f"{v:.6g}")
             self.cmd("logger", "on")  # one ULog from here to the end, across disarms (SDLOG_MODE logs per arming)
+            self._start = (time.monotonic(), self.clock())
         except BaseException:
             self._kill()
             raise
@@ -397,6 +433,30 @@ class SIHSession:
                            capture_output=True, timeout=30, text=True, errors="replace")
         return r.stdout + r.stderr
 
+    def clock(self) -> float:
+        """PX4's clock, s: in lockstep SITL the simulated time (the test relay's ``clock`` verb)."""
+        out = self.cmd("hexa_sitl_relay", "clock")
+        m = re.search(r"clock: (\d+)", out)
+        if m is None:
+            if self.proc.poll() is not None:
+                raise PX4Error(f"PX4 has exited; see {self.console}")
+            raise PX4Error(f"`hexa_sitl_relay clock` gave no clock ({out.strip()[-120:]!r}): install the tree with "
+                           "the test modules (hexagen px4 sitl does)")
+        return int(m.group(1)) * 1e-6
+
+    def sleep(self, seconds: float) -> None:
+        """Wait until `seconds` of simulated time have passed (PX4Error if PX4 exits, or if the
+        simulation has not got there after 30 s plus 4 x `seconds` of wall time: SIH stalled)."""
+        end = self.clock() + seconds
+        give_up = time.monotonic() + 30.0 + 4.0 * seconds
+        while (left := end - self.clock()) > 0:
+            if self.proc.poll() is not None:
+                raise PX4Error(f"PX4 exited while the test waited; see {self.console}")
+            if time.monotonic() > give_up:
+                raise PX4Error(f"SIH did not advance {seconds:g} s in {30 + 4 * seconds:g} s of wall time; "
+                               f"see {self.console}")
+            time.sleep(min(max(left / self.speed, 0.02), 0.5))
+
     def _kill(self) -> None:
         if self.proc.poll() is None:
             self.proc.kill()
@@ -405,6 +465,8 @@ class SIHSession:
     def __exit__(self, kind, value, tb) -> None:
         try:
             if kind is None:
+                wall0, sim0 = self._start
+                self.achieved = (self.clock() - sim0) / max(time.monotonic() - wall0, 1e-9)
                 self.cmd("logger", "off")
                 self.cmd("shutdown")
                 self.proc.wait(timeout=20)
@@ -415,38 +477,41 @@ class SIHSession:
             if not logs:
                 raise PX4Error(f"no ULog written; see {self.console}")
             self.ulog = self.root / logs[-1]
+            print(f"SIH boot: speed factor {self.speed:g} asked, {self.achieved:.2f} achieved; ULog {self.ulog}",
+                  flush=True)
 
 
 def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 30.0, radius: float = 4.0,
             rate: float = 0.09, altitude: float = 3.0, laps: float = 1.0,
-            console: Path | None = None) -> Path:
+            console: Path | None = None, speed: float | None = None) -> SIHSession:
     """One headless SIH boot: take off with PX4's own Takeoff mode, then per segment switch to Hold,
     restart the reference generator (hover at the origin, 3 m up, then the circle from there: every segment flies the
     same reference, and a lap ends where it began) and switch to hexagen's
-    mode (External 1) or to Offboard (PX4's stock controllers); return the ULog's path."""
-    with SIHSession(tree, setup, console) as px4:
+    mode (External 1) or to Offboard (PX4's stock controllers); return the ended session (its ULog,
+    the speed factor asked and achieved)."""
+    with SIHSession(tree, setup, console, speed) as px4:
         px4.cmd("param", "set", "HEXA_EN", 1)
         px4.cmd("hexa_robust_control", "start")
-        time.sleep(2)
+        px4.sleep(2)
         px4.cmd("commander", "arm")
-        time.sleep(1)
+        px4.sleep(1)
         px4.cmd("commander", "takeoff")
-        time.sleep(12)
+        px4.sleep(12)
         for controller, ground_truth in segments:
             # from Hold: restarting the reference in Offboard starves it for about COM_OF_LOSS_T (1 s), and
             # the commander's failsafe then leaves Offboard and comes back to it on its own (seen in CI),
             # which is a switch the test did not make
             px4.cmd("commander", "mode", "auto:loiter")
-            time.sleep(1)
+            px4.sleep(1)
             px4.cmd("hexa_sitl_reference", "stop")
             px4.cmd("param", "set", "HEXA_SIM_IN", 1 if ground_truth else 0)
             px4.cmd("hexa_sitl_reference", "start", hover_s, radius, rate, altitude, 0, 0)  # same for every segment
-            time.sleep(1)
+            px4.sleep(1)
             px4.cmd("commander", "mode", "ext1" if controller == "hexagen" else "offboard")
-            time.sleep(hover_s + laps * 2 * math.pi / rate + 1)
+            px4.sleep(hover_s + laps * 2 * math.pi / rate + 1)
         px4.cmd("commander", "mode", "auto:loiter")
-        time.sleep(1)
-    return px4.ulog
+        px4.sleep(1)
+    return px4
 
 
 @dataclass
@@ -464,6 +529,8 @@ class SIHResult:
     failsafe: bool
     mean_period_s: float | None  # s: engaged time over steps (SITL's clock ticks at SIH's 4 ms: 8/12 ms steps)
     ulog: str
+    sih_speed: float | None = None  # the speed factor asked of SIH (None: a record from before it was logged, real time)
+    sih_achieved: float | None = None  # simulated over wall time of the whole boot
 
     def row(self) -> str:
         src = "ground truth" if self.ground_truth else "EKF2"
@@ -558,14 +625,18 @@ def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), th
 
 
 def sitl_campaign(tree: Path, generated: Path, airframe, hover_s=30.0, radius=4.0, rate=0.09, altitude=3.0,
-                  laps=1.0, build_log: Path | None = None, segments=SEGMENTS) -> list[SIHResult]:
+                  laps=1.0, build_log: Path | None = None, segments=SEGMENTS,
+                  speed: float | None = None) -> list[SIHResult]:
     """Install, build, fly the segments in one boot; returns the judged results."""
     install(generated, tree, test_reference=True)
     build(tree, build_log)
     design = json.loads((Path(generated) / "design.json").read_text())
     setup = SIHSetup.for_airframe(airframe, radius * rate)
-    ulg = fly_sih(tree, setup, segments, hover_s, radius, rate, altitude, laps)
-    return analyse(ulg, segments, design["px4_torque_scale"], design["px4_thrust_scale"])
+    boot = fly_sih(tree, setup, segments, hover_s, radius, rate, altitude, laps, speed=speed)
+    results = analyse(boot.ulog, segments, design["px4_torque_scale"], design["px4_thrust_scale"])
+    for r in results:
+        r.sih_speed, r.sih_achieved = boot.speed, boot.achieved
+    return results
 
 
 GT_HOVER_MAX = 0.01  # m RMS: `make verify` holds hover to well under 1 cm
@@ -573,26 +644,69 @@ GT_CIRCLE_XY_MAX = 0.05  # m RMS after settling: the flight-circle scenario's th
 GT_CIRCLE_Z_MAX = 0.01
 EKF_RATIO_MAX = 1.2  # on EKF2, no worse than 1.2 x PX4's stock controllers in the same boot
 
+EFFORT_PREDICTED_RATIO = 1.15
+"""On EKF2 hexagen's thrust σ and each torque σ at most this times the design's prediction
+(design.json noise_prediction), predicted before the flight from the airframe's [noise]: a bound
+that does not move with the boot. (The stock cascade's σ, which the criteria used to divide by,
+moves by +-20 % between boots: one honest boot failed on it; docs/px4.md, "How the SIH criteria
+are judged".)"""
+EFFORT_TORQUE_FLOOR = 0.02
+"""A torque axis passes also below this fraction of its torque limit (design.json torque_limit_nm):
+noise that small is nothing a motor feels (the yaw prediction is low by 7-10 %, docs/px4.md)."""
+ESTIMATE_CIRCLE_RATIO = 0.7
+"""hexagen's circle error on the estimate (what a law can act on) at most this times the stock's."""
+POOLED_THRUST_RATIO = 1.5
+POOLED_TORQUE_RATIO = 2.0
+"""Over the recorded boots pooled (the mean σ of each), hexagen's thrust σ at most 1.5 x the stock
+cascade's and each torque σ at most 2 x (or EFFORT_TORQUE_FLOOR of its limit): the comparison with
+PX4's cascade the README states, judged where one boot's luck averages out (`pooled_effort`)."""
 
-def judge(results: list[SIHResult]) -> list[str]:
-    """The SITL criteria: on ground truth as `make verify`; on EKF2 within 1.2x of stock; no failsafe."""
-    out = []
+
+@dataclass(frozen=True)
+class Criterion:
+    """One SIH criterion of one boot: `value` must not exceed `limit` (`strict`: must stay below)."""
+
+    name: str
+    value: float
+    limit: float
+    why: str  # the failure's message, figures included
+    strict: bool = False
+
+    @property
+    def ok(self) -> bool:
+        return bool(self.value < self.limit) if self.strict else bool(self.value <= self.limit)
+
+    @property
+    def margin(self) -> float:
+        """value / limit: below 1 passes."""
+        return self.value / self.limit
+
+
+def tracking_criteria(results) -> list[Criterion]:
+    """The tracking criteria: on ground truth as `make verify`; on EKF2 within EKF_RATIO_MAX of the
+    stock cascade in the same boot (root-sum-square of xy and z)."""
     by = _by(results)
     gt, ekf, stock = by.get(("hexagen", True)), by.get(("hexagen", False)), by.get(("stock", False))
-    for r in by.values():
-        if r.failsafe:
-            out.append(f"{r.controller} ({'ground truth' if r.ground_truth else 'EKF2'}): failsafe or mode lost")
+    out = []
     if gt:
         for what, v, lim in (("hover xy", gt.hover_rms_xy, GT_HOVER_MAX), ("hover z", gt.hover_rms_z, GT_HOVER_MAX),
                              ("circle xy", gt.circle_rms_xy, GT_CIRCLE_XY_MAX),
                              ("circle z", gt.circle_rms_z, GT_CIRCLE_Z_MAX)):
-            if not v < lim:
-                out.append(f"hexagen on ground truth: {what} RMS {100 * v:.2f} cm >= {100 * lim:.0f} cm")
+            out.append(Criterion(f"ground truth: {what}", v, lim,
+                                 f"hexagen on ground truth: {what} RMS {100 * v:.2f} cm >= {100 * lim:.0f} cm", True))
     if ekf and stock:
         for what, (a, b) in tracking(ekf, stock).items():
-            if not a <= EKF_RATIO_MAX * b:
-                out.append(f"hexagen on EKF2: {what} RMS {100 * a:.1f} cm > {EKF_RATIO_MAX} x stock {100 * b:.1f} cm")
+            out.append(Criterion(f"EKF2: {what} vs stock", a, EKF_RATIO_MAX * b,
+                                 f"hexagen on EKF2: {what} RMS {100 * a:.1f} cm > {EKF_RATIO_MAX} x stock "
+                                 f"{100 * b:.1f} cm"))
     return out
+
+
+def judge(results: list[SIHResult]) -> list[str]:
+    """The SITL criteria: on ground truth as `make verify`; on EKF2 within 1.2x of stock; no failsafe."""
+    out = [f"{r.controller} ({'ground truth' if r.ground_truth else 'EKF2'}): failsafe or mode lost"
+           for r in _by(results).values() if r.failsafe]
+    return out + [c.why for c in tracking_criteria(results) if not c.ok]
 
 
 def tracking(ekf: SIHResult, stock: SIHResult) -> dict[str, tuple[float, float]]:
@@ -601,17 +715,6 @@ def tracking(ekf: SIHResult, stock: SIHResult) -> dict[str, tuple[float, float]]
     return {"hover": (math.hypot(ekf.hover_rms_xy, ekf.hover_rms_z), math.hypot(stock.hover_rms_xy, stock.hover_rms_z)),
             "circle": (math.hypot(ekf.circle_rms_xy, ekf.circle_rms_z),
                        math.hypot(stock.circle_rms_xy, stock.circle_rms_z))}
-
-
-EFFORT_THRUST_RATIO = 1.5
-"""On EKF2 hexagen's thrust σ at most this times the stock cascade's in the same boot."""
-EFFORT_TORQUE_RATIO = 2.0
-EFFORT_TORQUE_FLOOR = 0.02
-"""Each torque axis' σ at most EFFORT_TORQUE_RATIO times the stock's, or this fraction of the axis'
-torque limit (design.json torque_limit_nm) where that is larger: the stock cascade's yaw torque
-noise (~0.001 N m) is far below anything a motor feels."""
-ESTIMATE_CIRCLE_RATIO = 0.7
-"""hexagen's circle error on the estimate (what a law can act on) at most this times the stock's."""
 
 
 def _rows(results) -> list[SIHResult]:
@@ -623,31 +726,59 @@ def _by(results) -> dict:
     return {(r.controller, r.ground_truth): r for r in _rows(results)}
 
 
-def judge_effort(results, torque_limit_nm) -> list[str]:
-    """The control-effort criteria of a law tuned for real motors, on EKF2 against the stock
-    cascade of the same boot: thrust σ, each torque σ, the circle error on the estimate; tracking
-    is `judge`'s."""
+def effort_criteria(results, prediction: dict, torque_limit_nm) -> list[Criterion]:
+    """The control-effort criteria of a law tuned for real motors, on EKF2: thrust σ and each torque
+    σ against the design's prediction (`prediction`: design.json noise_prediction's "wrench"), the
+    circle error on the estimate against the stock cascade of the same boot."""
     by = _by(results)
     ekf, stock = by.get(("hexagen", False)), by.get(("stock", False))
     if ekf is None or stock is None:
-        return ["no hexagen and stock flights on EKF2 in the record"]
-    out = []
-    if not ekf.thrust_std_n <= EFFORT_THRUST_RATIO * stock.thrust_std_n:
-        out.append(f"thrust σ {ekf.thrust_std_n:.3f} N > {EFFORT_THRUST_RATIO} x stock {stock.thrust_std_n:.3f} N")
-    for axis, a, b, lim in zip("xyz", ekf.torque_std_nm, stock.torque_std_nm, torque_limit_nm, strict=True):
-        allowed = max(EFFORT_TORQUE_RATIO * b, EFFORT_TORQUE_FLOOR * lim)
-        if not a <= allowed:
-            out.append(f"torque {axis} σ {a:.4f} N m > {allowed:.4f} N m (the larger of {EFFORT_TORQUE_RATIO} x stock "
-                       f"{b:.4f} and {100 * EFFORT_TORQUE_FLOOR:g} % of the {lim:.3f} N m limit)")
-    if not ekf.circle_rms_xy_estimate <= ESTIMATE_CIRCLE_RATIO * stock.circle_rms_xy_estimate:
-        out.append(f"circle on the estimate {100 * ekf.circle_rms_xy_estimate:.1f} cm > {ESTIMATE_CIRCLE_RATIO} x "
-                   f"stock {100 * stock.circle_rms_xy_estimate:.1f} cm")
+        raise PX4Error("no hexagen and stock flights on EKF2 in the record")
+    k = EFFORT_PREDICTED_RATIO
+    pt = prediction["thrust_std_n"]
+    out = [Criterion("EKF2: thrust σ vs predicted", ekf.thrust_std_n, k * pt,
+                     f"thrust σ {ekf.thrust_std_n:.3f} N > {k} x the predicted {pt:.3f} N")]
+    for axis, a, p, lim in zip("xyz", ekf.torque_std_nm, prediction["torque_std_nm"], torque_limit_nm, strict=True):
+        allowed = max(k * p, EFFORT_TORQUE_FLOOR * lim)
+        out.append(Criterion(f"EKF2: torque {axis} σ vs predicted", a, allowed,
+                             f"torque {axis} σ {a:.4f} N m > {allowed:.4f} N m (the larger of {k} x the predicted "
+                             f"{p:.4f} and {100 * EFFORT_TORQUE_FLOOR:g} % of the {lim:.3f} N m limit)"))
+    out.append(Criterion("EKF2: circle on the estimate vs stock", ekf.circle_rms_xy_estimate,
+                         ESTIMATE_CIRCLE_RATIO * stock.circle_rms_xy_estimate,
+                         f"circle on the estimate {100 * ekf.circle_rms_xy_estimate:.1f} cm > {ESTIMATE_CIRCLE_RATIO} x "
+                         f"stock {100 * stock.circle_rms_xy_estimate:.1f} cm"))
     return out
 
 
-BOOTS_HEADER = ("| boot (ULog) | thrust σ, N: hexagen (predicted) / stock | torque σ x, y, z, N m: hexagen "
-                "(predicted) / stock | tracking vs stock, hover / circle | circle on the estimate, cm: hexagen / "
-                "stock |\n|---|---|---|---|---|")
+def judge_effort(results, prediction: dict, torque_limit_nm) -> list[str]:
+    """`effort_criteria`'s failures (tracking is `judge`'s)."""
+    try:
+        return [c.why for c in effort_criteria(results, prediction, torque_limit_nm) if not c.ok]
+    except PX4Error as exc:
+        return [str(exc)]
+
+
+def pooled_effort(records: list, torque_limit_nm) -> list[str]:
+    """hexagen's noise against the stock cascade's over recorded boots pooled: the mean σ of each
+    over the boots; thrust at most POOLED_THRUST_RATIO x, each torque axis POOLED_TORQUE_RATIO x (or
+    EFFORT_TORQUE_FLOOR of its limit). Failures, as messages."""
+    hexa = [_by(r)[("hexagen", False)] for r in records]
+    stock = [_by(r)[("stock", False)] for r in records]
+    out = []
+    a, b = np.mean([h.thrust_std_n for h in hexa]), np.mean([s.thrust_std_n for s in stock])
+    if not a <= POOLED_THRUST_RATIO * b:
+        out.append(f"pooled thrust σ {a:.3f} N > {POOLED_THRUST_RATIO} x the stock's {b:.3f} N")
+    for i, (axis, lim) in enumerate(zip("xyz", torque_limit_nm, strict=True)):
+        a, b = np.mean([h.torque_std_nm[i] for h in hexa]), np.mean([s.torque_std_nm[i] for s in stock])
+        allowed = max(POOLED_TORQUE_RATIO * b, EFFORT_TORQUE_FLOOR * lim)
+        if not a <= allowed:
+            out.append(f"pooled torque {axis} σ {a:.4f} N m > {allowed:.4f} N m")
+    return out
+
+
+BOOTS_HEADER = ("| boot (ULog) | SIH speed: asked / achieved | thrust σ, N: hexagen (predicted) / stock | torque σ "
+                "x, y, z, N m: hexagen (predicted) / stock | tracking vs stock, hover / circle | circle on the "
+                "estimate, cm: hexagen / stock |\n|---|---|---|---|---|---|")
 
 
 def format_boots(records: list, prediction: dict) -> str:
@@ -662,10 +793,79 @@ def format_boots(records: list, prediction: dict) -> str:
         e, s = by[("hexagen", False)], by[("stock", False)]
         hover, circle = (a / b for a, b in tracking(e, s).values())
         torque = ", ".join(f"{a:.4f} ({p:.4f})" for a, p in zip(e.torque_std_nm, w["torque_std_nm"], strict=True))
-        lines.append(f"| {i} ({e.ulog}) | {e.thrust_std_n:.3f} ({w['thrust_std_n']:.3f}) / {s.thrust_std_n:.3f} | "
+        speed = "1 (real time)" if e.sih_speed is None else f"{e.sih_speed:g} / {e.sih_achieved:.2f}"
+        lines.append(f"| {i} ({e.ulog}) | {speed} | {e.thrust_std_n:.3f} ({w['thrust_std_n']:.3f}) / {s.thrust_std_n:.3f} | "
                      f"{torque} / {', '.join(f'{b:.4f}' for b in s.torque_std_nm)} | {hover:.2f}x / {circle:.2f}x | "
                      f"{100 * e.circle_rms_xy_estimate:.1f} / {100 * s.circle_rms_xy_estimate:.1f} |")
     return "\n".join(lines)
+
+
+def boot_criteria(record, design: dict) -> list[Criterion]:
+    """Every per-boot SIH criterion of a record (tracking and effort), judged against `design`
+    (design.json)."""
+    return tracking_criteria(record) + effort_criteria(record, design["noise_prediction"]["wrench"],
+                                                       design["torque_limit_nm"])
+
+
+CI_PASS_TARGET = 0.995
+"""The probability with which an honest build passes CI's SIH comparison (one boot), at least."""
+
+
+@dataclass(frozen=True)
+class Spread:
+    """One criterion over recorded boots: its margins (value / limit), and the probability that one
+    more honest boot exceeds its limit, from a Student-t prediction interval on ln(margin) (the
+    boots taken as independent draws of a log-normal margin, its mean and σ unknown)."""
+
+    name: str
+    margins: tuple[float, ...]
+
+    @property
+    def p_fail(self) -> float:
+        from scipy import stats
+
+        x = np.log(np.asarray(self.margins))
+        n = x.size
+        if n < 3:
+            return math.nan
+        s = float(np.std(x, ddof=1))
+        if s == 0.0:
+            return 0.0 if x[0] < 0 else 1.0
+        return float(stats.t.sf(-float(np.mean(x)) / (s * math.sqrt(1.0 + 1.0 / n)), n - 1))
+
+
+def spreads(records: list, design: dict) -> list[Spread]:
+    """Each criterion of `boot_criteria` over the records, in its order."""
+    per = [boot_criteria(r, design) for r in records]
+    return [Spread(c.name, tuple(b[i].margin for b in per)) for i, c in enumerate(per[0])]
+
+
+SPREAD_HEADER = ("| criterion | margin (value / limit) over the boots: min, mean, max | one more honest boot "
+                 "fails it |\n|---|---|---|")
+
+
+def format_spread(records: list, design: dict) -> str:
+    """docs/px4.md's table of the criteria's spread over the recorded boots (`hexagen px4 boots`): per
+    criterion the margins and the probability that an honest boot fails it; then their sum, which
+    bounds the chance that CI's one boot fails any (a union bound), and the failsafe count."""
+    rows = spreads(records, design)
+    lines = [SPREAD_HEADER]
+    for s in rows:
+        m = np.asarray(s.margins)
+        p = s.p_fail
+        lines.append(f"| {s.name} | {m.min():.3f}, {m.mean():.3f}, {m.max():.3f} | "
+                     f"{'< 1e-6' if p < 1e-6 else f'{p:.1e}'} |")
+    total = sum(s.p_fail for s in rows)
+    failsafes = sum(any(r.failsafe for r in _rows(rec)) for rec in records)
+    lines.append(f"\nOver {len(records)} boots: an honest boot fails some criterion with probability at most "
+                 f"{100 * total:.2f} % (the sum), so CI passes with at least {100 * (1 - total):.2f} % "
+                 f"(target {100 * CI_PASS_TARGET:g} %); failsafes or modes lost: {failsafes} of {len(records)}.")
+    return "\n".join(lines)
+
+
+def ci_pass_probability(records: list, design: dict) -> float:
+    """1 - the sum of the criteria's failure probabilities over `records` (`format_spread`)."""
+    return 1.0 - sum(s.p_fail for s in spreads(records, design))
 
 
 def format_results(results) -> str:

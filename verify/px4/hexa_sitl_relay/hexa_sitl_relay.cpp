@@ -12,10 +12,14 @@
  *                                    more and delta_xy is (DX, DY) (EKF2 resets in SIH only when
  *                                    its GPS fusion restarts, with no control over the size)
  *   hexa_sitl_relay mark TEXT        log "mark: TEXT" (a console line the test finds in the ULog)
+ *   hexa_sitl_relay clock            print "clock: N" with PX4's clock in us (whether or not the relay
+ *                                    runs): in lockstep SITL that is the simulated time, which the
+ *                                    test waits on when SIH runs faster than real time
  *
  * Why a relay: SIH injects no sensor failures, and stopping EKF2 in flight hangs the shell; a stale
  * input is one the commander does not see at once, the case a module owning the motors must handle. */
 
+#include <inttypes.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -46,6 +50,11 @@ public:
 
 	static int custom_command(int argc, char *argv[])
 	{
+		if (argc >= 1 && strcmp(argv[0], "clock") == 0) { /* PX4's (in lockstep: the simulator's) time */
+			PX4_INFO_RAW("clock: %" PRIu64 "\n", hrt_absolute_time());
+			return 0;
+		}
+
 		HexaSitlRelay *r = static_cast<HexaSitlRelay *>(desc.object.load());
 
 		if (r == nullptr) {
@@ -98,6 +107,7 @@ public:
 		PRINT_MODULE_USAGE_COMMAND("start");
 		PRINT_MODULE_USAGE_COMMAND("freeze");
 		PRINT_MODULE_USAGE_COMMAND("resume");
+		PRINT_MODULE_USAGE_COMMAND("clock");
 		PRINT_MODULE_USAGE_COMMAND("reset");
 		PRINT_MODULE_USAGE_COMMAND("mark");
 		PRINT_MODULE_USAGE_DEFAULT_COMMANDS();
