@@ -138,35 +138,7 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--flights", type=int, default=24,
                    help="flights per core for the campaign throughput figures (default 24; 0 skips them)")
     b.set_defaults(run=_bench)
-    p = sub.add_parser("px4", help="put the generated module into a PX4 tree; fly it in PX4's SIH",
-                       description="install: copy the generated library, module, log message and PX4 "
-                                   "airframe into a PX4-Autopilot tree (main 2026-03-02) and register them. "
-                                   "build: build --board (default SITL) in that tree. size: relink each "
-                                   "--board built there and print the README's flash table. failsafe: fly "
-                                   "the module's failure paths in SIH and judge them. sitl: install, "
-                                   "build px4_sitl_default, fly hexagen's module (on ground truth and on EKF2) "
-                                   "and PX4's stock controllers in SIH, print the figures. boots: the table of "
-                                   "recorded boots (--record, repeated) with the design's predicted noise, judged.")
-    p.add_argument("action", choices=["install", "build", "size", "sitl", "failsafe", "analyse", "noise", "boots"])
-    p.add_argument("--tree", default=os.environ.get("HEXAGEN_PX4_DIR"),
-                   help="PX4-Autopilot tree (default: $HEXAGEN_PX4_DIR)")
-    p.add_argument("--airframe", default="s550", help="airframe file or shipped name (default: s550)")
-    p.add_argument("--generated", help="generated folder for that airframe (default: a fresh generation)")
-    p.add_argument("--board", action="append",
-                   help="install, build: the PX4 build target whose board configuration enables the module "
-                        "(default px4_sitl_default; e.g. px4_fmu-v6x_default, px4_fmu-v5_default); "
-                        "size: repeat for each board of the table")
-    p.add_argument("--laps", type=float, default=1.0, help="circle laps per flight (sitl)")
-    p.add_argument("--speed", type=float,
-                   help="sitl, failsafe: SIH's speed factor (PX4_SIM_SPEED_FACTOR; default $HEXAGEN_SIH_SPEED or 1): "
-                        "SIH runs in lockstep, so the flights are the same in simulated time, only shorter in wall time")
-    p.add_argument("--ulog", action="append",
-                   help="analyse: the ULog of an earlier `hexagen px4 sitl` flight; noise: a SIH ULog "
-                        "(repeat to pool boots), whose estimate error is printed as an airframe's [noise] table")
-    p.add_argument("--record", metavar="JSON", action="append",
-                   help="sitl, analyse: write the figures to this file (one boot's record); boots: a record "
-                        "to tabulate (repeat, one per boot)")
-    p.set_defaults(run=_px4)
+    _add_px4_commands(sub)
 
     _add_campaign_commands(sub)
     rp = sub.add_parser("report", help="print the README's Cortex-M4F figures (size, instructions per step, CasADi)")
@@ -254,6 +226,68 @@ def _bench(args) -> int:
     return bench(args.flights)
 
 
+PX4_VERBS = {
+    "install": "copy the generated library, module, log message and PX4 airframe into a PX4-Autopilot tree "
+               "(main 2026-03-02) and register them",
+    "build": "build --board (default px4_sitl_default) in that tree",
+    "size": "relink each --board built there and print the README's flash table",
+    "sitl": "install, build px4_sitl_default, fly hexagen's module (on ground truth and on EKF2) and PX4's stock "
+            "controllers in SIH, print the figures and judge them",
+    "failsafe": "install, build, fly the module's failure paths in SIH and judge them",
+    "analyse": "re-read the ULog of an earlier `hexagen px4 sitl` flight",
+    "noise": "measure the estimate's error from SIH ULogs as an airframe's [noise] table",
+    "boots": "the table of recorded boots (--record, repeated) with the design's predicted noise and each "
+             "criterion's spread, judged",
+}
+
+
+def _add_px4_commands(sub) -> None:
+    """`hexagen px4 VERB`: one parser per verb, so that `hexagen px4 VERB --help` tells that verb's
+    options alone."""
+    p = sub.add_parser("px4", help="put the generated module into a PX4 tree; fly it in PX4's SIH",
+                       description="; ".join(f"{k}: {v}" for k, v in PX4_VERBS.items()) + ".")
+    verbs = p.add_subparsers(dest="action", required=True, metavar="VERB")
+    for verb, text in PX4_VERBS.items():
+        v = verbs.add_parser(verb, help=text, description=text[0].upper() + text[1:] + ".")
+        v.set_defaults(run=_px4, tree=None, board=None, laps=1.0, ulog=None, record=None, speed=None,
+                       test_modules=False, airframe="s550", generated=None)
+        if verb in ("install", "build", "size", "sitl", "failsafe"):
+            v.add_argument("--tree", default=os.environ.get("HEXAGEN_PX4_DIR"),
+                           help="PX4-Autopilot tree (default: $HEXAGEN_PX4_DIR)")
+        if verb != "noise":
+            v.add_argument("--airframe", default="s550", help="airframe file or shipped name (default: s550)")
+            v.add_argument("--generated", help="generated folder for that airframe (default: a fresh generation)")
+        if verb in ("install", "build", "size"):
+            v.add_argument("--board", action="append",
+                           help="the PX4 build target (default px4_sitl_default; e.g. px4_fmu-v6x_default, "
+                                "px4_fmu-v5_default); repeat for several" + (": each a row of the table"
+                                                                           if verb == "size" else ""))
+        if verb == "install":
+            v.add_argument("--test-modules", action="store_true",
+                           help="also the SIH tests' own modules (reference generator, input relay) into "
+                                "px4_sitl_default, as `sitl` and the PX4 tests install them: a tree built so "
+                                "needs no re-configure (a whole rebuild) when they run (CI's)")
+        if verb == "sitl":
+            v.add_argument("--laps", type=float, default=1.0, help="circle laps per flight (default 1)")
+        if verb in ("sitl", "failsafe"):
+            v.add_argument("--speed", type=float,
+                           help="SIH's speed factor (PX4_SIM_SPEED_FACTOR; default $HEXAGEN_SIH_SPEED or 1): SIH "
+                                "runs in lockstep, so the flights are the same in simulated time, only shorter "
+                                "in wall time")
+        if verb == "analyse":
+            v.add_argument("--ulog", action="append", required=True, help="the ULog of a `hexagen px4 sitl` flight")
+        if verb == "noise":
+            v.add_argument("--ulog", action="append", required=True,
+                           help="a SIH ULog (repeat to pool boots), whose estimate error is printed as an "
+                                "airframe's [noise] table")
+        if verb in ("sitl", "analyse"):
+            v.add_argument("--record", metavar="JSON", action="append",
+                           help="write the figures to this file (one boot's record)")
+        if verb == "boots":
+            v.add_argument("--record", metavar="JSON", action="append", required=True,
+                           help="a record of `hexagen px4 sitl --record` (repeat, one per boot)")
+
+
 def _px4(args) -> int:
     from hexagen.verify.flight.fly import generated_for
     from hexagen.verify.px4.sitl import (
@@ -294,7 +328,8 @@ def _px4(args) -> int:
         boards = args.board or ["px4_sitl_default"]
         if args.action == "install":
             for board in boards:
-                for path in install(gen, Path(args.tree), board=board):
+                test = args.test_modules and board == "px4_sitl_default"
+                for path in install(gen, Path(args.tree), test_reference=test, board=board):
                     print(f"installed {path}")
                 print(f"enabled in {board_file(board)}; now build: make {board}")
             return 0

@@ -433,3 +433,52 @@ def test_module_prints_fixed_width_integers_portably(designs, name):
         assert calls
         for fmt in calls:
             assert not re.search(r"%l?u", fmt), fmt
+
+
+def test_cli_install_with_test_modules_puts_them_into_sitl_only(tmp_path):
+    """`hexagen px4 install --test-modules --board px4_sitl_default --board px4_fmu-v6x_default`, as
+    CI types it: the SIH tests' modules enabled in SITL's board (so that the tests' own install leaves
+    the board configuration as built: no re-configure, no whole rebuild), not in the NuttX board's;
+    without the flag, neither board gets them."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    def cli(tree, *extra):
+        (tree / "boards/px4/fmu-v6x").mkdir(parents=True, exist_ok=True)
+        (tree / "boards/px4/fmu-v6x/default.px4board").touch()
+        r = subprocess.run([sys.executable, "-m", "hexagen", "px4", "install", "--tree", str(tree), "--airframe",
+                            "s550", "--generated", str(ROOT / "generated"), "--board", "px4_sitl_default",
+                            "--board", "px4_fmu-v6x_default", *extra], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        return [(tree / f"boards/px4/{b}/default.px4board").read_text() for b in ("sitl", "fmu-v6x")]
+
+    _stand_in_px4_tree(tmp_path / "a")
+    sitl, v6x = cli(tmp_path / "a", "--test-modules")
+    assert "CONFIG_MODULES_HEXA_SITL_REFERENCE=y" in sitl and "CONFIG_MODULES_HEXA_SITL_RELAY=y" in sitl
+    assert "HEXA_SITL" not in v6x and "CONFIG_MODULES_HEXA_ROBUST_CONTROL=y" in v6x
+    _stand_in_px4_tree(tmp_path / "b")
+    sitl, v6x = cli(tmp_path / "b")
+    assert "HEXA_SITL" not in sitl + v6x
+
+
+def test_each_px4_verb_has_its_own_help():
+    """`hexagen px4 VERB --help`, as a user types it, prints that verb's usage and options alone
+    (install's has --test-modules and not --laps; sitl's --speed and --laps, not --board), exit 0."""
+    import subprocess
+    import sys
+
+    from hexagen.__main__ import PX4_VERBS
+
+    own = {"install": ["--board", "--test-modules"], "build": ["--board"], "size": ["--board"],
+           "sitl": ["--laps", "--speed", "--record"], "failsafe": ["--speed"], "analyse": ["--ulog", "--record"],
+           "noise": ["--ulog"], "boots": ["--record"]}
+    assert set(own) == set(PX4_VERBS)
+    every = {o for opts in own.values() for o in opts}
+    for verb, opts in own.items():
+        r = subprocess.run([sys.executable, "-m", "hexagen", "px4", verb, "--help"], capture_output=True, text=True)
+        assert r.returncode == 0, r.stderr
+        assert r.stdout.startswith(f"usage: hexagen px4 {verb} "), r.stdout[:80]
+        for o in every:
+            assert (o in r.stdout) == (o in opts), (verb, o)
