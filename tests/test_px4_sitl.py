@@ -38,8 +38,8 @@ def test_readme_px4_table_is_the_recorded_run(record):
 
 
 BOOTS = 10
-"""SIH boots recorded of the airframe to fly (docs/px4-sitl-<airframe>-boot-N.json), each judged, and
-over which each criterion's spread is measured (issue: at least ten)."""
+"""SIH boots of the current harness recorded of the airframe to fly (docs/px4-sitl-<airframe>-boot-N.json),
+each judged, over which each criterion's spread is measured (at least ten; earlier boots are judged too)."""
 
 
 def _records():
@@ -59,13 +59,14 @@ def test_recorded_boots_of_the_airframe_to_fly_each_meet_the_criteria():
     prediction, the circle on the estimate against the stock cascade of the same boot); pooled over
     the boots its noise is within the stated multiples of the stock cascade's (pooled_effort);
     docs/px4.md's table is `hexagen px4 boots` of them, the design's predicted σ beside the measured."""
-    from hexagen.verify.px4.sitl import format_boots, judge, judge_effort, pooled_effort
+    from hexagen.verify.px4.sitl import current, format_boots, judge, judge_effort, pooled_effort
 
     paths, records, design = _records()
-    assert len(paths) >= BOOTS, [p.name for p in paths]
+    assert len(current(records)) >= BOOTS, [p.name for p in paths]
     assert [int(p.stem.rsplit("-", 1)[1]) for p in paths] == list(range(1, len(paths) + 1))
     for p, rec in zip(paths, records, strict=True):
-        assert not judge(rec) + judge_effort(rec, design["noise_prediction"]["wrench"], design["torque_limit_nm"]), p.name
+        wrench, limit = design["noise_prediction"]["wrench"], design["torque_limit_nm"]
+        assert not judge(rec) + judge_effort(rec, wrench, limit), p.name
     assert pooled_effort(records, design["torque_limit_nm"]) == []
     assert format_boots(records, design["noise_prediction"]) in (ROOT / "docs" / "px4.md").read_text()
 
@@ -156,7 +157,7 @@ def test_readme_size_table_is_the_boards_built():
 
 def test_effort_criteria_refuse_each_excess():
     """judge_effort on a recorded boot altered one figure at a time: hexagen's thrust σ at and just
-    above 1.15 x the prediction; a torque axis above the larger of 1.15 x its prediction and 2 % of
+    above 1.25 x the prediction; a torque axis above the larger of 1.25 x its prediction and 2 % of
     its limit (x: the floor binds, y: the prediction); the circle on the estimate above 0.7 x."""
     import copy
 
@@ -164,7 +165,7 @@ def test_effort_criteria_refuse_each_excess():
 
     rec = json.loads((ROOT / "docs" / "px4-sitl-s550-tuned-boot-1.json").read_text())
     limit = [4.0, 4.8, 0.4]  # N m: the floor is 0.08 / 0.096 / 0.008
-    pred = {"thrust_std_n": 0.5, "torque_std_nm": [0.05, 0.1, 0.004]}  # 1.15 x: 0.575 N; 0.0575 / 0.115 / 0.0046
+    pred = {"thrust_std_n": 0.5, "torque_std_nm": [0.05, 0.1, 0.004]}  # 1.25 x: 0.625 N; 0.0625 / 0.125 / 0.005
 
     def altered(**kw):
         r = copy.deepcopy(rec)
@@ -177,11 +178,11 @@ def test_effort_criteria_refuse_each_excess():
         return judge_effort(r, pred, limit)
 
     assert altered() == []
-    assert altered(thrust_std_n=lambda s: 0.575) == []
-    assert "thrust" in " ".join(altered(thrust_std_n=lambda s: 0.5751))
-    assert altered(torque_std_nm=lambda s: [0.08, 0.1149, 0.0079]) == []
+    assert altered(thrust_std_n=lambda s: 0.625) == []
+    assert "thrust" in " ".join(altered(thrust_std_n=lambda s: 0.6251))
+    assert altered(torque_std_nm=lambda s: [0.08, 0.1249, 0.0079]) == []
     assert "torque x" in " ".join(altered(torque_std_nm=lambda s: [0.0801, 0.0, 0.0]))
-    assert "torque y" in " ".join(altered(torque_std_nm=lambda s: [0.0, 0.1151, 0.0]))
+    assert "torque y" in " ".join(altered(torque_std_nm=lambda s: [0.0, 0.1251, 0.0]))
     assert "torque z" in " ".join(altered(torque_std_nm=lambda s: [0.0, 0.0, 0.0081]))
     assert "estimate" in " ".join(altered(circle_rms_xy_estimate=lambda s: 0.71 * s["circle_rms_xy_estimate"]))
 
