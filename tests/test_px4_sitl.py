@@ -197,9 +197,10 @@ def _fake_px4(tmp_path, rate: float):
     bindir.mkdir(parents=True)
     root.mkdir()
     scripts = {
-        "px4": "#!/bin/sh\necho \"factor=${PX4_SIM_SPEED_FACTOR:-none}\"\necho 'Ready for takeoff'\n"
-               "echo 'INFO [logger] Opened full log file: ./log/2026-12-21/fake.ulg'\n"
-               "python3 -c 'import time; print(time.time())' > clock0\necho $$ > px4.pid\nexec sleep 60\n",
+        # its clock's origin written (whole, by a rename) before it says it is ready
+        "px4": "#!/bin/sh\npython3 -c 'import time; print(time.time())' > clock0.tmp && mv clock0.tmp clock0\n"
+               "echo $$ > px4.pid\necho \"factor=${PX4_SIM_SPEED_FACTOR:-none}\"\necho 'Ready for takeoff'\n"
+               "echo 'INFO [logger] Opened full log file: ./log/2026-12-21/fake.ulg'\nexec sleep 60\n",
         "px4-hexa_sitl_relay": "#!/usr/bin/env python3\nimport time\n"
                                f"print('clock: %d' % ((time.time() - float(open('clock0').read())) * {rate} * 1e6))\n",
         "px4-param": "#!/bin/sh\necho \"$@\" >> params.log\n",

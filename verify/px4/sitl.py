@@ -229,10 +229,13 @@ def _patch_receiver(path: Path) -> None:
     path.write_text(text)
 
 
-def build(tree: Path, log: Path | None = None, board: str = SITL) -> None:
-    """Configure (first time) and build `board` (default px4_sitl_default: its ``px4`` binary; a
-    NuttX board: its whole firmware) with ninja. The tree's own Python environment
-    (``.venv-px4`` or ``.venv``, with PX4's build requirements) is put first on PATH."""
+def build(tree: Path, log: Path | None = None, board: str = SITL, configure: bool = True) -> None:
+    """Configure (first time; again where `configure`, for a changed board file) and build `board`
+    (default px4_sitl_default: its ``px4`` binary; a NuttX board: its whole firmware) with ninja.
+    The tree's own Python environment (``.venv-px4`` or ``.venv``, with PX4's build requirements)
+    is put first on PATH. A re-configure regenerates PX4's board configuration header and so
+    rebuilds the whole board (fmu-v6x: 950 steps, 5 minutes in CI); `configure=False` leaves it to
+    ninja, which re-runs CMake only where its inputs changed."""
     tree = Path(tree)
     board_file(board)  # a clear error for a target that is not VENDOR_MODEL_LABEL
     env = dict(os.environ, GIT_SUBMODULES_ARE_EVIL="1")
@@ -245,10 +248,12 @@ def build(tree: Path, log: Path | None = None, board: str = SITL) -> None:
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "w") as out:
         if not (bdir / "build.ninja").exists():
-            configure = ["cmake", "-S", ".", "-B", str(bdir), "-G", "Ninja", f"-DCONFIG={board}"]
-        else:  # a changed board file or Kconfig needs a re-configure
-            configure = ["cmake", str(bdir)]
-        r = subprocess.run(configure, cwd=tree, env=env, stdout=out, stderr=subprocess.STDOUT)
+            cmd = ["cmake", "-S", ".", "-B", str(bdir), "-G", "Ninja", f"-DCONFIG={board}"]
+        elif configure:  # a changed board file or Kconfig needs a re-configure
+            cmd = ["cmake", str(bdir)]
+        else:
+            cmd = ["true"]
+        r = subprocess.run(cmd, cwd=tree, env=env, stdout=out, stderr=subprocess.STDOUT)
         if r.returncode == 0:
             target = ["px4"] if board == SITL else []
             r = subprocess.run(["ninja", "-C", str(bdir), *target], cwd=tree, env=env, stdout=out,
@@ -292,7 +297,7 @@ def firmware_size(tree: Path, board: str, toolchain_prefix: str = "arm-none-eabi
     elf = elfs[0]
     elf.unlink()
     log = Path(tree) / "build" / f"hexagen-{board}-relink.log"
-    build(tree, log, board)
+    build(tree, log, board, configure=False)  # a relink, not a re-configure (which rebuilds the board)
     report = re.findall(r"^\s*(FLASH\w*):\s+(\d+)\s+B\s+(\d+)\s+KB\s+([\d.]+)%", log.read_text(), re.M)
     if not report:
         raise PX4Error(f"{log}: no linker memory-region report for the flash")
