@@ -305,13 +305,9 @@ def _px4(args) -> int:
         sitl_campaign,
     )
 
-    if args.action == "analyse" and not args.ulog:
-        return _error("--ulog: analyse needs the ULog of a `hexagen px4 sitl` flight")
     if args.action == "noise":
         from hexagen.verify.px4.noise import format_table, measure
 
-        if not args.ulog:
-            return _error("--ulog: noise needs at least one SIH ULog")
         paths = [Path(u) for u in args.ulog]
         try:
             print(format_table(measure(paths), paths))

@@ -666,7 +666,7 @@ prediction leaves out); from the boots' spread an honest boot would fail 1.15 x 
 with a 0.2 % (thrust) and 0.6 % (yaw) chance, 1.25 x with 0.03 % and 0.008 %."""
 EFFORT_TORQUE_FLOOR = 0.02
 """A torque axis passes also below this fraction of its torque limit (design.json torque_limit_nm):
-noise that small is nothing a motor feels (the yaw prediction is low by 7-10 %, docs/px4.md)."""
+noise that small is nothing a motor feels (the yaw prediction is low by 8-16 %, docs/px4.md)."""
 ESTIMATE_CIRCLE_RATIO = 0.7
 """hexagen's circle error on the estimate (what a law can act on) at most this times the stock's."""
 POOLED_THRUST_RATIO = 1.5
@@ -839,6 +839,7 @@ class Spread:
 
     name: str
     margins: tuple[float, ...]
+    faster: tuple[bool, ...] = ()  # per margin: its boot flew SIH faster than real time
 
     @property
     def p_fail(self) -> float:
@@ -854,11 +855,16 @@ class Spread:
         return float(stats.t.sf(-float(np.mean(x)) / (s * math.sqrt(1.0 + 1.0 / n)), n - 1))
 
 
+def _of_this_harness(record) -> bool:
+    """A record of the current harness: one that logs SIH's speed factor. Earlier ones waited in wall
+    time and ended the hover window at the circle's first moving setpoint as logged (5 Hz), which let
+    up to 0.2 s of the circle's start count as hover."""
+    return _rows(record)[0].sih_speed is not None
+
+
 def current(records: list) -> list:
-    """The records of the current harness: those that log SIH's speed factor. Earlier ones waited in
-    wall time and ended the hover window at the circle's first moving setpoint as logged (5 Hz), which
-    let up to 0.2 s of the circle's start count as hover."""
-    return [r for r in records if _rows(r)[0].sih_speed is not None]
+    """The records of the current harness (`_of_this_harness`)."""
+    return [r for r in records if _of_this_harness(r)]
 
 
 EARLIER_HARNESS_SKIPS = ("ground truth: hover",)
@@ -871,12 +877,12 @@ is a small part of a 20-40 cm error and of the noise; if it counted there, it on
 def spreads(records: list, design: dict) -> list[Spread]:
     """Each criterion of `boot_criteria` over the records, in its order (an earlier harness's records
     without the criteria of EARLIER_HARNESS_SKIPS)."""
-    now = {id(r) for r in current(records)}
-    per = [(id(r) in now, boot_criteria(r, design)) for r in records]
-    names = [c.name for c in per[0][1]]
-    return [Spread(name, tuple(b[i].margin for fresh, b in per
-                               if fresh or not name.startswith(EARLIER_HARNESS_SKIPS)))
-            for i, name in enumerate(names)]
+    per = [(_of_this_harness(r), _speed(r) > 1.0, boot_criteria(r, design)) for r in records]
+    out = []
+    for i, name in enumerate(c.name for c in per[0][2]):
+        kept = [(b[i].margin, fast) for fresh, fast, b in per if fresh or not name.startswith(EARLIER_HARNESS_SKIPS)]
+        out.append(Spread(name, tuple(m for m, _ in kept), tuple(f for _, f in kept)))
+    return out
 
 
 SPREAD_HEADER = ("| criterion | margin (value / limit) over the boots: min, mean, max | mean margin: real time / "
@@ -897,12 +903,10 @@ def format_spread(records: list, design: dict) -> str:
     rows = spreads(records, design)
     older = len(records) - len(current(records))
     speeds = np.array([_speed(r) > 1.0 for r in records])
-    fresh = np.array([r in current(records) for r in records])
     lines = [SPREAD_HEADER]
     for s in rows:
-        m = np.asarray(s.margins)
+        m, fast = np.asarray(s.margins), np.asarray(s.faster, dtype=bool)
         p = s.p_fail
-        fast = speeds if m.size == len(records) else speeds[fresh]
         by = " / ".join(f"{m[g].mean():.3f}" if g.any() else "-" for g in (~fast, fast))
         lines.append(f"| {s.name} | {m.min():.3f}, {m.mean():.3f}, {m.max():.3f} | {by} | "
                      f"{'< 1e-6' if p < 1e-6 else f'{p:.1e}'} |")
