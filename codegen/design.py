@@ -31,7 +31,15 @@ from hexagen.codegen.riccati import (
     theorem1,
 )
 from hexagen.codegen.subsystems import split_subsystems
-from hexagen.model.airframe import FLOAT32_MAX, FLOAT32_RULE, Airframe, AirframeError, float32_ok
+from hexagen.model.airframe import (
+    ENVELOPE_DEFAULTS,
+    FLOAT32_MAX,
+    FLOAT32_RULE,
+    Airframe,
+    AirframeError,
+    envelope_rules,
+    float32_ok,
+)
 from hexagen.model.allocation import allocation_matrix, rotor_momentum_signs
 from hexagen.model.design_model import STATE_NAMES, VIRTUAL_INPUTS
 from hexagen.model.vocabulary import SUBSYSTEM_BY_NAME
@@ -182,6 +190,31 @@ class Design:
     position_error_limit_m: float  # norm of the horizontal position error the law sees (m); 0: off
     position_hold_speed_mps: float  # x, y integrators held while limited and closing at least this fast; 0: off
     position_error_step: dict | None  # far-step analysis of that limit (`position_error_analysis`)
+    envelope_tilt_max_rad: float  # the airframe's envelope ([envelope], PX4's defaults where silent)
+    envelope_speed_xy_mps: float
+    envelope_speed_up_mps: float
+    envelope_speed_down_mps: float
+    envelope_accel_xy_mps2: float
+    envelope_accel_up_mps2: float
+    envelope_accel_down_mps2: float
+    envelope_jerk_mps3: float
+    envelope_thrust_min: float  # fraction of total_thrust_max_n (PX4's normalised collective)
+    envelope_thrust_max: float
+    envelope_tilt_floor_rad: float  # what hexa_envelope_check admits (model/airframe.py envelope_rules)
+    envelope_tilt_ceiling_rad: float
+    envelope_speed_floor_mps: float
+    envelope_speed_ceiling_mps: float
+    envelope_accel_floor_mps2: float
+    envelope_accel_ceiling_mps2: float
+    envelope_jerk_floor_mps3: float
+    envelope_jerk_ceiling_mps3: float
+    envelope_thrust_floor: float
+    envelope_thrust_min_ceiling: float
+    envelope_thrust_max_floor: float
+    shaper_tilt_share: float  # share of the tilt limit the shaped reference's acceleration may use
+    shaper_thrust_share: float  # share of the vertical thrust margin it may use
+    shaper_braking: float  # fraction of the acceleration limit the braking curve assumes
+    shaper_bandwidth_radps: float  # the approach's bandwidth (critically damped)
     A_continuous: list[list[float]]
     B_continuous: list[list[float]]
     subsystems: list[SubsystemDesign]
@@ -548,6 +581,45 @@ def _check_c_range(af: Airframe, d: Design) -> None:
                                                 f"limits, beyond the float32 range ({FLOAT32_MAX:.9g})")
 
 
+SHAPER_TILT_SHARE = 0.7
+"""The shaped reference accelerates at most at g tan(0.7 tilt_max): the other 30 % of the tilt is the
+feedback's, for the tracking error and gusts (the envelope scenarios measure what it uses)."""
+SHAPER_THRUST_SHARE = 0.7
+"""Likewise of the vertical thrust margin (thrust_max tilted at the limit above hover; hover above
+thrust_min)."""
+SHAPER_BRAKING = 0.7
+"""The braking curve v = sqrt(2 b a d) assumes b = half the acceleration limit: the velocity loop's lag
+behind the curve has the other half to catch up without overshoot."""
+
+
+def envelope_fields(af: Airframe) -> dict:
+    """The Design's envelope_* and shaper_* fields: the airframe's envelope (already filled with PX4's
+    defaults and checked against `envelope_rules` by the airframe reader) and what the C admits."""
+    env = af.envelope if af.envelope is not None else {
+        k: min(max(v, lo), hi) for (k, v), (lo, hi) in zip(
+            ENVELOPE_DEFAULTS.items(),
+            envelope_rules(af.mass, af.gravity, af.thrust_min, af.thrust_max, af.max_tilt_deg).values(),
+            strict=True)}
+    rules = envelope_rules(af.mass, af.gravity, af.thrust_min, af.thrust_max, af.max_tilt_deg)
+    return {
+        "envelope_tilt_max_rad": math.radians(env["tilt_max_deg"]),
+        "envelope_speed_xy_mps": env["speed_xy"], "envelope_speed_up_mps": env["speed_up"],
+        "envelope_speed_down_mps": env["speed_down"], "envelope_accel_xy_mps2": env["accel_xy"],
+        "envelope_accel_up_mps2": env["accel_up"], "envelope_accel_down_mps2": env["accel_down"],
+        "envelope_jerk_mps3": env["jerk"], "envelope_jerk_floor_mps3": rules["jerk"][0],
+        "envelope_jerk_ceiling_mps3": rules["jerk"][1],
+        "envelope_thrust_min": env["thrust_min"], "envelope_thrust_max": env["thrust_max"],
+        "envelope_tilt_floor_rad": math.radians(rules["tilt_max_deg"][0]),
+        "envelope_tilt_ceiling_rad": math.radians(rules["tilt_max_deg"][1]),
+        "envelope_speed_floor_mps": rules["speed_xy"][0], "envelope_speed_ceiling_mps": rules["speed_xy"][1],
+        "envelope_accel_floor_mps2": rules["accel_xy"][0], "envelope_accel_ceiling_mps2": rules["accel_xy"][1],
+        "envelope_thrust_floor": rules["thrust_min"][0], "envelope_thrust_min_ceiling": rules["thrust_min"][1],
+        "envelope_thrust_max_floor": rules["thrust_max"][0],
+        "shaper_tilt_share": SHAPER_TILT_SHARE, "shaper_thrust_share": SHAPER_THRUST_SHARE,
+        "shaper_braking": SHAPER_BRAKING, "shaper_bandwidth_radps": env["bandwidth"],
+    }
+
+
 def build_design(af: Airframe) -> Design:
     """The whole offline design for one airframe (pure function of the airframe)."""
     M = allocation_matrix(af)
@@ -598,6 +670,7 @@ def build_design(af: Airframe) -> Design:
         px4_mix_nonzero=px4.NONZERO, px4_mix_nonzero_thrust=px4.NONZERO_THRUST,
         position_error_limit_m=af.position_error_limit, position_hold_speed_mps=hold_speed,
         position_error_step=position_error_analysis(af, subs, hold_speed),
+        **envelope_fields(af),
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
         noise_prediction=noise.predict(af, subs, Ac, Bc) if af.noise else None,
     )

@@ -22,6 +22,8 @@ RENDER_LIST: tuple[tuple[str, str], ...] = (
     ("hexa_controller.c.j2", "hexa_controller.c"),
     ("hexa_mixer.h.j2", "hexa_mixer.h"),
     ("hexa_mixer.c.j2", "hexa_mixer.c"),
+    ("hexa_envelope.h.j2", "hexa_envelope.h"),
+    ("hexa_envelope.c.j2", "hexa_envelope.c"),
     ("hexa_px4.h.j2", "hexa_px4.h"),
     ("hexa_px4.c.j2", "hexa_px4.c"),
     ("CMakeLists.txt.j2", "CMakeLists.txt"),
@@ -78,7 +80,7 @@ def c_g(x: float) -> str:
     return f"{float(x):g}"
 
 
-MATH_CONSTANTS = {"pi": math.pi, "two_pi": 2 * math.pi}
+MATH_CONSTANTS = {"pi": math.pi, "two_pi": 2 * math.pi, "rad_per_deg": math.pi / 180}
 """The only numbers the templates receive that are not Design fields: mathematics, not design."""
 
 

@@ -10,7 +10,7 @@
 cmake_minimum_required(VERSION 3.13)
 project(hexa_control LANGUAGES C)
 
-add_library(hexa_control STATIC hexa_controller.c hexa_mixer.c hexa_px4.c)
+add_library(hexa_control STATIC hexa_controller.c hexa_envelope.c hexa_mixer.c hexa_px4.c)
 target_include_directories(hexa_control PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 set_target_properties(hexa_control PROPERTIES C_STANDARD 99 C_STANDARD_REQUIRED ON C_EXTENSIONS OFF)
 find_library(HEXA_LIBM m)

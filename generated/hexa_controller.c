@@ -176,6 +176,8 @@ hexa_status_t hexa_controller_config_init(hexa_controller_config_t *cfg)
     cfg->gamma[HEXA_SUBSYSTEM_PSI] = HEXA_GAMMA_PSI_DESIGN;
     cfg->gamma[HEXA_SUBSYSTEM_THETA] = HEXA_GAMMA_THETA_DESIGN;
     cfg->gamma[HEXA_SUBSYSTEM_PHI] = HEXA_GAMMA_PHI_DESIGN;
+    cfg->thrust_min_n = HEXA_TOTAL_THRUST_MIN_N;
+    cfg->thrust_max_n = HEXA_TOTAL_THRUST_MAX_N;
     return HEXA_OK;
 }
 
@@ -226,6 +228,17 @@ hexa_status_t hexa_integrator_reset(hexa_integrator_t *integ, const hexa_control
     integ->action[HEXA_SUBSYSTEM_THETA] = 0.0f; /* no integral action */
     integ->action[HEXA_SUBSYSTEM_PHI] = 0.0f; /* no integral action */
     return HEXA_OK;
+}
+
+/* cfg's collective thrust bounds within the rotors' range; a non-finite or crossed pair is that range. */
+static void hexa_thrust_bounds(const hexa_controller_config_t *cfg, float *lo, float *hi)
+{
+    *lo = (cfg->thrust_min_n > HEXA_TOTAL_THRUST_MIN_N) ? cfg->thrust_min_n : HEXA_TOTAL_THRUST_MIN_N;
+    *hi = (cfg->thrust_max_n < HEXA_TOTAL_THRUST_MAX_N) ? cfg->thrust_max_n : HEXA_TOTAL_THRUST_MAX_N;
+    if (!(*lo <= HEXA_TOTAL_THRUST_MAX_N && *hi >= HEXA_TOTAL_THRUST_MIN_N && *lo <= *hi)) { /* also NaN */
+        *lo = HEXA_TOTAL_THRUST_MIN_N;
+        *hi = HEXA_TOTAL_THRUST_MAX_N;
+    }
 }
 
 static void hexa_controller_safe_output(hexa_controller_output_t *out)
@@ -326,7 +339,10 @@ hexa_status_t hexa_controller_step(const hexa_controller_config_t *cfg, hexa_int
     float tilt = cosf(state->phi) * cosf(state->theta);
     tilt = hexa_clamp(tilt, HEXA_COS_MAX_TILT, 1.0f, &clamped);
     const float thrust = HEXA_MASS_KG * (v + HEXA_GRAVITY_MPS2) / tilt;
-    out->wrench.thrust = hexa_clamp(thrust, HEXA_TOTAL_THRUST_MIN_N, HEXA_TOTAL_THRUST_MAX_N, &clamped);
+    float thrust_lo;
+    float thrust_hi;
+    hexa_thrust_bounds(cfg, &thrust_lo, &thrust_hi);
+    out->wrench.thrust = hexa_clamp(thrust, thrust_lo, thrust_hi, &clamped);
 
     const float p = state->phi_dot;
     const float q = state->theta_dot;

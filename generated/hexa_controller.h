@@ -69,6 +69,8 @@ typedef struct {
 /** Caller-owned run-time parameters. */
 typedef struct {
     float gamma[HEXA_NUM_SUBSYSTEMS]; /**< Chen's robust gain per subsystem, in [0, gamma_max) */
+    float thrust_min_n;               /**< collective thrust bounds, within [HEXA_TOTAL_THRUST_MIN_N, */
+    float thrust_max_n;               /**< HEXA_TOTAL_THRUST_MAX_N] (hexa_envelope_apply sets them) */
 } hexa_controller_config_t;
 
 /** Integral action of each subsystem: 1 when the design integrates its tracked output
@@ -104,7 +106,8 @@ typedef struct {
 #define HEXA_GAMMA_PHI_DESIGN 4.3210001f
 #define HEXA_GAMMA_PHI_LIMIT 256.103363f
 
-/** Fill cfg with the design values of gamma. Returns HEXA_ERR_NULL for a NULL cfg. */
+/** Fill cfg with the design values of gamma and the whole collective thrust range
+ *  (HEXA_TOTAL_THRUST_MIN_N, HEXA_TOTAL_THRUST_MAX_N). Returns HEXA_ERR_NULL for a NULL cfg. */
 hexa_status_t hexa_controller_config_init(hexa_controller_config_t *cfg);
 
 /** Set gamma of one subsystem, clamped to [0, HEXA_GAMMA_<S>_LIMIT].
@@ -143,7 +146,8 @@ hexa_status_t hexa_integrator_reset(hexa_integrator_t *integ, const hexa_control
  *  already beyond its limit (after a gamma change) may only shrink, so nothing jumps.
  *  On HEXA_ERR_* the integrator is left untouched.
  *
- *  Output limits: thrust in [HEXA_TOTAL_THRUST_MIN_N, HEXA_TOTAL_THRUST_MAX_N], |torque[i]| <=
+ *  Output limits: thrust in cfg's [thrust_min_n, thrust_max_n] taken within [HEXA_TOTAL_THRUST_MIN_N,
+ *  HEXA_TOTAL_THRUST_MAX_N] (a non-finite or crossed pair: that whole range), |torque[i]| <=
  *  HEXA_TORQUE_LIMIT_NM[i]. Safe output on error (HEXA_ERR_NONFINITE, HEXA_ERR_RANGE):
  *  thrust = m g (hover), torques 0, virtual inputs 0. A gamma outside its range in cfg
  *  is clamped as by hexa_controller_set_gamma (NaN counts as 0). A non-finite integ->action is

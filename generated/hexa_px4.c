@@ -400,3 +400,44 @@ hexa_status_t hexa_px4_check_geometry(uint32_t n, const float px[], const float 
     }
     return same ? HEXA_OK : HEXA_ERR_RANGE;
 }
+
+hexa_status_t hexa_px4_envelope(const float px4[HEXA_PX4_ENVELOPE_PARAMS], hexa_envelope_t *env)
+{
+    if (px4 == NULL || env == NULL) {
+        return HEXA_ERR_NULL;
+    }
+    hexa_envelope_t d;
+    (void)hexa_envelope_init(&d);
+    /* NaN (absent) keeps the airframe's value; anything else, even out of range, goes to the check */
+    env->tilt_max_rad = isnan(px4[0]) ? d.tilt_max_rad : px4[0] * HEXA_PX4_RAD_PER_DEG;
+    env->speed_xy_mps = isnan(px4[1]) ? d.speed_xy_mps : px4[1];
+    env->speed_up_mps = isnan(px4[2]) ? d.speed_up_mps : px4[2];
+    env->speed_down_mps = isnan(px4[3]) ? d.speed_down_mps : px4[3];
+    env->accel_xy_mps2 = isnan(px4[4]) ? d.accel_xy_mps2 : px4[4];
+    env->accel_up_mps2 = isnan(px4[5]) ? d.accel_up_mps2 : px4[5];
+    env->accel_down_mps2 = isnan(px4[6]) ? d.accel_down_mps2 : px4[6];
+    env->jerk_mps3 = isnan(px4[7]) ? d.jerk_mps3 : px4[7];
+    env->thrust_min = isnan(px4[8]) ? d.thrust_min : px4[8];
+    env->thrust_max = isnan(px4[9]) ? d.thrust_max : px4[9];
+    return hexa_envelope_check(env);
+}
+
+uint32_t hexa_px4_shaper_follow_resets(const hexa_px4_handoff_t *h, const hexa_px4_estimate_t *est,
+                                       hexa_shaper_t *sh)
+{
+    uint32_t flags = 0u;
+    if (h == NULL || est == NULL || sh == NULL || !sh->started) {
+        return 0u;
+    }
+    if (est->xy_reset_counter != h->xy_reset_counter && hexa_finite(est->delta_xy[0]) &&
+        hexa_finite(est->delta_xy[1])) {
+        sh->position[0] += est->delta_xy[1]; /* ENU x = NED y (east) */
+        sh->position[1] += est->delta_xy[0]; /* ENU y = NED x (north) */
+        flags |= HEXA_PX4_EST_RESET;
+    }
+    if (est->z_reset_counter != h->z_reset_counter && hexa_finite(est->delta_z)) {
+        sh->position[2] -= est->delta_z;     /* ENU z = -NED z */
+        flags |= HEXA_PX4_EST_RESET;
+    }
+    return flags;
+}

@@ -88,6 +88,7 @@ class Airframe:
     tunings: dict[str, Tuning]
     position_error_limit: float = 0.0  # m, norm of the horizontal error the law sees; 0: off (the paper's law)
     noise: dict | None = None  # the estimate's noise, [noise]: NOISE_KEYS -> (x, y, z) or (roll, pitch, yaw)
+    envelope: dict | None = None  # [envelope] with ENVELOPE_DEFAULTS filled in (None only when built by hand)
 
     @property
     def omega_max(self) -> float:
@@ -309,6 +310,90 @@ NOISE_SLOTS = (("position", 0), ("velocity", 0), ("position", 1), ("velocity", 1
 at ψ = 0 the world's x, y); θ is pitch, φ roll, ψ yaw (the table's roll, pitch, yaw are 0, 1, 2)."""
 
 
+ENVELOPE_DEFAULTS = {
+    "tilt_max_deg": 45.0,  # MPC_TILTMAX_AIR (capped at controller.max_tilt_deg)
+    "speed_xy": 12.0,  # m/s, MPC_XY_VEL_MAX
+    "speed_up": 3.0,  # m/s, MPC_Z_VEL_MAX_UP
+    "speed_down": 1.5,  # m/s, MPC_Z_VEL_MAX_DN
+    "accel_xy": 5.0,  # m/s^2, MPC_ACC_HOR_MAX
+    "accel_up": 4.0,  # m/s^2, MPC_ACC_UP_MAX
+    "accel_down": 3.0,  # m/s^2, MPC_ACC_DOWN_MAX
+    "jerk": 4.0,  # m/s^3, MPC_JERK_AUTO
+    "thrust_min": 0.12,  # MPC_THR_MIN, fraction of the six rotors' full thrust
+    "thrust_max": 1.0,  # MPC_THR_MAX
+    "bandwidth": 2.0,  # rad/s, the shaper's approach (hexagen's: at the position loops' closed-loop poles)
+}
+"""The optional [envelope] table and the value of each key it leaves out: PX4's defaults at main
+02e73e3b (src/modules/mc_pos_control/multicopter_position_control_limits_params.c,
+multicopter_autonomous_params.c, multicopter_position_control_params.c), the PX4 parameter the
+module reads in its place named beside each. The tilt default is PX4's 45 deg capped at the
+design's tilt compensation limit controller.max_tilt_deg."""
+ENVELOPE_SPEED_CEILING_MPS = 20.0
+"""Largest speed limit admitted: PX4's maximum of MPC_XY_VEL_MAX and MPC_Z_VEL_MAX_UP/DN (20 m/s in
+multicopter_position_control_limits_params.c)."""
+ENVELOPE_ACCEL_CEILING_MPS2 = 15.0
+"""Largest acceleration limit admitted: PX4's maximum of MPC_ACC_HOR_MAX and MPC_ACC_UP/DOWN_MAX
+(15 m/s^2)."""
+ENVELOPE_JERK_RANGE = (1.0, 80.0)
+"""m/s^3: PX4's range of MPC_JERK_AUTO (multicopter_autonomous_params.c)."""
+ENVELOPE_SPEED_FLOOR_MPS = 0.1
+ENVELOPE_ACCEL_FLOOR_MPS2 = 0.1
+ENVELOPE_TILT_FLOOR_DEG = 5.0
+"""Smallest limits admitted (PX4's own minima are larger: MPC_TILTMAX_AIR 20 deg, speeds 0.5 m/s):
+below them the shaped reference would hardly move."""
+ENVELOPE_BANDWIDTH_RANGE = (0.1, 20.0)
+"""rad/s: the shaper's bandwidth between a reference that hardly moves and one faster than any loop."""
+
+
+def envelope_rules(mass: float, gravity: float, thrust_min: float, thrust_max: float,
+                   max_tilt_deg: float) -> dict[str, tuple[float, float]]:
+    """The admitted range of each [envelope] value (the same the C's hexa_envelope_check applies to
+    PX4's parameters): thrust_min from every rotor at its minimum to below hover (a collective at
+    or above hover could not descend), thrust_max from above hover tilted at the tilt limit (less
+    could not hold altitude there) to 1."""
+    hover = mass * gravity / (6 * thrust_max)
+    return {
+        "tilt_max_deg": (ENVELOPE_TILT_FLOOR_DEG, max_tilt_deg),
+        "speed_xy": (ENVELOPE_SPEED_FLOOR_MPS, ENVELOPE_SPEED_CEILING_MPS),
+        "speed_up": (ENVELOPE_SPEED_FLOOR_MPS, ENVELOPE_SPEED_CEILING_MPS),
+        "speed_down": (ENVELOPE_SPEED_FLOOR_MPS, ENVELOPE_SPEED_CEILING_MPS),
+        "accel_xy": (ENVELOPE_ACCEL_FLOOR_MPS2, ENVELOPE_ACCEL_CEILING_MPS2),
+        "accel_up": (ENVELOPE_ACCEL_FLOOR_MPS2, ENVELOPE_ACCEL_CEILING_MPS2),
+        "accel_down": (ENVELOPE_ACCEL_FLOOR_MPS2, ENVELOPE_ACCEL_CEILING_MPS2),
+        "jerk": ENVELOPE_JERK_RANGE,
+        "thrust_min": (thrust_min / thrust_max, ENVELOPE_THRUST_MIN_CEILING * hover),
+        "thrust_max": (min(1.0, hover / math.cos(math.radians(max_tilt_deg)) / ENVELOPE_THRUST_MIN_CEILING), 1.0),
+        "bandwidth": ENVELOPE_BANDWIDTH_RANGE,
+    }
+
+
+ENVELOPE_THRUST_MIN_CEILING = 0.8
+"""thrust_min at most 0.8 of the hover collective, thrust_max at least hover at the tilt limit over
+0.8: a fifth of hover kept between the bound and what holding altitude needs."""
+
+
+def _envelope(ck: _Checker, raw, veh: dict, mot: dict, ctl: dict) -> dict:
+    if raw is None:
+        raw = {}
+    if not isinstance(raw, dict):
+        raise ck.fail("envelope", "must be a table")
+    for key in sorted(set(raw) - set(ENVELOPE_DEFAULTS)):
+        raise ck.fail(f"envelope.{key}", f"unknown key (known: {', '.join(ENVELOPE_DEFAULTS)})")
+    rules = envelope_rules(veh["mass"], veh["gravity"], mot["thrust_min"], mot["thrust_max"], ctl["max_tilt_deg"])
+    out = {}
+    for key, default in ENVELOPE_DEFAULTS.items():
+        if key not in raw:
+            lo, hi = rules[key]
+            out[key] = min(max(default, lo), hi)
+            continue
+        v = ck.number(raw[key], f"envelope.{key}")
+        lo, hi = rules[key]
+        if not lo <= v <= hi:
+            raise ck.fail(f"envelope.{key}", f"must be in [{lo:.6g}, {hi:.6g}], got {v:g}")
+        out[key] = v
+    return out
+
+
 def _noise(ck: _Checker, raw) -> dict | None:
     if raw is None:
         return None
@@ -360,7 +445,8 @@ def load_airframe(path: str | Path) -> Airframe:
     path = resolve_airframe(path)
     data, raw = _read_toml(path)
     ck = _Checker(str(path))
-    ck.table(data, "", set(_SCHEMA) | {"rotor"} | ({"noise"} if "noise" in data else set()))
+    ck.table(data, "", set(_SCHEMA) | {"rotor"} | ({"noise"} if "noise" in data else set())
+             | ({"envelope"} if "envelope" in data else set()))
     sec = {}
     for name, fields in _SCHEMA.items():
         if name == "controller" and isinstance(data.get(name), dict):
@@ -385,4 +471,5 @@ def load_airframe(path: str | Path) -> Airframe:
         tunings=_tunings(ck, ctl),
         position_error_limit=ctl.get("position_error_limit", 0.0),
         noise=_noise(ck, data.get("noise")),
+        envelope=_envelope(ck, data.get("envelope"), veh, mot, ctl),
     )

@@ -10,7 +10,7 @@ import pytest
 from conftest import AIRFRAME_NAMES, AIRFRAMES, require_tool
 from hexagen.verify.build import STRICT_FLAGS
 
-SOURCES = ("hexa_controller.c", "hexa_mixer.c", "hexa_px4.c")
+SOURCES = ("hexa_controller.c", "hexa_envelope.c", "hexa_mixer.c", "hexa_px4.c")
 ARM_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os"]
 LIBM_FLOAT = {"sinf", "cosf", "sqrtf", "floorf", "fabsf", "fmodf", "tanf", "atan2f", "asinf"}
 

@@ -22,7 +22,7 @@ import pytest
 from conftest import AIRFRAME_NAMES
 from hexagen.codegen.design import C_NAMES
 
-C_FILES = ("hexa_common.h", "hexa_controller.h", "hexa_controller.c", "hexa_mixer.h", "hexa_mixer.c", "hexa_px4.h",
+C_FILES = ("hexa_common.h", "hexa_controller.h", "hexa_controller.c", "hexa_envelope.h", "hexa_envelope.c", "hexa_mixer.h", "hexa_mixer.c", "hexa_px4.h",
            "hexa_px4.c")
 NUMBER = r"[-+]?(?:0x[0-9a-fA-F]+|\d+\.?\d*(?:[eE][-+]?\d+)?)[fu]?"
 FORMULA_LITERALS = {0.0, 0.5, 1.0, 2.0, 4.0}
@@ -32,6 +32,9 @@ NOT_DESIGN = {
     "HEXA_FLOAT_MAX": float(np.finfo(np.float32).max),
     "HEXA_PI": math.pi,
     "HEXA_TWO_PI": 2 * math.pi,
+    "HEXA_PX4_RAD_PER_DEG": math.pi / 180,
+    "HEXA_SHAPE_VELOCITY_XY": 0x1, "HEXA_SHAPE_VELOCITY_Z": 0x2,  # the shaper's mode bits (docs/c-api.md)
+    "HEXA_PX4_ENVELOPE_PARAMS": 10,  # PX4's MPC_* parameters of the envelope
     "HEXA_MIXER_SAT_ROLL_PITCH": 1, "HEXA_MIXER_SAT_THRUST": 2, "HEXA_MIXER_SAT_YAW": 4,
     "HEXA_SAT_THRUST_HIGH": 0x8, "HEXA_SAT_THRUST_LOW": 0x10, "HEXA_SAT_ROLL_POS": 0x20, "HEXA_SAT_ROLL_NEG": 0x40,
     "HEXA_SAT_PITCH_POS": 0x80, "HEXA_SAT_PITCH_NEG": 0x100, "HEXA_SAT_YAW_POS": 0x200, "HEXA_SAT_YAW_NEG": 0x400,

@@ -12,6 +12,7 @@
 # in px4/hexa_robust_control/ (copied to src/modules/) links it with DEPENDS hexa_control.
 px4_add_library(hexa_control
     ${CMAKE_CURRENT_LIST_DIR}/../hexa_controller.c
+    ${CMAKE_CURRENT_LIST_DIR}/../hexa_envelope.c
     ${CMAKE_CURRENT_LIST_DIR}/../hexa_mixer.c
     ${CMAKE_CURRENT_LIST_DIR}/../hexa_px4.c
 )

@@ -23,7 +23,23 @@ class Reference(C.Structure):
 
 
 class Config(C.Structure):
-    _fields_ = [("gamma", F * len(SUBSYSTEMS))]
+    _fields_ = [("gamma", F * len(SUBSYSTEMS)), ("thrust_min_n", F), ("thrust_max_n", F)]
+
+
+ENVELOPE_FIELDS = ("tilt_max_rad", "speed_xy_mps", "speed_up_mps", "speed_down_mps", "accel_xy_mps2",
+                   "accel_up_mps2", "accel_down_mps2", "jerk_mps3", "thrust_min", "thrust_max")
+
+
+class Envelope(C.Structure):
+    _fields_ = [(n, F) for n in ENVELOPE_FIELDS]
+
+
+class ShaperLimits(C.Structure):
+    _fields_ = [(n, F) for n in ("speed_xy", "speed_up", "speed_down", "accel_xy", "accel_up", "accel_down", "jerk")]
+
+
+class Shaper(C.Structure):
+    _fields_ = [("started", C.c_bool), ("position", F * 3), ("velocity", F * 3), ("acceleration", F * 3)]
 
 
 class Integrator(C.Structure):
@@ -66,7 +82,8 @@ class Generated:
 
     def __init__(self, folder: str | Path, flags: tuple[str, ...] = ("-O2",)):
         folder = Path(folder)
-        lib = shared_library([folder / "hexa_controller.c", folder / "hexa_mixer.c", folder / "hexa_px4.c"], [folder],
+        lib = shared_library([folder / "hexa_controller.c", folder / "hexa_envelope.c", folder / "hexa_mixer.c",
+                              folder / "hexa_px4.c"], [folder],
                              "hexa_generated", flags)
         self.lib = C.CDLL(str(lib))
         self.lib.hexa_controller_step.argtypes = [C.POINTER(Config), C.POINTER(Integrator), C.POINTER(State),
@@ -103,6 +120,34 @@ class Generated:
         lib.hexa_px4_setpoints.restype = C.c_int
         lib.hexa_px4_check_geometry.argtypes = [C.c_uint32] + [C.POINTER(F)] * 5
         lib.hexa_px4_check_geometry.restype = C.c_int
+        for name, args in (("hexa_envelope_init", [C.POINTER(Envelope)]), ("hexa_envelope_check", [C.POINTER(Envelope)]),
+                           ("hexa_envelope_apply", [C.POINTER(Envelope), C.POINTER(Config)]),
+                           ("hexa_shaper_limits", [C.POINTER(Envelope), C.POINTER(ShaperLimits)]),
+                           ("hexa_shaper_reset", [C.POINTER(Shaper), C.POINTER(State)]),
+                           ("hexa_shaper_step", [C.POINTER(Envelope), C.POINTER(Shaper), C.POINTER(Reference),
+                                                 C.c_uint32, C.POINTER(Reference)]),
+                           ("hexa_px4_envelope", [C.POINTER(F), C.POINTER(Envelope)]),
+                           ("hexa_px4_shaper_follow_resets", [C.POINTER(PX4Handoff), C.POINTER(PX4Estimate),
+                                                              C.POINTER(Shaper)])):
+            getattr(lib, name).argtypes = args
+            getattr(lib, name).restype = C.c_uint32 if name == "hexa_px4_shaper_follow_resets" else C.c_int
+
+    def envelope(self, **values) -> Envelope:
+        """The airframe's envelope (hexa_envelope_init), with `values` (ENVELOPE_FIELDS names) set over it."""
+        env = Envelope()
+        assert self.lib.hexa_envelope_init(C.byref(env)) == 0
+        for k, v in values.items():
+            setattr(env, k, float(v))
+        return env
+
+    def shaper_step(self, env: Envelope, sh: Shaper, ref: dict, mode: int = 0) -> tuple[int, dict]:
+        """One hexa_shaper_step; `sh` is updated in place. Returns (status, shaped reference)."""
+        rf = Reference((F * 3)(*ref["position"]), (F * 3)(*ref["velocity"]), (F * 3)(*ref["acceleration"]),
+                       ref.get("yaw", 0.0), ref.get("yaw_rate", 0.0))
+        out = Reference()
+        status = self.lib.hexa_shaper_step(C.byref(env), C.byref(sh), C.byref(rf), int(mode), C.byref(out))
+        return status, {"position": np.array(out.position[:]), "velocity": np.array(out.velocity[:]),
+                        "acceleration": np.array(out.acceleration[:]), "yaw": out.yaw, "yaw_rate": out.yaw_rate}
 
     def config(self) -> Config:
         cfg = Config()

@@ -31,7 +31,7 @@ class Trajectory:
     t: np.ndarray  # (n,) s
     s: np.ndarray  # (n + 1, 12) plant state [p, v, phi theta psi, p q r]
     x: np.ndarray  # (n, 12) paper state handed to the controller
-    ref: np.ndarray  # (n, 11) position, velocity, acceleration, yaw, yaw rate
+    ref: np.ndarray  # (n, 11) position, velocity, acceleration, yaw, yaw rate: the reference the law flew
     wrench: np.ndarray  # (n, 4) thrust, torques
     rotor_thrust: np.ndarray  # (n, 6) mixer rotor thrusts, rotor order
     command: np.ndarray  # (n, 6) normalised commands, channel order
@@ -43,6 +43,7 @@ class Trajectory:
     completed: bool  # False when the plant state became non-finite
     thrust_min: float
     thrust_max: float
+    setpoint: np.ndarray | None = None  # (n, 11) what was asked (the shaper's input); None: ref itself
 
 
 def plant_source_dir(af: Airframe) -> Path:
@@ -68,11 +69,11 @@ class ClosedLoop:
         plant = plant_source_dir(af)
         flags = ("-O2",) if anti_windup else ("-O2", "-DHEXA_ANTI_WINDUP=0")
         lib = shared_library([DRIVER, plant / "hexa_plant.c", gen / "hexa_controller.c",
-                              gen / "hexa_mixer.c"], [gen, plant], "hexa_loop", flags)
+                              gen / "hexa_envelope.c", gen / "hexa_mixer.c"], [gen, plant], "hexa_loop", flags)
         self.lib = C.CDLL(str(lib))
         d, f, i, u = C.POINTER(C.c_double), C.POINTER(C.c_float), C.POINTER(C.c_int), C.POINTER(C.c_uint32)
         self.lib.hexa_loop_run.argtypes = [C.c_int, C.c_int, d, d, d, f, d, f, C.c_int, f, i,
-                                           C.c_double, C.c_double, d, f, f, f, f, f, d, i, u, f]
+                                           C.c_double, C.c_double, d, f, f, f, f, f, d, i, u, f, f, u, f]
         self.lib.hexa_loop_run.restype = C.c_int
         self.lib.hexa_plant_step_once.argtypes = [d] * 7
         self.lib.hexa_plant_deriv_once.argtypes = [d] * 5
@@ -102,7 +103,11 @@ class ClosedLoop:
 
     # -- closed loop --------------------------------------------------------------------
     def fly(self, p: np.ndarray, s0: np.ndarray, w0: np.ndarray, ref: np.ndarray, wind: np.ndarray,
-            noise: np.ndarray | None = None, delay: int = 0, gamma=None) -> Trajectory:
+            noise: np.ndarray | None = None, delay: int = 0, gamma=None, envelope=None,
+            shape_mode: np.ndarray | None = None) -> Trajectory:
+        """`ref` as the setpoint; with `envelope` (the 10 values of hexa_envelope_t, in its order) through
+        the generated shaper (per-period mode `shape_mode`) and the envelope's thrust bounds;
+        Trajectory.ref is then the shaped reference the law flew, Trajectory.setpoint `ref`."""
         af = self.af
         n = ref.shape[0]
         sub = round(af.h / PLANT_DT)
@@ -112,6 +117,11 @@ class ClosedLoop:
         ref32 = np.ascontiguousarray(ref, dtype=np.float32)
         noise32 = None if noise is None else np.ascontiguousarray(noise, dtype=np.float32)
         gamma32 = None if gamma is None else np.ascontiguousarray(gamma, dtype=np.float32)
+        env32 = None if envelope is None else np.ascontiguousarray(envelope, dtype=np.float32)
+        if env32 is not None and env32.shape != (10,):
+            raise ValueError(f"envelope: 10 values (hexa_envelope_t), got shape {env32.shape}")
+        mode = None if shape_mode is None else np.ascontiguousarray(shape_mode, dtype=np.uint32)
+        shaped = np.zeros((n, 11), np.float32)
         out = dict(s=np.zeros((n + 1, 12)), x=np.zeros((n, 12), np.float32),
                    wrench=np.zeros((n, 4), np.float32), rotor_thrust=np.zeros((n, 6), np.float32),
                    command=np.zeros((n, 6), np.float32), virtual_input=np.zeros((n, 4), np.float32),
@@ -134,9 +144,12 @@ class ClosedLoop:
             _ptr(out["rotor_thrust"], C.c_float), _ptr(out["command"], C.c_float),
             _ptr(out["virtual_input"], C.c_float),
             _ptr(out["rotor_speed"], C.c_double), _ptr(out["status"], C.c_int),
-            _ptr(out["saturation"], C.c_uint32), _ptr(out["integral"], C.c_float))
+            _ptr(out["saturation"], C.c_uint32), _ptr(out["integral"], C.c_float),
+            None if env32 is None else _ptr(env32, C.c_float), None if mode is None else _ptr(mode, C.c_uint32),
+            _ptr(shaped, C.c_float))
         if done < 0:
             raise RuntimeError("closed-loop driver failed to allocate its work arrays")
         cut = {k: (v[: done + 1] if k == "s" else v[:done]) for k, v in out.items()}
-        return Trajectory(t=np.arange(done) * af.h, ref=ref[:done], completed=done == n,
+        flown = ref[:done] if env32 is None else shaped[:done].astype(float)
+        return Trajectory(t=np.arange(done) * af.h, ref=flown, setpoint=ref[:done], completed=done == n,
                           thrust_min=af.thrust_min, thrust_max=af.thrust_max, **cut)

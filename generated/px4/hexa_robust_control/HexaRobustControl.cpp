@@ -24,6 +24,7 @@
 #include <string.h>
 
 #include <lib/parameters/param.h>
+#include <systemlib/mavlink_log.h>
 #include <px4_platform_common/events.h>
 
 ModuleBase::Descriptor HexaRobustControl::desc{task_spawn, custom_command, print_usage};
@@ -36,6 +37,7 @@ HexaRobustControl::HexaRobustControl() :
 	ScheduledWorkItem(MODULE_NAME, px4::wq_configurations::rate_ctrl)
 {
 	hexa_controller_config_init(&_config);
+	hexa_envelope_init(&_envelope);
 	hexa_px4_disengage(&_handoff);
 }
 
@@ -80,6 +82,7 @@ bool HexaRobustControl::init()
 	}
 
 	update_gammas();
+	update_envelope();
 	/* The design's own period, on the rate-control work queue: not on the gyro callback,
 	 * whose rate (250 Hz in SITL) is not a multiple of the design's. */
 	ScheduleOnInterval(PERIOD_US);
@@ -149,6 +152,50 @@ void HexaRobustControl::update_gammas()
 	}
 
 #endif
+}
+
+/* PX4's parameter `name` as a float (an INT32 one converted), or NAN where this PX4 has none. */
+static float px4_param(const char *name)
+{
+	const param_t p = param_find(name);
+
+	if (p == PARAM_INVALID) {
+		return NAN;
+	}
+
+	if (param_type(p) == PARAM_TYPE_INT32) {
+		int32_t i = 0;
+		return (param_get(p, &i) == PX4_OK) ? static_cast<float>(i) : NAN;
+	}
+
+	float v = NAN;
+	return (param_get(p, &v) == PX4_OK) ? v : NAN;
+}
+
+void HexaRobustControl::update_envelope()
+{
+	/* PX4's own limits of its Offboard and position modes, in hexa_px4_envelope's order: a user who
+	 * sets MPC_XY_VEL_MAX 3 gets 3 m/s from this mode too */
+	static constexpr const char *names[HEXA_PX4_ENVELOPE_PARAMS] = {
+		"MPC_TILTMAX_AIR", "MPC_XY_VEL_MAX", "MPC_Z_VEL_MAX_UP", "MPC_Z_VEL_MAX_DN", "MPC_ACC_HOR_MAX",
+		"MPC_ACC_UP_MAX", "MPC_ACC_DOWN_MAX", "MPC_JERK_AUTO", "MPC_THR_MIN", "MPC_THR_MAX",
+	};
+	float values[HEXA_PX4_ENVELOPE_PARAMS];
+
+	for (unsigned i = 0; i < HEXA_PX4_ENVELOPE_PARAMS; ++i) {
+		values[i] = px4_param(names[i]);
+	}
+
+	hexa_envelope_t env{};
+	const hexa_status_t st = hexa_px4_envelope(values, &env);
+	hexa_envelope_apply(&env, &_config);
+	_envelope = env;
+
+	if (st == HEXA_SATURATED) {
+		PX4_WARN("MPC_* envelope outside what the design admits: tilt %.1f deg, xy %.2f m/s, up %.2f, down %.2f m/s, "
+			 "thrust [%.2f, %.2f] used", (double)(env.tilt_max_rad / HEXA_PX4_RAD_PER_DEG), (double)env.speed_xy_mps,
+			 (double)env.speed_up_mps, (double)env.speed_down_mps, (double)env.thrust_min, (double)env.thrust_max);
+	}
 }
 
 void HexaRobustControl::register_mode()
@@ -233,6 +280,13 @@ void HexaRobustControl::reply_arming_check(int8_t request_id)
 uint32_t HexaRobustControl::shared_inhibit(hrt_abstime now) const
 {
 	uint32_t inhibit = _geometry_ok ? 0u : static_cast<uint32_t>(INHIBIT_GEOMETRY);
+
+	/* Engaged on the ground the law would hold the estimate's height at hover thrust and tip the
+	 * vehicle on its props: the mode refuses until PX4 has taken off (it keeps flying once active,
+	 * so that it can land in the mode and be disarmed by the land detector). */
+	if (_landed && !_mode_active) {
+		inhibit |= INHIBIT_LANDED;
+	}
 	const hrt_abstime loss_us = static_cast<hrt_abstime>(1e6f * _offboard_loss_timeout_s);
 
 	if (_replace_offboard && (_offboard_signal_at == 0 || (now > _offboard_signal_at && now - _offboard_signal_at > loss_us))) {
@@ -266,15 +320,33 @@ void HexaRobustControl::report_inhibit(uint32_t inhibit)
 		return;
 	}
 
-	PX4_WARN("cannot run:%s%s%s%s%s%s%s", (raised & INHIBIT_ATTITUDE) ? " attitude stale" : "",
+	PX4_WARN("cannot run:%s%s%s%s%s%s%s%s", (raised & INHIBIT_ATTITUDE) ? " attitude stale" : "",
 		 (raised & INHIBIT_RATES) ? " angular velocity stale" : "",
 		 (raised & INHIBIT_POSITION) ? " position stale or invalid" : "",
 		 (raised & INHIBIT_VELOCITY) ? " velocity invalid" : "",
 		 (raised & INHIBIT_CONTROLLER) ? " controller error" : "",
 		 (raised & INHIBIT_OFFBOARD_SIGNAL) ? " offboard signal lost" : "",
-		 (raised & INHIBIT_GEOMETRY) ? " CA_ROTOR* geometry" : "");
+		 (raised & INHIBIT_GEOMETRY) ? " CA_ROTOR* geometry" : "",
+		 (raised & INHIBIT_LANDED) ? " on the ground" : "");
+
+	if (raised & INHIBIT_LANDED) {
+		/* the trailing tab: a ground station that shows events shows the event instead */
+		mavlink_log_info(&_mavlink_log_pub, "hexagen robust: on the ground, take off in another mode first\t");
+		/* EVENT
+		 * @description
+		 * Engaged on the ground, hexagen's law would hold the estimated height at hover thrust and could
+		 * tip the vehicle over. Take off in Position or Takeoff mode, then select the mode.
+		 */
+		events::send(events::ID("hexa_robust_control_landed"), events::Log::Info,
+			     "hexagen robust: on the ground, take off in another mode first");
+	}
+
+	if (raised & INHIBIT_GEOMETRY) {
+		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: rotor geometry does not match the design\t");
+	}
 
 	if (_mode_active) {
+		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: input lost, leaving the mode\t");
 		/* EVENT
 		 * @description
 		 * An input of hexagen's controller is stale or invalid (see the console for which). The
@@ -369,6 +441,7 @@ void HexaRobustControl::engage(const float position_ned[3], const hexa_state_t &
 {
 	/* the heading of the converted state (ENU yaw psi = pi/2 - NED yaw), wrapped by the hand-off */
 	_engaged = hexa_px4_engage(&_handoff, position_ned, 0.5f * HEXA_PI - state.psi, &est) == HEXA_OK;
+	_engaged = _engaged && hexa_shaper_reset(&_shaper, &state) == HEXA_OK; /* the reference starts where the vehicle is */
 	_rotor_momentum = 0.0f;
 	_mixer_saturation = 0u;
 	hexa_integrator_init(&_integ); /* (re)engage from rest: no integral action carried over */
@@ -537,16 +610,48 @@ void HexaRobustControl::step(hrt_abstime now)
 		st_state = hexa_state_from_px4_quat(position_ned, velocity_ned, q, rates_frd, &state);
 	}
 
+	if (!_engaged && _landed) {
+		/* Selected on the ground after all (the commander decided on an older reply): never engage
+		 * there. No thrust, no torque: the motors idle and the vehicle stays put, and the commander is
+		 * told, whose failsafe leaves the mode at its next check. */
+		hexa_wrench_t idle{};
+		publish_output(idle, sample, s);
+		inhibit |= INHIBIT_LANDED;
+		s.engaged = false;
+		s.inhibit = inhibit;
+		s.safe_output = true;
+		s.timestamp = hrt_absolute_time();
+		_status_pub.publish(s);
+		update_inhibit(inhibit);
+		return;
+	}
+
 	if (!_engaged && st_state == HEXA_OK) {
 		engage(position_ned, state, est, now);
 	}
 
 	hexa_status_t st_ref = HEXA_ERR_RANGE;
 	hexa_status_t st_ctrl = HEXA_ERR_RANGE;
+	hexa_status_t st_shape = HEXA_ERR_RANGE;
 	hexa_controller_output_t out{};
 
 	if (st_state == HEXA_OK && _engaged) {
-		st_ref = hexa_px4_reference(&_handoff, &_setpoint, now, &est, position_ned, &ref, &flags);
+		const uint32_t reset = hexa_px4_shaper_follow_resets(&_handoff, &est, &_shaper);
+		hexa_reference_t target{};
+		st_ref = hexa_px4_reference(&_handoff, &_setpoint, now, &est, position_ned, &target, &flags);
+		flags |= reset;
+
+		if (st_ref >= 0) {
+			/* the setpoint through the envelope: the law flies a reference it can follow */
+			const uint32_t mode = ((flags & HEXA_PX4_REF_VEL_XY) ? HEXA_SHAPE_VELOCITY_XY : 0u)
+					      | ((flags & HEXA_PX4_REF_VEL_Z) ? HEXA_SHAPE_VELOCITY_Z : 0u);
+			st_shape = hexa_shaper_step(&_envelope, &_shaper, &target, mode, &ref);
+
+			if (st_shape < 0) {
+				st_ref = st_shape;
+			}
+		}
+
 		flags |= hexa_px4_gate_estimate(&est, &state, &ref);
 
 		if (st_ref >= 0) {
@@ -562,6 +667,7 @@ void HexaRobustControl::step(hrt_abstime now)
 
 	s.status_state = static_cast<int8_t>((st_state != HEXA_OK) ? st_state : st_ref);
 	s.status_controller = static_cast<int8_t>(st_ctrl);
+	s.status_shaper = static_cast<int8_t>(st_shape);
 	s.reference_flags = flags;
 
 	if (st_state < 0 || st_ref < 0 || st_ctrl < 0) {
@@ -600,6 +706,10 @@ void HexaRobustControl::step(hrt_abstime now)
 	s.velocity_error[0] = state.vx - ref.velocity[0];
 	s.velocity_error[1] = state.vy - ref.velocity[1];
 	s.velocity_error[2] = state.vz - ref.velocity[2];
+
+	for (int i = 0; i < 3; ++i) {
+		s.reference_velocity[i] = ref.velocity[i];
+	}
 	s.yaw_error = state.psi - ref.yaw;
 
 	for (int i = 0; i < 4; ++i) {
@@ -638,6 +748,7 @@ void HexaRobustControl::Run()
 		_parameter_update_sub.copy(&pu);
 		updateParams();
 		update_gammas(); /* the gammas change live; HEXA_EN, HEXA_OUT_MODE and HEXA_OFFB at reboot */
+		update_envelope(); /* as do PX4's MPC_* limits */
 		check_geometry(); /* the allocator reads CA_ROTOR* live: a new layout of another shape inhibits the mode */
 	}
 
@@ -767,6 +878,11 @@ the design's shape; HEXA_EN, HEXA_OUT_MODE and HEXA_OFFB take effect at the next
 
 ### Behaviour
 - Engagement holds the position and heading it finds; setpoints published before it are ignored.
+- On the ground the mode refuses (the commander keeps the current mode and the ground station is
+  told): take off in another mode, then switch. Once flying in it, it can land and be disarmed.
+- Every setpoint goes through the envelope of PX4's MPC_TILTMAX_AIR, MPC_XY_VEL_MAX,
+  MPC_Z_VEL_MAX_UP/DN, MPC_ACC_HOR_MAX, MPC_ACC_UP/DOWN_MAX, MPC_JERK_AUTO and MPC_THR_MIN/MAX:
+  a far setpoint is approached at those speeds, never as one step.
   A stale (> 0.5 s) or missing trajectory_setpoint holds as well.
 - The mode cannot be armed into: take off in another mode, then switch.
 - Invalid or stale position or velocity: those errors are zeroed (attitude and what is valid

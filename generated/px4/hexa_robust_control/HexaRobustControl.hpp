@@ -81,6 +81,7 @@ public:
 		INHIBIT_CONTROLLER = 1u << 4,      /* the last step returned an error status */
 		INHIBIT_OFFBOARD_SIGNAL = 1u << 5, /* standing in for Offboard: no offboard_control_mode stream */
 		INHIBIT_GEOMETRY = 1u << 6,        /* CA_ROTOR* changed to a layout of another shape */
+		INHIBIT_LANDED = 1u << 7,          /* on the ground and not yet in the mode: take off in another mode */
 	};
 
 	/** Armed (in any mode): `stop` is refused, since the commander ignores an external mode's
@@ -94,6 +95,7 @@ private:
 	void check_registration();
 	void reply_arming_check(int8_t request_id);
 	void update_gammas();
+	void update_envelope();
 	uint32_t read_estimate(hrt_abstime now, hexa_px4_estimate_t &est, float position_ned[3], float velocity_ned[3],
 			       float q[4], float rates_frd[3], hrt_abstime &sample);
 	void engage(const float position_ned[3], const hexa_state_t &state, const hexa_px4_estimate_t &est, hrt_abstime now);
@@ -158,6 +160,8 @@ private:
 	uint32_t _mixer_saturation{0};       /* last hexagen mixer's flags, for the anti-windup */
 	float _battery_scale{1.0f};
 	float _shape[3] {};                  /* the CA_ROTOR* layout's shape numbers (hexa_px4_check_geometry) */
+	hexa_envelope_t _envelope{};         /* from PX4's MPC_* parameters (hexa_px4_envelope) */
+	hexa_shaper_t _shaper{};             /* the reference shaper's state, restarted at each engagement */
 
 	int8_t _mode_id{-1};
 	int8_t _arming_check_id{-1};
@@ -182,6 +186,8 @@ private:
 	bool _replace_offboard{false};
 	float _offboard_loss_timeout_s{1.0f}; /* COM_OF_LOSS_T, read on every parameter update */
 	param_t _param_bat_scale_en{PARAM_INVALID};
+
+	orb_advert_t _mavlink_log_pub{nullptr}; /* the ground station's text line beside each event */
 
 	perf_counter_t _cycle_perf{perf_alloc(PC_ELAPSED, MODULE_NAME ": cycle")};
 	perf_counter_t _interval_perf{perf_alloc(PC_INTERVAL, MODULE_NAME ": interval")};

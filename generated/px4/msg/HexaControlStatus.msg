@@ -15,6 +15,7 @@ uint8 output_mode             # 0: thrust/torque setpoints to PX4's allocator, 1
 int8 status_state             # hexa_status_t of the state conversion (0 ok, < 0 error)
 int8 status_controller        # hexa_status_t of the controller step (1: a limit was active)
 int8 status_output            # hexa_status_t of the setpoint normalisation or the mixer
+int8 status_shaper            # hexa_status_t of the reference shaper (1: an envelope limit shaped the setpoint)
 uint32 reference_flags        # HEXA_PX4_REF_* and HEXA_PX4_EST_* bits (hexa_px4.h)
 uint32 mixer_saturation       # HEXA_MIXER_SAT_* bits (output_mode 1)
 uint32 inhibit                # why the mode cannot run (HexaRobustControl::Inhibit bits), 0 when it can
@@ -22,6 +23,7 @@ bool safe_output              # this step published the safe output (hover thrus
 
 float32[3] position_error     # m, ENU: estimate minus reference
 float32[3] velocity_error     # m/s, ENU
+float32[3] reference_velocity # m/s, ENU: the shaped reference the law flew
 float32 yaw_error             # rad
 float32[4] virtual_input      # u = (K - gamma L) e for z, psi, theta, phi
 float32 thrust                # N, collective

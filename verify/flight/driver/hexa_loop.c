@@ -12,6 +12,7 @@
 #include <string.h>
 
 #include "hexa_controller.h"
+#include "hexa_envelope.h"
 #include "hexa_mixer.h"
 #include "hexa_plant.h"
 
@@ -117,6 +118,10 @@ static int finite_state(const double *s)
  * the ESC characteristic: omega_cmd = omega_max * sqrt(fac u^2 + (1 - fac) u). The
  * integrator starts at zero (hexa_integrator_init); the mixer's Omega and saturation flags
  * of one period feed the controller of the next.
+ * envelope (NULL: none, the reference is flown as given): the 10 fields of hexa_envelope_t; the
+ * reference is then the setpoint of hexa_shaper_step (started from the plant's first measured
+ * state, in mode shape_mode[k] per period, NULL: 0), the envelope's thrust bounds go into the
+ * controller's config, and out_ref (11 per period, may be NULL) gets the shaped reference.
  * Returns the number of periods flown (< n_ctrl when the state became non-finite), or -1.
  */
 int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, const double *w0,
@@ -124,7 +129,8 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
                   const float *gamma, const int *rotor_channel, double fac, double omega_max,
                   double *out_s, float *out_x, float *out_wrench, float *out_thrust,
                   float *out_cmd, float *out_virtual, double *out_rotor, int *out_status,
-                  uint32_t *out_sat, float *out_integral)
+                  uint32_t *out_sat, float *out_integral, const float *envelope,
+                  const uint32_t *shape_mode, float *out_ref)
 {
     fn_t step, meas;
     double s[12], w[6], sn[12], wn[6], xm[12], omega_cmd[6];
@@ -145,6 +151,13 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
         for (int i = 0; i < HEXA_NUM_SUBSYSTEMS; ++i) {
             hexa_controller_set_gamma(&cfg, (hexa_subsystem_t)i, gamma[i]);
         }
+    }
+    hexa_envelope_t env;
+    hexa_shaper_t shaper;
+    shaper.started = false;
+    if (envelope != NULL) {
+        memcpy(&env, envelope, sizeof env);
+        hexa_envelope_apply(&env, &cfg);
     }
     memcpy(s, s0, sizeof s);
     memcpy(w, w0, sizeof w);
@@ -171,6 +184,29 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
         memcpy(r.acceleration, rk + 6, 3 * sizeof(float));
         r.yaw = rk[9];
         r.yaw_rate = rk[10];
+        if (envelope != NULL) {
+            if (k == 0) {
+                hexa_shaper_reset(&shaper, &st);
+            }
+            const uint32_t mode = shape_mode ? shape_mode[k] : 0u;
+            /* a velocity setpoint's position follows the estimate, as hexa_px4_reference makes it */
+            if ((mode & HEXA_SHAPE_VELOCITY_XY) != 0u) {
+                r.position[0] = st.x;
+                r.position[1] = st.y;
+            }
+            if ((mode & HEXA_SHAPE_VELOCITY_Z) != 0u) {
+                r.position[2] = st.z;
+            }
+            const hexa_reference_t setpoint = r;
+            hexa_shaper_step(&env, &shaper, &setpoint, mode, &r);
+        }
+        if (out_ref != NULL) {
+            memcpy(out_ref + 11 * k, r.position, 3 * sizeof(float));
+            memcpy(out_ref + 11 * k + 3, r.velocity, 3 * sizeof(float));
+            memcpy(out_ref + 11 * k + 6, r.acceleration, 3 * sizeof(float));
+            out_ref[11 * k + 9] = r.yaw;
+            out_ref[11 * k + 10] = r.yaw_rate;
+        }
 
         out_status[2 * k] = hexa_controller_step(&cfg, &integ, &st, &r, omega_sum, mixer_sat, &u);
         out_status[2 * k + 1] = hexa_mixer_step(&u.wrench, &m);
