@@ -20,7 +20,7 @@ from pathlib import Path
 
 import hexagen
 from hexagen import __version__
-from hexagen.model.airframe import AirframeError, load_airframe
+from hexagen.model.airframe import AirframeError, envelope_rules, load_airframe
 
 EXIT_BAD_INPUT = 2
 EXIT_RUN_FAILED = 3
@@ -134,6 +134,18 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--generated", help="folder of generated C for this airframe (default: a fresh generation)")
     f.add_argument("--plot", metavar="DIR", help="write figures like the paper's 4-11 (needs matplotlib)")
     f.set_defaults(run=_fly)
+    e = sub.add_parser("envelope", help="fly the large setpoints through the flight envelope, one table "
+                                        "(non-zero exit on a failure)",
+                       description="Fly a 10 m step, a 5 m climb, a 3 m descent and a 15 m/s velocity setpoint "
+                                   "through the generated shaper against the truth plant, with PX4's envelope "
+                                   "parameters as given (the airframe's [envelope] for the rest), and the law "
+                                   "without the shaper beside each.")
+    e.add_argument("--airframe", default="s550-tuned", help="airframe file or shipped name (default: s550-tuned)")
+    e.add_argument("--tilt", type=float, default=25.0, help="MPC_TILTMAX_AIR, deg (default 25)")
+    e.add_argument("--speed-xy", type=float, default=3.0, help="MPC_XY_VEL_MAX, m/s (default 3)")
+    e.add_argument("--generated", help="folder of generated C for this airframe (default: a fresh generation)")
+    e.add_argument("--shaped-only", action="store_true", help="leave out the law without the shaper")
+    e.set_defaults(run=_envelope)
     b = sub.add_parser("bench", help="print timing, code size and stack figures, and campaign throughput")
     b.add_argument("--flights", type=int, default=24,
                    help="flights per core for the campaign throughput figures (default 24; 0 skips them)")
@@ -180,6 +192,25 @@ def _scenarios_cmd(args) -> int:
     return _scenarios(generated=args.generated, markdown=args.markdown)
 
 
+def _envelope(args) -> int:
+    from hexagen.verify.flight import envelope as E
+
+    try:
+        af = load_airframe(args.airframe)
+        env = E.px4_envelope(af, tilt_deg=args.tilt, speed_xy=args.speed_xy)
+        rules = envelope_rules(af.mass, af.gravity, af.thrust_min, af.thrust_max, af.max_tilt_deg)
+        for flag, value, key in (("--tilt", args.tilt, "tilt_max_deg"), ("--speed-xy", args.speed_xy, "speed_xy")):
+            lo, hi = rules[key]
+            if not lo <= value <= hi:  # also NaN
+                return _error(f"{flag}: must be in [{lo:g}, {hi:g}] for {af.path}, got {value:g}")
+        text, ok = E.table(af, env, args.generated, with_law_alone=not args.shaped_only)
+    except (AirframeError, ValueError) as exc:
+        return _error(str(exc))
+    print(text)
+    print("every shaped manoeuvre kept the envelope" if ok else "FAILED: a shaped manoeuvre left the envelope")
+    return 0 if ok else 1
+
+
 def _verify(args) -> int:
     rc = 0
     if TESTS.is_dir():
@@ -191,6 +222,9 @@ def _verify(args) -> int:
         print("== the test suite ships with the source, not the wheel: flying the scenarios only", flush=True)
     print("== scenarios", flush=True)
     rc |= _scenarios()
+    print("== the flight envelope (s550-tuned, MPC_TILTMAX_AIR 25, MPC_XY_VEL_MAX 3)", flush=True)
+    rc |= _envelope(argparse.Namespace(airframe="s550-tuned", tilt=25.0, speed_xy=3.0, generated=None,
+                                       shaped_only=True))
     print("hexagen verify: " + ("FAILED" if rc else "all checks passed"))
     return rc
 

@@ -215,6 +215,7 @@ class Design:
     shaper_thrust_share: float  # share of the vertical thrust margin it may use
     shaper_braking: float  # fraction of the acceleration limit the braking curve assumes
     shaper_bandwidth_radps: float  # the approach's bandwidth (critically damped)
+    shaper_velocity_band_m: float  # how far a climb-rate setpoint's reference may lead the estimate
     A_continuous: list[list[float]]
     B_continuous: list[list[float]]
     subsystems: list[SubsystemDesign]
@@ -592,7 +593,22 @@ SHAPER_BRAKING = 0.7
 behind the curve has the other half to catch up without overshoot."""
 
 
-def envelope_fields(af: Airframe) -> dict:
+SHAPER_BAND_FACTOR = 1.5
+SHAPER_BAND_MIN_M = 0.2
+
+
+def shaper_velocity_band(af: Airframe, subs, thrust_min: float) -> float:
+    """m: 1.5 x the height error at which the z law alone asks for thrust_min from hover,
+    (g - thrust_min 6 f_max / m) / |K - γL| of z (at least 0.2 m): a climb-rate reference held that
+    far below a vehicle the ground stops brings its thrust to the envelope's minimum, which PX4's land
+    detector needs to see ground contact (MulticopterLandDetector: low throttle)."""
+    z = next(s for s in subs if s.name == "z")
+    gain = abs(z.K[0] - z.gamma * z.L[0])
+    drop = af.gravity - thrust_min * 6 * af.thrust_max / af.mass
+    return max(SHAPER_BAND_MIN_M, SHAPER_BAND_FACTOR * drop / gain)
+
+
+def envelope_fields(af: Airframe, subs=None) -> dict:
     """The Design's envelope_* and shaper_* fields: the airframe's envelope (already filled with PX4's
     defaults and checked against `envelope_rules` by the airframe reader) and what the C admits."""
     env = af.envelope if af.envelope is not None else {
@@ -617,6 +633,7 @@ def envelope_fields(af: Airframe) -> dict:
         "envelope_thrust_max_floor": rules["thrust_max"][0],
         "shaper_tilt_share": SHAPER_TILT_SHARE, "shaper_thrust_share": SHAPER_THRUST_SHARE,
         "shaper_braking": SHAPER_BRAKING, "shaper_bandwidth_radps": env["bandwidth"],
+        "shaper_velocity_band_m": shaper_velocity_band(af, subs, env["thrust_min"]) if subs else SHAPER_BAND_MIN_M,
     }
 
 
@@ -670,7 +687,7 @@ def build_design(af: Airframe) -> Design:
         px4_mix_nonzero=px4.NONZERO, px4_mix_nonzero_thrust=px4.NONZERO_THRUST,
         position_error_limit_m=af.position_error_limit, position_hold_speed_mps=hold_speed,
         position_error_step=position_error_analysis(af, subs, hold_speed),
-        **envelope_fields(af),
+        **envelope_fields(af, subs),
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
         noise_prediction=noise.predict(af, subs, Ac, Bc) if af.noise else None,
     )

@@ -98,14 +98,18 @@ hexa_status_t hexa_shaper_limits(const hexa_envelope_t *env, hexa_shaper_limits_
     const float tilt_accel = g * tanf(HEXA_SHAPER_TILT_SHARE * e.tilt_max_rad);
     const float up = HEXA_SHAPER_THRUST_SHARE * (e.thrust_max * t_max * cosf(e.tilt_max_rad) - g);
     const float down = HEXA_SHAPER_THRUST_SHARE * (g - e.thrust_min * t_max);
+    bool floored = false;
     lim->speed_xy = e.speed_xy_mps;
     lim->speed_up = e.speed_up_mps;
     lim->speed_down = e.speed_down_mps;
-    lim->accel_xy = fminf(e.accel_xy_mps2, tilt_accel);
+    lim->accel_xy = (e.accel_xy_mps2 < tilt_accel) ? e.accel_xy_mps2 : tilt_accel;
     lim->jerk = e.jerk_mps3;
     /* the checked thrust bounds keep both margins above 0; the floor guards the arithmetic alone */
-    lim->accel_up = fmaxf(fminf(e.accel_up_mps2, up), HEXA_ENVELOPE_ACCEL_FLOOR_MPS2);
-    lim->accel_down = fmaxf(fminf(e.accel_down_mps2, down), HEXA_ENVELOPE_ACCEL_FLOOR_MPS2);
+    lim->accel_up = hexa_clamp((e.accel_up_mps2 < up) ? e.accel_up_mps2 : up, HEXA_ENVELOPE_ACCEL_FLOOR_MPS2,
+                               HEXA_ENVELOPE_ACCEL_CEILING_MPS2, &floored);
+    lim->accel_down = hexa_clamp((e.accel_down_mps2 < down) ? e.accel_down_mps2 : down, HEXA_ENVELOPE_ACCEL_FLOOR_MPS2,
+                                 HEXA_ENVELOPE_ACCEL_CEILING_MPS2, &floored);
+    (void)floored;
     return status;
 }
 
@@ -120,6 +124,10 @@ hexa_status_t hexa_shaper_reset(hexa_shaper_t *sh, const hexa_state_t *state)
         if (!hexa_finite(p[i]) || !hexa_finite(v[i])) {
             sh->started = false;
             return HEXA_ERR_NONFINITE;
+        }
+        if (fabsf(p[i]) > HEXA_LIMIT_POSITION_M || fabsf(v[i]) > HEXA_LIMIT_VELOCITY_MPS) {
+            sh->started = false;
+            return HEXA_ERR_RANGE;
         }
     }
     for (unsigned int i = 0u; i < 3u; ++i) {
@@ -177,11 +185,15 @@ hexa_status_t hexa_shaper_step(const hexa_envelope_t *env, hexa_shaper_t *sh, co
         return HEXA_ERR_NULL;
     }
     bool finite = hexa_finite(target->yaw) && hexa_finite(target->yaw_rate);
+    bool in_range = fabsf(target->yaw) <= HEXA_LIMIT_ANGLE_RAD && fabsf(target->yaw_rate) <= HEXA_LIMIT_RATE_RADPS;
     for (unsigned int i = 0u; i < 3u; ++i) {
         finite = finite && hexa_finite(target->position[i]) && hexa_finite(target->velocity[i]) &&
                  hexa_finite(target->acceleration[i]);
+        in_range = in_range && fabsf(target->position[i]) <= HEXA_LIMIT_POSITION_M &&
+                   fabsf(target->velocity[i]) <= HEXA_LIMIT_VELOCITY_MPS &&
+                   fabsf(target->acceleration[i]) <= HEXA_LIMIT_ACCEL_MPS2;
     }
-    if (!finite) {
+    if (!finite || !in_range) {
         for (unsigned int i = 0u; i < 3u; ++i) {
             sh->velocity[i] = 0.0f;
             sh->acceleration[i] = 0.0f;
@@ -191,9 +203,9 @@ hexa_status_t hexa_shaper_step(const hexa_envelope_t *env, hexa_shaper_t *sh, co
             out->velocity[i] = 0.0f;
             out->acceleration[i] = 0.0f;
         }
-        out->yaw = hexa_finite(target->yaw) ? target->yaw : 0.0f;
+        out->yaw = (hexa_finite(target->yaw) && fabsf(target->yaw) <= HEXA_LIMIT_ANGLE_RAD) ? target->yaw : 0.0f;
         out->yaw_rate = 0.0f;
-        return HEXA_ERR_NONFINITE;
+        return finite ? HEXA_ERR_RANGE : HEXA_ERR_NONFINITE;
     }
     if (!sh->started) {
         for (unsigned int i = 0u; i < 3u; ++i) {
@@ -213,8 +225,10 @@ hexa_status_t hexa_shaper_step(const hexa_envelope_t *env, hexa_shaper_t *sh, co
         out->position[0] = target->position[0];
         out->position[1] = target->position[1];
     }
-    if ((mode & HEXA_SHAPE_VELOCITY_Z) != 0u) {
-        out->position[2] = target->position[2];
+    if ((mode & HEXA_SHAPE_VELOCITY_Z) != 0u) { /* within the band of the estimate (below) */
+        bool banded = false;
+        out->position[2] = hexa_clamp(sh->position[2], target->position[2] - HEXA_SHAPER_VELOCITY_BAND_M,
+                                      target->position[2] + HEXA_SHAPER_VELOCITY_BAND_M, &banded);
     }
     hexa_shaper_limits_t lim;
     (void)hexa_shaper_limits(env, &lim); /* an envelope out of range is shaped within its checked copy */
@@ -284,7 +298,17 @@ hexa_status_t hexa_shaper_step(const hexa_envelope_t *env, hexa_shaper_t *sh, co
     }
     sh->acceleration[2] = acc_z;
     sh->velocity[2] = vel_z;
-    sh->position[2] = ((mode & HEXA_SHAPE_VELOCITY_Z) != 0u) ? target->position[2] : sh->position[2] + h * vel_z;
+    if ((mode & HEXA_SHAPE_VELOCITY_Z) != 0u) {
+        /* a climb-rate setpoint: the reference integrates it, but never leads the estimate (the setpoint's
+         * position) by more than the band, so that a vehicle held back (by the ground) is pushed down to
+         * thrust_min, and one let go is not flung to where the reference ran */
+        const float p = sh->position[2] + h * vel_z;
+        bool banded = false;
+        sh->position[2] = hexa_clamp(p, target->position[2] - HEXA_SHAPER_VELOCITY_BAND_M,
+                                     target->position[2] + HEXA_SHAPER_VELOCITY_BAND_M, &banded);
+    } else {
+        sh->position[2] = sh->position[2] + h * vel_z;
+    }
 
     for (unsigned int i = 0u; i < 3u; ++i) {
         out->acceleration[i] = sh->acceleration[i];

@@ -87,6 +87,9 @@ typedef struct {
 #define HEXA_SHAPER_THRUST_SHARE 0.699999988f
 #define HEXA_SHAPER_BRAKING 0.699999988f
 #define HEXA_SHAPER_BANDWIDTH_RADPS 2.0f
+/* m: how far a climb-rate setpoint's reference may lead the estimate (design report: 1.5 x the height
+ * error at which the z law asks for thrust_min from hover; at least 0.2 m) */
+#define HEXA_SHAPER_VELOCITY_BAND_M 0.200000003f
 
 /** Fill env with the airframe's envelope. HEXA_ERR_NULL for a NULL env. */
 hexa_status_t hexa_envelope_init(hexa_envelope_t *env);
@@ -128,7 +131,8 @@ typedef struct {
 
 /** Start the shaper from the vehicle's state (position and velocity, no acceleration), so that the
  *  first shaped reference is where the vehicle is: call at engagement. HEXA_ERR_NONFINITE (shaper
- *  not started) for a non-finite state; HEXA_ERR_NULL for NULL. */
+ *  not started) for a non-finite state, HEXA_ERR_RANGE for one beyond HEXA_LIMIT_POSITION_M or
+ *  HEXA_LIMIT_VELOCITY_MPS; HEXA_ERR_NULL for NULL. */
 hexa_status_t hexa_shaper_reset(hexa_shaper_t *sh, const hexa_state_t *state);
 
 /** One step (HEXA_CONTROLLER_PERIOD_S) of the reference toward the setpoint `target`.
@@ -143,13 +147,16 @@ hexa_status_t hexa_shaper_reset(hexa_shaper_t *sh, const hexa_state_t *state);
  *  then integrate it to the next period. out gets the reference of this period: the position and
  *  velocity the shaper has reached and the acceleration that carries them on. For a target that moves inside the limits (position, velocity and
  *  acceleration consistent), a reference on it stays on it. In a HEXA_SHAPE_VELOCITY_* mode the
- *  axes' velocity goal is the target's velocity alone, and their position is the target's.
+ *  axes' velocity goal is the target's velocity alone; horizontally the position is the target's
+ *  (the estimate's), vertically it integrates the shaped climb rate within
+ *  +-HEXA_SHAPER_VELOCITY_BAND_M of it (a descent the ground stops pushes the law to thrust_min).
  *  The yaw and yaw rate pass through.
  *
  *  A shaper not started starts on the target. Returns
  *  HEXA_SATURATED when a speed or acceleration limit was active, HEXA_ERR_NONFINITE for a
- *  non-finite target (the shaper then holds its position with no velocity, and out is that
- *  hold), HEXA_ERR_NULL for a NULL pointer. */
+ *  non-finite target and HEXA_ERR_RANGE for one beyond the controller's input limits
+ *  (HEXA_LIMIT_*): the shaper then holds its position with no velocity, and out is that hold;
+ *  HEXA_ERR_NULL for a NULL pointer. */
 hexa_status_t hexa_shaper_step(const hexa_envelope_t *env, hexa_shaper_t *sh, const hexa_reference_t *target,
                                uint32_t mode, hexa_reference_t *out);
 

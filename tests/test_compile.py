@@ -57,7 +57,8 @@ def test_cortex_m4f_single_precision_only(generated_dirs, tmp_path, name):
         objs.append(str(obj))
     symbols = run([nm, *objs], tmp_path)
     assert not re.search(r"__aeabi_[a-z]*d|__aeabi_d|__.*df[23]", symbols), symbols
-    undefined = set(run([nm, "-u", *objs], tmp_path).split()) - {"U"} - {o + ":" for o in objs}
+    defined = set(run([nm, "--defined-only", "-j", *objs], tmp_path).split())  # one file's call into another
+    undefined = set(run([nm, "-u", *objs], tmp_path).split()) - {"U"} - {o + ":" for o in objs} - defined
     assert undefined <= LIBM_FLOAT, undefined
     # The FPU is used: hardware single-precision instructions, no soft-float calls.
     dis = run([gcc.replace("gcc", "objdump"), "-d", objs[0]], tmp_path)

@@ -22,7 +22,8 @@ import pytest
 from conftest import AIRFRAME_NAMES
 from hexagen.codegen.design import C_NAMES
 
-C_FILES = ("hexa_common.h", "hexa_controller.h", "hexa_controller.c", "hexa_envelope.h", "hexa_envelope.c", "hexa_mixer.h", "hexa_mixer.c", "hexa_px4.h",
+C_FILES = ("hexa_common.h", "hexa_controller.h", "hexa_controller.c", "hexa_envelope.h", "hexa_envelope.c",
+           "hexa_mixer.h", "hexa_mixer.c", "hexa_px4.h",
            "hexa_px4.c")
 NUMBER = r"[-+]?(?:0x[0-9a-fA-F]+|\d+\.?\d*(?:[eE][-+]?\d+)?)[fu]?"
 FORMULA_LITERALS = {0.0, 0.5, 1.0, 2.0, 4.0}

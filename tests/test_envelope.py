@@ -14,6 +14,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections import Counter
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -32,7 +33,7 @@ MPC_JERK_AUTO, MPC_THR_MIN/MAX defaults (src/modules/mc_pos_control/*_params.c),
 
 
 def _write(tmp_path, extra: str) -> str:
-    text = open(airframe_path("s550-tuned")).read() + "\n" + extra
+    text = Path(airframe_path("s550-tuned")).read_text() + "\n" + extra
     p = tmp_path / "af.toml"
     p.write_text(text)
     return str(p)
@@ -155,6 +156,40 @@ def test_controller_thrust_bounds_match_the_reference(built, laws):
         assert out.wrench.thrust == pytest.approx(full.wrench[0], rel=1e-5)
 
 
+def test_integrator_holds_at_the_envelopes_thrust_bounds(built, laws):
+    """The z integrator's anti-windup at the config's thrust bounds (not the rotors' range): the C's new
+    action against the reference's with its collective range narrowed to the same bounds, in the
+    strata where z is held up and down, and in normal flight."""
+    from test_equivalence import _integrator_proposal, _is_integrator_stratum
+
+    g, lw0 = built["s550-integral"], laws["s550-integral"]
+    lo, hi = 0.3 * lw0.thrust_range[1], 0.45 * lw0.thrust_range[1]  # hover (0.31 of full) just inside
+    lw = dataclasses.replace(lw0, thrust_range=(float(np.float32(lo)), float(np.float32(hi))))
+    cfg = g.config()
+    cfg.thrust_min_n, cfg.thrust_max_n = lo, hi
+    rng = np.random.default_rng(8)
+    counts = Counter()
+    quota = {"inside_limit": 150, "thrust_high": 100, "thrust_low": 100}
+    for stratum, n in quota.items():
+        tries = 0
+        while counts[stratum] < n:
+            tries += 1
+            assert tries < 400 * n, stratum
+            x, ref, om, gamma, action, flags = _integrator_proposal(rng, lw, stratum)
+            ir = R.integrate(lw, gamma, x, ref, om, action, flags)
+            if not _is_integrator_stratum(lw, ir, action, flags, stratum):
+                continue
+            for i, gm in enumerate(gamma):
+                cfg.gamma[i] = gm
+            integ = g.integrator()
+            for i in range(4):
+                integ.action[i] = action[i]
+            g.controller(cfg, x, ref, om, integ, flags)
+            new = np.array(integ.action)
+            assert np.all(np.abs(new - ir.action) <= ir.tol), (stratum, new.tolist(), ir.action.tolist(), ir.branch)
+            counts[stratum] += 1
+
+
 # ----------------------------------------------------------------- the shaper's properties
 
 
@@ -247,6 +282,28 @@ def test_shaper_velocity_mode_follows_the_velocity_alone(built):
     assert (out[-1]["yaw"], out[-1]["yaw_rate"]) == (np.float32(0.3), np.float32(0.1))
 
 
+def test_shaper_climb_rate_reference_leads_the_estimate_by_the_band_at_most(built, designs):
+    """A descent setpoint (velocity only) on a vehicle the ground holds (the estimate does not move): the
+    reference runs down to the band below the estimate and stays there, so the law is pushed to its
+    least thrust; in free flight (the estimate following) it integrates the climb rate."""
+    g, d = built["s550"], designs["s550"]
+    band = d.shaper_velocity_band_m
+    env = g.envelope()
+    sh = _start(g, (0.0, 0.0, 0.3))
+    ground = {"position": [0.0, 0.0, 0.3], "velocity": [0.0, 0.0, -0.7], "acceleration": [0.0] * 3}
+    out = _run(g, env, sh, [ground] * 500, mode=0x2)
+    assert out[-1]["position"][2] == pytest.approx(0.3 - band, abs=1e-6)
+    assert min(o["position"][2] for o in out) >= 0.3 - band - 1e-6
+    assert out[-1]["velocity"][2] == pytest.approx(-0.7, rel=1e-5)
+    sh = _start(g, (0.0, 0.0, 5.0))
+    z = 5.0
+    for _ in range(300):  # the estimate follows the reference exactly: no band reached
+        st, r = g.shaper_step(env, sh, {"position": [0.0, 0.0, z], "velocity": [0.0, 0.0, -0.7],
+                                        "acceleration": [0.0] * 3}, 0x2)
+        z = float(r["position"][2])
+    assert z < 5.0 - 0.7 * 2.0  # three seconds at up to 0.7 m/s down, after the ramp
+
+
 def test_shaper_refuses_nonfinite_targets_and_holds(built):
     g = built["s550"]
     env = g.envelope()
@@ -274,7 +331,7 @@ def test_px4_envelope_reads_px4_units(built, designs):
     nan = [math.nan] * 10
     assert g.lib.hexa_px4_envelope((C.c_float * 10)(*nan), env) == 0  # absent: the airframe's
     assert env.speed_xy_mps == np.float32(d.envelope_speed_xy_mps)
-    assert g.lib.hexa_px4_envelope((C.c_float * 10)(*([90.0] + values[1:])), env) == 1  # beyond: clamped
+    assert g.lib.hexa_px4_envelope((C.c_float * 10)(90.0, *values[1:]), env) == 1  # beyond: clamped
     assert env.tilt_max_rad == np.float32(d.envelope_tilt_ceiling_rad)
 
 
@@ -384,3 +441,21 @@ def test_s_curve_distance_matches_a_simulated_jerk_profile(a, j):
         # the profile ends at vel (v within the step's rounding): the closed form there
         assert vel == pytest.approx(v, rel=1e-3)
         assert E._s_curve_distance(vel, a, j) == pytest.approx(dist, rel=2e-3), (v, a, j)
+
+
+def test_docs_table_is_what_hexagen_envelope_prints():
+    """docs/envelope.md's table against a fresh `hexagen envelope` (every figure within 2 %)."""
+    from conftest import ROOT, figures_close
+
+    doc = (ROOT / "docs" / "envelope.md").read_text()
+    begin, end = "<!-- hexagen envelope -->\n", "\n<!-- end of hexagen envelope -->"
+    shown = doc[doc.index(begin) + len(begin):doc.index(end)].splitlines()
+    af = load_airframe("s550-tuned")
+    fresh, ok = E.table(af, E.px4_envelope(af))
+    assert ok
+    fresh = fresh.splitlines()
+    assert len(shown) == len(fresh)
+    for a, b in zip(shown, fresh, strict=True):
+        ca, cb = a.split("|"), b.split("|")
+        assert len(ca) == len(cb) and all(figures_close(x.strip(), y.strip()) or x.strip() == y.strip()
+                                          for x, y in zip(ca, cb, strict=True)), (a, b)

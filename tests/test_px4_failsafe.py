@@ -94,21 +94,41 @@ def test_position_lost_in_flight_the_commanders_failsafe_lands(flight):
     assert judge_position_lost(flight[0]) == []
 
 
+PART_OF = {  # the MAVSDK boot's part each test judges (the square is always flown)
+    "test_mavsdk_offboard_flies_a_square_on_hexagens_law": "square",
+    "test_setpoint_stream_lost_holds_then_the_commanders_failsafe_lands": "stream",
+    "test_engaged_on_the_ground_the_mode_refuses_and_the_client_is_told": "ground",
+    "test_large_setpoints_stay_in_px4s_envelope": "envelope",
+    "test_landing_in_the_mode_ends_disarmed_upright_integrators_held": "landing",
+}
+
+
 @pytest.fixture(scope="module")
-def mavsdk_flight(px4_built):
-    """A boot of its own: MAVSDK's Offboard on hexagen's law (HEXA_OFFB 1)."""
+def mavsdk_boot(px4_built, request):
+    """A boot of its own: MAVSDK's Offboard on hexagen's law (HEXA_OFFB 1), with the edges of flight
+    (verify/px4/edges.py: on the ground, the envelope's manoeuvres, a landing in the mode)."""
     require_module("mavsdk", "pip install mavsdk (MAVSDK: the test's MAVLink client)")
-    from hexagen.verify.px4 import failsafe
+    from hexagen.verify.px4 import edges, failsafe
     from hexagen.verify.px4.sitl import SIHSetup
 
     tree, af = px4_built
-    ulog = failsafe.fly_mavsdk_square(tree, SIHSetup.for_airframe(af, 0.36))
-    log, stream = failsafe.Log.read(ulog), failsafe.offboard_stream(ulog)
-    try:
-        print("\n" + failsafe.stream_loss(log, stream).line())
-    except failsafe.PX4Error as exc:  # judged (and failed) by the test
-        print(f"\n{exc}")
-    return log, stream
+    selected = {item.originalname for item in request.session.items}
+    parts = [p for p in failsafe.MAVSDK_PARTS if any(PART_OF.get(t) == p for t in selected)]
+    boot = failsafe.fly_mavsdk_square(tree, SIHSetup.for_airframe(af, 0.36), parts=parts)
+    log, stream = failsafe.Log.read(boot.ulog), failsafe.offboard_stream(boot.ulog)
+    for part, show in (("stream", lambda: failsafe.stream_loss(log, stream).line()),
+                       ("envelope", lambda: edges.envelope_table(log, af))):
+        if part in parts:
+            try:
+                print("\n" + show())
+            except failsafe.PX4Error as exc:  # judged (and failed) by the test
+                print(f"\n{exc}")
+    return log, stream, boot, af
+
+
+@pytest.fixture(scope="module")
+def mavsdk_flight(mavsdk_boot):
+    return mavsdk_boot[:2]
 
 
 def test_mavsdk_offboard_flies_a_square_on_hexagens_law(mavsdk_flight):
@@ -121,3 +141,28 @@ def test_setpoint_stream_lost_holds_then_the_commanders_failsafe_lands(mavsdk_fl
     from hexagen.verify.px4.failsafe import judge_stream_loss
 
     assert judge_stream_loss(*mavsdk_flight) == []
+
+
+def test_engaged_on_the_ground_the_mode_refuses_and_the_client_is_told(mavsdk_boot):
+    """Armed in Hold on the ground, Offboard (hexagen's mode) requested by the MAVLink client: refused,
+    the vehicle stays on the ground upright, and the client's STATUSTEXT says why."""
+    from hexagen.verify.px4.edges import judge_ground_refused
+
+    log, _, boot, _ = mavsdk_boot
+    assert judge_ground_refused(log, boot.texts) == []
+
+
+def test_large_setpoints_stay_in_px4s_envelope(mavsdk_boot):
+    """MPC_TILTMAX_AIR 25, MPC_XY_VEL_MAX 3: the 10 m step, 5 m climb, 3 m descent and 15 m/s velocity
+    setpoint, each within the tilt limit + 2 deg and the speeds + 10 %, at >= 80 % of the binding
+    speed, <= 20 % overshoot, the mode never left."""
+    from hexagen.verify.px4.edges import judge_envelope, px4_envelope
+
+    log, _, _, af = mavsdk_boot
+    assert judge_envelope(log, af, px4_envelope(af)) == []
+
+
+def test_landing_in_the_mode_ends_disarmed_upright_integrators_held(mavsdk_boot):
+    from hexagen.verify.px4.edges import judge_landing
+
+    assert judge_landing(mavsdk_boot[0]) == []

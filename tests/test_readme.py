@@ -43,7 +43,8 @@ def test_readme_is_a_front_door():
 
 
 def test_readme_documents_every_public_function():
-    headers = "".join((ROOT / "generated" / h).read_text() for h in ("hexa_controller.h", "hexa_mixer.h", "hexa_px4.h"))
+    headers = "".join((ROOT / "generated" / h).read_text() for h in ("hexa_controller.h", "hexa_envelope.h",
+                                                                           "hexa_mixer.h", "hexa_px4.h"))
     for fn in re.findall(r"^(?:hexa_status_t|void|uint32_t) (hexa_\w+)\(", headers, flags=re.MULTILINE):
         assert fn in C_API, fn
 

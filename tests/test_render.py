@@ -101,7 +101,8 @@ def test_no_double_in_generated_c(generated_dirs):
             assert not re.search(r"\bdouble\b|\bmalloc\b|\bcalloc\b|\bfree\b", text), p.name
             includes = set(re.findall(r"#include [<\"]([^>\"]+)[>\"]", text))
             assert includes <= {"math.h", "stdint.h", "stdbool.h", "stddef.h", "hexa_common.h",
-                                "hexa_controller.h", "hexa_mixer.h", "hexa_px4.h"}, (p.name, includes)
+                                "hexa_controller.h", "hexa_envelope.h", "hexa_mixer.h",
+                                "hexa_px4.h"}, (p.name, includes)
             # every floating literal carries the f suffix (comments and strings removed)
             code = re.sub(r"/\*.*?\*/|//[^\n]*|\"[^\"\n]*\"", "", text, flags=re.S)
             for lit in re.findall(r"(?<![\w.])(\d+\.\d*(?:e[+-]?\d+)?|\d+e[+-]?\d+)(?![\w.])", code):

@@ -120,7 +120,8 @@ class Generated:
         lib.hexa_px4_setpoints.restype = C.c_int
         lib.hexa_px4_check_geometry.argtypes = [C.c_uint32] + [C.POINTER(F)] * 5
         lib.hexa_px4_check_geometry.restype = C.c_int
-        for name, args in (("hexa_envelope_init", [C.POINTER(Envelope)]), ("hexa_envelope_check", [C.POINTER(Envelope)]),
+        for name, args in (("hexa_envelope_init", [C.POINTER(Envelope)]),
+                           ("hexa_envelope_check", [C.POINTER(Envelope)]),
                            ("hexa_envelope_apply", [C.POINTER(Envelope), C.POINTER(Config)]),
                            ("hexa_shaper_limits", [C.POINTER(Envelope), C.POINTER(ShaperLimits)]),
                            ("hexa_shaper_reset", [C.POINTER(Shaper), C.POINTER(State)]),

@@ -69,7 +69,8 @@ def px4_envelope(af: Airframe, tilt_deg: float = 25.0, speed_xy: float = 3.0, **
     e = af.envelope
     env = {"tilt_max_rad": math.radians(tilt_deg), "speed_xy_mps": speed_xy, "speed_up_mps": e["speed_up"],
            "speed_down_mps": e["speed_down"], "accel_xy_mps2": e["accel_xy"], "accel_up_mps2": e["accel_up"],
-           "accel_down_mps2": e["accel_down"], "jerk_mps3": e["jerk"], "thrust_min": e["thrust_min"], "thrust_max": e["thrust_max"]}
+           "accel_down_mps2": e["accel_down"], "jerk_mps3": e["jerk"], "thrust_min": e["thrust_min"],
+           "thrust_max": e["thrust_max"]}
     env.update(over)
     return env
 
@@ -103,6 +104,7 @@ class EnvelopeFlight:
     tilt_deg: np.ndarray
     status: np.ndarray  # controller status per step
     completed: bool
+    target: np.ndarray | None = None  # m, ENU: the setpoint of a position step (None: start + the step)
 
 
 def fly(af: Airframe, m: Manoeuvre, envelope: dict | None, generated=None) -> EnvelopeFlight:
@@ -209,13 +211,13 @@ def criteria(f: EnvelopeFlight, limits: dict, h: float, af: Airframe | None = No
         limit = min(limit, reachable_speed(float(np.linalg.norm(m.vector)), acc[start], acc[stop], acc["jerk"]))
     out.append(Criterion(f"cruise ({m.binding})", _cruise(along, h), CRUISE_FRACTION * limit, "m/s", at_most=False))
     if m.kind == "position":
-        step = np.array(m.vector)
-        size = float(np.linalg.norm(step))
-        unit = step / size
         start = f.position[0]
+        target = start + np.array(m.vector) if f.target is None else np.asarray(f.target, dtype=float)
+        size = float(np.linalg.norm(target - start))
+        unit = (target - start) / size
         progress = (f.position - start) @ unit
         out.append(Criterion("overshoot", float(max(progress.max() - size, 0.0) / size), OVERSHOOT_MAX, "of step"))
-        final = float(np.linalg.norm(f.position[-1] - (start + step)))
+        final = float(np.linalg.norm(f.position[-1] - target))
         out.append(Criterion("settled", final, SETTLE_FRACTION * size + 0.05, "m"))
     out.append(Criterion("error path", float(np.sum(f.status < 0)) + (0.0 if f.completed else 1.0), 0.0, "steps"))
     return out
@@ -232,7 +234,8 @@ def table(af: Airframe, envelope: dict, generated=None, with_law_alone: bool = T
     lines = [f"{af.name}: envelope tilt {math.degrees(envelope['tilt_max_rad']):g} deg, speed xy "
              f"{envelope['speed_xy_mps']:g} up {envelope['speed_up_mps']:g} down {envelope['speed_down_mps']:g} m/s, "
              f"thrust [{envelope['thrust_min']:g}, {envelope['thrust_max']:g}]",
-             "| manoeuvre | flown | max tilt (deg) | max speed xy / up / down (m/s) | cruise (m/s) / needed | overshoot | "
+             "| manoeuvre | flown | max tilt (deg) | max speed xy / up / down (m/s) | cruise (m/s) / needed | "
+             "overshoot | "
              "end error (m) | verdict |", "|---|---|---|---|---|---|---|---|"]
     ok = True
     for m in MANOEUVRES:
@@ -247,7 +250,8 @@ def table(af: Airframe, envelope: dict, generated=None, with_law_alone: bool = T
             lines.append(
                 f"| {m.name} | {'shaped' if env is not None else 'law alone'} | {cs['tilt'].value:.1f} | "
                 f"{cs['horizontal speed'].value:.2f} / {cs['climb rate'].value:.2f} / {cs['descent rate'].value:.2f} | "
-                f"{cs['cruise'].value:.2f} / {cs['cruise'].limit:.2f} | {'-' if over is None else f'{100 * over.value:.0f} %'} | "
+                f"{cs['cruise'].value:.2f} / {cs['cruise'].limit:.2f} | "
+                f"{'-' if over is None else f'{100 * over.value:.0f} %'} | "
                 f"{'-' if end is None else f'{end.value:.2f}'} | "
                 f"{'pass' if not failed else 'fails: ' + ', '.join(c.name for c in failed)} |")
     return "\n".join(lines), ok

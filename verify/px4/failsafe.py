@@ -196,6 +196,8 @@ class Log:
     attitude_gt: dict
     land: dict
     messages: list[tuple[int, str]]
+    local_gt: dict | None = None  # vehicle_local_position_groundtruth
+    setpoints: dict | None = None  # trajectory_setpoint
 
     @classmethod
     def read(cls, path: Path) -> Log:
@@ -204,7 +206,8 @@ class Log:
         u = ULog(str(path))
         names = ("vehicle_status", "hexa_control_status", "vehicle_thrust_setpoint", "vehicle_torque_setpoint",
                  "vehicle_local_position", "vehicle_attitude_groundtruth", "vehicle_land_detected")
-        return cls(*(ulog_topic(u, n, path) for n in names), [(m.timestamp, m.message) for m in u.logged_messages])
+        return cls(*(ulog_topic(u, n, path) for n in names), [(m.timestamp, m.message) for m in u.logged_messages],
+                   ulog_topic(u, "vehicle_local_position_groundtruth", path), ulog_topic(u, "trajectory_setpoint", path))
 
     def marks(self, text: str) -> list[int]:
         """Times (us) of the console lines containing `text`."""
@@ -289,7 +292,7 @@ def judge_arming_refused(log: Log) -> list[str]:
     h = log.hexa
     t_in = st["timestamp"][in_mode]
     idle = (h["timestamp"] >= t_in[0]) & (h["timestamp"] <= t_in[-1])
-    if not np.any(idle) or np.any(h["inhibit"][idle] != 0):
+    if not np.any(idle) or np.any((h["inhibit"][idle].astype(int) & ~INHIBIT_LANDED) != 0):
         out.append("the module reported an input problem while the mode was selected on the ground: the refusal "
                    "may be that, not the mode's mode_req_prevent_arming")
     if not np.any(st["pre_flight_checks_pass"][other] > 0):
@@ -297,6 +300,9 @@ def judge_arming_refused(log: Log) -> list[str]:
     return out
 
 
+INHIBIT_LANDED = 1 << 7
+"""HexaRobustControl::INHIBIT_LANDED: on the ground, the mode reports it cannot run (the arming refusal's
+premise is an input problem's absence; being on the ground is not one)."""
 THRUST_STEP_MAX = 0.10  # of the hover thrust
 STEP_WINDOW_S = 1.5
 """A hand-over's step is the change of the mean thrust across the switch, over 1.5 s either side.
@@ -574,30 +580,54 @@ RUN_OUT_MPS (the law's position loop, ~6 m/s^2 per metre, overshoots a few decim
 EKF2's wander; running on covers 2.5 m."""
 
 
+@dataclass
+class MavsdkBoot:
+    """The MAVSDK boot: its ULog, the STATUSTEXT lines the client received, and whether MAVSDK reported
+    its Offboard request on the ground refused (verify/px4/edges.py; information only)."""
+
+    ulog: Path
+    texts: list[str]
+    ground_refused: bool
+
+
 def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None,
-                     speed: float | None = None) -> Path:
-    """One boot with hexagen's mode standing in for Offboard (``HEXA_OFFB 1``): a MAVSDK client
-    (PyPI ``mavsdk``, its own C library) arms, takes off (PX4's Takeoff mode), starts Offboard,
-    flies SQUARE at `altitude` streaming position setpoints, then stops streaming altogether (the
-    client closes) while flying north on velocity setpoints alone (RUN_OUT_MPS): hexagen holds once
-    the last one is stale, then the commander's failsafe (COM_OF_LOSS_T = STREAM_LOSS_T_S) lands the
-    vehicle."""
+                     speed: float | None = None) -> MavsdkBoot:
+    """One boot with hexagen's mode standing in for Offboard (``HEXA_OFFB 1``), PX4's envelope set to
+    edges.ENVELOPE_PARAMS: a MAVSDK client (PyPI ``mavsdk``, its own C library) arms on the ground and
+    asks for Offboard (refused: edges part 1), takes off (PX4's Takeoff mode), starts Offboard,
+    flies SQUARE at `altitude` streaming position setpoints, the envelope's manoeuvres (part 2),
+    lands in the mode on a descending velocity setpoint (part 3); then, taken off again, stops
+    streaming altogether (the client closes) while flying north on velocity setpoints alone
+    (RUN_OUT_MPS): hexagen holds once the last one is stale, then the commander's failsafe
+    (COM_OF_LOSS_T = STREAM_LOSS_T_S) lands the vehicle. Only `parts` of it (MAVSDK_PARTS; the square
+    always) when given: a judge needs its own part alone, and the mutation gate flies a fault's
+    part, not the whole boot."""
+    parts = set(parts) | {"square"}
+    if parts - set(MAVSDK_PARTS):
+        raise ValueError(f"unknown MAVSDK-boot parts {sorted(parts - set(MAVSDK_PARTS))}; known: {MAVSDK_PARTS}")
     from mavsdk.component_type import ComponentType
     from mavsdk.mavsdk import Configuration, Mavsdk
     from mavsdk.plugins.action import Action
     from mavsdk.plugins.offboard import Offboard, PositionNedYaw, VelocityNedYaw
+    from mavsdk.plugins.telemetry import Telemetry
 
+    from hexagen.verify.px4 import edges
+
+    texts: list[str] = []
     with SIHSession(tree, setup, console, speed) as px4:
-        _start_module(px4, altitude, HEXA_OFFB=1, COM_OF_LOSS_T=STREAM_LOSS_T_S)
+        _start_module(px4, altitude, HEXA_OFFB=1, COM_OF_LOSS_T=STREAM_LOSS_T_S, **edges.ENVELOPE_PARAMS)
         mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         try:
             mavsdk.add_any_connection(MAVLINK_URL)
             system = mavsdk.first_autopilot(timeout_s=30.0)
             if system is None:
                 raise PX4Error(f"MAVSDK found no autopilot on {MAVLINK_URL}")
-            action, offboard = Action(system), Offboard(system)
+            action, offboard, telemetry = Action(system), Offboard(system), Telemetry(system)
+            telemetry.subscribe_status_text(lambda st, _ud: texts.append(st.text))
             px4.cmd("param", "set", "MIS_TAKEOFF_ALT", altitude)
-            action.arm()
+            refused = edges.ground_refusal(px4, action, offboard, altitude) if "ground" in parts else False
+            if "ground" not in parts:
+                action.arm()
             action.takeoff()
             px4.sleep(12)
             north, east = SQUARE[0]
@@ -612,15 +642,31 @@ def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
                 while px4.clock() < corner_end:
                     offboard.set_position_ned(PositionNedYaw(north, east, -altitude, 0.0))
                     time.sleep(0.05)  # wall time: the client's stream
+            if "envelope" in parts:
+                edges.fly_envelope(px4, offboard, altitude, *SQUARE[-1])
+            if "landing" in parts:
+                edges.land_in_mode(px4, offboard)
+            if "landing" in parts and "stream" in parts:  # again in the air, holding, for the stream's loss
+                action.arm()
+                action.takeoff()
+                px4.sleep(12)
+                lp = px4.cmd("listener", "vehicle_local_position", "-n", 1)
+                here = [float(re.search(rf"\b{k}: (-?[\d.]+)", lp).group(1)) for k in ("x", "y")]
+                offboard.set_position_ned(PositionNedYaw(here[0], here[1], -altitude, 0.0))
+                px4.sleep(1)
+                offboard.start()
+                edges.stream(px4, offboard, lambda: offboard.set_position_ned(
+                    PositionNedYaw(here[0], here[1], -altitude, 0.0)), 4.0)
             run_end = px4.clock() + RUN_OUT_S  # velocity only: the reference moves with the vehicle's estimate
-            while px4.clock() < run_end:
+            while "stream" in parts and px4.clock() < run_end:
                 offboard.set_velocity_ned(VelocityNedYaw(RUN_OUT_MPS, 0.0, 0.0, 0.0))
                 time.sleep(0.05)  # wall time: the client's stream
         finally:
             mavsdk.destroy()  # the stream stops: no more setpoints, no offboard_control_mode
-        px4.sleep(STREAM_LOSS_T_S + 2)
-        _wait_landed(px4, 60)
-    return px4.ulog
+        if "stream" in parts:
+            px4.sleep(STREAM_LOSS_T_S + 2)
+            _wait_landed(px4, 60)
+    return MavsdkBoot(px4.ulog, texts, refused)
 
 
 def judge_mavsdk_square(log: Log, stream: dict) -> list[str]:
@@ -740,9 +786,15 @@ def failure_paths(tree: Path, generated: Path, airframe, build_log: Path | None 
     failures = (judge_arming_refused(log) + judge_handovers(log, hover) + judge_stop_refused(log)
                 + judge_position_reset(log) + judge_stale_attitude(log, hover_n) + judge_stale_position(log)
                 + judge_position_lost(log))
-    ulog = fly_mavsdk_square(tree, setup, speed=speed)
-    mav, stream = Log.read(ulog), offboard_stream(ulog)
+    from hexagen.verify.px4 import edges
+
+    boot = fly_mavsdk_square(tree, setup, speed=speed)
+    mav, stream = Log.read(boot.ulog), offboard_stream(boot.ulog)
     failures += judge_mavsdk_square(mav, stream)
+    report = edges.EdgesReport(edges.judge_ground_refused(mav, boot.texts),
+                               edges.judge_envelope(mav, airframe, edges.px4_envelope(airframe)),
+                               edges.judge_landing(mav))
+    failures += report.ground + report.envelope + report.landing
     try:
         lost = stream_loss(mav, stream)
         failures += lost.failures()
@@ -750,4 +802,4 @@ def failure_paths(tree: Path, generated: Path, airframe, build_log: Path | None 
     except PX4Error as exc:
         failures.append(str(exc))
         line = f"setpoint stream lost: {exc}"
-    return summary(log, hover) + "\n" + line, failures
+    return summary(log, hover) + "\n" + line + "\n" + report.lines(), failures

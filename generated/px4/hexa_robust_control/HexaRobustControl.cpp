@@ -26,6 +26,8 @@
 #include <lib/parameters/param.h>
 #include <systemlib/mavlink_log.h>
 #include <px4_platform_common/events.h>
+#define DEFINE_GET_PX4_CUSTOM_MODE /* the commander's own mapping of a nav state to MAVLink's custom mode */
+#include <commander/px4_custom_mode.h>
 
 ModuleBase::Descriptor HexaRobustControl::desc{task_spawn, custom_command, print_usage};
 
@@ -303,6 +305,84 @@ void HexaRobustControl::update_inhibit(uint32_t inhibit)
 	report_inhibit(inhibit);
 }
 
+void HexaRobustControl::tell_why(uint32_t inhibit)
+{
+	/* The ground station's line (STATUSTEXT) and, for a ground station that reads PX4's events, the
+	 * event: each reason the mode cannot run now. The trailing tab tells QGroundControl to show the
+	 * event in place of the line. */
+	if (inhibit & INHIBIT_LANDED) {
+		PX4_WARN("refused: on the ground, take off in another mode first");
+		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: on the ground, take off in another mode first\t");
+		/* EVENT
+		 * @description
+		 * Engaged on the ground, hexagen's law would hold the estimated height at hover thrust and could
+		 * tip the vehicle over. Take off in Position or Takeoff mode, then select the mode.
+		 */
+		events::send(events::ID("hexa_robust_control_landed"), events::Log::Error,
+			     "hexagen robust: on the ground, take off in another mode first");
+	}
+
+	if (inhibit & INHIBIT_GEOMETRY) {
+		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: rotor geometry does not match the design\t");
+		/* EVENT
+		 * @description
+		 * The control allocator's CA_ROTOR* layout is not the one hexagen designed for (see the console).
+		 */
+		events::send(events::ID("hexa_robust_control_geometry_refused"), events::Log::Error,
+			     "hexagen robust: rotor geometry does not match the design");
+	}
+
+	if (inhibit & (INHIBIT_ATTITUDE | INHIBIT_RATES | INHIBIT_POSITION | INHIBIT_VELOCITY)) {
+		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: estimate stale or invalid (%s%s%s%s)\t",
+				     (inhibit & INHIBIT_ATTITUDE) ? " attitude" : "", (inhibit & INHIBIT_RATES) ? " rates" : "",
+				     (inhibit & INHIBIT_POSITION) ? " position" : "", (inhibit & INHIBIT_VELOCITY) ? " velocity" : "");
+		/* EVENT
+		 * @description
+		 * An estimate hexagen's law needs (attitude, angular velocity, local position or velocity) is stale or
+		 * invalid.
+		 */
+		events::send(events::ID("hexa_robust_control_estimate_refused"), events::Log::Error,
+			     "hexagen robust: estimate stale or invalid");
+	}
+
+	if (inhibit & INHIBIT_OFFBOARD_SIGNAL) {
+		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: no offboard setpoint stream\t");
+		/* EVENT
+		 * @description
+		 * Standing in for Offboard (HEXA_OFFB 1), the mode needs an offboard setpoint stream, as Offboard does.
+		 */
+		events::send(events::ID("hexa_robust_control_offboard_refused"), events::Log::Error,
+			     "hexagen robust: no offboard setpoint stream");
+	}
+
+	if (inhibit & INHIBIT_CONTROLLER) {
+		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: controller error\t");
+	}
+}
+
+void HexaRobustControl::check_mode_requests()
+{
+	/* A request for this mode (or for Offboard, which it stands in for) while it cannot run: the
+	 * commander refuses it and names only the mode; the ground station is told why here. */
+	vehicle_command_s cmd;
+
+	while (_vehicle_command_sub.update(&cmd)) {
+		if (cmd.command != vehicle_command_s::VEHICLE_CMD_DO_SET_MODE || _mode_id < 0) {
+			continue;
+		}
+
+		const px4_custom_mode ours = get_px4_custom_mode(static_cast<uint8_t>(_mode_id));
+		const uint8_t main_mode = static_cast<uint8_t>(cmd.param2);
+		const uint8_t sub_mode = static_cast<uint8_t>(cmd.param3);
+		const bool for_us = (main_mode == ours.main_mode && sub_mode == ours.sub_mode)
+				    || (_replace_offboard && main_mode == PX4_CUSTOM_MAIN_MODE_OFFBOARD);
+
+		if (for_us && (_inhibit | _inhibit_since_reply) != 0) {
+			tell_why(_inhibit | _inhibit_since_reply);
+		}
+	}
+}
+
 void HexaRobustControl::report_inhibit(uint32_t inhibit)
 {
 	if (inhibit == _inhibit_reported) {
@@ -329,21 +409,6 @@ void HexaRobustControl::report_inhibit(uint32_t inhibit)
 		 (raised & INHIBIT_GEOMETRY) ? " CA_ROTOR* geometry" : "",
 		 (raised & INHIBIT_LANDED) ? " on the ground" : "");
 
-	if (raised & INHIBIT_LANDED) {
-		/* the trailing tab: a ground station that shows events shows the event instead */
-		mavlink_log_info(&_mavlink_log_pub, "hexagen robust: on the ground, take off in another mode first\t");
-		/* EVENT
-		 * @description
-		 * Engaged on the ground, hexagen's law would hold the estimated height at hover thrust and could
-		 * tip the vehicle over. Take off in Position or Takeoff mode, then select the mode.
-		 */
-		events::send(events::ID("hexa_robust_control_landed"), events::Log::Info,
-			     "hexagen robust: on the ground, take off in another mode first");
-	}
-
-	if (raised & INHIBIT_GEOMETRY) {
-		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: rotor geometry does not match the design\t");
-	}
 
 	if (_mode_active) {
 		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: input lost, leaving the mode\t");
@@ -714,6 +779,7 @@ void HexaRobustControl::step(hrt_abstime now)
 
 	for (int i = 0; i < 4; ++i) {
 		s.virtual_input[i] = out.virtual_input[i];
+		s.integral_action[i] = _integ.action[i];
 		s.gamma[i] = _config.gamma[i];
 	}
 
@@ -771,6 +837,8 @@ void HexaRobustControl::Run()
 	if (_offboard_mode_sub.update(&ocm) && (ocm.position || ocm.velocity || ocm.acceleration)) {
 		_offboard_signal_at = now; /* its receive time: a source's own clock (uXRCE-DDS's timesync) may be ahead */
 	}
+
+	check_mode_requests();
 
 	vehicle_status_s vs;
 

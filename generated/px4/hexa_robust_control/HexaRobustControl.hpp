@@ -44,6 +44,7 @@
 #include <uORB/topics/unregister_ext_component.h>
 #include <uORB/topics/vehicle_angular_velocity.h>
 #include <uORB/topics/vehicle_attitude.h>
+#include <uORB/topics/vehicle_command.h>
 #include <uORB/topics/vehicle_control_mode.h>
 #include <uORB/topics/vehicle_land_detected.h>
 #include <uORB/topics/vehicle_local_position.h>
@@ -103,6 +104,8 @@ private:
 	void publish_output(const hexa_wrench_t &wrench, hrt_abstime sample, hexa_control_status_s &s);
 	void publish_idle_status(hrt_abstime now);
 	void report_inhibit(uint32_t inhibit);
+	void tell_why(uint32_t inhibit);
+	void check_mode_requests();
 	bool check_geometry();
 	void update_inhibit(uint32_t inhibit);
 	uint32_t shared_inhibit(hrt_abstime now) const;
@@ -125,6 +128,7 @@ private:
 	uORB::Subscription _allocator_status_sub{ORB_ID(control_allocator_status)};
 	uORB::Subscription _trajectory_setpoint_sub{ORB_ID(trajectory_setpoint)};
 	uORB::Subscription _offboard_mode_sub{ORB_ID(offboard_control_mode)};
+	uORB::Subscription _vehicle_command_sub{ORB_ID(vehicle_command)};
 	/* The estimate: instance 0 as PX4's estimator publishes it. In SITL builds HEXA_SIM_IN may
 	 * select the simulator's ground truth, or instance 1 (a test module's relay). */
 	uORB::Subscription _local_position_sub{ORB_ID(vehicle_local_position)};

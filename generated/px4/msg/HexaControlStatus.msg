@@ -26,6 +26,7 @@ float32[3] velocity_error     # m/s, ENU
 float32[3] reference_velocity # m/s, ENU: the shaped reference the law flew
 float32 yaw_error             # rad
 float32[4] virtual_input      # u = (K - gamma L) e for z, psi, theta, phi
+float32[4] integral_action    # the integrators' action after the step (z, psi, theta, phi; 0 without)
 float32 thrust                # N, collective
 float32[3] torque             # N m, FLU body
 float32[4] gamma              # the gammas in use (z, psi, theta, phi)

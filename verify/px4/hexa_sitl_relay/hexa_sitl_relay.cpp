@@ -11,7 +11,8 @@
  *                                    more, as an estimator reset does: xy_reset_counter counts one
  *                                    more and delta_xy is (DX, DY) (EKF2 resets in SIH only when
  *                                    its GPS fusion restarts, with no control over the size)
- *   hexa_sitl_relay mark TEXT        log "mark: TEXT" (a console line the test finds in the ULog)
+ *   hexa_sitl_relay mark TEXT        log "mark: TEXT" (a console line the test finds in the ULog; whether
+ *                                    or not the relay runs)
  *   hexa_sitl_relay clock            print "clock: N" with PX4's clock in us (whether or not the relay
  *                                    runs): in lockstep SITL that is the simulated time, which the
  *                                    test waits on when SIH runs faster than real time
@@ -55,6 +56,11 @@ public:
 			return 0;
 		}
 
+		if (argc >= 2 && strcmp(argv[0], "mark") == 0) { /* a console line the test finds in the log */
+			PX4_INFO("mark: %s", argv[1]);
+			return 0;
+		}
+
 		HexaSitlRelay *r = static_cast<HexaSitlRelay *>(desc.object.load());
 
 		if (r == nullptr) {
@@ -80,11 +86,6 @@ public:
 			r->_offset_y = r->_offset_y + dy;
 			r->_resets = r->_resets + 1u;
 			PX4_INFO("position reset by (%.2f, %.2f)", (double)dx, (double)dy);
-			return 0;
-		}
-
-		if (argc >= 2 && strcmp(argv[0], "mark") == 0) { /* a console line the test finds in the log */
-			PX4_INFO("mark: %s", argv[1]);
 			return 0;
 		}
 

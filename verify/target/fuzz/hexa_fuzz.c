@@ -9,7 +9,10 @@
  * reset; the PX4 hand-off (hexa_px4.h) gets the reference words as a trajectory_setpoint,
  * the state words as the estimate, and the wrench words for the setpoint normalisation; the
  * rotor-geometry check takes n = the third byte mod 13 rotors, PX from v[0], PY from v[10],
- * KM from v[20], CT from v[28]. Any output that is not
+ * KM from v[20], CT from v[28]; the envelope takes v[12..21] raw (its check must bring any words
+ * into range, and hexa_envelope_apply's thrust bounds, with raw words v[4], v[5] as a config's,
+ * must keep the controller's thrust within the rotors' range), and the shaper runs three steps
+ * from the state toward the reference words, in the mode of the fourth byte. Any output that is not
  * finite or leaves its documented limits traps, and so does a status the header does not
  * document. Built with clang -fsanitize=fuzzer,address,undefined (see tests/test_fuzz.py).
  */
@@ -19,6 +22,7 @@
 #include <string.h>
 
 #include "hexa_controller.h"
+#include "hexa_envelope.h"
 #include "hexa_mixer.h"
 #include "hexa_px4.h"
 
@@ -108,6 +112,55 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 
     hexa_mixer_output_t m;
     check_mixer(hexa_mixer_step(&out.wrench, &m), &m);
+
+    /* the envelope from raw words: checked into range; its thrust bounds, and raw ones, in the config */
+    hexa_envelope_t env;
+    memcpy(&env, v + 12, sizeof env);
+    const hexa_envelope_t env_raw = env;
+    const hexa_status_t sv = hexa_envelope_check(&env);
+    CHECK(sv == HEXA_OK || sv == HEXA_SATURATED);
+    CHECK(env.tilt_max_rad >= HEXA_ENVELOPE_TILT_FLOOR_RAD && env.tilt_max_rad <= HEXA_ENVELOPE_TILT_CEILING_RAD);
+    CHECK(env.speed_xy_mps >= HEXA_ENVELOPE_SPEED_FLOOR_MPS && env.speed_xy_mps <= HEXA_ENVELOPE_SPEED_CEILING_MPS);
+    CHECK(env.jerk_mps3 >= HEXA_ENVELOPE_JERK_FLOOR_MPS3 && env.jerk_mps3 <= HEXA_ENVELOPE_JERK_CEILING_MPS3);
+    CHECK(env.thrust_min >= HEXA_ENVELOPE_THRUST_FLOOR && env.thrust_max <= 1.0f && env.thrust_min < env.thrust_max);
+    hexa_controller_config_t cfg_env = cfg;
+    CHECK(hexa_envelope_apply(&env_raw, &cfg_env) == sv);
+    hexa_integrator_t integ_env;
+    (void)hexa_integrator_init(&integ_env);
+    for (unsigned k = 0; k < 2u; ++k) {
+        if (k == 1u) {
+            cfg_env.thrust_min_n = v[4]; /* raw bounds: crossed, non-finite, beyond the rotors */
+            cfg_env.thrust_max_n = v[5];
+        }
+        const hexa_status_t se2 = hexa_controller_step(&cfg_env, &integ_env, &s, &r, v[23], mixer_sat, &out);
+        CHECK(se2 == HEXA_OK || se2 == HEXA_SATURATED || se2 == HEXA_ERR_NONFINITE || se2 == HEXA_ERR_RANGE);
+        CHECK(fin(out.wrench.thrust) && out.wrench.thrust >= HEXA_TOTAL_THRUST_MIN_N &&
+              out.wrench.thrust <= HEXA_TOTAL_THRUST_MAX_N);
+        if (k == 0u && se2 >= 0) {
+            CHECK(out.wrench.thrust >= cfg_env.thrust_min_n && out.wrench.thrust <= cfg_env.thrust_max_n);
+        }
+    }
+    hexa_shaper_limits_t lim;
+    CHECK(hexa_shaper_limits(&env_raw, &lim) == sv);
+    CHECK(lim.accel_xy > 0.0f && lim.accel_up > 0.0f && lim.accel_down > 0.0f && lim.jerk > 0.0f);
+    hexa_shaper_t sh;
+    const hexa_status_t sz = hexa_shaper_reset(&sh, &s);
+    CHECK(sz == HEXA_OK || sz == HEXA_ERR_NONFINITE || sz == HEXA_ERR_RANGE);
+    const uint32_t mode = (uint32_t)(size > 3 ? data[3] : 0u) & 0x3u;
+    for (unsigned k = 0; k < 3u; ++k) {
+        hexa_reference_t shaped;
+        const hexa_status_t ss = hexa_shaper_step(&env_raw, &sh, &r, mode, &shaped);
+        CHECK(ss == HEXA_OK || ss == HEXA_SATURATED || ss == HEXA_ERR_NONFINITE || ss == HEXA_ERR_RANGE);
+        for (unsigned i = 0; i < 3u; ++i) {
+            CHECK(fin(shaped.position[i]) && fin(shaped.velocity[i]) && fin(shaped.acceleration[i]));
+            CHECK(fin(sh.position[i]) && fin(sh.velocity[i]) && fin(sh.acceleration[i]));
+        }
+        CHECK(fin(shaped.yaw) && fin(shaped.yaw_rate));
+        if (ss >= 0 && k > 0u) { /* once running the shaper's own limits hold (float rounding aside) */
+            CHECK(sqrtf(sh.velocity[0] * sh.velocity[0] + sh.velocity[1] * sh.velocity[1]) <= lim.speed_xy * 1.0001f);
+            CHECK(sh.velocity[2] <= lim.speed_up * 1.0001f && -sh.velocity[2] <= lim.speed_down * 1.0001f);
+        }
+    }
 
     hexa_state_t conv;
     const hexa_status_t sc = hexa_state_from_px4(v, v + 3, v[6], v[7], v[8], v + 9, &conv);

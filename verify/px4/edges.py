@@ -1,0 +1,271 @@
+"""The edges of flight in PX4's SIH, flown by a MAVLink client (MAVSDK) in the MAVSDK boot of
+`failsafe.fly_mavsdk_square`: what the module does on the ground, with large setpoints, and when it
+lands. Each part leaves a console mark ("mark: edge-<name>", `hexa_sitl_relay mark`) that its judge
+finds in the ULog, and the client keeps the ground station's text lines (STATUSTEXT) it received.
+
+1. **ground**: armed in Hold on the ground, the client asks for Offboard (hexagen's mode stands in
+   for it, HEXA_OFFB 1): the commander must refuse it (the mode reports it cannot run on the ground),
+   the vehicle must stay on the ground, upright (tilt <= 5 deg), and the client must be told why.
+2. **envelope**: with PX4's MPC_TILTMAX_AIR 25 and MPC_XY_VEL_MAX 3, in hexagen's mode: the issue's
+   10 m horizontal step, 5 m climb, 3 m descent and 15 m/s velocity setpoint, each judged as in the
+   project's plant (verify/flight/envelope.py) on the estimate the law flies (EKF2's, NED to ENU)
+   and the ground-truth tilt, and the mode never left.
+3. **landing**: a descending velocity setpoint in the mode until the land detector has landed the
+   vehicle and the commander has disarmed it: it must end disarmed, upright, and the integrators
+   must hold from the first ground contact (maybe_landed) on.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from hexagen.verify.flight import envelope as E
+from hexagen.verify.px4.sitl import NAV_EXTERNAL1
+
+ENVELOPE_PARAMS = {"MPC_TILTMAX_AIR": 25.0, "MPC_XY_VEL_MAX": 3.0}
+"""The issue's case: a user who sets MPC_XY_VEL_MAX 3 expects 3 m/s."""
+GROUND_S = 4.0
+"""s armed on the ground after the refused request (PX4 disarms an armed vehicle that does not take
+off after COM_DISARM_PRFLT, 10 s)."""
+GROUND_TILT_MAX_DEG = 5.0
+GROUND_LIFT_MAX_M = 0.2
+"""m: how far the ground-truth position may rise above where it sat (no lift-off)."""
+LAND_SPEED_MPS = 0.7
+"""m/s down: PX4's MPC_LAND_SPEED default."""
+LAND_TIMEOUT_S = 40.0
+UPRIGHT_MAX_DEG = 5.0
+INTEGRAL_HOLD_TOL = 1e-6
+REFUSAL_TEXT = "on the ground"
+"""What the module's STATUSTEXT says when asked to engage on the ground."""
+STREAM_S = 0.05
+"""s of wall time between the client's setpoints (20 Hz, as a companion computer streams)."""
+SEGMENT_S = {"10 m step": 10.0, "5 m climb": 8.0, "3 m descent": 8.0, "15 m/s velocity": 10.0}
+"""s of simulated time each manoeuvre is given (its setpoint held from its mark on)."""
+
+
+def mark(px4, name: str) -> None:
+    """A console line "mark: edge-NAME" in the ULog (spaces as underscores: the shell splits words)."""
+    px4.cmd("hexa_sitl_relay", "mark", f"edge-{_word(name)}")
+
+
+def _word(name: str) -> str:
+    return name.replace(" ", "_").replace("/", "")
+
+
+def _mark(log, name: str) -> int:
+    return log.mark(f"mark: edge-{_word(name)}")
+
+
+def stream(px4, offboard, send, seconds: float) -> None:
+    """Send `send()` every STREAM_S of wall time for `seconds` of simulated time."""
+    end = px4.clock() + seconds
+    while px4.clock() < end:
+        send()
+        time.sleep(STREAM_S)
+
+
+def ground_refusal(px4, action, offboard, altitude: float) -> bool:
+    """Part 1: armed in Hold on the ground, Offboard requested. Returns whether the client's request
+    was refused (the judge reads the rest from the log)."""
+    from mavsdk.plugins.offboard import OffboardError, PositionNedYaw
+
+    mark(px4, "ground")
+    action.arm()
+    px4.sleep(1)
+    offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -altitude, 0.0))
+    try:
+        offboard.start()
+        refused = False
+    except OffboardError:
+        refused = True
+    stream(px4, offboard, lambda: offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -altitude, 0.0)), GROUND_S)
+    mark(px4, "ground-end")
+    return refused
+
+
+def fly_envelope(px4, offboard, altitude: float, north: float = 0.0, east: float = 0.0) -> None:
+    """Part 2, from a hold at (north, east, altitude) in hexagen's mode: each manoeuvre from where the
+    last one ended, position setpoints (NED) or, for the velocity setpoint, velocity alone."""
+    from mavsdk.plugins.offboard import PositionNedYaw, VelocityNedYaw
+
+    def hold(n, e, alt):
+        return lambda: offboard.set_position_ned(PositionNedYaw(n, e, -alt, 0.0))
+
+    mark(px4, "envelope-10 m step")  # east: ENU x, as the plant's manoeuvre
+    stream(px4, offboard, hold(north, east + 10.0, altitude), SEGMENT_S["10 m step"])
+    east += 10.0
+    mark(px4, "envelope-5 m climb")
+    stream(px4, offboard, hold(north, east, altitude + 5.0), SEGMENT_S["5 m climb"])
+    altitude += 5.0
+    mark(px4, "envelope-3 m descent")
+    stream(px4, offboard, hold(north, east, altitude - 3.0), SEGMENT_S["3 m descent"])
+    altitude -= 3.0
+    mark(px4, "envelope-15 m/s velocity")
+    stream(px4, offboard, lambda: offboard.set_velocity_ned(VelocityNedYaw(0.0, 15.0, 0.0, 0.0)), 4.0)
+    stream(px4, offboard, lambda: offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0)),
+           SEGMENT_S["15 m/s velocity"] - 4.0)
+    mark(px4, "envelope-end")
+
+
+def land_in_mode(px4, offboard) -> None:
+    """Part 3: a descending velocity setpoint in hexagen's mode until the commander disarms."""
+    import re
+
+    from mavsdk.plugins.offboard import VelocityNedYaw
+
+    mark(px4, "land")
+    end = px4.clock() + LAND_TIMEOUT_S
+    while px4.clock() < end:
+        offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, LAND_SPEED_MPS, 0.0))
+        time.sleep(STREAM_S)
+        if re.search(r"arming_state: 1\b", px4.cmd("listener", "vehicle_status", "-n", 1)):
+            break
+    mark(px4, "land-end")
+
+
+# ----------------------------------------------------------------- judges
+
+
+def _in(d: dict, t0: int, t1: int) -> np.ndarray:
+    return (d["timestamp"] >= t0) & (d["timestamp"] <= t1)
+
+
+def judge_ground_refused(log, texts: list[str]) -> list[str]:
+    """Part 1's verdict: never engaged on the ground (the commander kept its mode), on the ground and
+    upright, the client told why. Whether MAVSDK's start() raised is not the measure: MAVSDK 4.1
+    reports success once the command is acknowledged, and PX4 acknowledges the mode command it then
+    does not carry out ("Switching to Offboard is currently not available")."""
+    t0, t1 = _mark(log, "ground"), _mark(log, "ground-end")
+    out = []
+    st = log.status
+    w = _in(st, t0, t1)
+    if np.any(st["nav_state"][w] == NAV_EXTERNAL1):
+        out.append("hexagen's mode engaged on the ground")
+    if not np.any(st["arming_state"][w] == 2):
+        out.append("the vehicle was never armed on the ground: the refusal was not tested")
+    tilt = log.tilt_max(t0, t1)
+    if not tilt <= GROUND_TILT_MAX_DEG:
+        out.append(f"tilt {tilt:.1f} deg on the ground (max {GROUND_TILT_MAX_DEG:g})")
+    gt = log.local_gt
+    wg = _in(gt, t0, t1)
+    if np.any(wg):
+        rise = float(np.max(gt["z"][wg][0] - gt["z"][wg]))  # NED: up is -z
+        if not rise <= GROUND_LIFT_MAX_M:
+            out.append(f"lifted {rise:.2f} m off the ground (max {GROUND_LIFT_MAX_M:g})")
+    else:
+        out.append("no ground-truth position on the ground")
+    if not any(REFUSAL_TEXT in t for t in texts):
+        out.append(f"the client was not told why (no STATUSTEXT with {REFUSAL_TEXT!r}; got {texts[-5:]})")
+    if not log.marks("refused: on the ground"):
+        out.append("the module did not say why on its console")
+    return out
+
+
+def envelope_flights(log, af) -> dict[str, E.EnvelopeFlight]:
+    """Each manoeuvre of part 2 as the plant's judge sees a flight: the estimate (EKF2's NED as ENU)
+    and the ground-truth tilt over its window, from its mark to the next; a step's target is the
+    client's setpoint (the last trajectory_setpoint of the window, as ENU), not where it started plus
+    the step (the vehicle starts a few centimetres off the last setpoint)."""
+    names = [m.name for m in E.MANOEUVRES]
+    starts = [_mark(log, f"envelope-{n}") for n in names] + [_mark(log, "envelope-end")]
+    lp, att = log.local, log.attitude_gt
+    out = {}
+    for m, t0, t1 in zip(E.MANOEUVRES, starts[:-1], starts[1:], strict=True):
+        w = _in(lp, t0, t1)
+        pos = np.column_stack([lp["y"][w], lp["x"][w], -lp["z"][w]])
+        vel = np.column_stack([lp["vy"][w], lp["vx"][w], -lp["vz"][w]])
+        wa = _in(att, t0, t1)
+        q1, q2 = att["q[1]"][wa], att["q[2]"][wa]
+        tilt = np.degrees(np.arccos(np.clip(1 - 2 * (q1 ** 2 + q2 ** 2), -1, 1)))
+        st = log.status
+        left = np.sum(st["nav_state"][_in(st, t0, t1)] != NAV_EXTERNAL1)
+        target = None
+        sp = log.setpoints
+        ws = _in(sp, t0, t1)
+        if m.kind == "position" and np.any(ws):
+            k = np.flatnonzero(ws)[-1]
+            target = np.array([sp["position[1]"][k], sp["position[0]"][k], -sp["position[2]"][k]])
+        out[m.name] = E.EnvelopeFlight(m, None, (lp["timestamp"][w] - t0) * 1e-6, pos, vel, tilt,
+                                       np.full(max(int(left), 1), -1 if left else 0), True, target)
+    return out
+
+
+def judge_envelope(log, af, env: dict) -> list[str]:
+    """Part 2's verdict: each manoeuvre within the envelope as in the plant (the mode never left:
+    the plant's error path is the commander's failsafe here)."""
+    out = []
+    h = float(np.median(np.diff(log.local["timestamp"]))) * 1e-6
+    for name, f in envelope_flights(log, af).items():
+        for c in E.criteria(f, env, h, af):
+            if not c.passed:
+                out.append(f"{name}: {c.line()}")
+    return out
+
+
+def px4_envelope(af) -> dict:
+    """The envelope of ENVELOPE_PARAMS over the airframe's (as the module reads PX4's parameters)."""
+    return E.px4_envelope(af, tilt_deg=ENVELOPE_PARAMS["MPC_TILTMAX_AIR"], speed_xy=ENVELOPE_PARAMS["MPC_XY_VEL_MAX"])
+
+
+def judge_landing(log) -> list[str]:
+    """Part 3's verdict: disarmed in the end (by the land detector, in the mode), upright, the
+    integrators held from the first ground contact on."""
+    t0, t1 = _mark(log, "land"), _mark(log, "land-end")
+    out = []
+    st = log.status
+    w = _in(st, t0, t1 + 1e6)
+    if not np.any(st["arming_state"][w] == 1):
+        out.append(f"not disarmed within {LAND_TIMEOUT_S:g} s of the descent's start")
+        return out
+    t_dis = st["timestamp"][w][np.argmax(st["arming_state"][w] == 1)]
+    before = _in(st, t0, t_dis - 1)
+    if np.any(st["nav_state"][before] != NAV_EXTERNAL1):
+        out.append("left hexagen's mode before touching down: the landing was not the mode's")
+    tilt = log.tilt_max(t_dis - 1e6, t_dis + 1e6)
+    if not tilt <= UPRIGHT_MAX_DEG:
+        out.append(f"tilt {tilt:.1f} deg at touchdown (max {UPRIGHT_MAX_DEG:g})")
+    ld = log.land
+    wl = _in(ld, t0, t_dis)
+    contact = ld["timestamp"][wl][(ld["maybe_landed"][wl] > 0) | (ld["landed"][wl] > 0)]
+    if not contact.size:
+        out.append("the land detector never saw ground contact before the disarm")
+        return out
+    h = log.hexa
+    wh = _in(h, contact[0] + 20_000, t_dis) & (h["engaged"] > 0)  # from the step after contact
+    acts = np.column_stack([h[f"integral_action[{i}]"][wh] for i in range(4)]) if np.any(wh) else np.zeros((0, 4))
+    if acts.shape[0] > 1 and not np.all(np.abs(acts - acts[0]) <= INTEGRAL_HOLD_TOL):
+        out.append(f"the integrators moved after ground contact (by up to {np.abs(acts - acts[0]).max():.3g})")
+    return out
+
+
+@dataclass
+class EdgesReport:
+    ground: list[str]
+    envelope: list[str]
+    landing: list[str]
+
+    def lines(self) -> str:
+        def verdict(fails):
+            return "pass" if not fails else "FAIL: " + "; ".join(fails)
+        return (f"engaged on the ground: {verdict(self.ground)}\nenvelope (MPC_TILTMAX_AIR "
+                f"{ENVELOPE_PARAMS['MPC_TILTMAX_AIR']:g}, MPC_XY_VEL_MAX {ENVELOPE_PARAMS['MPC_XY_VEL_MAX']:g}): "
+                f"{verdict(self.envelope)}\nlanding in the mode: {verdict(self.landing)}")
+
+
+def envelope_table(log, af) -> str:
+    """Part 2 as a table (docs/px4.md): the figures of each manoeuvre."""
+    env = px4_envelope(af)
+    h = float(np.median(np.diff(log.local["timestamp"]))) * 1e-6
+    rows = ["| manoeuvre | max tilt (deg) | max speed xy / up / down (m/s) | cruise (m/s) / needed | overshoot |",
+            "|---|---|---|---|---|"]
+    for name, f in envelope_flights(log, af).items():
+        cs = {c.name.split(" (")[0]: c for c in E.criteria(f, env, h, af)}
+        over = cs.get("overshoot")
+        rows.append(f"| {name} | {cs['tilt'].value:.1f} | {cs['horizontal speed'].value:.2f} / "
+                    f"{cs['climb rate'].value:.2f} / {cs['descent rate'].value:.2f} | {cs['cruise'].value:.2f} / "
+                    f"{cs['cruise'].limit:.2f} | {'-' if over is None else f'{100 * over.value:.0f} %'} |")
+    return "\n".join(rows)
+
