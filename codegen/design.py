@@ -212,6 +212,7 @@ class Design:
     envelope_thrust_min_ceiling: float
     envelope_thrust_max_floor: float
     shaper_tilt_share: float  # share of the tilt limit the shaped reference's acceleration may use
+    shaper_speed_share: float  # share of the speed limits the shaped reference may use
     shaper_thrust_share: float  # share of the vertical thrust margin it may use
     shaper_braking: float  # fraction of the acceleration limit the braking curve assumes
     shaper_bandwidth_radps: float  # the approach's bandwidth (critically damped)
@@ -582,9 +583,16 @@ def _check_c_range(af: Airframe, d: Design) -> None:
                                                 f"limits, beyond the float32 range ({FLOAT32_MAX:.9g})")
 
 
-SHAPER_TILT_SHARE = 0.7
-"""The shaped reference accelerates at most at g tan(0.7 tilt_max): the other 30 % of the tilt is the
-feedback's, for the tracking error and gusts (the envelope scenarios measure what it uses)."""
+SHAPER_TILT_SHARE = 0.5
+"""The shaped reference accelerates at most at g tan(0.5 tilt_max): the other half of the tilt is the
+feedback's, for the tracking error and gusts. At 0.7 the plant kept the envelope, but in PX4's SIH
+the vehicle overshot the reference's speed by 0.4 m/s (3.46 m/s against MPC_XY_VEL_MAX 3) while the
+attitude loop caught up with the reference's acceleration (docs/envelope.md)."""
+SHAPER_SPEED_SHARE = 0.9
+"""The shaped reference moves at most at 0.9 of each speed limit: the vehicle catches up with a
+reference that has just accelerated by overshooting its speed (in PX4's SIH 0.47 m/s over 3 m/s, the
+attitude loop and EKF2 lagging the reference's acceleration), and the envelope's speed criterion
+(the limit + 10 %) then still holds."""
 SHAPER_THRUST_SHARE = 0.7
 """Likewise of the vertical thrust margin (thrust_max tilted at the limit above hover; hover above
 thrust_min)."""
@@ -631,7 +639,8 @@ def envelope_fields(af: Airframe, subs=None) -> dict:
         "envelope_accel_floor_mps2": rules["accel_xy"][0], "envelope_accel_ceiling_mps2": rules["accel_xy"][1],
         "envelope_thrust_floor": rules["thrust_min"][0], "envelope_thrust_min_ceiling": rules["thrust_min"][1],
         "envelope_thrust_max_floor": rules["thrust_max"][0],
-        "shaper_tilt_share": SHAPER_TILT_SHARE, "shaper_thrust_share": SHAPER_THRUST_SHARE,
+        "shaper_tilt_share": SHAPER_TILT_SHARE, "shaper_speed_share": SHAPER_SPEED_SHARE,
+        "shaper_thrust_share": SHAPER_THRUST_SHARE,
         "shaper_braking": SHAPER_BRAKING, "shaper_bandwidth_radps": env["bandwidth"],
         "shaper_velocity_band_m": shaper_velocity_band(af, subs, env["thrust_min"]) if subs else SHAPER_BAND_MIN_M,
     }

@@ -94,6 +94,7 @@ def context(d: Design) -> dict:
     ctx["position_hold"] = d.position_error_limit_m > 0 and any(
         s.integral is not None for s in d.subsystems if s.name in TILT_STATE)  # x, y integrators to hold
     ctx["integral_rule"] = INTEGRAL_RULE
+    ctx["shaped_hold"] = any(s.integral is not None for s in d.subsystems if s.name in ("z", "theta", "phi"))
     ctx["rotors"] = [{"angle": a, "spin": sp, "channel": c}
                      for a, sp, c in zip(d.rotor_angles_deg, d.rotor_spins, d.rotor_channels, strict=True)]
     ctx["ca_rotors"] = ca_rotors(d)

@@ -80,6 +80,10 @@ static inline float hexa_wrap_pi(float a)
 #define HEXA_SAT_PITCH_NEG 0x100u  /**< negative pitch torque reduced */
 #define HEXA_SAT_YAW_POS 0x200u    /**< positive yaw torque reduced */
 #define HEXA_SAT_YAW_NEG 0x400u    /**< negative yaw torque reduced */
+/** Not the mixer's: the caller's, for the step after hexa_shaper_step returned HEXA_SATURATED (an
+ *  envelope limit shaped the reference). The z, x and y integrators then hold in both directions:
+ *  the errors of following a reference at the envelope's limits are transients, not a trim. */
+#define HEXA_SAT_SHAPED 0x800u
 
 /** Collective thrust along body +z and body torques (FLU body frame). */
 typedef struct {

@@ -141,7 +141,8 @@ hexa_status_t hexa_integrator_reset(hexa_integrator_t *integ, const hexa_control
  *  integ->action += (K_i - gamma L_i) (a . e + b u), the augmented design's integrator
  *  discretised like the plant. Anti-windup: no integration toward an output that is
  *  saturated in that direction (z: thrust clamp, tilt limit, mixer thrust flags; psi, theta,
- *  phi: the yaw, pitch, roll torque clamp and mixer flags), and the action kept within
+ *  phi: the yaw, pitch, roll torque clamp and mixer flags; z, theta and phi in both directions when
+ *  mixer_saturation carries HEXA_SAT_SHAPED), and the action kept within
  *  +-HEXA_INTEGRAL_LIMIT_<S> (x-theta, y-phi: times |K - gamma L| of the angle); an action
  *  already beyond its limit (after a gamma change) may only shrink, so nothing jumps.
  *  On HEXA_ERR_* the integrator is left untouched.

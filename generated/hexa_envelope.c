@@ -99,9 +99,9 @@ hexa_status_t hexa_shaper_limits(const hexa_envelope_t *env, hexa_shaper_limits_
     const float up = HEXA_SHAPER_THRUST_SHARE * (e.thrust_max * t_max * cosf(e.tilt_max_rad) - g);
     const float down = HEXA_SHAPER_THRUST_SHARE * (g - e.thrust_min * t_max);
     bool floored = false;
-    lim->speed_xy = e.speed_xy_mps;
-    lim->speed_up = e.speed_up_mps;
-    lim->speed_down = e.speed_down_mps;
+    lim->speed_xy = HEXA_SHAPER_SPEED_SHARE * e.speed_xy_mps;
+    lim->speed_up = HEXA_SHAPER_SPEED_SHARE * e.speed_up_mps;
+    lim->speed_down = HEXA_SHAPER_SPEED_SHARE * e.speed_down_mps;
     lim->accel_xy = (e.accel_xy_mps2 < tilt_accel) ? e.accel_xy_mps2 : tilt_accel;
     lim->jerk = e.jerk_mps3;
     /* the checked thrust bounds keep both margins above 0; the floor guards the arithmetic alone */

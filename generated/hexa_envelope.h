@@ -79,11 +79,12 @@ typedef struct {
 #define HEXA_ENVELOPE_THRUST_MIN_CEILING 0.248781607f
 #define HEXA_ENVELOPE_THRUST_MAX_FLOOR 0.474541038f
 
-/* The shaper's constants (design report): the share of the tilt and of the vertical thrust margin
- * the reference's acceleration may use (the rest is the feedback's, for tracking and gusts), the
+/* The shaper's constants (design report): the share of the speed limits the reference may use, of
+ * the tilt and of the vertical thrust margin its acceleration may use (the rest is the feedback's, for tracking and gusts), the
  * fraction of the acceleration limit it brakes at, and its bandwidth (rad/s: a critically damped
  * second-order approach to the setpoint, below the position loops' closed-loop poles). */
-#define HEXA_SHAPER_TILT_SHARE 0.699999988f
+#define HEXA_SHAPER_TILT_SHARE 0.5f
+#define HEXA_SHAPER_SPEED_SHARE 0.899999976f
 #define HEXA_SHAPER_THRUST_SHARE 0.699999988f
 #define HEXA_SHAPER_BRAKING 0.699999988f
 #define HEXA_SHAPER_BANDWIDTH_RADPS 2.0f
@@ -110,7 +111,9 @@ typedef struct {
     float jerk;                            /**< m/s^3 */
 } hexa_shaper_limits_t;
 
-/** The limits of env (checked as hexa_envelope_check does, on a copy): the horizontal acceleration
+/** The limits of env (checked as hexa_envelope_check does, on a copy): the speeds are
+ *  HEXA_SHAPER_SPEED_SHARE of the envelope's (the rest is the feedback's, for catching up with the
+ *  reference after it accelerated); the horizontal acceleration
  *  is the smaller of accel_xy and g tan(HEXA_SHAPER_TILT_SHARE tilt_max); upward, the smaller of
  *  accel_up and HEXA_SHAPER_THRUST_SHARE (thrust_max T_max cos(tilt_max) / m - g); downward, of
  *  accel_down and HEXA_SHAPER_THRUST_SHARE (g - thrust_min T_max / m). HEXA_ERR_NULL for NULL. */

@@ -441,3 +441,18 @@ uint32_t hexa_px4_shaper_follow_resets(const hexa_px4_handoff_t *h, const hexa_p
     }
     return flags;
 }
+
+uint32_t hexa_px4_ground(const hexa_state_t *state, hexa_reference_t *ref)
+{
+    if (state == NULL || ref == NULL) {
+        return 0u;
+    }
+    ref->position[0] = state->x;
+    ref->position[1] = state->y;
+    ref->velocity[0] = state->vx;
+    ref->velocity[1] = state->vy;
+    for (unsigned int i = 0u; i < 3u; ++i) {
+        ref->acceleration[i] = 0.0f;
+    }
+    return HEXA_PX4_REF_GROUND;
+}

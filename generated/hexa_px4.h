@@ -54,6 +54,7 @@ extern "C" {
 #define HEXA_PX4_EST_NO_VXY 0x100u      /* estimate: horizontal velocity invalid, its error zeroed */
 #define HEXA_PX4_EST_NO_VZ 0x200u       /* estimate: vertical velocity invalid, its error zeroed */
 #define HEXA_PX4_EST_RESET 0x400u       /* an estimator reset was applied to the held reference */
+#define HEXA_PX4_REF_GROUND 0x800u      /* on the ground in the mode: horizontal errors zeroed (hexa_px4_ground) */
 
 /** trajectory_setpoint as PX4 publishes it (NED; NaN means "not set"). */
 typedef struct {
@@ -134,6 +135,13 @@ uint32_t hexa_px4_allocator_saturation(bool torque_achieved, const float unalloc
  *  hexa_envelope_check, whose status is returned (HEXA_SATURATED: some parameter was outside it).
  *  HEXA_ERR_NULL for a NULL pointer. */
 hexa_status_t hexa_px4_envelope(const float px4[HEXA_PX4_ENVELOPE_PARAMS], hexa_envelope_t *env);
+
+/** On the ground in the mode (the land detector's ground contact, maybe landed or landed): the
+ *  horizontal reference follows the state (position and velocity: no horizontal error, which the
+ *  vehicle could only answer by tilting on its legs) and the reference's acceleration is zeroed, as
+ *  PX4's position controller drops its setpoint on ground contact (MulticopterPositionControl.cpp).
+ *  The caller holds the integrators too. Returns HEXA_PX4_REF_GROUND (0 for a NULL pointer). */
+uint32_t hexa_px4_ground(const hexa_state_t *state, hexa_reference_t *ref);
 
 /** Move the shaper's reference by the estimator's reset deltas that hexa_px4_reference is about to
  *  apply to its hold (call before it, with h as it is): a reset counter of est that differs from

@@ -39,11 +39,12 @@ NOT_DESIGN = {
     "HEXA_MIXER_SAT_ROLL_PITCH": 1, "HEXA_MIXER_SAT_THRUST": 2, "HEXA_MIXER_SAT_YAW": 4,
     "HEXA_SAT_THRUST_HIGH": 0x8, "HEXA_SAT_THRUST_LOW": 0x10, "HEXA_SAT_ROLL_POS": 0x20, "HEXA_SAT_ROLL_NEG": 0x40,
     "HEXA_SAT_PITCH_POS": 0x80, "HEXA_SAT_PITCH_NEG": 0x100, "HEXA_SAT_YAW_POS": 0x200, "HEXA_SAT_YAW_NEG": 0x400,
+    "HEXA_SAT_SHAPED": 0x800,
     "HEXA_ANTI_WINDUP": 1,  # the build switch's default (0 only for the windup scenario's comparison)
     # the PX4 hand-off's flag bits (docs/c-api.md), one bit each in the documented order
     **{f"HEXA_PX4_{n}": 1 << i for i, n in enumerate(
         ("REF_STALE", "REF_HOLD_XY", "REF_HOLD_Z", "REF_HOLD_YAW", "REF_VEL_XY", "REF_VEL_Z", "EST_NO_XY",
-         "EST_NO_Z", "EST_NO_VXY", "EST_NO_VZ", "EST_RESET"))},
+         "EST_NO_Z", "EST_NO_VXY", "EST_NO_VZ", "EST_RESET", "REF_GROUND"))},
     "HEXA_PX4_GEOMETRY_AXES": 4,  # roll, pitch, yaw, thrust: the rows of PX4's effectiveness it compares
     "sign": [1, -1, -1],  # FLU to FRD torques: x kept, y and z reversed
     "first": [0, 2], "count": [2, 1],  # the setpoint's axis groups: {x, y} (from 0, two axes) and {z}

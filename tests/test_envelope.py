@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import ctypes as C
 from collections import Counter
 from pathlib import Path
 
@@ -26,6 +27,34 @@ from hexagen.verify.flight.cbind import ENVELOPE_FIELDS, Envelope, Shaper, Shape
 from hexagen.verify.oracle import reference as R
 
 EPS = 2.0**-24
+ENVELOPE_C = ("s550", "s550-integral")
+"""The airframes whose C these tests load: the paper's law and one with integral action (the
+mutation gate re-runs each test in a copy, so they build only these, not conftest's `built`)."""
+
+
+@pytest.fixture(scope="module")
+def designs(airframes):
+    from hexagen.codegen.design import build_design
+
+    return {n: build_design(airframes[n]) for n in ENVELOPE_C}
+
+
+@pytest.fixture(scope="module")
+def built(designs, tmp_path_factory):
+    from hexagen.codegen.render import generate
+    from hexagen.verify.flight.cbind import Generated
+
+    out = {}
+    for n, d in designs.items():
+        folder = tmp_path_factory.mktemp(f"env-{n}") / "out"
+        generate(d, folder)
+        out[n] = Generated(folder)
+    return out
+
+
+@pytest.fixture(scope="module")
+def laws(airframes, designs):
+    return {n: R.law(airframes[n], dataclasses.asdict(designs[n])) for n in ENVELOPE_C}
 PX4_DEFAULTS = {"speed_xy": 12.0, "speed_up": 3.0, "speed_down": 1.5, "accel_xy": 5.0, "accel_up": 4.0,
                 "accel_down": 3.0, "jerk": 4.0, "thrust_min": 0.12, "thrust_max": 1.0}
 """PX4 main 02e73e3b's MPC_XY_VEL_MAX, MPC_Z_VEL_MAX_UP/DN, MPC_ACC_HOR_MAX, MPC_ACC_UP/DOWN_MAX,
@@ -109,10 +138,12 @@ def test_shaper_limits_follow_their_formulas(built, designs, tilt_deg, thr_min, 
     lim = ShaperLimits()
     assert g.lib.hexa_shaper_limits(env, lim) in (0, 1)
     gr, m, tmax = d.gravity, d.mass, d.total_thrust_max_n
-    want_xy = gr * math.tan(0.7 * math.radians(tilt_deg))  # the documented 70 % of the tilt
+    want_xy = gr * math.tan(0.5 * math.radians(tilt_deg))  # the documented half of the tilt
     want_up = 0.7 * (thr_max * tmax * math.cos(math.radians(tilt_deg)) / m - gr)
     want_dn = 0.7 * (gr - thr_min * tmax / m)
     assert lim.accel_xy == pytest.approx(want_xy, rel=1e-5)
+    assert (lim.speed_xy, lim.speed_up, lim.speed_down) == pytest.approx(  # the documented 90 % of each
+        (0.9 * env.speed_xy_mps, 0.9 * env.speed_up_mps, 0.9 * env.speed_down_mps), rel=1e-6)
     assert lim.accel_up == pytest.approx(max(want_up, 0.1), rel=1e-5)
     assert lim.accel_down == pytest.approx(want_dn, rel=1e-5)
 
@@ -277,7 +308,7 @@ def test_shaper_velocity_mode_follows_the_velocity_alone(built):
     target = {"position": [7.0, 7.0, 10.0], "velocity": [15.0, 0.0, 0.0], "acceleration": [0.0] * 3,
               "yaw": 0.3, "yaw_rate": 0.1}
     out = _run(g, env, sh, [target] * 500, mode=0x1)
-    assert out[-1]["velocity"][0] == pytest.approx(3.0, rel=1e-5)  # the limit, not 15 m/s
+    assert out[-1]["velocity"][0] == pytest.approx(0.9 * 3.0, rel=1e-5)  # the shaper's share of the limit, not 15 m/s
     assert out[-1]["position"][:2].tolist() == [7.0, 7.0]  # the setpoint's position (the estimate's)
     assert (out[-1]["yaw"], out[-1]["yaw_rate"]) == (np.float32(0.3), np.float32(0.1))
 
@@ -333,6 +364,22 @@ def test_px4_envelope_reads_px4_units(built, designs):
     assert env.speed_xy_mps == np.float32(d.envelope_speed_xy_mps)
     assert g.lib.hexa_px4_envelope((C.c_float * 10)(90.0, *values[1:]), env) == 1  # beyond: clamped
     assert env.tilt_max_rad == np.float32(d.envelope_tilt_ceiling_rad)
+
+
+def test_on_the_ground_the_horizontal_reference_follows_the_state(built):
+    """hexa_px4_ground: the horizontal position and velocity errors and every feed-forward zeroed (the
+    vehicle on its legs cannot answer them but by tilting), the height's left to the law."""
+    from hexagen.verify.flight.cbind import Reference
+
+    g = built["s550"]
+    st = State(*([0.0] * 12))
+    st.x, st.vx, st.y, st.vy, st.z, st.vz = 1.5, 0.2, -2.0, -0.1, 0.05, 0.0
+    ref = Reference((C.c_float * 3)(4.0, 5.0, -0.7), (C.c_float * 3)(1.0, 1.0, -0.7), (C.c_float * 3)(0.3, 0.3, 0.2),
+                    0.1, 0.0)
+    assert g.lib.hexa_px4_ground(st, ref) == 0x800
+    assert list(ref.position) == pytest.approx([1.5, -2.0, -0.7]) and list(ref.velocity) == pytest.approx([0.2, -0.1, -0.7])
+    assert list(ref.acceleration) == [0.0, 0.0, 0.0] and ref.yaw == pytest.approx(0.1)
+    assert g.lib.hexa_px4_ground(None, ref) == 0
 
 
 def test_shaper_follows_estimator_resets(built):

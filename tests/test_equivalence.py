@@ -594,6 +594,7 @@ INTEGRATOR_STRATA = {
                                    "yaw_pos", "yaw_neg")},  # held by the last mixer step's flag alone
     "held_position": 150,  # x, y held: the error limited and closing at the hold speed or faster
     "push": 150,  # limited and closing slower: x, y integrate the limited error
+    "shaped": 100,  # the caller's HEXA_SAT_SHAPED: z, x, y held in both directions, psi integrates
 }
 """Integrator cases per stratum (airframes with integral action), each accepted only when the
 reference's own branches say it is that case; the counts are asserted."""
@@ -647,6 +648,8 @@ def _integrator_proposal(rng, lw, stratum):
         x[{"x": 2, "y": 0, "z": 10}[ax]] += rng.uniform(-0.5, 0.5)  # the tracked output's error, either sign
     elif stratum.startswith("mixer"):
         flags = _MIXER_FLAG[stratum[len("mixer_"):]]
+    elif stratum == "shaped":
+        flags = R.SAT_SHAPED
     elif stratum in ("held_position", "push"):
         lim = lw.position_error_limit
         r, th = rng.uniform(1.2 * lim, 10 * lim), rng.uniform(-math.pi, math.pi)
@@ -692,6 +695,9 @@ def _is_integrator_stratum(lw, ir, action, flags, stratum) -> bool:
         what, d = stratum[len("mixer_"):].rsplit("_", 1)
         n = "z" if what == "thrust" else _AXIS_SUBSYSTEM[what]
         return quiet and b.get(n) == f"held_{'pos' if d == 'high' or d == 'pos' else 'neg'}"
+    if stratum == "shaped":
+        return (quiet and flags == R.SAT_SHAPED and b.get("psi") in ("integrate", "limit", None)
+                and all(b.get(n) == "held_position" for n in ("z", "theta", "phi") if n in lw.integral))
     if stratum == "held_position":
         return flags == 0 and b.get("theta") == b.get("phi") == "held_position"
     if stratum == "push":

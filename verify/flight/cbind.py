@@ -128,10 +128,12 @@ class Generated:
                            ("hexa_shaper_step", [C.POINTER(Envelope), C.POINTER(Shaper), C.POINTER(Reference),
                                                  C.c_uint32, C.POINTER(Reference)]),
                            ("hexa_px4_envelope", [C.POINTER(F), C.POINTER(Envelope)]),
+                           ("hexa_px4_ground", [C.POINTER(State), C.POINTER(Reference)]),
                            ("hexa_px4_shaper_follow_resets", [C.POINTER(PX4Handoff), C.POINTER(PX4Estimate),
                                                               C.POINTER(Shaper)])):
             getattr(lib, name).argtypes = args
-            getattr(lib, name).restype = C.c_uint32 if name == "hexa_px4_shaper_follow_resets" else C.c_int
+            getattr(lib, name).restype = C.c_uint32 if name in ("hexa_px4_shaper_follow_resets", "hexa_px4_ground") \
+                else C.c_int
 
     def envelope(self, **values) -> Envelope:
         """The airframe's envelope (hexa_envelope_init), with `values` (ENVELOPE_FIELDS names) set over it."""

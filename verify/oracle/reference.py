@@ -60,6 +60,8 @@ SAT_ROLL_PITCH, SAT_THRUST, SAT_YAW = 0x1, 0x2, 0x4
 SAT_THRUST_HIGH, SAT_THRUST_LOW = 0x8, 0x10
 SAT_ROLL_POS, SAT_ROLL_NEG, SAT_PITCH_POS, SAT_PITCH_NEG = 0x20, 0x40, 0x80, 0x100
 SAT_YAW_POS, SAT_YAW_NEG = 0x200, 0x400
+SAT_SHAPED = 0x800
+"""The caller's flag: the envelope shaped the reference; z, x and y hold in both directions."""
 """Directional flags (hexa_common.h): which output, in which direction, was not delivered."""
 
 
@@ -462,7 +464,8 @@ def integrate(lw: Law, gamma, x, ref: dict, omega: float, action, mixer_saturati
     except toward an output saturated in that direction (the reference's own clamps: the thrust beyond
     the collective range of the rotor box, the tilt at its limit, a torque beyond its box limit, or the
     mixer's directional flag of the last step), or, for x and y, in either direction while the error is
-    limited and the vehicle closes at the hold speed or faster; then kept within ±limit (or within the
+    limited and the vehicle closes at the hold speed or faster, or, for z, x and y, in either direction
+    when the caller's flags say the envelope shaped the reference; then kept within ±limit (or within the
     action itself where that is already beyond). On an input error nothing changes."""
     action = np.asarray(action, dtype=float)
     res = controller(lw, gamma, x, ref, omega, action)
@@ -505,8 +508,8 @@ def integrate(lw: Law, gamma, x, ref: dict, omega: float, action, mixer_saturati
             close = abs(abs(w) - L_) <= tw
         if sign < 0:
             up_sat, down_sat = down_sat, up_sat
-        held_position = False
-        if name in ("theta", "phi") and res.closing is not None:
+        held_position = name in ("z", "theta", "phi") and bool(flags & SAT_SHAPED)
+        if name in ("theta", "phi") and res.closing is not None and not held_position:
             held_position = res.closing >= lw.hold_speed
             close |= abs(res.closing - lw.hold_speed) <= TOL_FACTOR * EPS * (res.closing_mag + lw.hold_speed)
         a0 = float(action[row])

@@ -590,8 +590,13 @@ class MavsdkBoot:
     ground_refused: bool
 
 
+MAVSDK_PARTS = ("ground", "square", "envelope", "landing", "stream")
+"""The MAVSDK boot's parts, in flying order; the square (the client's Offboard on hexagen's law) is
+always flown: the others start from it."""
+
+
 def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None,
-                     speed: float | None = None) -> MavsdkBoot:
+                      speed: float | None = None, parts=MAVSDK_PARTS) -> MavsdkBoot:
     """One boot with hexagen's mode standing in for Offboard (``HEXA_OFFB 1``), PX4's envelope set to
     edges.ENVELOPE_PARAMS: a MAVSDK client (PyPI ``mavsdk``, its own C library) arms on the ground and
     asks for Offboard (refused: edges part 1), takes off (PX4's Takeoff mode), starts Offboard,

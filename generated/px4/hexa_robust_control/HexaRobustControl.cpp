@@ -242,7 +242,12 @@ void HexaRobustControl::check_registration()
 			config.flag_control_position_enabled = false;
 			config.flag_control_velocity_enabled = false;
 			config.flag_control_altitude_enabled = false;
-			config.flag_control_climb_rate_enabled = false;
+			/* the mode controls the climb rate: the land detector then judges ground contact and
+			 * "maybe landed" on the thrust relative to MPC_THR_MIN and hover (MulticopterLandDetector.cpp),
+			 * as for PX4's own position modes and mc_nn_control; without it, on the manual-throttle
+			 * threshold (MPC_MANTHR_MIN + 0.01), below MPC_THR_MIN, and a landing in the mode never
+			 * ends in a disarm */
+			config.flag_control_climb_rate_enabled = true;
 			config.flag_control_attitude_enabled = false;
 			config.flag_control_rates_enabled = false;
 			config.flag_control_allocation_enabled = (_output_mode == 0);
@@ -718,13 +723,20 @@ void HexaRobustControl::step(hrt_abstime now)
 		}
 
 		flags |= hexa_px4_gate_estimate(&est, &state, &ref);
+		const bool on_ground = _landed || _ground_contact;
+
+		if (on_ground) { /* landing in the mode: no horizontal error, the integrators held (below) */
+			flags |= hexa_px4_ground(&state, &ref);
+		}
 
 		if (st_ref >= 0) {
-			/* integrators hold while landed, as PX4's rate controller's do */
+			/* integrators hold on the ground, as PX4's position controller resets its own on ground contact */
 			const hexa_integrator_t held = _integ;
-			st_ctrl = hexa_controller_step(&_config, &_integ, &state, &ref, _rotor_momentum, _mixer_saturation, &out);
+			/* a reference the envelope shaped holds the tracking integrators (HEXA_SAT_SHAPED) */
+			const uint32_t saturation = _mixer_saturation | ((st_shape == HEXA_SATURATED) ? HEXA_SAT_SHAPED : 0u);
+			st_ctrl = hexa_controller_step(&_config, &_integ, &state, &ref, _rotor_momentum, saturation, &out);
 
-			if (_landed) {
+			if (on_ground) {
 				_integ = held;
 			}
 		}
@@ -830,6 +842,7 @@ void HexaRobustControl::Run()
 
 	if (_land_detected_sub.update(&land)) {
 		_landed = land.landed || land.maybe_landed;
+		_ground_contact = land.ground_contact;
 	}
 
 	offboard_control_mode_s ocm;

@@ -173,6 +173,7 @@ private:
 	bool _mode_active{false};
 	bool _engaged{false};
 	bool _landed{true};
+	bool _ground_contact{false};         /* vehicle_land_detected.ground_contact */
 	uint32_t _inhibit{0};                /* Inhibit bits of the latest inputs and step */
 	uint32_t _inhibit_since_reply{0};    /* every bit raised since the last arming-check reply */
 	bool _geometry_ok{false};

@@ -178,6 +178,7 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
         memcpy(&st, x_used, sizeof st);
         memcpy(x_prev, x_now, sizeof x_prev);
         hexa_reference_t r;
+        bool shaped = false; /* the envelope shaped this period's reference: the tracking integrators hold */
         const float *rk = ref + 11 * k;
         memcpy(r.position, rk, 3 * sizeof(float));
         memcpy(r.velocity, rk + 3, 3 * sizeof(float));
@@ -198,7 +199,7 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
                 r.position[2] = st.z;
             }
             const hexa_reference_t setpoint = r;
-            hexa_shaper_step(&env, &shaper, &setpoint, mode, &r);
+            shaped = hexa_shaper_step(&env, &shaper, &setpoint, mode, &r) == HEXA_SATURATED;
         }
         if (out_ref != NULL) {
             memcpy(out_ref + 11 * k, r.position, 3 * sizeof(float));
@@ -208,7 +209,8 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
             out_ref[11 * k + 10] = r.yaw_rate;
         }
 
-        out_status[2 * k] = hexa_controller_step(&cfg, &integ, &st, &r, omega_sum, mixer_sat, &u);
+        out_status[2 * k] = hexa_controller_step(&cfg, &integ, &st, &r, omega_sum,
+                                                 mixer_sat | (shaped ? HEXA_SAT_SHAPED : 0u), &u);
         out_status[2 * k + 1] = hexa_mixer_step(&u.wrench, &m);
         omega_sum = m.rotor_momentum;
         mixer_sat = m.saturation;
