@@ -11,9 +11,9 @@ own state.
 
 from __future__ import annotations
 
+import ctypes as C
 import dataclasses
 import math
-import ctypes as C
 from collections import Counter
 from pathlib import Path
 
@@ -329,7 +329,7 @@ def test_shaper_climb_rate_reference_leads_the_estimate_by_the_band_at_most(buil
     sh = _start(g, (0.0, 0.0, 5.0))
     z = 5.0
     for _ in range(300):  # the estimate follows the reference exactly: no band reached
-        st, r = g.shaper_step(env, sh, {"position": [0.0, 0.0, z], "velocity": [0.0, 0.0, -0.7],
+        _, r = g.shaper_step(env, sh, {"position": [0.0, 0.0, z], "velocity": [0.0, 0.0, -0.7],
                                         "acceleration": [0.0] * 3}, 0x2)
         z = float(r["position"][2])
     assert z < 5.0 - 0.7 * 2.0  # three seconds at up to 0.7 m/s down, after the ramp
@@ -377,7 +377,8 @@ def test_on_the_ground_the_horizontal_reference_follows_the_state(built):
     ref = Reference((C.c_float * 3)(4.0, 5.0, -0.7), (C.c_float * 3)(1.0, 1.0, -0.7), (C.c_float * 3)(0.3, 0.3, 0.2),
                     0.1, 0.0)
     assert g.lib.hexa_px4_ground(st, ref) == 0x800
-    assert list(ref.position) == pytest.approx([1.5, -2.0, -0.7]) and list(ref.velocity) == pytest.approx([0.2, -0.1, -0.7])
+    assert list(ref.position) == pytest.approx([1.5, -2.0, -0.7])
+    assert list(ref.velocity) == pytest.approx([0.2, -0.1, -0.7])
     assert list(ref.acceleration) == [0.0, 0.0, 0.0] and ref.yaw == pytest.approx(0.1)
     assert g.lib.hexa_px4_ground(None, ref) == 0
 

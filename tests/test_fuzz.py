@@ -22,7 +22,8 @@ def test_fuzz_controller_and_mixer(generated_dirs, tmp_path, name):
     build = subprocess.run(
         [clang, "-g", "-O1", "-fsanitize=fuzzer,address,undefined", "-fno-sanitize-recover=all",
          f"-I{folder}", str(ROOT / "verify/target/fuzz/hexa_fuzz.c"), str(folder / "hexa_controller.c"),
-         str(folder / "hexa_envelope.c"), str(folder / "hexa_mixer.c"), str(folder / "hexa_px4.c"), "-lm", "-o", str(exe)],
+         str(folder / "hexa_envelope.c"), str(folder / "hexa_mixer.c"), str(folder / "hexa_px4.c"), "-lm", "-o",
+         str(exe)],
         capture_output=True, text=True)
     if build.returncode != 0 and "libclang_rt.fuzzer" in build.stderr + build.stdout:
         unavailable("libFuzzer runtime", "apt-get install libclang-rt-14-dev")

@@ -207,7 +207,8 @@ class Log:
         names = ("vehicle_status", "hexa_control_status", "vehicle_thrust_setpoint", "vehicle_torque_setpoint",
                  "vehicle_local_position", "vehicle_attitude_groundtruth", "vehicle_land_detected")
         return cls(*(ulog_topic(u, n, path) for n in names), [(m.timestamp, m.message) for m in u.logged_messages],
-                   ulog_topic(u, "vehicle_local_position_groundtruth", path), ulog_topic(u, "trajectory_setpoint", path))
+                   ulog_topic(u, "vehicle_local_position_groundtruth", path),
+                   ulog_topic(u, "trajectory_setpoint", path))
 
     def marks(self, text: str) -> list[int]:
         """Times (us) of the console lines containing `text`."""

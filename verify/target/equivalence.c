@@ -54,6 +54,7 @@ int hexa_target_main(void)
         }
         r.yaw = f_of(v[21]);
         r.yaw_rate = f_of(v[22]);
+        (void)hexa_controller_config_init(&cfg); /* the thrust bounds: the rotors' whole range */
         for (unsigned int i = 0u; i < 4u; ++i) {
             cfg.gamma[i] = f_of(v[24u + i]);
         }
