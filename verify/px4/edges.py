@@ -165,8 +165,11 @@ def judge_ground_refused(log, texts: list[str]) -> list[str]:
 
 
 def envelope_flights(log, af) -> dict[str, E.EnvelopeFlight]:
-    """Each manoeuvre of part 2 as the plant's judge sees a flight: the estimate (EKF2's NED as ENU)
-    and the ground-truth tilt over its window, from its mark to the next; a step's target is the
+    """Each manoeuvre of part 2 as the plant's judge sees a flight, over its window from its mark to the
+    next: the position on the estimate (EKF2's NED as ENU: what the law holds, so its overshoot and
+    settling), the velocity and the tilt on the ground truth (the speeds the limits are about: EKF2's
+    vertical velocity in SIH reads up to 0.2 m/s below the truth in a descent, and its noise would
+    decide the speed criteria's thin margins); a step's target is the
     client's setpoint (the last trajectory_setpoint of the window, as ENU), not where it started plus
     the step (the vehicle starts a few centimetres off the last setpoint)."""
     names = [m.name for m in E.MANOEUVRES]
@@ -176,7 +179,9 @@ def envelope_flights(log, af) -> dict[str, E.EnvelopeFlight]:
     for m, t0, t1 in zip(E.MANOEUVRES, starts[:-1], starts[1:], strict=True):
         w = _in(lp, t0, t1)
         pos = np.column_stack([lp["y"][w], lp["x"][w], -lp["z"][w]])
-        vel = np.column_stack([lp["vy"][w], lp["vx"][w], -lp["vz"][w]])
+        gt = log.local_gt
+        wg = _in(gt, t0, t1)
+        vel = np.column_stack([gt["vy"][wg], gt["vx"][wg], -gt["vz"][wg]])
         wa = _in(att, t0, t1)
         q1, q2 = att["q[1]"][wa], att["q[2]"][wa]
         tilt = np.degrees(np.arccos(np.clip(1 - 2 * (q1 ** 2 + q2 ** 2), -1, 1)))
@@ -193,11 +198,16 @@ def envelope_flights(log, af) -> dict[str, E.EnvelopeFlight]:
     return out
 
 
+def _velocity_period(log) -> float:
+    """s between the ground-truth velocity samples the speed criteria average over."""
+    return float(np.median(np.diff(log.local_gt["timestamp"]))) * 1e-6
+
+
 def judge_envelope(log, af, env: dict) -> list[str]:
     """Part 2's verdict: each manoeuvre within the envelope as in the plant (the mode never left:
     the plant's error path is the commander's failsafe here)."""
     out = []
-    h = float(np.median(np.diff(log.local["timestamp"]))) * 1e-6
+    h = _velocity_period(log)
     for name, f in envelope_flights(log, af).items():
         for c in E.criteria(f, env, h, af):
             if not c.passed:
@@ -258,7 +268,7 @@ class EdgesReport:
 def envelope_table(log, af) -> str:
     """Part 2 as a table (docs/px4.md): the figures of each manoeuvre."""
     env = px4_envelope(af)
-    h = float(np.median(np.diff(log.local["timestamp"]))) * 1e-6
+    h = _velocity_period(log)
     rows = ["| manoeuvre | max tilt (deg) | max speed xy / up / down (m/s) | cruise (m/s) / needed | overshoot |",
             "|---|---|---|---|---|"]
     for name, f in envelope_flights(log, af).items():
