@@ -507,3 +507,20 @@ def test_docs_table_is_what_hexagen_envelope_prints():
         ca, cb = a.split("|"), b.split("|")
         assert len(ca) == len(cb) and all(figures_close(x.strip(), y.strip()) or x.strip() == y.strip()
                                           for x, y in zip(ca, cb, strict=True)), (a, b)
+
+
+def test_cli_envelope_end_to_end():
+    """`hexagen envelope` as a user types it: the shaped table and exit 0; a --tilt beyond the design's
+    tilt compensation limit is one line naming the flag, the file and the range, exit 2."""
+    import subprocess
+    import sys
+
+    ok = subprocess.run([sys.executable, "-m", "hexagen", "envelope", "--shaped-only", "--speed-xy", "4"],
+                        capture_output=True, text=True, timeout=600)
+    assert ok.returncode == 0, ok.stderr
+    assert "speed xy 4 up 3 down 1.5 m/s" in ok.stdout and ok.stdout.count("| shaped |") == 4
+    assert "law alone" not in ok.stdout
+    bad = subprocess.run([sys.executable, "-m", "hexagen", "envelope", "--tilt", "50"], capture_output=True,
+                         text=True, timeout=600)
+    assert bad.returncode == 2 and bad.stdout == ""
+    assert bad.stderr.strip().count("\n") == 0 and "--tilt: must be in [5, 35]" in bad.stderr, bad.stderr
