@@ -201,15 +201,22 @@ def test_integrator_holds_at_the_envelopes_thrust_bounds(built, laws):
     rng = np.random.default_rng(8)
     counts = Counter()
     quota = {"inside_limit": 150, "thrust_high": 100, "thrust_low": 100}
+    full = lw0.thrust_range
     for stratum, n in quota.items():
         tries = 0
         while counts[stratum] < n:
             tries += 1
             assert tries < 400 * n, stratum
-            x, ref, om, gamma, action, flags = _integrator_proposal(rng, lw, stratum)
+            x, ref, om, gamma, action, flags = _integrator_proposal(rng, lw, "inside_limit")
+            if stratum != "inside_limit":  # a mild push: beyond the config's bound, inside the rotors' range
+                sign = 1.0 if stratum == "thrust_low" else -1.0
+                x[4] = np.float32(ref["position"][2] + sign * rng.uniform(0.02, 0.6))
+                x[5] = np.float32(ref["velocity"][2] + sign * rng.uniform(0.0, 0.6))
             ir = R.integrate(lw, gamma, x, ref, om, action, flags)
             if not _is_integrator_stratum(lw, ir, action, flags, stratum):
                 continue
+            if stratum != "inside_limit" and not full[0] < ir.controller.raw_wrench[0] < full[1]:
+                continue  # held by the rotors' range as well: it would not tell the two bounds apart
             for i, gm in enumerate(gamma):
                 cfg.gamma[i] = gm
             integ = g.integrator()
@@ -309,8 +316,15 @@ def test_shaper_velocity_mode_follows_the_velocity_alone(built):
               "yaw": 0.3, "yaw_rate": 0.1}
     out = _run(g, env, sh, [target] * 500, mode=0x1)
     assert out[-1]["velocity"][0] == pytest.approx(0.9 * 3.0, rel=1e-5)  # the shaper's share of the limit, not 15 m/s
-    assert out[-1]["position"][:2].tolist() == [7.0, 7.0]  # the setpoint's position (the estimate's)
+    # the setpoint's position (the estimate's) from the first period on, not the shaper's start
+    assert all(o["position"][:2].tolist() == [7.0, 7.0] for o in out)
     assert (out[-1]["yaw"], out[-1]["yaw_rate"]) == (np.float32(0.3), np.float32(0.1))
+    # a velocity goal below the speed limit is reached without overshooting it: the jerk limit's
+    # ramp back to the target's acceleration is begun in time (hexa_jerk_cap)
+    sh = _start(g, (0.0, 0.0, 10.0))
+    slow = {**target, "velocity": [2.5, 0.0, 0.0]}  # below the 2.7 m/s the shaper may use
+    v = np.array([o["velocity"][0] for o in _run(g, env, sh, [slow] * 500, mode=0x1)])
+    assert v.max() <= 2.5 + 1e-3 and v[-1] == pytest.approx(2.5, abs=1e-3), v.max()
 
 
 def test_shaper_climb_rate_reference_leads_the_estimate_by_the_band_at_most(built, designs):
@@ -326,6 +340,11 @@ def test_shaper_climb_rate_reference_leads_the_estimate_by_the_band_at_most(buil
     assert out[-1]["position"][2] == pytest.approx(0.3 - band, abs=1e-6)
     assert min(o["position"][2] for o in out) >= 0.3 - band - 1e-6
     assert out[-1]["velocity"][2] == pytest.approx(-0.7, rel=1e-5)
+    # the setpoint turns to a hold where the vehicle sits: the reference starts within the band of it,
+    # not where an unbanded reference would have run to (3.5 m below after 5 s)
+    hold = {"position": [0.0, 0.0, 0.3], "velocity": [0.0] * 3, "acceleration": [0.0] * 3}
+    first = _run(g, env, sh, [hold], mode=0)[0]
+    assert first["position"][2] >= 0.3 - band - 1e-6, first
     sh = _start(g, (0.0, 0.0, 5.0))
     z = 5.0
     for _ in range(300):  # the estimate follows the reference exactly: no band reached

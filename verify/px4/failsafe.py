@@ -198,6 +198,7 @@ class Log:
     messages: list[tuple[int, str]]
     local_gt: dict | None = None  # vehicle_local_position_groundtruth
     setpoints: dict | None = None  # trajectory_setpoint
+    failsafe: dict | None = None  # failsafe_flags (the commander's per-mode requirement bits)
 
     @classmethod
     def read(cls, path: Path) -> Log:
@@ -208,7 +209,7 @@ class Log:
                  "vehicle_local_position", "vehicle_attitude_groundtruth", "vehicle_land_detected")
         return cls(*(ulog_topic(u, n, path) for n in names), [(m.timestamp, m.message) for m in u.logged_messages],
                    ulog_topic(u, "vehicle_local_position_groundtruth", path),
-                   ulog_topic(u, "trajectory_setpoint", path))
+                   ulog_topic(u, "trajectory_setpoint", path), ulog_topic(u, "failsafe_flags", path))
 
     def marks(self, text: str) -> list[int]:
         """Times (us) of the console lines containing `text`."""
@@ -298,6 +299,13 @@ def judge_arming_refused(log: Log) -> list[str]:
                    "may be that, not the mode's mode_req_prevent_arming")
     if not np.any(st["pre_flight_checks_pass"][other] > 0):
         out.append("the arming checks did not pass in the mode after hexagen's: the refusal may not be the mode's")
+    # on the ground the mode also reports that it cannot run (INHIBIT_LANDED), which alone would refuse
+    # arming too: the mode's own mode_req_prevent_arming must be what the commander holds for it
+    fs = log.failsafe
+    w = (fs["timestamp"] >= t_in[0]) & (fs["timestamp"] <= t_in[-1])
+    if not np.any(w) or not np.all(fs["mode_req_prevent_arming"][w].astype(np.int64) & (1 << NAV_EXTERNAL1)):
+        out.append("the commander does not hold mode_req_prevent_arming for hexagen's mode: the refusal was the "
+                   "ground inhibit's alone")
     return out
 
 
