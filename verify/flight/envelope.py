@@ -37,8 +37,11 @@ limit (the best 0.5 s average of the speed along that limit's axis), overshoot <
 Where a step is too short for its speed limit (a 5 m climb at 3 m/s with PX4's 4 m/s^3 jerk limit:
 even a time-optimal profile peaks at 2.9 m/s), the binding limit is the fastest speed the envelope's
 accelerations and jerk allow over that distance (`reachable_speed`)."""
-SETTLE_FRACTION = 0.05
-"""At the end of the flight the vehicle is within 5 % of the step (plus 5 cm) of its setpoint."""
+SETTLE_FRACTION = 0.10
+SETTLE_WINDOW_S = 1.0
+"""It arrives: over the flight's last second the mean position is within 10 % of the step (plus
+5 cm) of the setpoint (not asked by the issue, whose criterion is the overshoot; in PX4's SIH the
+estimate's height wanders by about 0.1 m about a held point, so a single sample would judge EKF2)."""
 HOVER_ALTITUDE = 10.0
 """m: every manoeuvre starts hovering here."""
 
@@ -217,7 +220,8 @@ def criteria(f: EnvelopeFlight, limits: dict, h: float, af: Airframe | None = No
         unit = (target - start) / size
         progress = (f.position - start) @ unit
         out.append(Criterion("overshoot", float(max(progress.max() - size, 0.0) / size), OVERSHOOT_MAX, "of step"))
-        final = float(np.linalg.norm(f.position[-1] - target))
+        tail = max(1, round(SETTLE_WINDOW_S / max(float(np.median(np.diff(f.t))), 1e-6))) if f.t.size > 1 else 1
+        final = float(np.linalg.norm(f.position[-tail:].mean(axis=0) - target))
         out.append(Criterion("settled", final, SETTLE_FRACTION * size + 0.05, "m"))
     out.append(Criterion("error path", float(np.sum(f.status < 0)) + (0.0 if f.completed else 1.0), 0.0, "steps"))
     return out
