@@ -83,7 +83,7 @@ typedef struct {
  * the tilt and of the vertical thrust margin its acceleration may use (the rest is the feedback's, for tracking and gusts), the
  * fraction of the acceleration limit it brakes at, and its bandwidth (rad/s: a critically damped
  * second-order approach to the setpoint, below the position loops' closed-loop poles). */
-#define HEXA_SHAPER_TILT_SHARE 0.5f
+#define HEXA_SHAPER_TILT_SHARE 0.400000006f
 #define HEXA_SHAPER_SPEED_SHARE 0.899999976f
 #define HEXA_SHAPER_THRUST_SHARE 0.699999988f
 #define HEXA_SHAPER_BRAKING 0.699999988f

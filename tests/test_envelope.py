@@ -138,7 +138,7 @@ def test_shaper_limits_follow_their_formulas(built, designs, tilt_deg, thr_min, 
     lim = ShaperLimits()
     assert g.lib.hexa_shaper_limits(env, lim) in (0, 1)
     gr, m, tmax = d.gravity, d.mass, d.total_thrust_max_n
-    want_xy = gr * math.tan(0.5 * math.radians(tilt_deg))  # the documented half of the tilt
+    want_xy = gr * math.tan(0.4 * math.radians(tilt_deg))  # the documented 40 % of the tilt
     want_up = 0.7 * (thr_max * tmax * math.cos(math.radians(tilt_deg)) / m - gr)
     want_dn = 0.7 * (gr - thr_min * tmax / m)
     assert lim.accel_xy == pytest.approx(want_xy, rel=1e-5)
