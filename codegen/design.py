@@ -588,7 +588,7 @@ SHAPER_TILT_SHARE = 0.4
 feedback's, for the tracking error and gusts. At 0.7 the plant kept the envelope, but in PX4's SIH
 the vehicle overshot the reference's speed by 0.4 m/s (3.46 m/s against MPC_XY_VEL_MAX 3) while the
 attitude loop caught up with the reference's acceleration; at 0.5 (with the 0.9 speed share) it
-still peaked at 3.09-3.26 m/s over four boots against 3.3 allowed; at 0.4, 2.77-2.87 (docs/envelope.md)."""
+still peaked at 3.09-3.26 m/s over four boots against 3.3 allowed; at 0.4, 2.77-3.10 over three (docs/envelope.md)."""
 SHAPER_SPEED_SHARE = 0.9
 """The shaped reference moves at most at 0.9 of each speed limit: the vehicle catches up with a
 reference that has just accelerated by overshooting its speed (in PX4's SIH 0.47 m/s over 3 m/s, the
