@@ -17,6 +17,7 @@ finds in the ULog, and the client keeps the ground station's text lines (STATUST
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass
 
@@ -59,7 +60,7 @@ def _mark(log, name: str) -> int:
     return log.mark(f"mark: edge-{_word(name)}")
 
 
-def stream(px4, offboard, send, seconds: float) -> None:
+def stream(px4, send, seconds: float) -> None:
     """Send `send()` every STREAM_S of wall time for `seconds` of simulated time."""
     end = px4.clock() + seconds
     while px4.clock() < end:
@@ -67,23 +68,19 @@ def stream(px4, offboard, send, seconds: float) -> None:
         time.sleep(STREAM_S)
 
 
-def ground_refusal(px4, action, offboard, altitude: float) -> bool:
-    """Part 1: armed in Hold on the ground, Offboard requested. Returns whether the client's request
-    was refused (the judge reads the rest from the log)."""
+def ground_refusal(px4, action, offboard, altitude: float) -> None:
+    """Part 1: armed in Hold on the ground, Offboard requested (the judge reads the outcome from the log
+    and the client's text lines: MAVSDK 4.1's start() does not raise for a mode PX4 then refuses)."""
     from mavsdk.plugins.offboard import OffboardError, PositionNedYaw
 
     mark(px4, "ground")
     action.arm()
     px4.sleep(1)
     offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -altitude, 0.0))
-    try:
+    with contextlib.suppress(OffboardError):  # a refusal MAVSDK does report: the log is the measure
         offboard.start()
-        refused = False
-    except OffboardError:
-        refused = True
-    stream(px4, offboard, lambda: offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -altitude, 0.0)), GROUND_S)
+    stream(px4, lambda: offboard.set_position_ned(PositionNedYaw(0.0, 0.0, -altitude, 0.0)), GROUND_S)
     mark(px4, "ground-end")
-    return refused
 
 
 def fly_envelope(px4, offboard, altitude: float, north: float = 0.0, east: float = 0.0) -> None:
@@ -95,17 +92,17 @@ def fly_envelope(px4, offboard, altitude: float, north: float = 0.0, east: float
         return lambda: offboard.set_position_ned(PositionNedYaw(n, e, -alt, 0.0))
 
     mark(px4, "envelope-10 m step")  # east: ENU x, as the plant's manoeuvre
-    stream(px4, offboard, hold(north, east + 10.0, altitude), SEGMENT_S["10 m step"])
+    stream(px4, hold(north, east + 10.0, altitude), SEGMENT_S["10 m step"])
     east += 10.0
     mark(px4, "envelope-5 m climb")
-    stream(px4, offboard, hold(north, east, altitude + 5.0), SEGMENT_S["5 m climb"])
+    stream(px4, hold(north, east, altitude + 5.0), SEGMENT_S["5 m climb"])
     altitude += 5.0
     mark(px4, "envelope-3 m descent")
-    stream(px4, offboard, hold(north, east, altitude - 3.0), SEGMENT_S["3 m descent"])
+    stream(px4, hold(north, east, altitude - 3.0), SEGMENT_S["3 m descent"])
     altitude -= 3.0
     mark(px4, "envelope-15 m/s velocity")
-    stream(px4, offboard, lambda: offboard.set_velocity_ned(VelocityNedYaw(0.0, 15.0, 0.0, 0.0)), 4.0)
-    stream(px4, offboard, lambda: offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0)),
+    stream(px4, lambda: offboard.set_velocity_ned(VelocityNedYaw(0.0, 15.0, 0.0, 0.0)), 4.0)
+    stream(px4, lambda: offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, 0.0)),
            SEGMENT_S["15 m/s velocity"] - 4.0)
     mark(px4, "envelope-end")
 
@@ -174,7 +171,7 @@ def envelope_flights(log, af) -> dict[str, E.EnvelopeFlight]:
     the step (the vehicle starts a few centimetres off the last setpoint)."""
     names = [m.name for m in E.MANOEUVRES]
     starts = [_mark(log, f"envelope-{n}") for n in names] + [_mark(log, "envelope-end")]
-    lp, att = log.local, log.attitude_gt
+    lp = log.local
     out = {}
     for m, t0, t1 in zip(E.MANOEUVRES, starts[:-1], starts[1:], strict=True):
         w = _in(lp, t0, t1)
@@ -182,9 +179,7 @@ def envelope_flights(log, af) -> dict[str, E.EnvelopeFlight]:
         gt = log.local_gt
         wg = _in(gt, t0, t1)
         vel = np.column_stack([gt["vy"][wg], gt["vx"][wg], -gt["vz"][wg]])
-        wa = _in(att, t0, t1)
-        q1, q2 = att["q[1]"][wa], att["q[2]"][wa]
-        tilt = np.degrees(np.arccos(np.clip(1 - 2 * (q1 ** 2 + q2 ** 2), -1, 1)))
+        tilt = log.tilt(t0, t1)
         st = log.status
         left = np.sum(st["nav_state"][_in(st, t0, t1)] != NAV_EXTERNAL1)
         target = None

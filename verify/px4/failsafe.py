@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import math
 import re
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -226,13 +225,18 @@ class Log:
         k = np.searchsorted(self.status["timestamp"], t, side="right") - 1
         return int(self.status["nav_state"][max(k, 0)])
 
-    def tilt_max(self, t0: int, t1: int) -> float:
-        """Largest ground-truth tilt (deg) in [t0, t1]."""
+    def tilt(self, t0: int, t1: int) -> np.ndarray:
+        """Ground-truth tilt (deg) of each sample in [t0, t1]."""
         a = self.attitude_gt
         w = (a["timestamp"] >= t0) & (a["timestamp"] <= t1)
         q1, q2 = a["q[1]"][w], a["q[2]"][w]
         cos_tilt = 1 - 2 * (q1 ** 2 + q2 ** 2)  # body z against NED z
-        return float(np.degrees(np.arccos(np.clip(cos_tilt, -1, 1))).max()) if cos_tilt.size else float("nan")
+        return np.degrees(np.arccos(np.clip(cos_tilt, -1, 1)))
+
+    def tilt_max(self, t0: int, t1: int) -> float:
+        """Largest ground-truth tilt (deg) in [t0, t1]."""
+        tilt = self.tilt(t0, t1)
+        return float(tilt.max()) if tilt.size else float("nan")
 
     def left_mode(self, t: int) -> np.ndarray:
         """Times (us) from `t` on at which hexagen's mode was not the active one (the first: when it was left)."""
@@ -591,12 +595,10 @@ EKF2's wander; running on covers 2.5 m."""
 
 @dataclass
 class MavsdkBoot:
-    """The MAVSDK boot: its ULog, the STATUSTEXT lines the client received, and whether MAVSDK reported
-    its Offboard request on the ground refused (verify/px4/edges.py; information only)."""
+    """The MAVSDK boot: its ULog and the STATUSTEXT lines the client received (verify/px4/edges.py)."""
 
     ulog: Path
     texts: list[str]
-    ground_refused: bool
 
 
 MAVSDK_PARTS = ("ground", "square", "envelope", "landing", "stream")
@@ -639,8 +641,9 @@ def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
             action, offboard, telemetry = Action(system), Offboard(system), Telemetry(system)
             telemetry.subscribe_status_text(lambda st, _ud: texts.append(st.text))
             px4.cmd("param", "set", "MIS_TAKEOFF_ALT", altitude)
-            refused = edges.ground_refusal(px4, action, offboard, altitude) if "ground" in parts else False
-            if "ground" not in parts:
+            if "ground" in parts:
+                edges.ground_refusal(px4, action, offboard, altitude)
+            else:
                 action.arm()
             action.takeoff()
             px4.sleep(12)
@@ -652,10 +655,9 @@ def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
                 # streamed by the client itself at 20 Hz, as a companion computer does: MAVSDK's own
                 # resending stops once the heartbeat shows a mode other than Offboard, and PX4
                 # 02e73e3b reports the mode that replaces Offboard as External 1
-                corner_end = px4.clock() + CORNER_S  # simulated time, as the judges read the log
-                while px4.clock() < corner_end:
-                    offboard.set_position_ned(PositionNedYaw(north, east, -altitude, 0.0))
-                    time.sleep(0.05)  # wall time: the client's stream
+                # (simulated time, as the judges read the log; the client's stream in wall time)
+                edges.stream(px4, lambda n=north, e=east: offboard.set_position_ned(
+                    PositionNedYaw(n, e, -altitude, 0.0)), CORNER_S)
             if "envelope" in parts:
                 edges.fly_envelope(px4, offboard, altitude, *SQUARE[-1])
             if "landing" in parts:
@@ -669,18 +671,17 @@ def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
                 offboard.set_position_ned(PositionNedYaw(here[0], here[1], -altitude, 0.0))
                 px4.sleep(1)
                 offboard.start()
-                edges.stream(px4, offboard, lambda: offboard.set_position_ned(
+                edges.stream(px4, lambda: offboard.set_position_ned(
                     PositionNedYaw(here[0], here[1], -altitude, 0.0)), 4.0)
-            run_end = px4.clock() + RUN_OUT_S  # velocity only: the reference moves with the vehicle's estimate
-            while "stream" in parts and px4.clock() < run_end:
-                offboard.set_velocity_ned(VelocityNedYaw(RUN_OUT_MPS, 0.0, 0.0, 0.0))
-                time.sleep(0.05)  # wall time: the client's stream
+            if "stream" in parts:  # velocity only: the reference moves with the vehicle's estimate
+                edges.stream(px4, lambda: offboard.set_velocity_ned(VelocityNedYaw(RUN_OUT_MPS, 0.0, 0.0, 0.0)),
+                             RUN_OUT_S)
         finally:
             mavsdk.destroy()  # the stream stops: no more setpoints, no offboard_control_mode
         if "stream" in parts:
             px4.sleep(STREAM_LOSS_T_S + 2)
             _wait_landed(px4, 60)
-    return MavsdkBoot(px4.ulog, texts, refused)
+    return MavsdkBoot(px4.ulog, texts)
 
 
 def judge_mavsdk_square(log: Log, stream: dict) -> list[str]:
