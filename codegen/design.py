@@ -217,6 +217,7 @@ class Design:
     shaper_braking: float  # fraction of the acceleration limit the braking curve assumes
     shaper_bandwidth_radps: float  # the approach's bandwidth (critically damped)
     shaper_velocity_band_m: float  # how far a climb-rate setpoint's reference may lead the estimate
+    shaper_tilt_per_m: float  # steady tilt (rad) per metre of horizontal position error, the stiffer loop's
     A_continuous: list[list[float]]
     B_continuous: list[list[float]]
     subsystems: list[SubsystemDesign]
@@ -617,6 +618,20 @@ def shaper_velocity_band(af: Airframe, subs, thrust_min: float) -> float:
     return max(SHAPER_BAND_MIN_M, SHAPER_BAND_FACTOR * drop / gain)
 
 
+def shaper_tilt_per_m(subs) -> float:
+    """rad/m: the steady tilt the horizontal law holds per metre of position error, at rest in
+    velocity and rate, |K - γL|_x / |K - γL|_angle, of the stiffer of x-theta and y-phi. A horizontal
+    velocity setpoint's reference may lead the estimate by (1 - SHAPER_TILT_SHARE) tilt_max / this:
+    the lead answers a steady push (drag, wind) the integrators do not while the shaper holds them,
+    and never asks for more tilt than the shaper's acceleration leaves."""
+    out = 0.0
+    for s in subs:
+        if s.name in TILT_STATE:
+            G = s.robust_gain
+            out = max(out, abs(G[0] / G[s.state_names.index(TILT_STATE[s.name])]))
+    return out
+
+
 def envelope_fields(af: Airframe, subs=None) -> dict:
     """The Design's envelope_* and shaper_* fields: the airframe's envelope (already filled with PX4's
     defaults and checked against `envelope_rules` by the airframe reader) and what the C admits."""
@@ -644,6 +659,7 @@ def envelope_fields(af: Airframe, subs=None) -> dict:
         "shaper_thrust_share": SHAPER_THRUST_SHARE,
         "shaper_braking": SHAPER_BRAKING, "shaper_bandwidth_radps": env["bandwidth"],
         "shaper_velocity_band_m": shaper_velocity_band(af, subs, env["thrust_min"]) if subs else SHAPER_BAND_MIN_M,
+        "shaper_tilt_per_m": shaper_tilt_per_m(subs) if subs else 1.0,
     }
 
 

@@ -26,6 +26,7 @@ truth plant checks it (tests/test_noise.py).
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -53,10 +54,22 @@ def gauss_markov(sigma: float, tau: float, h: float) -> tuple[float, float]:
 def flown_plant(Ac, Bc, h: float, tau_motor: float, Ec=None):
     """(A, B, E) of the subsystem's continuous chain (Ac, Bc: n x n, n x 1), with the motors' lag as
     one more state when tau_motor > 0, over one period of held inputs (zero-order hold,
-    `exact.expm`); E: the same for a disturbance entering as Ec (n,), None without one."""
+    `exact.expm`); E: the same for a disturbance entering as Ec (n,), None without one.
+
+    The exact exponential is slow (mpmath) and `hexagen tune` asks for the same few plants for every
+    candidate gain, so results are kept by the exact bytes of the inputs (fresh copies returned)."""
     Ac, Bc = np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float).reshape(-1, 1)
     n = Ac.shape[0]
-    Ec = np.zeros(n) if Ec is None else np.asarray(Ec, dtype=float)
+    Ec = np.zeros(n) if Ec is None else np.asarray(Ec, dtype=float).reshape(n)
+    A, B, E = _flown_plant(Ac.tobytes(), n, Bc.tobytes(), float(h), float(tau_motor), Ec.tobytes())
+    return A.copy(), B.copy(), E.copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _flown_plant(ac: bytes, n: int, bc: bytes, h: float, tau_motor: float, ec: bytes):
+    Ac = np.frombuffer(ac, dtype=float).reshape(n, n)
+    Bc = np.frombuffer(bc, dtype=float).reshape(n, 1)
+    Ec = np.frombuffer(ec, dtype=float)
     if tau_motor > 0:
         A2 = np.zeros((n + 1, n + 1))
         A2[:n, :n], A2[:n, n:] = Ac, Bc

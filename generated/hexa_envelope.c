@@ -104,6 +104,7 @@ hexa_status_t hexa_shaper_limits(const hexa_envelope_t *env, hexa_shaper_limits_
     lim->speed_down = HEXA_SHAPER_SPEED_SHARE * e.speed_down_mps;
     lim->accel_xy = (e.accel_xy_mps2 < tilt_accel) ? e.accel_xy_mps2 : tilt_accel;
     lim->jerk = e.jerk_mps3;
+    lim->lead_xy = (1.0f - HEXA_SHAPER_TILT_SHARE) * e.tilt_max_rad / HEXA_SHAPER_TILT_PER_M;
     /* the checked thrust bounds keep both margins above 0; the floor guards the arithmetic alone */
     lim->accel_up = hexa_clamp((e.accel_up_mps2 < up) ? e.accel_up_mps2 : up, HEXA_ENVELOPE_ACCEL_FLOOR_MPS2,
                                HEXA_ENVELOPE_ACCEL_CEILING_MPS2, &floored);
@@ -150,7 +151,9 @@ static float hexa_closing_speed(float d, float accel, float jerk, float a_to)
     const float linear = 0.5f * HEXA_SHAPER_BANDWIDTH_RADPS * d;
     const float ab = HEXA_SHAPER_BRAKING * accel;
     const float abtr = ab * (((a_to > 0.0f) ? a_to : 0.0f) + ab) / jerk + ab * HEXA_CONTROLLER_PERIOD_S;
-    const float braking = sqrtf(abtr * abtr + 2.0f * ab * d) - abtr;
+    /* sqrt(abtr^2 + 2 ab d) - abtr, written without the cancellation that rounds it to 0 in float32
+     * for a small d */
+    const float braking = 2.0f * ab * d / (sqrtf(abtr * abtr + 2.0f * ab * d) + abtr);
     return (linear < braking) ? linear : braking;
 }
 
@@ -162,7 +165,10 @@ static float hexa_closing_speed(float d, float accel, float jerk, float a_to)
 static float hexa_jerk_cap(float jerk, float dv)
 {
     const float jh = jerk * HEXA_CONTROLLER_PERIOD_S;
-    const float cap = sqrtf(jh * jh + 2.0f * jerk * dv) - jh;
+    /* sqrt(jh^2 + 2 j dv) - jh without the cancellation: in float32 that difference rounds to 0 for
+     * dv below about 1e-7 m/s, and a goal reached to within rounding would be limited for ever (the
+     * caller's integrators held) */
+    const float cap = 2.0f * jerk * dv / (sqrtf(jh * jh + 2.0f * jerk * dv) + jh);
     return (cap > 0.0f) ? cap : 0.0f;
 }
 
@@ -221,17 +227,19 @@ hexa_status_t hexa_shaper_step(const hexa_envelope_t *env, hexa_shaper_t *sh, co
         out->position[i] = sh->position[i];
         out->velocity[i] = sh->velocity[i];
     }
+    hexa_shaper_limits_t lim;
+    (void)hexa_shaper_limits(env, &lim); /* an envelope out of range is shaped within its checked copy */
+    bool banded = false; /* a velocity setpoint's position within its band of the estimate (below) */
     if ((mode & HEXA_SHAPE_VELOCITY_XY) != 0u) {
-        out->position[0] = target->position[0];
-        out->position[1] = target->position[1];
+        float lead[2] = { sh->position[0] - target->position[0], sh->position[1] - target->position[1] };
+        hexa_limit_norm2(lead, lim.lead_xy, &banded);
+        out->position[0] = target->position[0] + lead[0];
+        out->position[1] = target->position[1] + lead[1];
     }
-    if ((mode & HEXA_SHAPE_VELOCITY_Z) != 0u) { /* within the band of the estimate (below) */
-        bool banded = false;
+    if ((mode & HEXA_SHAPE_VELOCITY_Z) != 0u) {
         out->position[2] = hexa_clamp(sh->position[2], target->position[2] - HEXA_SHAPER_VELOCITY_BAND_M,
                                       target->position[2] + HEXA_SHAPER_VELOCITY_BAND_M, &banded);
     }
-    hexa_shaper_limits_t lim;
-    (void)hexa_shaper_limits(env, &lim); /* an envelope out of range is shaped within its checked copy */
     const float h = HEXA_CONTROLLER_PERIOD_S;
     const float kv = 2.0f * HEXA_SHAPER_BANDWIDTH_RADPS;
     bool limited = false;
@@ -273,7 +281,16 @@ hexa_status_t hexa_shaper_step(const hexa_envelope_t *env, hexa_shaper_t *sh, co
         }
         sh->acceleration[i] = acc[i];
         sh->velocity[i] = vel[i];
-        sh->position[i] = ((mode & HEXA_SHAPE_VELOCITY_XY) != 0u) ? target->position[i] : sh->position[i] + h * vel[i];
+        sh->position[i] = sh->position[i] + h * vel[i];
+    }
+    if ((mode & HEXA_SHAPE_VELOCITY_XY) != 0u) {
+        /* a velocity setpoint: the position integrates it, but never leads the estimate (the setpoint's
+         * position) by more than lead_xy, so that a vehicle held back (by drag) is pushed on by at most the
+         * tilt the acceleration leaves, and one let go is not flung to where the reference ran */
+        float lead[2] = { sh->position[0] - target->position[0], sh->position[1] - target->position[1] };
+        hexa_limit_norm2(lead, lim.lead_xy, &banded);
+        sh->position[0] = target->position[0] + lead[0];
+        sh->position[1] = target->position[1] + lead[1];
     }
 
     /* vertical: climb and descent have their own limits */
@@ -303,7 +320,6 @@ hexa_status_t hexa_shaper_step(const hexa_envelope_t *env, hexa_shaper_t *sh, co
          * position) by more than the band, so that a vehicle held back (by the ground) is pushed down to
          * thrust_min, and one let go is not flung to where the reference ran */
         const float p = sh->position[2] + h * vel_z;
-        bool banded = false;
         sh->position[2] = hexa_clamp(p, target->position[2] - HEXA_SHAPER_VELOCITY_BAND_M,
                                      target->position[2] + HEXA_SHAPER_VELOCITY_BAND_M, &banded);
     } else {

@@ -91,6 +91,10 @@ typedef struct {
 /* m: how far a climb-rate setpoint's reference may lead the estimate (design report: 1.5 x the height
  * error at which the z law asks for thrust_min from hover; at least 0.2 m) */
 #define HEXA_SHAPER_VELOCITY_BAND_M 0.200000003f
+/* rad/m: the steady tilt the horizontal law holds per metre of position error (the stiffer of x-theta
+ * and y-phi, |K - gamma L|_x / |K - gamma L|_angle); a horizontal velocity setpoint's reference may lead
+ * the estimate by (1 - HEXA_SHAPER_TILT_SHARE) tilt_max / this (hexa_shaper_limits_t.lead_xy) */
+#define HEXA_SHAPER_TILT_PER_M 0.113808982f
 
 /** Fill env with the airframe's envelope. HEXA_ERR_NULL for a NULL env. */
 hexa_status_t hexa_envelope_init(hexa_envelope_t *env);
@@ -109,6 +113,8 @@ typedef struct {
     float speed_xy, speed_up, speed_down;  /**< m/s */
     float accel_xy, accel_up, accel_down;  /**< m/s^2: the envelope's, and what its tilt and thrust leave */
     float jerk;                            /**< m/s^3 */
+    float lead_xy;                         /**< m: how far a horizontal velocity setpoint's reference may
+                                                lead the estimate (the tilt the acceleration leaves) */
 } hexa_shaper_limits_t;
 
 /** The limits of env (checked as hexa_envelope_check does, on a copy): the speeds are
@@ -116,7 +122,8 @@ typedef struct {
  *  reference after it accelerated); the horizontal acceleration
  *  is the smaller of accel_xy and g tan(HEXA_SHAPER_TILT_SHARE tilt_max); upward, the smaller of
  *  accel_up and HEXA_SHAPER_THRUST_SHARE (thrust_max T_max cos(tilt_max) / m - g); downward, of
- *  accel_down and HEXA_SHAPER_THRUST_SHARE (g - thrust_min T_max / m). HEXA_ERR_NULL for NULL. */
+ *  accel_down and HEXA_SHAPER_THRUST_SHARE (g - thrust_min T_max / m); lead_xy is
+ *  (1 - HEXA_SHAPER_TILT_SHARE) tilt_max / HEXA_SHAPER_TILT_PER_M. HEXA_ERR_NULL for NULL. */
 hexa_status_t hexa_shaper_limits(const hexa_envelope_t *env, hexa_shaper_limits_t *lim);
 
 /** Shaper state, caller-owned (one per controller instance). ENU, as hexa_reference_t. */
@@ -150,9 +157,11 @@ hexa_status_t hexa_shaper_reset(hexa_shaper_t *sh, const hexa_state_t *state);
  *  then integrate it to the next period. out gets the reference of this period: the position and
  *  velocity the shaper has reached and the acceleration that carries them on. For a target that moves inside the limits (position, velocity and
  *  acceleration consistent), a reference on it stays on it. In a HEXA_SHAPE_VELOCITY_* mode the
- *  axes' velocity goal is the target's velocity alone; horizontally the position is the target's
- *  (the estimate's), vertically it integrates the shaped climb rate within
- *  +-HEXA_SHAPER_VELOCITY_BAND_M of it (a descent the ground stops pushes the law to thrust_min).
+ *  axes' velocity goal is the target's velocity alone and the position integrates the shaped
+ *  velocity but never leads the target's position (the estimate's) by more than a band:
+ *  horizontally lead_xy (as a vector; the lead answers a steady push such as drag, which the held
+ *  integrators do not), vertically HEXA_SHAPER_VELOCITY_BAND_M (a descent the ground stops pushes
+ *  the law to thrust_min).
  *  The yaw and yaw rate pass through.
  *
  *  A shaper not started starts on the target. Returns

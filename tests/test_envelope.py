@@ -146,6 +146,11 @@ def test_shaper_limits_follow_their_formulas(built, designs, tilt_deg, thr_min, 
         (0.9 * env.speed_xy_mps, 0.9 * env.speed_up_mps, 0.9 * env.speed_down_mps), rel=1e-6)
     assert lim.accel_up == pytest.approx(max(want_up, 0.1), rel=1e-5)
     assert lim.accel_down == pytest.approx(want_dn, rel=1e-5)
+    # the horizontal lead: the tilt the acceleration leaves (60 %), over the steady tilt per metre of
+    # position error, from the x-theta and y-phi laws' gains (u = 0 at rest: G_x + G_angle angle = 0)
+    per_m = max(abs((s.K[0] - s.gamma * s.L[0]) / (s.K[2] - s.gamma * s.L[2]))
+                for s in d.subsystems if s.name in ("theta", "phi"))
+    assert lim.lead_xy == pytest.approx(0.6 * math.radians(tilt_deg) / per_m, rel=1e-5)
 
 
 def test_controller_thrust_bounds_match_the_reference(built, laws):
@@ -308,6 +313,25 @@ def test_shaper_passes_a_feasible_reference_through(built):
     assert dp < 1e-3 and dv < 1e-3, (dp, dv)
 
 
+@pytest.mark.parametrize("target", [(4.0, 0.0, 3.0), (-3.3, 7.1, 3.0), (0.0, 0.0, 8.0), (0.0, 0.0, 0.5)])
+def test_shaper_at_rest_on_its_target_is_not_limiting(built, target):
+    """Once the reference has arrived the shaper stops reporting HEXA_SATURATED (for which the caller
+    holds the integrators): within 4 s of the approach's end, and for good. Measured in SIH before
+    the jerk cap was written without its float32 cancellation: limited for 40 s of hover after a
+    manoeuvre, the integrators held on a stale trim, 0.4 m off the setpoint."""
+    g = built["s550-integral"]
+    env = g.envelope(tilt_max_rad=math.radians(25.0), speed_xy_mps=3.0)
+    sh = _start(g, (0.0, 0.0, 3.0))
+    status = []
+    for _ in range(6000):
+        st, r = g.shaper_step(env, sh, _hover(target))
+        status.append(st)
+    limited = [k for k, st in enumerate(status) if st == 1]
+    assert limited and limited[-1] < 1500, limited[-5:]  # 10 m/s-scale moves end within 15 s
+    assert np.linalg.norm(np.array(r["position"], dtype=float) - target) < 1e-4
+    assert np.linalg.norm(np.array(r["velocity"], dtype=float)) < 1e-4
+
+
 def test_shaper_velocity_mode_follows_the_velocity_alone(built):
     g = built["s550"]
     env = g.envelope(speed_xy_mps=3.0)
@@ -316,8 +340,30 @@ def test_shaper_velocity_mode_follows_the_velocity_alone(built):
               "yaw": 0.3, "yaw_rate": 0.1}
     out = _run(g, env, sh, [target] * 500, mode=0x1)
     assert out[-1]["velocity"][0] == pytest.approx(0.9 * 3.0, rel=1e-5)  # the shaper's share of the limit, not 15 m/s
-    # the setpoint's position (the estimate's) from the first period on, not the shaper's start
-    assert all(o["position"][:2].tolist() == [7.0, 7.0] for o in out)
+    # the position is the setpoint's (the estimate's) from the first period on, not the shaper's start,
+    # plus a lead that grows while the estimate stays behind (a vehicle drag holds back), up to lead_xy
+    lim = ShaperLimits()
+    g.lib.hexa_shaper_limits(env, lim)
+    assert lim.lead_xy > 0.1, lim.lead_xy
+    lead = np.array([np.hypot(o["position"][0] - 7.0, o["position"][1] - 7.0) for o in out])
+    assert lead.max() <= lim.lead_xy * (1 + 1e-5)  # the shaper's start 9.9 m away: within the band at once
+    sh = _start(g, (7.0, 7.0, 10.0))
+    out = _run(g, env, sh, [target] * 500, mode=0x1)
+    assert out[0]["position"][:2].tolist() == [7.0, 7.0]
+    lead = np.array([np.hypot(o["position"][0] - 7.0, o["position"][1] - 7.0) for o in out])
+    assert lead.max() <= lim.lead_xy * (1 + 1e-5) and lead[-1] == pytest.approx(lim.lead_xy, rel=1e-5)
+    assert out[-1]["position"][1] == pytest.approx(7.0, abs=1e-5)  # along the velocity
+    # the setpoint turns to a hold where the vehicle is: the reference starts within the lead of it,
+    # not where an unbanded reference would have run to (13.5 m on after 5 s)
+    first = _run(g, env, sh, [_hover((7.0, 7.0, 10.0))], mode=0)[0]
+    assert np.hypot(first["position"][0] - 7.0, first["position"][1] - 7.0) <= lim.lead_xy * (1 + 1e-5), first
+    # an estimate that keeps up with the reference sees no lead beyond the period's step
+    sh = _start(g, (7.0, 7.0, 10.0))
+    p = np.array([7.0, 7.0])
+    for _ in range(500):
+        _, r = g.shaper_step(env, sh, {**target, "position": [p[0], p[1], 10.0]}, 0x1)
+        assert np.hypot(*(r["position"][:2] - p)) <= 0.01 * 2.7 + 1e-4
+        p = np.array(r["position"][:2], dtype=float) + 0.01 * np.array(r["velocity"][:2], dtype=float)
     assert (out[-1]["yaw"], out[-1]["yaw_rate"]) == (np.float32(0.3), np.float32(0.1))
     # a velocity goal below the speed limit is reached without overshooting it: the jerk limit's
     # ramp back to the target's acceleration is begun in time (hexa_jerk_cap)

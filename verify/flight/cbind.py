@@ -35,7 +35,8 @@ class Envelope(C.Structure):
 
 
 class ShaperLimits(C.Structure):
-    _fields_ = [(n, F) for n in ("speed_xy", "speed_up", "speed_down", "accel_xy", "accel_up", "accel_down", "jerk")]
+    _fields_ = [(n, F) for n in ("speed_xy", "speed_up", "speed_down", "accel_xy", "accel_up", "accel_down", "jerk",
+                                            "lead_xy")]
 
 
 class Shaper(C.Structure):
