@@ -120,10 +120,12 @@ hexa_status_t hexa_px4_reference(hexa_px4_handoff_t *h, const hexa_px4_setpoint_
         pos[1] = h->hold_position[1];
         pos[2] = h->hold_position[2];
         yaw = h->hold_yaw;
-        const bool fresh = sp->timestamp_us != 0u && sp->timestamp_us <= now_us
-                           && now_us - sp->timestamp_us <= (uint64_t)HEXA_PX4_SETPOINT_TIMEOUT_US;
+        const bool ahead = sp->timestamp_us > now_us;
+        const bool too_far_ahead = ahead && sp->timestamp_us - now_us > (uint64_t)HEXA_PX4_SETPOINT_AHEAD_US;
+        const bool fresh = sp->timestamp_us != 0u && !too_far_ahead
+                           && (ahead || now_us - sp->timestamp_us <= (uint64_t)HEXA_PX4_SETPOINT_TIMEOUT_US);
         if (!fresh) {
-            *flags |= HEXA_PX4_REF_STALE;
+            *flags |= HEXA_PX4_REF_STALE | (too_far_ahead ? HEXA_PX4_REF_AHEAD : 0u);
         } else {
             /* axes: {x, y} share one decision (as PX4 does), z its own */
             static const size_t first[2] = { 0u, 2u };
@@ -196,6 +198,45 @@ uint32_t hexa_px4_gate_estimate(const hexa_px4_estimate_t *est, const hexa_state
         ref->velocity[2] = state->vz;
         ref->acceleration[2] = 0.0f;
         flags |= HEXA_PX4_EST_NO_VZ;
+    }
+    return flags;
+}
+
+uint32_t hexa_px4_guard_estimate(const hexa_px4_handoff_t *h, hexa_px4_estimate_t *est, float position_ned[3],
+                                 float velocity_ned[3])
+{
+    if (h == NULL || est == NULL || position_ned == NULL || velocity_ned == NULL) {
+        return 0u;
+    }
+    /* groups: {x, y} and {z}, of the position and of the velocity */
+    static const size_t first[2] = { 0u, 2u };
+    static const size_t count[2] = { 2u, 1u };
+    bool *const p_valid[2] = { &est->xy_valid, &est->z_valid };
+    bool *const v_valid[2] = { &est->v_xy_valid, &est->v_z_valid };
+    uint32_t flags = 0u;
+    for (size_t g = 0u; g < 2u; ++g) {
+        bool p_ok = true;
+        bool v_ok = true;
+        for (size_t i = first[g]; i < first[g] + count[g]; ++i) {
+            p_ok = p_ok && hexa_px4_usable(position_ned[i], HEXA_LIMIT_POSITION_M);
+            v_ok = v_ok && hexa_px4_usable(velocity_ned[i], HEXA_LIMIT_VELOCITY_MPS);
+        }
+        for (size_t i = first[g]; i < first[g] + count[g]; ++i) {
+            if (!p_ok && h->engaged) {
+                position_ned[i] = h->hold_position[i];
+            }
+            if (!v_ok && h->engaged) {
+                velocity_ned[i] = 0.0f;
+            }
+        }
+        if (!p_ok) {
+            *p_valid[g] = false;
+            flags |= HEXA_PX4_EST_NONFINITE;
+        }
+        if (!v_ok) {
+            *v_valid[g] = false;
+            flags |= HEXA_PX4_EST_NONFINITE;
+        }
     }
     return flags;
 }

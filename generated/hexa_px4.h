@@ -39,8 +39,12 @@ extern "C" {
 #define HEXA_PX4_TORQUE_SCALE_YAW 1.25976312f    /* 1/(N m) */
 #define HEXA_PX4_THRUST_SCALE 0.0185185187f        /* 1/N */
 
-/* A trajectory_setpoint older than this (or from the future) is stale: the reference holds. */
+/* A trajectory_setpoint older than this is stale: the reference holds. */
 #define HEXA_PX4_SETPOINT_TIMEOUT_US 500000u
+/* One controller period: a setpoint stamped at most this far after `now` is taken as fresh (a publish
+ * racing the module's read of the clock); further ahead, it is refused (HEXA_PX4_REF_AHEAD): a sender
+ * whose clock runs ahead of PX4's, whose setpoints would otherwise never age. */
+#define HEXA_PX4_SETPOINT_AHEAD_US 10000u
 
 /* Flags returned by hexa_px4_reference (which parts of the reference were substituted). */
 #define HEXA_PX4_REF_STALE 0x01u        /* no setpoint or a stale one: holding position and yaw */
@@ -55,6 +59,8 @@ extern "C" {
 #define HEXA_PX4_EST_NO_VZ 0x200u       /* estimate: vertical velocity invalid, its error zeroed */
 #define HEXA_PX4_EST_RESET 0x400u       /* an estimator reset was applied to the held reference */
 #define HEXA_PX4_REF_GROUND 0x800u      /* on the ground in the mode: horizontal errors zeroed (hexa_px4_ground) */
+#define HEXA_PX4_EST_NONFINITE 0x1000u  /* estimate: a non-finite position or velocity, taken as invalid */
+#define HEXA_PX4_REF_AHEAD 0x2000u      /* the setpoint is stamped ahead of PX4's clock: refused (holding) */
 
 /** trajectory_setpoint as PX4 publishes it (NED; NaN means "not set"). */
 typedef struct {
@@ -94,8 +100,9 @@ void hexa_px4_disengage(hexa_px4_handoff_t *h);
 
 /** The controller's reference (ENU) from a trajectory_setpoint at time now_us.
  *
- *  A setpoint that is missing, older than HEXA_PX4_SETPOINT_TIMEOUT_US or from the future
- *  holds the last held position and yaw with zero velocity, acceleration and yaw rate. Per
+ *  A setpoint that is missing, older than HEXA_PX4_SETPOINT_TIMEOUT_US or stamped more than
+ *  HEXA_PX4_SETPOINT_AHEAD_US after now_us (HEXA_PX4_REF_AHEAD as well) holds the last held
+ *  position and yaw with zero velocity, acceleration and yaw rate. Per
  *  axis, as PX4's own position controller reads the message: a NaN position with a finite
  *  velocity tracks the velocity (the position reference follows the estimate); NaN position
  *  and velocity hold the axis; NaN velocity, acceleration or yaw speed are 0; NaN yaw holds
@@ -111,6 +118,16 @@ hexa_status_t hexa_px4_reference(hexa_px4_handoff_t *h, const hexa_px4_setpoint_
  *  velocity makes the reference follow the state on those components (attitude control
  *  continues). Returns the HEXA_PX4_EST_* flags set. */
 uint32_t hexa_px4_gate_estimate(const hexa_px4_estimate_t *est, const hexa_state_t *state, hexa_reference_t *ref);
+
+/** Before the state conversion: a non-finite or out-of-range (HEXA_LIMIT_POSITION_M,
+ *  HEXA_LIMIT_VELOCITY_MPS) component of the estimate's position or velocity, whatever its valid
+ *  flags say, marks its group (xy, z, v_xy, v_z) invalid in est and, engaged, is replaced by the
+ *  held position (h->hold_position) or zero velocity, so that the state converts, the law keeps
+ *  attitude control and hexa_px4_gate_estimate zeroes those errors. Not engaged, nothing is
+ *  replaced (the mode does not engage without a position). Returns HEXA_PX4_EST_NONFINITE when a
+ *  component was not usable (0 for a NULL pointer). */
+uint32_t hexa_px4_guard_estimate(const hexa_px4_handoff_t *h, hexa_px4_estimate_t *est, float position_ned[3],
+                                 float velocity_ned[3]);
 
 /** PX4's control_allocator_status as hexagen's directional HEXA_SAT_* flags (FLU), for the
  *  anti-windup on the allocator route: unallocated = setpoint - allocated, so a positive

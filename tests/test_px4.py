@@ -11,9 +11,20 @@ from scipy.spatial.transform import Rotation
 
 from conftest import AIRFRAME_NAMES
 from frames import euler_zyx
-from hexagen.verify.flight.cbind import Generated, PX4Estimate, PX4Handoff, PX4Setpoint, Reference, State
+from hexagen.verify.flight.cbind import (
+    Config,
+    ControllerOutput,
+    Generated,
+    Integrator,
+    PX4Estimate,
+    PX4Handoff,
+    PX4Setpoint,
+    Reference,
+    State,
+)
 
 F3 = C.c_float * 3
+F4 = C.c_float * 4
 
 
 @pytest.fixture(scope="module")
@@ -211,7 +222,7 @@ class Handoff:
 
 
 FLAG = {"STALE": 0x01, "HOLD_XY": 0x02, "HOLD_Z": 0x04, "HOLD_YAW": 0x08, "VEL_XY": 0x10, "VEL_Z": 0x20,
-        "RESET": 0x400}
+        "RESET": 0x400, "NONFINITE": 0x1000, "AHEAD": 0x2000}
 
 
 @pytest.fixture
@@ -229,11 +240,22 @@ def test_fresh_setpoint_is_converted_ned_to_enu(handoff):
     np.testing.assert_allclose(r, want, atol=1e-6)
 
 
-@pytest.mark.parametrize("ts, now", [(0, 5_000_000), (1_000_000, 1_600_000), (2_000_000, 1_000_000)])
-def test_missing_stale_or_future_setpoint_holds(handoff, ts, now):
+@pytest.mark.parametrize("ts, now, ahead", [(0, 5_000_000, False), (1_000_000, 1_500_001, False),
+                                            (1_010_001, 1_000_000, True), (2_000_000, 1_000_000, True)])
+def test_missing_stale_or_future_setpoint_holds(handoff, ts, now, ahead):
+    """Older than 0.5 s (PX4's default COM_OF_LOSS_T, as HEXA_PX4_SETPOINT_TIMEOUT_US), or stamped more
+    than one period (10 ms) after now: hold, and a stamp ahead says so (HEXA_PX4_REF_AHEAD)."""
     st, r, flags = handoff.reference(_sp(ts, (9, 9, 9), (1, 1, 1), yaw=1.0), now, _est(), [0, 0, 0])
-    assert st == 0 and flags & FLAG["STALE"]
+    assert st == 0 and flags & FLAG["STALE"] and bool(flags & FLAG["AHEAD"]) == ahead
     np.testing.assert_allclose(r, [2, 1, 3, 0, 0, 0, 0, 0, 0, math.pi / 2 - 0.5, 0], atol=1e-6)
+
+
+@pytest.mark.parametrize("ts, now", [(1_000_000, 1_500_000), (1_010_000, 1_000_000), (1_000_000, 1_000_000)])
+def test_setpoint_at_the_edges_of_its_age_is_fresh(handoff, ts, now):
+    """0.5 s old exactly, or stamped up to one period after now (a publish racing the clock's read)."""
+    st, r, flags = handoff.reference(_sp(ts, (9, 9, 9), (1, 1, 1), yaw=1.0), now, _est(), [0, 0, 0])
+    assert st == 0 and flags == 0
+    np.testing.assert_allclose(r[:6], [9, 9, -9, 1, 1, -1], atol=1e-6)
 
 
 def test_nan_position_with_velocity_tracks_velocity_and_nan_everything_holds(handoff):
@@ -278,6 +300,54 @@ def test_invalid_estimate_zeroes_those_errors(built):
     flags = lib.hexa_px4_gate_estimate(C.byref(_est(xy_valid=False, v_z_valid=False)), C.byref(s), C.byref(ref))
     assert flags == 0x40 | 0x200
     assert list(ref.position) == [1, 3, 30] and list(ref.velocity)[2] == 6 and list(ref.acceleration) == [1, 1, 0]
+
+
+@pytest.mark.parametrize("bad", ["x", "z", "vy", "vz", "x-range"])
+def test_nonfinite_position_keeps_attitude_control(built, handoff, bad):
+    """EKF2's position (or velocity) NaN, its valid flags still set, the attitude valid: the group is
+    taken as invalid and the held point (or zero velocity) stands in, so the state converts and the law
+    still answers a tilt with a torque against it, the position error of that group zeroed; the
+    others' errors kept. Not engaged, nothing is replaced (no engagement without a position)."""
+    lib = built["s550"].lib
+    pos, vel = [5.0, 6.0, -2.0], [0.0, 0.0, 0.0]
+    k = {"x": 0, "z": 2, "vy": 1, "vz": 2, "x-range": 0}[bad]
+    value = 2e6 if bad == "x-range" else NAN
+    (vel if bad.startswith("v") else pos)[k] = value
+    p, v, est = F3(*pos), F3(*vel), _est()
+    flags = lib.hexa_px4_guard_estimate(C.byref(handoff.h), C.byref(est), p, v)
+    assert flags == FLAG["NONFINITE"]
+    group = {"x": "xy_valid", "x-range": "xy_valid", "z": "z_valid", "vy": "v_xy_valid", "vz": "v_z_valid"}[bad]
+    assert [getattr(est, f) for f in ("xy_valid", "z_valid", "v_xy_valid", "v_z_valid")] == [
+        f != group for f in ("xy_valid", "z_valid", "v_xy_valid", "v_z_valid")]
+    held = [1.0, 2.0, -3.0]  # the fixture's engagement point
+    if bad in ("x", "x-range"):
+        assert list(p) == [held[0], held[1], -2.0]
+    elif bad == "z":
+        assert list(p) == [5.0, 6.0, held[2]]
+    else:
+        assert list(p) == [5.0, 6.0, -2.0] and list(v) == [0.0, 0.0, 0.0]
+    # the chain the module runs: state (rolled 0.1 rad right), reference, gate, controller
+    s = State()
+    q = F4(math.cos(0.05), math.sin(0.05), 0.0, 0.0)
+    assert lib.hexa_state_from_px4_quat(p, v, q, F3(0, 0, 0), C.byref(s)) == 0
+    ref, rf = Reference(), C.c_uint32()
+    assert lib.hexa_px4_reference(C.byref(handoff.h), C.byref(_sp(0)), 1_000_000, C.byref(est), p, C.byref(ref),
+                                  C.byref(rf)) == 0
+    gate = lib.hexa_px4_gate_estimate(C.byref(est), C.byref(s), C.byref(ref))
+    assert gate == {"xy_valid": 0x40, "z_valid": 0x80, "v_xy_valid": 0x100, "v_z_valid": 0x200}[group]
+    cfg, integ, out = Config(), Integrator(), ControllerOutput()
+    lib.hexa_controller_config_init(C.byref(cfg))
+    lib.hexa_integrator_init(C.byref(integ))
+    assert lib.hexa_controller_step(C.byref(cfg), C.byref(integ), C.byref(s), C.byref(ref), 0.0, 0, C.byref(out)) >= 0
+    assert out.wrench.torque[0] < -0.05  # rolled right (FRD roll +): a torque to roll back left (FLU roll -)
+    assert all(math.isfinite(x) for x in out.wrench.torque)
+    # not engaged: flagged, nothing replaced
+    fresh = PX4Handoff()
+    p2, est2 = F3(NAN, 0.0, -1.0), _est()
+    assert lib.hexa_px4_guard_estimate(C.byref(fresh), C.byref(est2), p2, F3(0, 0, 0)) == FLAG["NONFINITE"]
+    assert math.isnan(p2[0]) and not est2.xy_valid
+    assert lib.hexa_px4_guard_estimate(C.byref(handoff.h), C.byref(_est()), F3(0, 0, 0), F3(0, 0, 0)) == 0
+    assert lib.hexa_px4_guard_estimate(None, C.byref(_est()), F3(0, 0, 0), F3(0, 0, 0)) == 0
 
 
 def test_design_json_holds_the_px4_constants(generated_dirs):

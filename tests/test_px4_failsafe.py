@@ -27,7 +27,9 @@ STEP_OF = {  # the failure boot's step each test judges (fly_failure_paths flies
     "test_arming_in_the_mode_is_refused": "arming",
     "test_ten_handovers_one_writer_and_no_thrust_step": "handovers",
     "test_stop_while_active_is_refused_and_the_vehicle_flies_on": "stop",
+    "test_setpoint_stream_lost_in_external_mode_the_commanders_loss_action": "lost",
     "test_estimator_reset_moves_the_held_point": "reset",
+    "test_nan_position_keeps_the_attitude_and_tells_the_commander": "nan",
     "test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe": "attitude",
     "test_stale_position_the_module_flies_on_and_tells_the_commander": "position",
     "test_position_lost_in_flight_the_commanders_failsafe_lands": "gps",
@@ -69,10 +71,22 @@ def test_stop_while_active_is_refused_and_the_vehicle_flies_on(flight):
     assert judge_stop_refused(flight[0]) == []
 
 
+def test_setpoint_stream_lost_in_external_mode_the_commanders_loss_action(flight):
+    from hexagen.verify.px4.failsafe import judge_setpoint_lost
+
+    assert judge_setpoint_lost(flight[0]) == []
+
+
 def test_estimator_reset_moves_the_held_point(flight):
     from hexagen.verify.px4.failsafe import judge_position_reset
 
     assert judge_position_reset(flight[0]) == []
+
+
+def test_nan_position_keeps_the_attitude_and_tells_the_commander(flight):
+    from hexagen.verify.px4.failsafe import judge_nan_position
+
+    assert judge_nan_position(flight[0]) == []
 
 
 def test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe(flight):

@@ -117,6 +117,9 @@ class Generated:
         lib.hexa_px4_reference.restype = C.c_int
         lib.hexa_px4_gate_estimate.argtypes = [C.POINTER(PX4Estimate), C.POINTER(State), C.POINTER(Reference)]
         lib.hexa_px4_gate_estimate.restype = C.c_uint32
+        lib.hexa_px4_guard_estimate.argtypes = [C.POINTER(PX4Handoff), C.POINTER(PX4Estimate), C.POINTER(F),
+                                                C.POINTER(F)]
+        lib.hexa_px4_guard_estimate.restype = C.c_uint32
         lib.hexa_px4_setpoints.argtypes = [C.POINTER(Wrench), C.POINTER(F), C.POINTER(F)]
         lib.hexa_px4_setpoints.restype = C.c_int
         lib.hexa_px4_check_geometry.argtypes = [C.c_uint32] + [C.POINTER(F)] * 5

@@ -11,9 +11,17 @@ it leaves (`logged_messages`):
    stock, 4 s each.
 4. **stop while active**: ``hexa_robust_control stop`` in hexagen's mode: refused, the vehicle
    keeps flying in the mode.
+4a. **setpoint stream lost** (External Mode 1, ``HEXA_OFFB 0``): the test's reference stops; the
+   module holds through ``COM_OF_LOSS_T``, then tells the commander it cannot run, whose loss
+   action leaves the mode within 0.5 s more; selected again with no stream, it holds where it
+   engaged and says so.
 4b. **estimator reset**: holding (the reference stopped), the relay moves the position it passes on
    by (2, -1) m and counts an xy reset, as EKF2 does; 6 s later the opposite: the module must move
    its held point by each, so that the vehicle stays where it is.
+4c. **NaN position**: the relay passes on EKF2's position with x and y NaN and its valid flags set:
+   the module takes it as invalid (``hexa_px4_guard_estimate``), flies on the attitude (no safe
+   output), tells the commander, whose failsafe leaves the mode within 0.5 s; the relay then passes
+   the estimate on again and the mode is selected once more.
 5. **stale attitude**: the module reads the estimate through a test relay (``HEXA_SIM_IN 2``,
    ``hexa_sitl_relay``) that stops relaying ``vehicle_attitude``: PX4's own estimate stays healthy,
    the commander does not see the loss, only the module can. Within one period it must stop
@@ -46,15 +54,27 @@ MARK = {  # console lines (PX4_INFO/ERR of the test's commands) that mark each s
     "reset": "position reset by",
     "freeze": "frozen: attitude",
     "freeze position": "frozen: position",
+    "nan position": "nan: position",
+    "setpoint stop": "mark: setpoint-stop",
+    "setpoint lost": "setpoint stream lost for",
+    "hold told": "no setpoint since the engagement: holding",
     "gps": "mark: gps-off",
 }
 RESET_XY = (2.0, -1.0)
 """m, NED: the estimator reset the relay plays (then its opposite), far beyond the hover's noise."""
 RESET_DWELL_S = 6.0
+NONFINITE_FLAG = 0x1000
+"""HEXA_PX4_EST_NONFINITE (hexa_px4.h): the module's status says a position was not usable."""
 
 
-STEPS = ("arming", "handovers", "stop", "reset", "attitude", "position", "gps")
-"""The failure boot's steps, in flying order (the module docstring's 1-7)."""
+STEPS = ("arming", "handovers", "stop", "lost", "reset", "nan", "attitude", "position", "gps")
+"""The failure boot's steps, in flying order (the module docstring's 1-7; 4a, 4b, 4c between 4 and 5)."""
+LOST_DWELL_S = 2.0
+"""s after the test's setpoint stream stops: the commander's loss action within COM_OF_LOSS_T (PX4's
+default 1 s, not set by the failure boot) and its 300-ms check, with the vehicle still in the air."""
+NAN_DWELL_S = 1.5
+"""s of NaN position before the relay passes the estimate on again: the commander's failsafe acts
+within 0.5 s (its checks at 300 ms), and the vehicle is still in the air to be switched back."""
 
 
 def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, console: Path | None = None,
@@ -90,14 +110,36 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
         if "stop" in steps:  # 4. stop while active
             px4.cmd("hexa_robust_control", "stop")
             px4.sleep(3)
-        if "reset" in steps:
-            # 4b. an estimator reset while holding: the module's estimate (the relay's) jumps, then back
+        if "lost" in steps:
+            # 4a. the setpoint stream that drove the mode stops: lost after COM_OF_LOSS_T, the commander's
+            # loss action; selected again, with no stream, the mode holds where it engaged
+            px4.cmd("hexa_sitl_relay", "mark", "setpoint-stop")
             px4.cmd("hexa_sitl_reference", "stop")
+            px4.sleep(LOST_DWELL_S)
+            px4.cmd("commander", "mode", "ext1")
+            px4.sleep(3)
+        if "reset" in steps:
+            # 4b. an estimator reset while holding (no setpoint since the engagement): the module's estimate
+            # (the relay's) jumps, then back
+            if "lost" not in steps:
+                px4.cmd("hexa_sitl_reference", "stop")
+                px4.cmd("commander", "mode", "auto:loiter")
+                px4.sleep(1)
+                px4.cmd("commander", "mode", "ext1")
             px4.sleep(3)
             px4.cmd("hexa_sitl_relay", "reset", RESET_XY[0], RESET_XY[1])
             px4.sleep(RESET_DWELL_S)
             px4.cmd("hexa_sitl_relay", "reset", -RESET_XY[0], -RESET_XY[1])
             px4.sleep(RESET_DWELL_S)
+        if "nan" in steps:
+            # 4c. EKF2's position NaN with its valid flags set (as the relay passes it on): the module flies
+            # on the attitude, tells the commander, whose failsafe takes over; back in the mode after
+            px4.cmd("hexa_sitl_relay", "nan", "position")
+            px4.sleep(NAN_DWELL_S)
+            px4.cmd("hexa_sitl_relay", "resume")
+            px4.sleep(1)
+            px4.cmd("commander", "mode", "ext1")
+            px4.sleep(2)
         landed = False
         if "attitude" in steps:  # 5. stale attitude
             px4.cmd("hexa_sitl_relay", "freeze", "attitude")
@@ -524,6 +566,69 @@ def judge_stale_position(log: Log) -> list[str]:
     if left.size and safe.size and safe[0] < left[0]:
         out.append("the module gave up the attitude (safe output) on a lost position: it should fly on the attitude")
     return out + _no_flip_and_lands(log, t, "the position froze")
+
+
+def judge_setpoint_lost(log: Log) -> list[str]:
+    """From the stop of the setpoint stream in External Mode 1 (HEXA_OFFB 0): the mode holds through
+    COM_OF_LOSS_T (read from the module's console line), then tells the commander it cannot run, which
+    leaves the mode within 0.5 s more; selected again with no stream, it holds where it engaged (its
+    console says so) and is not left for the 3 s flown."""
+    t = log.mark(MARK["setpoint stop"])
+    out = []
+    if log.nav_at(t) != NAV_EXTERNAL1:
+        return ["hexagen's mode was not active when its setpoint stream stopped"]
+    lost = [(tt, m) for tt, m in log.messages if MARK["setpoint lost"] in m and tt >= t]
+    if not lost:
+        return ["the module never said its setpoint stream was lost"]
+    loss_s = float(re.search(r"lost for ([\d.]+) s", lost[0][1]).group(1))
+    left = log.left_mode(t)
+    if not left.size or (left[0] - t) * 1e-6 > loss_s + FAILSAFE_WITHIN_S:
+        out.append(f"the commander did not leave hexagen's mode within {loss_s + FAILSAFE_WITHIN_S:.1f} s of the "
+                   "stream's stop" + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
+    elif (left[0] - t) * 1e-6 < loss_s - 0.1:
+        out.append(f"hexagen's mode was left {(left[0] - t) * 1e-6:.2f} s after the stop, before COM_OF_LOSS_T "
+                   f"({loss_s:g} s): the hold was not kept")
+    safe = log.safe_outputs(t)
+    if left.size and safe.size and safe[0] < left[0]:
+        out.append("a safe output while the stream was lost: the module should hold on the attitude")
+    st = log.status
+    back = st["timestamp"][(st["timestamp"] > (left[0] if left.size else t)) & (st["nav_state"] == NAV_EXTERNAL1)]
+    if not back.size:
+        return [*out, "hexagen's mode was never selected again after the loss"]
+    told = [tt for tt in log.marks(MARK["hold told"]) if tt > back[0]]
+    if not told:
+        out.append("selected again with no stream, the module never said it holds")
+    if log.left_mode(back[0]).size and (log.left_mode(back[0])[0] - back[0]) * 1e-6 < 3.0:
+        out.append("selected again with no stream, the mode was left within 3 s: it should hold")
+    tilt = log.tilt_max(t, back[0] + 3e6)
+    if not tilt < TILT_MAX_DEG:
+        out.append(f"tilt {tilt:.0f} deg after the stream's loss")
+    return out
+
+
+def judge_nan_position(log: Log) -> list[str]:
+    """From the relay's NaN position (valid flags set): the module flags it (HEXA_PX4_EST_NONFINITE) and
+    keeps flying on the attitude (no safe output), its arming-check reply makes the commander leave
+    the mode within 0.5 s, and the vehicle stays upright (tilt below TILT_MAX_DEG over the 3 s after)."""
+    t = log.mark(MARK["nan position"])
+    out = []
+    if log.nav_at(t) != NAV_EXTERNAL1:
+        return ["hexagen's mode was not active when its position turned NaN"]
+    left = log.left_mode(t)
+    if not left.size or (left[0] - t) * 1e-6 > FAILSAFE_WITHIN_S:
+        out.append("the commander did not leave hexagen's mode within 0.5 s of the NaN position"
+                   + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
+    h = log.hexa
+    w = (h["timestamp"] > t) & (h["timestamp"] <= (left[0] if left.size else t + 1e6))
+    if not np.any(h["reference_flags"][w].astype(np.int64) & NONFINITE_FLAG):
+        out.append("the module never flagged the NaN position (HEXA_PX4_EST_NONFINITE)")
+    safe = log.safe_outputs(t)
+    if safe.size and (not left.size or safe[0] < left[0]):
+        out.append("the module gave up the attitude (safe output) on a NaN position: it should fly on the attitude")
+    tilt = log.tilt_max(t, t + 3e6)
+    if not tilt < TILT_MAX_DEG:
+        out.append(f"tilt {tilt:.0f} deg after the NaN position")
+    return out
 
 
 def judge_position_lost(log: Log) -> list[str]:

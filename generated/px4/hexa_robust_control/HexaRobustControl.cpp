@@ -300,6 +300,14 @@ uint32_t HexaRobustControl::shared_inhibit(hrt_abstime now) const
 		inhibit |= INHIBIT_OFFBOARD_SIGNAL;
 	}
 
+	/* External Mode 1 (not standing in for Offboard): a setpoint stream seen since the engagement that
+	 * stops for COM_OF_LOSS_T is lost, as Offboard's is: the commander's loss action takes over. None
+	 * seen since the engagement: the mode holds where it engaged (told once), a hold like PX4's own. */
+	if (!_replace_offboard && _engaged && _setpoint.timestamp_us != 0 && now > _setpoint.timestamp_us
+	    && now - _setpoint.timestamp_us > loss_us) {
+		inhibit |= INHIBIT_SETPOINT_LOST;
+	}
+
 	return inhibit;
 }
 
@@ -308,6 +316,55 @@ void HexaRobustControl::update_inhibit(uint32_t inhibit)
 	_inhibit = inhibit;
 	_inhibit_since_reply |= inhibit;
 	report_inhibit(inhibit);
+}
+
+void HexaRobustControl::tell_setpoint_ahead(bool ahead, hrt_abstime now)
+{
+	/* a sender whose clock runs ahead of PX4's: its setpoints are refused (the reference holds), which
+	 * would otherwise look like a silent hold; told on the first refused setpoint, then at most every 5 s */
+	if (ahead && (_ahead_told == 0 || now - _ahead_told > 5000000u)) {
+		_ahead_told = now;
+		const float ms = 1e-3f * static_cast<float>(_setpoint.timestamp_us - now);
+		PX4_WARN("setpoint stamped %.0f ms ahead of PX4's clock: holding", (double)ms);
+		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: setpoint stamped %.0f ms ahead of PX4's clock, holding\t",
+				     (double)ms);
+		/* EVENT
+		 * @description
+		 * The trajectory_setpoint is stamped more than one control period after PX4's clock (a sender whose
+		 * clock runs ahead, e.g. without the uXRCE-DDS time sync). Such a setpoint would never age, so it is
+		 * refused and the reference holds.
+		 */
+		events::send(events::ID("hexa_robust_control_setpoint_ahead"), events::Log::Error,
+			     "hexagen robust: setpoint stamped ahead of PX4's clock, holding");
+	}
+}
+
+void HexaRobustControl::tell_setpoint_source(uint32_t inhibit, hrt_abstime now)
+{
+	if ((inhibit & INHIBIT_SETPOINT_LOST) && !_lost_told) {
+		_lost_told = true;
+		PX4_WARN("setpoint stream lost for %.1f s: cannot run", (double)_offboard_loss_timeout_s);
+		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: setpoint stream lost\t");
+		/* EVENT
+		 * @description
+		 * The trajectory_setpoint stream that drove the mode since it was selected stopped for COM_OF_LOSS_T;
+		 * the commander's loss action takes over.
+		 */
+		events::send(events::ID("hexa_robust_control_setpoint_lost"), events::Log::Error,
+			     "hexagen robust: setpoint stream lost");
+
+	} else if (!(inhibit & INHIBIT_SETPOINT_LOST)) {
+		_lost_told = false;
+	}
+
+	const hrt_abstime loss_us = static_cast<hrt_abstime>(1e6f * _offboard_loss_timeout_s);
+
+	if (!_replace_offboard && _engaged && _setpoint.timestamp_us == 0 && !_hold_told && now > _engaged_at
+	    && now - _engaged_at > loss_us) {
+		_hold_told = true;
+		PX4_INFO("no setpoint since the engagement: holding where engaged");
+		mavlink_log_info(&_mavlink_log_pub, "hexagen robust: no setpoint, holding\t");
+	}
 }
 
 void HexaRobustControl::tell_why(uint32_t inhibit)
@@ -405,14 +462,15 @@ void HexaRobustControl::report_inhibit(uint32_t inhibit)
 		return;
 	}
 
-	PX4_WARN("cannot run:%s%s%s%s%s%s%s%s", (raised & INHIBIT_ATTITUDE) ? " attitude stale" : "",
+	PX4_WARN("cannot run:%s%s%s%s%s%s%s%s%s", (raised & INHIBIT_ATTITUDE) ? " attitude stale" : "",
 		 (raised & INHIBIT_RATES) ? " angular velocity stale" : "",
 		 (raised & INHIBIT_POSITION) ? " position stale or invalid" : "",
 		 (raised & INHIBIT_VELOCITY) ? " velocity invalid" : "",
 		 (raised & INHIBIT_CONTROLLER) ? " controller error" : "",
 		 (raised & INHIBIT_OFFBOARD_SIGNAL) ? " offboard signal lost" : "",
 		 (raised & INHIBIT_GEOMETRY) ? " CA_ROTOR* geometry" : "",
-		 (raised & INHIBIT_LANDED) ? " on the ground" : "");
+		 (raised & INHIBIT_LANDED) ? " on the ground" : "",
+		 (raised & INHIBIT_SETPOINT_LOST) ? " setpoint stream lost" : "");
 
 
 	if (_mode_active) {
@@ -517,6 +575,7 @@ void HexaRobustControl::engage(const float position_ned[3], const hexa_state_t &
 	hexa_integrator_init(&_integ); /* (re)engage from rest: no integral action carried over */
 	_engaged_at = now;
 	_setpoint.timestamp_us = 0;    /* nothing published before the engagement counts */
+	_hold_told = false;
 
 	if (_engaged) {
 		PX4_INFO("engaged at NED (%.2f, %.2f, %.2f)", (double)position_ned[0], (double)position_ned[1],
@@ -669,12 +728,24 @@ void HexaRobustControl::step(hrt_abstime now)
 	}
 
 	inhibit |= shared_inhibit(now); /* offboard signal (the reference holds on a stale setpoint), geometry */
+	tell_setpoint_source(inhibit, now);
 
 	const bool attitude_lost = (inhibit & (INHIBIT_ATTITUDE | INHIBIT_RATES)) != 0;
 	hexa_state_t state{};
 	hexa_reference_t ref{};
 	uint32_t flags = 0;
 	hexa_status_t st_state = HEXA_ERR_RANGE;
+	/* a NaN (or absurd) position or velocity with its valid flags set: that part is taken as invalid,
+	 * the held point stands in, and the law keeps the attitude (the commander is told: cannot run) */
+	const uint32_t guarded = hexa_px4_guard_estimate(&_handoff, &est, position_ned, velocity_ned);
+
+	if (!est.xy_valid || !est.z_valid) {
+		inhibit |= INHIBIT_POSITION;
+	}
+
+	if (!est.v_xy_valid || !est.v_z_valid) {
+		inhibit |= INHIBIT_VELOCITY;
+	}
 
 	if (!attitude_lost) {
 		st_state = hexa_state_from_px4_quat(position_ned, velocity_ned, q, rates_frd, &state);
@@ -709,7 +780,8 @@ void HexaRobustControl::step(hrt_abstime now)
 		const uint32_t reset = hexa_px4_shaper_follow_resets(&_handoff, &est, &_shaper);
 		hexa_reference_t target{};
 		st_ref = hexa_px4_reference(&_handoff, &_setpoint, now, &est, position_ned, &target, &flags);
-		flags |= reset;
+		flags |= reset | guarded;
+		tell_setpoint_ahead((flags & HEXA_PX4_REF_AHEAD) != 0u, now);
 
 		if (st_ref >= 0) {
 			/* the setpoint through the envelope: the law flies a reference it can follow */

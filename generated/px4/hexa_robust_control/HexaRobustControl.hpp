@@ -83,6 +83,7 @@ public:
 		INHIBIT_OFFBOARD_SIGNAL = 1u << 5, /* standing in for Offboard: no offboard_control_mode stream */
 		INHIBIT_GEOMETRY = 1u << 6,        /* CA_ROTOR* changed to a layout of another shape */
 		INHIBIT_LANDED = 1u << 7,          /* on the ground and not yet in the mode: take off in another mode */
+		INHIBIT_SETPOINT_LOST = 1u << 8,   /* External Mode 1: the setpoint stream seen since engagement stopped */
 	};
 
 	/** Armed (in any mode): `stop` is refused, since the commander ignores an external mode's
@@ -105,6 +106,8 @@ private:
 	void publish_idle_status(hrt_abstime now);
 	void report_inhibit(uint32_t inhibit);
 	void tell_why(uint32_t inhibit);
+	void tell_setpoint_ahead(bool ahead, hrt_abstime now);
+	void tell_setpoint_source(uint32_t inhibit, hrt_abstime now);
 	void check_mode_requests();
 	bool check_geometry();
 	void update_inhibit(uint32_t inhibit);
@@ -182,6 +185,9 @@ private:
 	uint32_t _inhibit_reported{0};       /* the bits last reported to the log and the ground station */
 	hrt_abstime _engaged_at{0};          /* setpoints published before this are ignored */
 	hrt_abstime _last_step{0};
+	hrt_abstime _ahead_told{0}; /* when a setpoint stamped ahead of PX4's clock was last told */
+	bool _lost_told{false};     /* the setpoint stream's loss told (once per loss) */
+	bool _hold_told{false};     /* engaged with no setpoint: the hold told (once per engagement) */
 	hrt_abstime _last_idle_status{0};
 	hrt_abstime _offboard_signal_at{0};  /* when this module last received an offboard_control_mode */
 

@@ -77,6 +77,14 @@ public:
 			return 0;
 		}
 
+		if (argc >= 2 && strcmp(argv[0], "nan") == 0) { /* NaN in x and y, the valid flags left set */
+			if (strcmp(argv[1], "position") == 0) { r->_nan_position = true; }
+			else { return print_usage("nan position"); }
+
+			PX4_INFO("nan: %s", argv[1]);
+			return 0;
+		}
+
 		if (argc >= 3 && strcmp(argv[0], "reset") == 0) {
 			const float dx = strtof(argv[1], nullptr);
 			const float dy = strtof(argv[2], nullptr);
@@ -91,6 +99,7 @@ public:
 
 		if (argc >= 1 && strcmp(argv[0], "resume") == 0) {
 			r->_freeze_attitude = r->_freeze_position = r->_freeze_rates = false;
+			r->_nan_position = false;
 			PX4_INFO("relaying everything");
 			return 0;
 		}
@@ -110,6 +119,7 @@ public:
 		PRINT_MODULE_USAGE_COMMAND("resume");
 		PRINT_MODULE_USAGE_COMMAND("clock");
 		PRINT_MODULE_USAGE_COMMAND("reset");
+		PRINT_MODULE_USAGE_COMMAND("nan");
 		PRINT_MODULE_USAGE_COMMAND("mark");
 		PRINT_MODULE_USAGE_DEFAULT_COMMANDS();
 		return 0;
@@ -117,7 +127,8 @@ public:
 
 	int print_status() override
 	{
-		PX4_INFO("frozen: attitude %d position %d rates %d", _freeze_attitude, _freeze_position, _freeze_rates);
+		PX4_INFO("frozen: attitude %d position %d rates %d; NaN position %d", _freeze_attitude, _freeze_position,
+			 _freeze_rates, _nan_position);
 		return 0;
 	}
 
@@ -143,6 +154,11 @@ private:
 				lp.delta_xy[1] = _reset_dy;
 			}
 
+			if (_nan_position) { /* an estimator that publishes NaN and still calls it valid */
+				lp.x = NAN;
+				lp.y = NAN;
+			}
+
 			_lp_pub.publish(lp);
 		}
 
@@ -160,6 +176,7 @@ private:
 	volatile bool _freeze_attitude{false};
 	volatile bool _freeze_position{false};
 	volatile bool _freeze_rates{false};
+	volatile bool _nan_position{false};
 	volatile float _offset_x{0.0f};
 	volatile float _offset_y{0.0f};
 	volatile float _reset_dx{0.0f};
