@@ -58,8 +58,9 @@ campaign: $(VENV)/.installed
 study: $(VENV)/.installed
 	$(HEXAGEN) study gamma-study --gamma z --points 5 --runs 4 --seed 1 --out build/study
 
+# MUTATION_FLAGS: e.g. --suite-junit build/suite.xml (CI: the suite it just ran stands as the baseline)
 mutation: $(VENV)/.installed
-	$(HEXAGEN) mutation
+	$(HEXAGEN) mutation $(MUTATION_FLAGS)
 
 clean:
 	rm -rf $(VENV) build .pytest_cache

@@ -161,6 +161,9 @@ def _add_verify_commands(sub: argparse._SubParsersAction) -> None:
                                    "exit if any fault survives.")
     m.add_argument("--jobs", type=int, help="faults run in parallel (default: one per core)")
     m.add_argument("--only", metavar="TEXT", help="only the faults whose name contains TEXT")
+    m.add_argument("--suite-junit", metavar="XML", type=Path,
+                   help="this checkout's test-suite run (pytest --junitxml): the selections that passed "
+                        "there are their own baseline and are not run again unmodified")
     m.set_defaults(run=_mutation)
 
 
@@ -429,7 +432,7 @@ def _px4_boots(args) -> int:
 def _mutation(args) -> int:
     from hexagen.verify.mutation import main as mutation
 
-    return mutation(args.jobs, args.only)
+    return mutation(args.jobs, args.only, args.suite_junit)
 
 
 def _report(args) -> int:

@@ -34,6 +34,9 @@ RENDER_LIST: tuple[tuple[str, str], ...] = (
     ("px4/module_sitl.yaml.j2", "px4/hexa_robust_control/module_sitl.yaml"),
     ("px4/HexaRobustControl.hpp.j2", "px4/hexa_robust_control/HexaRobustControl.hpp"),
     ("px4/HexaRobustControl.cpp.j2", "px4/hexa_robust_control/HexaRobustControl.cpp"),
+    ("px4/HexaRobustControlMode.cpp.j2", "px4/hexa_robust_control/HexaRobustControlMode.cpp"),
+    ("px4/HexaRobustControlReport.cpp.j2", "px4/hexa_robust_control/HexaRobustControlReport.cpp"),
+    ("px4/HexaRobustControlIO.cpp.j2", "px4/hexa_robust_control/HexaRobustControlIO.cpp"),
     ("px4/HexaControlStatus.msg.j2", "px4/msg/HexaControlStatus.msg"),
     ("px4/airframe.j2", "px4/ROMFS/airframe"),
 )

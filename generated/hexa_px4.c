@@ -497,3 +497,12 @@ uint32_t hexa_px4_ground(const hexa_state_t *state, hexa_reference_t *ref)
     }
     return HEXA_PX4_REF_GROUND;
 }
+
+void hexa_px4_ground_integrators(hexa_integrator_t *integ)
+{
+    if (integ == NULL) {
+        return;
+    }
+    integ->action[HEXA_SUBSYSTEM_THETA] = 0.0f;
+    integ->action[HEXA_SUBSYSTEM_PHI] = 0.0f;
+}

@@ -160,6 +160,14 @@ hexa_status_t hexa_px4_envelope(const float px4[HEXA_PX4_ENVELOPE_PARAMS], hexa_
  *  The caller holds the integrators too. Returns HEXA_PX4_REF_GROUND (0 for a NULL pointer). */
 uint32_t hexa_px4_ground(const hexa_state_t *state, hexa_reference_t *ref);
 
+/** On the ground in the mode, before the law's step: the tilt loops' integral action (x-theta and
+ *  y-phi) released to zero. Held, it would lean the vehicle on its legs, which cannot move to answer
+ *  it (an action that random-walks by up to 10 rad/s^2 in a hover on EKF2's estimate leaned a SIH
+ *  vehicle 7 deg on the ground); PX4's position controller resets its integrator on ground contact
+ *  (MulticopterPositionControl.cpp). z and psi keep theirs; the caller holds the integrators through
+ *  the step. Nothing for a NULL pointer. */
+void hexa_px4_ground_integrators(hexa_integrator_t *integ);
+
 /** Move the shaper's reference by the estimator's reset deltas that hexa_px4_reference is about to
  *  apply to its hold (call before it, with h as it is): a reset counter of est that differs from
  *  h's shifts the shaper's position by that delta (NED to ENU), so the shaped reference stays on

@@ -448,6 +448,20 @@ def test_on_the_ground_the_horizontal_reference_follows_the_state(built):
     assert g.lib.hexa_px4_ground(None, ref) == 0
 
 
+def test_on_the_ground_the_tilt_loops_integrators_are_released(built):
+    """hexa_px4_ground_integrators: x-theta's and y-phi's integral action zeroed (held, on the legs, it
+    leans the vehicle), z's and psi's kept; the subsystems in the paper's order z, psi, x-theta, y-phi."""
+    from hexagen.verify.flight.cbind import Integrator
+
+    g = built["s550"]
+    it = Integrator()
+    for i, v in enumerate((0.5, -0.25, 7.0, -9.0)):
+        it.action[i] = v
+    g.lib.hexa_px4_ground_integrators(it)
+    assert list(it.action) == [0.5, -0.25, 0.0, 0.0]
+    g.lib.hexa_px4_ground_integrators(None)  # no crash
+
+
 def test_shaper_follows_estimator_resets(built):
     from hexagen.verify.flight.cbind import PX4Estimate, PX4Handoff
 

@@ -47,3 +47,41 @@ def test_px4_faults_not_run_fail_the_gate_where_px4_is_required(monkeypatch, cap
     monkeypatch.setenv("HEXAGEN_REQUIRE_PX4", "1")
     assert main(only=name) == 1
     assert "did not run" in capsys.readouterr().err
+
+
+def test_a_suite_run_stands_as_baseline_only_for_what_passed_in_it(tmp_path):
+    """--suite-junit: pytest's own JUnit XML of a small suite (a pass, a parametrised test with one
+    failing case, a skip, a class): only a selection all of whose tests passed is established; a
+    file older than a project file is refused (not this checkout's run)."""
+    import os
+    import subprocess
+    import sys
+
+    import pytest
+    from hexagen.verify.mutation import passed_in_suite, suite_results
+
+    (tmp_path / "tests").mkdir()
+    (tmp_path / "tests" / "test_a.py").write_text(
+        "import pytest\n"
+        "def test_ok(): pass\n"
+        "@pytest.mark.parametrize('n', [1, 2])\n"
+        "def test_p(n): assert n == 1\n"
+        "def test_s(): pytest.skip('no tool')\n"
+        "class TestC:\n"
+        "    def test_d(self): pass\n")
+    (tmp_path / "tests" / "test_b.py").write_text("def test_one(): pass\n")
+    junit = tmp_path / "suite.xml"
+    subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", f"--junitxml={junit}", "tests"],
+                   cwd=tmp_path, capture_output=True, check=False)
+    cases = suite_results(junit, root=tmp_path)
+    verdicts = {s: passed_in_suite(s, cases) for s in (
+        "tests/test_a.py::test_ok", "tests/test_a.py::test_p[1]", "tests/test_a.py::test_p", "tests/test_a.py::test_s",
+        "tests/test_a.py::TestC::test_d", "tests/test_a.py::test_gone", "tests/test_a.py", "tests/test_b.py")}
+    assert verdicts == {"tests/test_a.py::test_ok": True, "tests/test_a.py::test_p[1]": True,
+                        "tests/test_a.py::test_p": False, "tests/test_a.py::test_s": False,
+                        "tests/test_a.py::TestC::test_d": True, "tests/test_a.py::test_gone": False,
+                        "tests/test_a.py": False, "tests/test_b.py": True}
+    later = junit.stat().st_mtime + 10
+    os.utime(tmp_path / "tests" / "test_b.py", (later, later))
+    with pytest.raises(ValueError, match="test_b.py"):
+        suite_results(junit, root=tmp_path)

@@ -498,11 +498,10 @@ def test_module_prints_fixed_width_integers_portably(designs, name):
     files = render(designs[name])
     sources = [t for f, t in files.items() if f.startswith("px4/hexa_robust_control/") and f.endswith(".cpp")]
     assert sources
-    for text in sources:
-        calls = re.findall(r'PX4_(?:INFO|WARN|ERR)\((".*?)\);', text, flags=re.S)
-        assert calls
-        for fmt in calls:
-            assert not re.search(r"%l?u", fmt), fmt
+    calls = [fmt for text in sources for fmt in re.findall(r'PX4_(?:INFO|WARN|ERR)\((".*?)\);', text, flags=re.S)]
+    assert calls
+    for fmt in calls:
+        assert not re.search(r"%l?u", fmt), fmt
 
 
 def test_cli_install_with_test_modules_puts_them_into_sitl_only(tmp_path):

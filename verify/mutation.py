@@ -6,6 +6,11 @@ copy first on the import path. A fault is killed when its selection fails. Befor
 the union of all selections runs on an unmodified copy: it must pass, or a "kill" would mean
 nothing. Prints one table (fault, killed by) and returns non-zero if the baseline fails or any
 fault survives. Runs the faults in parallel (one per core).
+
+Given the JUnit XML of this checkout's own test-suite run (`--suite-junit`, pytest's
+`--junitxml`, written after every file of the project was last changed), a selection every
+test of which passed there is taken as its baseline and not run again: CI runs the whole suite
+just before the gate, and re-running its PX4 flights unmodified costs minutes of its 90.
 """
 
 from __future__ import annotations
@@ -94,6 +99,46 @@ def _run(tests: tuple[str, ...], fault: Fault | None) -> tuple[int, str, float]:
         return rc, why, time.perf_counter() - t0
 
 
+def suite_results(junit: Path, root: Path = ROOT) -> dict[tuple[str, str], bool]:
+    """(classname, name) -> passed, of each test case in a pytest JUnit XML; refused (ValueError)
+    where the file is older than some file of the project (not this checkout's run)."""
+    import xml.etree.ElementTree as ET
+
+    junit = Path(junit)
+    newest = max((p.stat().st_mtime, p) for p in _project_files(root))
+    if junit.stat().st_mtime < newest[0]:
+        raise ValueError(f"older than {newest[1].relative_to(root)}: not this checkout's suite run")
+    cases = {}
+    for tc in ET.parse(junit).getroot().iter("testcase"):
+        failed = any(c.tag in ("failure", "error", "skipped") for c in tc)
+        key = (tc.get("classname", ""), tc.get("name", ""))
+        cases[key] = cases.get(key, True) and not failed  # a teardown error is a second entry
+    return cases
+
+
+def _project_files(root: Path):
+    ignored = {".venv", "build", ".git", "__pycache__", ".pytest_cache"}
+    for p in root.rglob("*"):
+        rel = p.relative_to(root).parts
+        if p.is_file() and not any(part in ignored or part.endswith(".egg-info") for part in rel):
+            yield p
+
+
+def passed_in_suite(selection: str, cases: dict[tuple[str, str], bool]) -> bool:
+    """Every test `selection` (a file or a node id, with or without its parameters) names passed in
+    the suite run, and there was at least one."""
+    path, _, rest = selection.partition("::")
+    module = path.removesuffix(".py").replace("/", ".")
+    parts = rest.split("::") if rest else []
+    classname = ".".join([module, *parts[:-1]])
+    if not parts:
+        hits = [ok for (c, _), ok in cases.items() if c == module or c.startswith(module + ".")]
+    else:
+        name = parts[-1]
+        hits = [ok for (c, n), ok in cases.items() if c == classname and (n == name or n.startswith(name + "["))]
+    return bool(hits) and all(hits)
+
+
 def _is_killer(test_id: str, killer: str) -> bool:
     """`killer` names `test_id`: the same id, its end, or its function (any parameter)."""
     return test_id.endswith(killer) or test_id.split("[")[0].endswith(killer)
@@ -104,9 +149,10 @@ def _selections(faults: list[Fault]) -> tuple[str, ...]:
     return tuple(dict.fromkeys(t for f in faults for t in f.tests))
 
 
-def main(jobs: int | None = None, only: str | None = None) -> int:
+def main(jobs: int | None = None, only: str | None = None, suite_junit: Path | None = None) -> int:
     """The gate over the whole catalogue, or over the faults whose name contains `only` (a developer's
-    check of the faults being written; CI runs them all)."""
+    check of the faults being written; CI runs them all). `suite_junit`: this checkout's suite run,
+    whose passed selections stand as their baseline."""
     if not (ROOT / "tests").is_dir():
         print("error: the mutation gate needs the source checkout (its tests are not in the wheel)", file=sys.stderr)
         return 2
@@ -121,6 +167,14 @@ def main(jobs: int | None = None, only: str | None = None) -> int:
         for name, why in bad:
             print(f"error: fault {name!r}: {why}", file=sys.stderr)
         return 2
+    passed: set[str] = set()
+    if suite_junit is not None:
+        try:
+            cases = suite_results(suite_junit)
+        except (OSError, ValueError, SyntaxError) as e:  # (xml.etree's ParseError is a SyntaxError)
+            print(f"error: --suite-junit: {suite_junit}: {e}", file=sys.stderr)
+            return 2
+        passed = {s for s in _selections(faults) if passed_in_suite(s, cases)}
     jobs = jobs or os.cpu_count() or 2
     t_start = time.perf_counter()
     union = _selections(faults)
@@ -140,15 +194,23 @@ def main(jobs: int | None = None, only: str | None = None) -> int:
     local = [f for f in faults if not f.px4]
     px4 = [f for f in faults if f.px4]
     ok_base = True
+    def baseline_of(selections: tuple[str, ...]) -> tuple[str, ...]:
+        """The selections still to run unmodified (none passed in the suite run)."""
+        return tuple(s for s in selections if s not in passed)
+
+    if passed:
+        print(f"baseline: {len(passed)} of {len(union)} selections passed in the suite run ({suite_junit}): "
+              f"not run again", flush=True)
     if local:  # (with --only, there may be none: an empty selection would be the whole suite)
+        todo = baseline_of(_selections(local))
         with ThreadPoolExecutor(max_workers=jobs) as pool:
-            base = pool.submit(_run, _selections(local), None)
+            base = pool.submit(_run, todo, None) if todo else None
             futures = {pool.submit(_run, f.tests, f): f for f in local}
             for fut in as_completed(futures):
                 report(futures[fut], *fut.result())
-            base_rc, base_why, base_t = base.result()
+            base_rc, base_why, base_t = base.result() if base else (0, "", 0.0)
         ok_base = base_rc == 0
-        print(f"baseline (unmodified copy, every selection): {'passed' if ok_base else 'FAILED: ' + base_why} "
+        print(f"baseline (unmodified copy, {len(todo)} selections): {'passed' if ok_base else 'FAILED: ' + base_why} "
               f"({base_t:.0f} s)")
     not_run = 0
     if px4 and not os.environ.get("HEXAGEN_PX4_DIR"):
@@ -158,10 +220,11 @@ def main(jobs: int | None = None, only: str | None = None) -> int:
     elif px4:
         # one PX4 tree: the PX4 faults one after the other, each installing, building and flying its
         # mutant; their baseline is the same selection on an unmodified copy, first
-        union_px4 = _selections(px4)
-        rc, why, dt = _run(union_px4, None)
+        union_px4 = baseline_of(_selections(px4))
+        rc, why, dt = _run(union_px4, None) if union_px4 else (0, "", 0.0)
         ok_base = ok_base and rc == 0
-        print(f"PX4 baseline (unmodified copy): {'passed' if rc == 0 else 'FAILED: ' + why} ({dt:.0f} s)", flush=True)
+        print(f"PX4 baseline (unmodified copy, {len(union_px4)} selections): "
+              f"{'passed' if rc == 0 else 'FAILED: ' + why} ({dt:.0f} s)", flush=True)
         for f in px4:
             report(f, *_run(f.tests, f))
         # the tree keeps the last mutant's module: every PX4 test installs the module it flies first

@@ -133,11 +133,12 @@ class Generated:
                                                  C.c_uint32, C.POINTER(Reference)]),
                            ("hexa_px4_envelope", [C.POINTER(F), C.POINTER(Envelope)]),
                            ("hexa_px4_ground", [C.POINTER(State), C.POINTER(Reference)]),
+                           ("hexa_px4_ground_integrators", [C.POINTER(Integrator)]),
                            ("hexa_px4_shaper_follow_resets", [C.POINTER(PX4Handoff), C.POINTER(PX4Estimate),
                                                               C.POINTER(Shaper)])):
             getattr(lib, name).argtypes = args
             getattr(lib, name).restype = C.c_uint32 if name in ("hexa_px4_shaper_follow_resets", "hexa_px4_ground") \
-                else C.c_int
+                else None if name == "hexa_px4_ground_integrators" else C.c_int
 
     def envelope(self, **values) -> Envelope:
         """The airframe's envelope (hexa_envelope_init), with `values` (ENVELOPE_FIELDS names) set over it."""

@@ -223,7 +223,7 @@ def px4_envelope(af) -> dict:
 
 def judge_landing(log) -> list[str]:
     """Part 3's verdict: disarmed in the end (by the land detector, in the mode), upright, the
-    integrators held from the first ground contact on."""
+    z and psi integrators held and the tilt loops' action zero from the first ground contact on."""
     t0, t1 = _mark(log, "land"), _mark(log, "land-end")
     out = []
     st = log.status
@@ -247,8 +247,11 @@ def judge_landing(log) -> list[str]:
     h = log.hexa
     wh = _in(h, contact[0] + 20_000, t_dis) & (h["engaged"] > 0)  # from the step after contact
     acts = np.column_stack([h[f"integral_action[{i}]"][wh] for i in range(4)]) if np.any(wh) else np.zeros((0, 4))
-    if acts.shape[0] > 1 and not np.all(np.abs(acts - acts[0]) <= INTEGRAL_HOLD_TOL):
-        out.append(f"the integrators moved after ground contact (by up to {np.abs(acts - acts[0]).max():.3g})")
+    held, released = acts[:, :2], acts[:, 2:]  # z, psi held; x-theta, y-phi released (their action would lean it)
+    if acts.shape[0] > 1 and not np.all(np.abs(held - held[0]) <= INTEGRAL_HOLD_TOL):
+        out.append(f"the z or psi integrator moved after ground contact (by up to {np.abs(held - held[0]).max():.3g})")
+    if acts.shape[0] and not np.all(np.abs(released) <= INTEGRAL_HOLD_TOL):
+        out.append(f"the tilt loops' integral action not released on the ground (up to {np.abs(released).max():.3g})")
     return out
 
 

@@ -25,6 +25,9 @@ px4_add_module(
 		${hexa_module_flags}
 	SRCS
 		HexaRobustControl.cpp
+		HexaRobustControlIO.cpp
+		HexaRobustControlMode.cpp
+		HexaRobustControlReport.cpp
 		HexaRobustControl.hpp
 	MODULE_CONFIG
 		${hexa_module_config}

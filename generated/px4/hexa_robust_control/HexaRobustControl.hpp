@@ -91,6 +91,9 @@ public:
 	bool armed() const { return _armed; }
 
 private:
+	static constexpr char MODE_NAME[] = "hexagen robust"; /* the name the commander registers and shows */
+	static constexpr int8_t REQUEST_ID = 1;                /* the registration's request id */
+
 	void Run() override;
 
 	void register_mode();
