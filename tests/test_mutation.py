@@ -58,6 +58,7 @@ def test_a_suite_run_stands_as_baseline_only_for_what_passed_in_it(tmp_path):
     import sys
 
     import pytest
+
     from hexagen.verify.mutation import passed_in_suite, suite_results
 
     (tmp_path / "tests").mkdir()
@@ -83,5 +84,5 @@ def test_a_suite_run_stands_as_baseline_only_for_what_passed_in_it(tmp_path):
                         "tests/test_a.py": False, "tests/test_b.py": True}
     later = junit.stat().st_mtime + 10
     os.utime(tmp_path / "tests" / "test_b.py", (later, later))
-    with pytest.raises(ValueError, match="test_b.py"):
+    with pytest.raises(ValueError, match=r"test_b\.py"):
         suite_results(junit, root=tmp_path)
