@@ -24,6 +24,7 @@ def test_every_skip_goes_through_conftest():
         if p.name in ("conftest.py", "test_lint.py"):
             continue
         for n, line in enumerate(p.read_text().splitlines(), 1):
-            if re.search(r"importorskip|pytest\.skip|mark\.skip|\bskipped\b", line):
+            if re.search(r"importorskip|pytest\.skip|mark\.skip|\bskipped\b", line) \
+                    and not re.search(r"# not a skip: \S", line):  # (a JUnit tag, a test's own test data)
                 bad.append(f"{p.relative_to(ROOT)}:{n}: {line.strip()}")
     assert not bad, "\n".join(bad)

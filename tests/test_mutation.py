@@ -67,7 +67,7 @@ def test_a_suite_run_stands_as_baseline_only_for_what_passed_in_it(tmp_path):
         "def test_ok(): pass\n"
         "@pytest.mark.parametrize('n', [1, 2])\n"
         "def test_p(n): assert n == 1\n"
-        "def test_s(): pytest.skip('no tool')\n"
+        "def test_s(): pytest.skip('no tool')\n"  # not a skip: the small suite's data
         "class TestC:\n"
         "    def test_d(self): pass\n")
     (tmp_path / "tests" / "test_b.py").write_text("def test_one(): pass\n")

@@ -110,7 +110,7 @@ def suite_results(junit: Path, root: Path = ROOT) -> dict[tuple[str, str], bool]
         raise ValueError(f"older than {newest[1].relative_to(root)}: not this checkout's suite run")
     cases = {}
     for tc in ET.parse(junit).getroot().iter("testcase"):
-        failed = any(c.tag in ("failure", "error", "skipped") for c in tc)
+        failed = any(c.tag in ("failure", "error", "skipped") for c in tc)  # not a skip: JUnit's tags
         key = (tc.get("classname", ""), tc.get("name", ""))
         cases[key] = cases.get(key, True) and not failed  # a teardown error is a second entry
     return cases
