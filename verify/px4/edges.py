@@ -136,11 +136,15 @@ def _in(d: dict, t0: int, t1: int) -> np.ndarray:
     return (d["timestamp"] >= t0) & (d["timestamp"] <= t1)
 
 
+LANDED_EVENT = "hexa_robust_control_landed"
+
+
 def judge_ground_refused(log, texts: list[str]) -> list[str]:
     """Part 1's verdict: never engaged on the ground (the commander kept its mode), on the ground and
-    upright, the client told why. Whether MAVSDK's start() raised is not the measure: MAVSDK 4.1
-    reports success once the command is acknowledged, and PX4 acknowledges the mode command it then
-    does not carry out ("Switching to Offboard is currently not available")."""
+    upright, the client told why (STATUSTEXT to MAVSDK, the PX4 event to the ground-station link).
+    Whether MAVSDK's start() raised is not the measure: MAVSDK 4.1 reports success once the command
+    is acknowledged, and PX4 acknowledges the mode command it then does not carry out ("Switching to
+    Offboard is currently not available")."""
     t0, t1 = _mark(log, "ground"), _mark(log, "ground-end")
     out = []
     st = log.status
@@ -164,6 +168,9 @@ def judge_ground_refused(log, texts: list[str]) -> list[str]:
         out.append(f"the client was not told why (no STATUSTEXT with {REFUSAL_TEXT!r}; got {texts[-5:]})")
     if not log.marks("refused: on the ground"):
         out.append("the module did not say why on its console")
+    from hexagen.verify.px4.failsafe import told
+
+    out += told(log, LANDED_EVENT, t0, (t1 - t0) * 1e-6, "refused on the ground")
     return out
 
 

@@ -38,6 +38,7 @@ it leaves (`logged_messages`):
 
 from __future__ import annotations
 
+import json
 import math
 import re
 from dataclasses import dataclass
@@ -45,7 +46,15 @@ from pathlib import Path
 
 import numpy as np
 
-from hexagen.verify.px4.sitl import NAV_EXTERNAL1, NAV_OFFBOARD, PX4Error, SIHSession, SIHSetup, ulog_topic
+from hexagen.verify.px4.sitl import (
+    EVENTS_SUFFIX,
+    NAV_EXTERNAL1,
+    NAV_OFFBOARD,
+    PX4Error,
+    SIHSession,
+    SIHSetup,
+    ulog_topic,
+)
 
 HANDOVERS = 10
 HANDOVER_DWELL_S = 4.0
@@ -225,6 +234,11 @@ def _wait_status(px4: SIHSession, pattern: str, timeout: float) -> bool:
     return False
 
 
+def _events_beside(ulog: Path) -> list[dict] | None:
+    p = Path(ulog).with_suffix(EVENTS_SUFFIX)
+    return json.loads(p.read_text()) if p.is_file() else None
+
+
 @dataclass
 class Log:
     """The topics the judges read, as numpy arrays (pyulog)."""
@@ -240,6 +254,7 @@ class Log:
     local_gt: dict | None = None  # vehicle_local_position_groundtruth
     setpoints: dict | None = None  # trajectory_setpoint
     failsafe: dict | None = None  # failsafe_flags (the commander's per-mode requirement bits)
+    events: list[dict] | None = None  # the PX4 events a ground station was sent (sitl.EVENTS_SUFFIX)
 
     @classmethod
     def read(cls, path: Path) -> Log:
@@ -250,7 +265,15 @@ class Log:
                  "vehicle_local_position", "vehicle_attitude_groundtruth", "vehicle_land_detected")
         return cls(*(ulog_topic(u, n, path) for n in names), [(m.timestamp, m.message) for m in u.logged_messages],
                    ulog_topic(u, "vehicle_local_position_groundtruth", path),
-                   ulog_topic(u, "trajectory_setpoint", path), ulog_topic(u, "failsafe_flags", path))
+                   ulog_topic(u, "trajectory_setpoint", path), ulog_topic(u, "failsafe_flags", path),
+                   _events_beside(path))
+
+    def told(self, name: str, t0: int, t1: int | None = None) -> list[int]:
+        """Times (us, PX4's clock) at which the ground station was sent the event `name`, in [t0, t1]."""
+        if self.events is None:
+            raise PX4Error(f"no events recorded beside this ULog ({EVENTS_SUFFIX}): fly it with SIHSession")
+        times = [1000 * e["time_boot_ms"] for e in self.events if e["name"] == name]
+        return [t for t in times if t >= t0 - 1000 and (t1 is None or t <= t1)]  # (the event's ms resolution)
 
     def marks(self, text: str) -> list[int]:
         """Times (us) of the console lines containing `text`."""
@@ -512,10 +535,24 @@ def reset_moves(log: Log) -> list[float]:
     return [m for m in moves if m is not None]
 
 
+def told(log: Log, name: str, t0: int, within_s: float, what: str) -> list[str]:
+    """The ground station was sent the PX4 event `name` within `within_s` of `t0` (what a MAVLink
+    client read off PX4's ground-station link: mavlink_events.py), else why not."""
+    if log.told(name, t0, t0 + int(within_s * 1e6)):
+        return []
+    seen = sorted({e["name"] or str(e["id"]) for e in log.events if 1000 * e["time_boot_ms"] >= t0 - 1000})
+    return [f"{what}: the ground station got no event {name} within {within_s:g} s (got: {seen[:6]})"]
+
+
+INPUTS_LOST_EVENT = "hexa_robust_control_inputs_lost"
+SETPOINT_LOST_EVENT = "hexa_robust_control_setpoint_lost"
+
+
 def judge_stale_attitude(log: Log, hover_thrust_n: float) -> list[str]:
     """From the relay's freeze: the safe output (hover thrust `hover_thrust_n`, no torque, as the
     module's status records what it published) within the module's timeout plus two periods, the
-    mode left within 0.5 s, fresh setpoints until then, no flip, landed."""
+    mode left within 0.5 s, fresh setpoints until then, the ground station told (an event), no flip,
+    landed."""
     t = log.mark(MARK["freeze"])
     h = log.hexa
     is_safe = (h["timestamp"] > t) & (h["safe_output"] > 0)
@@ -546,13 +583,14 @@ def judge_stale_attitude(log: Log, hover_thrust_n: float) -> list[str]:
         torque = np.abs(np.stack([tq[f"xyz[{i}]"][late] for i in range(3)]))
         if torque.size and float(torque.max()) > 0.0:
             out.append(f"torque {float(torque.max()):.3f} (normalised) commanded on a stale attitude")
+    out += told(log, INPUTS_LOST_EVENT, t, timeout + FAILSAFE_WITHIN_S, "the attitude was lost")
     return out + _no_flip_and_lands(log, t, "the attitude was lost")
 
 
 def judge_stale_position(log: Log) -> list[str]:
     """From the relay's position freeze: the module keeps flying on what is still valid (no safe
     output), its arming-check reply makes the commander leave the mode within 0.5 s of the module's
-    position timeout (10 periods), no flip, landed."""
+    position timeout (10 periods), the ground station told (an event), no flip, landed."""
     t = log.mark(MARK["freeze position"])
     out = []
     if log.nav_at(t) != NAV_EXTERNAL1:
@@ -565,14 +603,15 @@ def judge_stale_position(log: Log) -> list[str]:
     safe = log.safe_outputs(t)
     if left.size and safe.size and safe[0] < left[0]:
         out.append("the module gave up the attitude (safe output) on a lost position: it should fly on the attitude")
+    out += told(log, INPUTS_LOST_EVENT, t, timeout + FAILSAFE_WITHIN_S, "the position froze")
     return out + _no_flip_and_lands(log, t, "the position froze")
 
 
 def judge_setpoint_lost(log: Log) -> list[str]:
     """From the stop of the setpoint stream in External Mode 1 (HEXA_OFFB 0): the mode holds through
     COM_OF_LOSS_T (read from the module's console line), then tells the commander it cannot run, which
-    leaves the mode within 0.5 s more; selected again with no stream, it holds where it engaged (its
-    console says so) and is not left for the 3 s flown."""
+    leaves the mode within 0.5 s more, and the ground station is told (an event); selected again with
+    no stream, it holds where it engaged (its console says so) and is not left for the 3 s flown."""
     t = log.mark(MARK["setpoint stop"])
     out = []
     if log.nav_at(t) != NAV_EXTERNAL1:
@@ -591,12 +630,13 @@ def judge_setpoint_lost(log: Log) -> list[str]:
     safe = log.safe_outputs(t)
     if left.size and safe.size and safe[0] < left[0]:
         out.append("a safe output while the stream was lost: the module should hold on the attitude")
+    out += told(log, SETPOINT_LOST_EVENT, t, loss_s + FAILSAFE_WITHIN_S, "the setpoint stream was lost")
     st = log.status
     back = st["timestamp"][(st["timestamp"] > (left[0] if left.size else t)) & (st["nav_state"] == NAV_EXTERNAL1)]
     if not back.size:
         return [*out, "hexagen's mode was never selected again after the loss"]
-    told = [tt for tt in log.marks(MARK["hold told"]) if tt > back[0]]
-    if not told:
+    hold_told = [tt for tt in log.marks(MARK["hold told"]) if tt > back[0]]
+    if not hold_told:
         out.append("selected again with no stream, the module never said it holds")
     if log.left_mode(back[0]).size and (log.left_mode(back[0])[0] - back[0]) * 1e-6 < 3.0:
         out.append("selected again with no stream, the mode was left within 3 s: it should hold")
@@ -609,7 +649,8 @@ def judge_setpoint_lost(log: Log) -> list[str]:
 def judge_nan_position(log: Log) -> list[str]:
     """From the relay's NaN position (valid flags set): the module flags it (HEXA_PX4_EST_NONFINITE) and
     keeps flying on the attitude (no safe output), its arming-check reply makes the commander leave
-    the mode within 0.5 s, and the vehicle stays upright (tilt below TILT_MAX_DEG over the 3 s after)."""
+    the mode within 0.5 s, the ground station is told (an event), and the vehicle stays upright (tilt
+    below TILT_MAX_DEG over the 3 s after)."""
     t = log.mark(MARK["nan position"])
     out = []
     if log.nav_at(t) != NAV_EXTERNAL1:
@@ -628,6 +669,7 @@ def judge_nan_position(log: Log) -> list[str]:
     tilt = log.tilt_max(t, t + 3e6)
     if not tilt < TILT_MAX_DEG:
         out.append(f"tilt {tilt:.0f} deg after the NaN position")
+    out += told(log, INPUTS_LOST_EVENT, t, FAILSAFE_WITHIN_S, "the position turned NaN")
     return out
 
 

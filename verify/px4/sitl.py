@@ -417,6 +417,13 @@ class SIHSession:
         env.pop("PX4_SIM_SPEED_FACTOR", None)
         if self.speed != 1.0:
             env["PX4_SIM_SPEED_FACTOR"] = f"{self.speed:g}"
+        from hexagen.verify.px4.mavlink_events import EventListener
+
+        # a ground station on PX4's GCS link from boot: the events it is sent (mavlink_events.py)
+        try:
+            self.listener = EventListener().__enter__()
+        except RuntimeError as e:
+            raise PX4Error(str(e)) from e
         with open(self.console, "w") as out:
             self.proc = subprocess.Popen([str(self.bindir / "px4"), "-d"], cwd=self.root, env=env, stdout=out,
                                          stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
@@ -430,6 +437,7 @@ class SIHSession:
             self._start = (time.monotonic(), self.clock())
         except BaseException:
             self._kill()
+            self.listener.__exit__(None, None, None)
             raise
         return self
 
@@ -477,13 +485,34 @@ class SIHSession:
                 self.proc.wait(timeout=20)
         finally:
             self._kill()
+            self.listener.__exit__(None, None, None)
         if kind is None:
             logs = re.findall(r"(log/\S+\.ulg)", self.console.read_text(errors="replace"))
             if not logs:
                 raise PX4Error(f"no ULog written; see {self.console}")
             self.ulog = self.root / logs[-1]
+            self._write_events()
             print(f"SIH boot: speed factor {self.speed:g} asked, {self.achieved:.2f} achieved; ULog {self.ulog}",
                   flush=True)
+
+
+    def _write_events(self) -> None:
+        """The events the ground-station link carried, named from the tree's metadata, beside the ULog
+        (EVENTS_SUFFIX): what a ground station was told, for the judges."""
+        from hexagen.verify.px4.mavlink_events import EventCatalogue
+
+        try:
+            names = EventCatalogue.of_tree(self.root.parents[2]).events
+        except FileNotFoundError:
+            names = {}
+        rows = [{"name": names.get(e.id, ("", ""))[0], "message": names.get(e.id, ("", ""))[1], "id": e.id,
+                 "time_boot_ms": e.time_boot_ms, "sequence": e.sequence, "log_level": e.log_level,
+                 "arguments": e.arguments.hex()} for e in self.listener.events]
+        self.ulog.with_suffix(EVENTS_SUFFIX).write_text(json.dumps(rows, indent=1) + "\n")
+
+
+EVENTS_SUFFIX = ".events.json"
+"""Beside a SIH boot's ULog: the PX4 events its ground-station link carried (SIHSession)."""
 
 
 def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 30.0, radius: float = 4.0,
