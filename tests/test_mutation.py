@@ -86,3 +86,14 @@ def test_a_suite_run_stands_as_baseline_only_for_what_passed_in_it(tmp_path):
     os.utime(tmp_path / "tests" / "test_b.py", (later, later))
     with pytest.raises(ValueError, match=r"test_b\.py"):
         suite_results(junit, root=tmp_path)
+
+
+def test_gate_prints_its_time_per_area():
+    """The gate's closing table: each area (a fault's name up to its colon) with its faults and the
+    seconds they took, largest first."""
+    from hexagen.verify.mutation import Fault, area, area_table
+
+    f = Fault("px4 module: something", "x", "a", "b", ("t",))
+    assert area(f) == "px4 module"
+    table = area_table({"px4 module": [40.0, 50.0], "controller": [3.0, 4.0, 5.0]}).splitlines()
+    assert table[1].split() == ["px4", "module", "2", "90"] and table[2].split() == ["controller", "3", "12"]

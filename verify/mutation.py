@@ -139,6 +139,21 @@ def passed_in_suite(selection: str, cases: dict[tuple[str, str], bool]) -> bool:
     return bool(hits) and all(hits)
 
 
+def area(f: Fault) -> str:
+    """A fault's area: its name up to the first colon (``controller``, ``px4 module``, ...)."""
+    return f.name.split(":", 1)[0].strip()
+
+
+def area_table(spent: dict[str, list[float]]) -> str:
+    """Per area: how many faults ran and the seconds they took (summed over the faults, which run
+    in parallel: the share of the gate's CPU, not its wall time), largest first."""
+    rows = sorted(spent.items(), key=lambda kv: -sum(kv[1]))
+    width = max([len(a) for a in spent] + [4])
+    lines = [f"{'area':<{width}}  faults  seconds (summed)"]
+    lines += [f"{a:<{width}}  {len(ts):>6}  {sum(ts):>8.0f}" for a, ts in rows]
+    return "\n".join(lines)
+
+
 def _is_killer(test_id: str, killer: str) -> bool:
     """`killer` names `test_id`: the same id, its end, or its function (any parameter)."""
     return test_id.endswith(killer) or test_id.split("[")[0].endswith(killer)
@@ -184,10 +199,13 @@ def main(jobs: int | None = None, only: str | None = None, suite_junit: Path | N
     print(f"{'fault':<{width}}  {'result':<8}  killed by (the first failing test: the fault's killer)", flush=True)
     survived = 0
 
+    spent: dict[str, list[float]] = {}  # area -> each fault's seconds
+
     def report(f: Fault, rc: int, why: str, dt: float) -> None:
         nonlocal survived
         killed = rc == 1  # tests failed; 2-5 (interrupted, internal, usage error, none collected) are no kill
         survived += not killed
+        spent.setdefault(area(f), []).append(dt)
         result = "killed" if killed else ("SURVIVED" if rc == 0 else f"ERROR {rc}")
         print(f"{f.name:<{width}}  {result:<8}  {why if rc else '-'} ({dt:.0f} s)", flush=True)
 
@@ -228,6 +246,7 @@ def main(jobs: int | None = None, only: str | None = None, suite_junit: Path | N
         for f in px4:
             report(f, *_run(f.tests, f))
         # the tree keeps the last mutant's module: every PX4 test installs the module it flies first
+    print(area_table(spent))
     ran = len(faults) - not_run
     print(f"{ran - survived} of {ran} faults killed, {survived} not killed"
           + (f", {not_run} PX4 faults not run (no PX4 tree)" if not_run else "")
