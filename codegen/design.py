@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hexagen.codegen import GENERATOR, __version__, exact, noise, px4
+from hexagen.codegen import GENERATOR, __version__, exact, failure, noise, px4
 from hexagen.codegen.discretise import discretise
 from hexagen.codegen.linearise import linearise_at_hover
 from hexagen.codegen.riccati import (
@@ -222,6 +222,7 @@ class Design:
     B_continuous: list[list[float]]
     subsystems: list[SubsystemDesign]
     noise_prediction: dict | None = None  # codegen/noise.py `predict` of the airframe's [noise]; None without one
+    rotor_failures: dict | None = None  # codegen/failure.py `analyse`: what each single-rotor failure leaves
 
     def to_json(self) -> str:
         return json.dumps(asdict(self), indent=2, sort_keys=False, allow_nan=False) + "\n"
@@ -516,7 +517,8 @@ def _check_thrust_direction(af: Airframe, Mp: np.ndarray) -> None:
 
 NOT_IN_C = {"generator", "version", "generator_version", "airframe", "airframe_id", "discretisation",
             "max_tilt_deg", "max_tilt_rad", "rotor_angles_deg", "rotor_spins", "rotor_channels", "allocation",
-            "A_continuous", "B_continuous", "subsystems", "position_error_step", "noise_prediction"}
+            "A_continuous", "B_continuous", "subsystems", "position_error_step", "noise_prediction",
+            "rotor_failures"}
 """Design fields the C does not hold as numbers (names, comments, the design's own matrices)."""
 
 
@@ -716,6 +718,8 @@ def build_design(af: Airframe) -> Design:
         **envelope_fields(af, subs),
         A_continuous=Ac.tolist(), B_continuous=Bc.tolist(), subsystems=subs,
         noise_prediction=noise.predict(af, subs, Ac, Bc) if af.noise else None,
+        rotor_failures=failure.analyse(M.tolist(), af.thrust_min, af.thrust_max, af.mass * af.gravity,
+                                       [r.channel for r in af.rotors]),
     )
     _check_float32(af, d)
     _check_c_range(af, d)

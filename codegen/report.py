@@ -80,6 +80,10 @@ def format_report(d: Design) -> str:
                        f"{q['holding_tilt_deg']:.2f} deg; the peak reaches max_tilt_deg at a limit of "
                        f"{q['admissible_limit_m']:.4g} m")
     out += noise_report(d)
+    if d.rotor_failures is not None:
+        from hexagen.codegen.failure import format_report as failure_report
+
+        out += ["", failure_report(d.rotor_failures)]
     return "\n".join(out) + "\n"
 
 

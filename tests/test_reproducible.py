@@ -151,8 +151,8 @@ def test_schur_test_is_exact():
     assert poly == [6, -5, 1]  # (z - 2)(z - 3)
 
 
-KERNEL_FREE = ("codegen/design.py", "codegen/discretise.py", "codegen/px4.py", "verify/flight/wind.py",
-               "verify/flight/metrics.py")
+KERNEL_FREE = ("codegen/design.py", "codegen/failure.py", "codegen/discretise.py", "codegen/px4.py",
+               "verify/flight/wind.py", "verify/flight/metrics.py")
 """Modules whose results are committed (design.json) or flown into README figures (the gusts,
 the step metrics): none may call BLAS or LAPACK, whose last digits follow the kernel. LAPACK
 goes only through `exact` (extended precision) or the float64 diagnostics of riccati.py."""

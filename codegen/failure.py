@@ -1,0 +1,209 @@
+"""What each single-rotor failure leaves: the attainable wrench, the hover margin, the axes kept.
+
+With rotor i dead (no thrust) the five others, each within [thrust_min, thrust_max], reach the set
+Ω = {M f : f_i = 0, f_j in the box} of wrenches [T, τx, τy, τz] (M the allocation matrix): a
+zonotope, c + Σ_j [-1, 1] g_j with c = M (f_min + f_max) / 2 and g_j = M_j (f_max - f_min) / 2
+over the live rotors. Whether the vehicle can still be held at hover, G = (m g, 0, 0, 0), is the
+question of Du, Quan and Cai ("Controllability analysis and degraded control for a class of
+hexacopters subject to rotor failures", arXiv:1307.0276): their available control authority index
+(ACAI) is the distance from G to the boundary of Ω, positive when G is inside. Inside, every
+direction of the wrench can be produced around hover; zero or below, some cannot, and the four
+axes are not all controllable. The same with yaw released (Ω and G projected onto T, τx, τy)
+says whether the vehicle can still hold its position and attitude if it lets its heading go,
+their degraded mode. Their finding, which the tests check: the alternating-spin hexacopter
+(PNPNPN) has ACAI 0 after any one failure but can hover with yaw released; other spin patterns
+keep all four axes after some failures.
+
+The distance is computed from the zonotope's facets (each normal orthogonal to n - 1 of its
+generators, Du et al.'s algorithm), in exact rational arithmetic from the float64 allocation
+matrix, with one square root per facet in mpmath at 40 digits and a single rounding to float64,
+so that design.json is the same on every machine (docs/design.md, reproducible numbers). The
+units are the wrench's own (N and N m together, as Du et al.'s): the sign decides, the size
+compares failures of one airframe.
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+from itertools import combinations
+
+import mpmath
+
+_DIGITS = 40
+
+
+def _det(rows: list[list[Fraction]]) -> Fraction:
+    """Determinant by Gaussian elimination in fractions (exact)."""
+    a = [r[:] for r in rows]
+    n, det = len(a), Fraction(1)
+    for k in range(n):
+        p = next((i for i in range(k, n) if a[i][k] != 0), None)
+        if p is None:
+            return Fraction(0)
+        if p != k:
+            a[k], a[p] = a[p], a[k]
+            det = -det
+        det *= a[k][k]
+        for i in range(k + 1, n):
+            f = a[i][k] / a[k][k]
+            for j in range(k, n):
+                a[i][j] -= f * a[k][j]
+    return det
+
+
+def _normal(vectors: list[list[Fraction]]) -> list[Fraction]:
+    """The vector orthogonal to n - 1 vectors of R^n (the generalised cross product: cofactors);
+    zero when they are dependent."""
+    n = len(vectors[0])
+    return [(-1) ** k * _det([[v[j] for j in range(n) if j != k] for v in vectors]) for k in range(n)]
+
+
+def _rank(vectors: list[list[Fraction]]) -> int:
+    a = [v[:] for v in vectors]
+    rank, cols = 0, len(a[0]) if a else 0
+    for c in range(cols):
+        p = next((i for i in range(rank, len(a)) if a[i][c] != 0), None)
+        if p is None:
+            continue
+        a[rank], a[p] = a[p], a[rank]
+        for i in range(len(a)):
+            if i != rank and a[i][c] != 0:
+                f = a[i][c] / a[rank][c]
+                a[i] = [x - f * y for x, y in zip(a[i], a[rank], strict=True)]
+        rank += 1
+    return rank
+
+
+def _dot(a, b) -> Fraction:
+    return sum((x * y for x, y in zip(a, b, strict=True)), Fraction(0))
+
+
+def acai(center, generators, point) -> tuple[float, list[float]]:
+    """Signed distance from `point` to the boundary of the zonotope center + Σ [-1, 1] g (positive
+    inside), and the unit normal of the nearest facet; 0 (and no normal) when the generators do not
+    span the space (the set is flat: no interior). Inputs are float64 sequences, taken exactly."""
+    c = [Fraction(x) for x in center]
+    g = [[Fraction(x) for x in v] for v in generators]
+    p = [Fraction(x) for x in point]
+    n = len(c)
+    if _rank(g) < n:
+        return 0.0, []
+    d = [pi - ci for pi, ci in zip(p, c, strict=True)]
+    best, normal = None, None
+    with mpmath.workdps(_DIGITS):
+        for subset in combinations(range(len(g)), n - 1):
+            xi = _normal([g[j] for j in subset])
+            norm2 = _dot(xi, xi)
+            if norm2 == 0:
+                continue
+            num = sum((abs(_dot(xi, gj)) for gj in g), Fraction(0)) - abs(_dot(xi, d))
+            value = mpmath.mpf(num.numerator) / num.denominator / mpmath.sqrt(
+                mpmath.mpf(norm2.numerator) / norm2.denominator)
+            if best is None or value < best:
+                sign = 1 if _dot(xi, d) >= 0 else -1  # towards the nearer facet of the pair
+                scale = mpmath.sqrt(mpmath.mpf(norm2.numerator) / norm2.denominator)
+                best, normal = value, [float(sign * mpmath.mpf(x.numerator) / x.denominator / scale) for x in xi]
+        return float(best), normal
+
+
+def thrust_range_on_axis(center, generators, fixed) -> tuple[float, float] | None:
+    """The interval of collective thrust T for which (T, *fixed) lies in the zonotope (first
+    coordinate T), or None when no T does: each facet pair |ξ·(y - c)| <= Σ|ξ·g| bounds T."""
+    c = [Fraction(x) for x in center]
+    g = [[Fraction(x) for x in v] for v in generators]
+    rest = [Fraction(x) for x in fixed]
+    n = len(c)
+    lo, hi = None, None
+    if _rank(g) < n:
+        raise ValueError("flat set: thrust range on the axis is not defined by facets")
+    size = sum(float(_dot(v, v)) ** 0.5 for v in g)
+    for subset in combinations(range(len(g)), n - 1):
+        xi = _normal([g[j] for j in subset])
+        if all(x == 0 for x in xi):
+            continue
+        r = sum((abs(_dot(xi, gj)) for gj in g), Fraction(0))
+        off = sum((xi[k] * (rest[k - 1] - c[k]) for k in range(1, n)), Fraction(0))  # ξ·(y - c) less its T term
+        norm = float(_dot(xi, xi)) ** 0.5
+        # A facet the exact geometry makes parallel to the thrust axis (ξ_T = 0), or one that holds the
+        # axis in its plane, is so only up to the float64 allocation's rounding (sin 60 deg): within
+        # 1e-9 relative such a facet bounds nothing, where taken exactly it would cut the axis at a
+        # spurious thrust.
+        if abs(float(xi[0])) <= 1e-9 * norm:
+            if (float(abs(off) - r)) / norm > 1e-9 * size:
+                return None
+            continue
+        a, b = (-r - off) / xi[0], (r - off) / xi[0]
+        a, b = min(a, b), max(a, b)
+        lo = c[0] + a if lo is None else max(lo, c[0] + a)
+        hi = c[0] + b if hi is None else min(hi, c[0] + b)
+    if lo is None or lo > hi:
+        return None
+    return float(lo), float(hi)
+
+
+def yaw_range_at_hover(center, generators, thrust) -> tuple[float, float] | None:
+    """The interval of yaw torque reachable at collective thrust `thrust` with no roll or pitch
+    torque (the 4-D zonotope cut along τz), or None."""
+    # the same facet bounds with the last coordinate free: reorder so that τz comes first
+    order = [3, 0, 1, 2]
+    c = [center[k] for k in order]
+    g = [[v[k] for k in order] for v in generators]
+    return thrust_range_on_axis(c, g, [thrust, 0.0, 0.0])
+
+
+def zonotope(M, thrust_min: float, thrust_max: float, dead: int | None, rows=(0, 1, 2, 3)):
+    """Center and generators of the wrench set (`rows` of M) with rotor `dead` (0-based) giving no
+    thrust and the others within [thrust_min, thrust_max]."""
+    mid, half = (Fraction(thrust_min) + Fraction(thrust_max)) / 2, (Fraction(thrust_max) - Fraction(thrust_min)) / 2
+    live = [j for j in range(len(M[0])) if j != dead]
+    center = [float(sum((Fraction(M[r][j]) * mid for j in live), Fraction(0))) for r in rows]
+    gens = [[float(Fraction(M[r][j]) * half) for r in rows] for j in live]
+    return center, gens
+
+
+def analyse(M, thrust_min: float, thrust_max: float, weight_n: float, channels: list[int]) -> dict:
+    """design.json's `rotor_failures`: the nominal airframe and each single-rotor failure."""
+
+    def one(dead: int | None) -> dict:
+        c4, g4 = zonotope(M, thrust_min, thrust_max, dead)
+        c3, g3 = zonotope(M, thrust_min, thrust_max, dead, rows=(0, 1, 2))
+        full, _ = acai(c4, g4, [weight_n, 0.0, 0.0, 0.0])
+        yaw_free, _ = acai(c3, g3, [weight_n, 0.0, 0.0])
+        level = thrust_range_on_axis(c3, g3, [0.0, 0.0])  # no roll or pitch torque, yaw free
+        trimmed = thrust_range_on_axis(c4, g4, [0.0, 0.0, 0.0])  # no torque at all
+        yaw = yaw_range_at_hover(c4, g4, weight_n) if level and level[1] >= weight_n else None
+        scale = abs(weight_n)
+        # an index within 1e-9 of the weight of zero is zero: the float64 allocation's rounding (an
+        # irrational sin 60 deg) leaves ~1e-17 where the exact geometry has G on the boundary
+        full = 0.0 if abs(full) <= 1e-9 * scale else full
+        yaw_free = 0.0 if abs(yaw_free) <= 1e-9 * scale else yaw_free
+        if yaw:
+            yaw = tuple(0.0 if abs(v) <= 1e-9 * scale else v for v in yaw)
+        keeps = ("all four axes" if full > 0 else
+                 "thrust, roll and pitch (yaw released)" if yaw_free > 0 else
+                 "cannot hover" if not level or level[1] < weight_n else "none around hover")
+        out = {"rotor": None if dead is None else dead + 1, "channel": None if dead is None else channels[dead],
+               "acai": full, "acai_yaw_released": yaw_free,
+               "thrust_max_level_n": level[1] if level else 0.0,
+               "thrust_max_trimmed_n": trimmed[1] if trimmed else 0.0,
+               "hover_margin": (level[1] / weight_n) if level else 0.0,
+               "yaw_torque_at_hover_nm": list(yaw) if yaw else None,
+               "keeps": keeps}
+        return out
+
+    return {"nominal": one(None), "failures": [one(i) for i in range(len(M[0]))]}
+
+
+def format_report(rf: dict) -> str:
+    """`hexagen design`'s failure table."""
+    lines = ["Rotor failures (one rotor without thrust; ACAI: Du, Quan and Cai's distance from hover to the "
+             "boundary of the attainable wrench, N and N m; > 0 inside):",
+             f"  {'rotor':<9} {'ACAI':>9} {'ACAI yaw released':>18} {'hover margin':>13} "
+             f"{'yaw torque at hover (N m)':>26}  keeps"]
+    for r in [rf["nominal"], *rf["failures"]]:
+        name = "none" if r["rotor"] is None else f"{r['rotor']} (ch {r['channel']})"
+        yaw = r["yaw_torque_at_hover_nm"]
+        yaw_s = f"[{yaw[0]:+.3f}, {yaw[1]:+.3f}]" if yaw else "-"
+        lines.append(f"  {name:<9} {r['acai']:>9.4g} {r['acai_yaw_released']:>18.4g} {r['hover_margin']:>12.2f}x "
+                     f"{yaw_s:>26}  {r['keeps']}")
+    return "\n".join(lines)
