@@ -105,3 +105,20 @@ def test_design_json_and_the_report_carry_it(designs):
     text = format_report(d)
     assert "Rotor failures" in text and "thrust, roll and pitch (yaw released)" in text
     assert '"rotor_failures"' in d.to_json()
+
+
+def test_design_notes_figures_are_the_designs(designs):
+    """docs/design.md's S550 figures are design.json's (a redesign that moves them fails here)."""
+    import re
+    from pathlib import Path
+
+    text = " ".join((Path(__file__).resolve().parents[1] / "docs" / "design.md").read_text().split())
+    m = re.search(r"leaves ACAI 0 and yaw released ([\d.]+), hover margin ([\d.]+)x \(([\d.]+)x intact\), the yaw "
+                  r"torque at hover one-sided \(\[(-[\d.]+), 0\] N m", text)
+    assert m, "the S550 sentence of docs/design.md's failure analysis"
+    rf = designs["s550"].rotor_failures
+    first = rf["failures"][0]
+    assert float(m.group(1)) == round(first["acai_yaw_released"], 2)
+    assert float(m.group(2)) == round(first["hover_margin"], 2)
+    assert float(m.group(3)) == round(rf["nominal"]["hover_margin"], 2)
+    assert float(m.group(4)) == round(first["yaw_torque_at_hover_nm"][0], 3)
