@@ -86,3 +86,25 @@ def test_airframe_of_the_study_is_the_paper_flight_tuning():
     af = c.airframe
     assert af.stem == "s550" and af.sha256 == load_airframe("s550").sha256
     assert af.tunings["z"].gamma == 38.9  # the paper's flight tuning, the γ the README discusses
+
+
+def test_cli_study_end_to_end(tmp_path):
+    """`hexagen study FILE --gamma z --points 3 --runs 2 --seed 4 --q-scale 2 --workers 0`, as a user
+    types it: exit 0; the report's heading has the runs and the seed; gamma_z's table its three
+    points and the design's, q_scale's the design and 2; a bad --gamma is one line and exit 2."""
+    from test_campaign import hexagen, short_campaign
+
+    camp = short_campaign(tmp_path)
+    out = tmp_path / "out"
+    r = hexagen("study", str(camp), "--gamma", "z", "--points", "3", "--runs", "2", "--seed", "4", "--q-scale", "2",
+                "--workers", "0", "--no-progress", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    text = (out / "study.md").read_text()
+    assert text.splitlines()[0] == "# Study short: 2 runs per point, seed 4"
+    gz = _table(text.split("## q_scale")[0], "## gamma_z")
+    assert [row[0] for row in gz[1:]][1] == "38.9 (design)" and len(gz) - 1 == 4, gz
+    qs = _table(text, "## q_scale")
+    assert [row[0] for row in qs[1:]] == ["1 (design)", "2"]
+    bad = hexagen("study", str(camp), "--gamma", "w", "--workers", "0", "--out", str(tmp_path / "bad"))
+    assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "--gamma" in bad.stderr
+    assert not (tmp_path / "bad").exists()
