@@ -180,6 +180,7 @@ class Design:
     px4_torque_scale: list[float]  # PX4 allocator: normalised torque setpoint = τ_FRD (N m) * scale
     px4_thrust_scale: float  # PX4 allocator: normalised thrust setpoint z = -T (N) * scale
     px4_setpoint_timeout_us: int  # a trajectory_setpoint older than this is stale (the reference holds)
+    px4_setpoint_ahead_us: int  # stamped more than this after PX4's clock (one period), a setpoint is refused
     px4_unallocated_eps: float  # |unallocated| (normalised) below this is not saturation (PX4: FLT_EPSILON)
     px4_shape: list[float]  # the layout's shape numbers [roll/pitch, yaw, thrust] (codegen/px4.py shape_numbers)
     px4_shape_tolerance: float  # relative deviation of a CA_ROTOR* layout's shape number the check accepts
@@ -709,7 +710,8 @@ def build_design(af: Airframe) -> Design:
         **INPUT_LIMITS, pitch_singular_rad=PITCH_SINGULAR_RAD, bisection_steps=int(BISECTION_STEPS),
         quat_norm2_min=QUAT_NORM2_RANGE[0], quat_norm2_max=QUAT_NORM2_RANGE[1],
         px4_torque_scale=px4_scales[0], px4_thrust_scale=px4_scales[1],
-        px4_setpoint_timeout_us=PX4_SETPOINT_TIMEOUT_US, px4_unallocated_eps=float(np.finfo(np.float32).eps),
+        px4_setpoint_timeout_us=PX4_SETPOINT_TIMEOUT_US, px4_setpoint_ahead_us=round(af.h * 1_000_000),
+        px4_unallocated_eps=float(np.finfo(np.float32).eps),
         px4_shape=px4.design_shape(M, af.thrust_max), px4_shape_tolerance=px4.SHAPE_TOLERANCE,
         px4_max_rotors=px4.MAX_ROTORS, px4_gram_pivot_min=px4.GRAM_PIVOT_MIN,
         px4_mix_nonzero=px4.NONZERO, px4_mix_nonzero_thrust=px4.NONZERO_THRUST,

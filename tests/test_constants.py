@@ -44,7 +44,7 @@ NOT_DESIGN = {
     # the PX4 hand-off's flag bits (docs/c-api.md), one bit each in the documented order
     **{f"HEXA_PX4_{n}": 1 << i for i, n in enumerate(
         ("REF_STALE", "REF_HOLD_XY", "REF_HOLD_Z", "REF_HOLD_YAW", "REF_VEL_XY", "REF_VEL_Z", "EST_NO_XY",
-         "EST_NO_Z", "EST_NO_VXY", "EST_NO_VZ", "EST_RESET", "REF_GROUND"))},
+         "EST_NO_Z", "EST_NO_VXY", "EST_NO_VZ", "EST_RESET", "REF_GROUND", "EST_NONFINITE", "REF_AHEAD"))},
     "HEXA_PX4_GEOMETRY_AXES": 4,  # roll, pitch, yaw, thrust: the rows of PX4's effectiveness it compares
     "sign": [1, -1, -1],  # FLU to FRD torques: x kept, y and z reversed
     "first": [0, 2], "count": [2, 1],  # the setpoint's axis groups: {x, y} (from 0, two axes) and {z}
