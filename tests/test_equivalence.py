@@ -951,3 +951,23 @@ def test_docs_count_the_equivalence_strata():
     assert num(r"(\d+) `hexa_state_from_px4_quat` cases against scipy's quaternion rotation \((\d+) unit, "
                r"(\d+) scaled by ±5 %, (\d+) near ±90° pitch, (\d+) that are no rotation\) plus (\d+) non-finite") == [
         sum(QUAT_STRATA.values()), *QUAT_STRATA.values(), 12]
+
+
+@pytest.mark.parametrize("name", EQUIV_NAMES)
+def test_the_oracle_designs_for_itself_and_agrees(equiv, name):
+    """The reference's gains are its own (verify/oracle/reference.py `own_design`: the chain model,
+    scipy's DARE and Lyapunov solvers, γ_max bisected on eigenvalues), never the Design's: they
+    agree with the Design's to 1e-9 (measured: 1.4e-12 at most), the γ clamp to the float32, and
+    the states and inputs from the vocabulary are the Design's."""
+    from hexagen.model.design_model import VIRTUAL_INPUTS
+    from hexagen.verify.oracle.reference import own_design
+
+    afs, ds, _ = equiv
+    own = own_design(afs[name])
+    for s in ds[name].subsystems:
+        o = own[s.name]
+        assert o.states == s.states and VIRTUAL_INPUTS[o.input] == s.input
+        np.testing.assert_allclose(o.K, s.K, rtol=1e-9)
+        np.testing.assert_allclose(o.L, s.L, rtol=1e-9)
+        assert o.gamma_max == pytest.approx(s.gamma_max if s.gamma_max is not None else math.inf, rel=1e-9)
+        assert o.gamma_limit == s.gamma_limit

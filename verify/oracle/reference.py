@@ -4,7 +4,9 @@ Nothing here is transcribed from the templates; each stage uses another formulat
 another library than the C:
 
 - the four subsystem laws are one 4 x 12 gain matrix G (row s holds K_s - γ_s L_s on the
-  states of subsystem s, built from the `Design` matrices) applied to the state error
+  states of subsystem s, each designed here, `own_design`: the chain model at hover, scipy's
+  DARE and Lyapunov solvers, γ_max bisected on eigenvalues; the `Design`'s gains are compared
+  with these in tests/test_equivalence.py, never used) applied to the state error
   e = T(ψ)(x - x_ref), where T(ψ) rotates the horizontal world-frame errors into the heading
   frame by a rotation matrix (scipy's `Rotation`), the attitude reference of the
   acceleration feed-forward comes from the hover linearisation (ẍ = g θ, ÿ = -g φ in that
@@ -142,13 +144,90 @@ def _box_range(af: Airframe, row: np.ndarray) -> tuple[float, float]:
     return float(lo), float(hi)
 
 
+@dataclass(frozen=True)
+class OwnDesign:
+    """One subsystem designed by the reference itself (`own_design`)."""
+
+    states: list[int]  # indices into the paper's x1..x12 (the model's vocabulary)
+    input: int  # index into VIRTUAL_INPUTS
+    K: np.ndarray  # the whole row, the integral state's gain last where there is one
+    L: np.ndarray
+    gamma_max: float  # inf where A + B(K - γL) is Schur for every γ
+    gamma_limit: float  # the C's clamp: the largest float32 strictly below gamma_max (FLT_MAX for inf)
+
+
+def _float32_below(x: float) -> float:
+    f = np.float32(x)
+    while float(f) >= x:
+        f = np.nextafter(f, np.float32(0))
+    return float(f)
+
+
+def own_design(af: Airframe) -> dict[str, OwnDesign]:
+    """K, L and the γ clamp of each subsystem, designed here and not read from the `Design`: the chain
+    model at hover after feedback linearisation (`chain_model`), discretised (forward Euler, or zero-
+    order hold by scipy's matrix exponential), augmented with the integrator (`integrator_row`) where
+    the airframe asks for integral action, scipy's DARE (`solve_discrete_are`, a Schur method; the
+    design uses Newton's iteration in extended precision) for K = -(R + BᵀXB)⁻¹BᵀXA, scipy's
+    discrete Lyapunov solver for ĀᵀPĀ - P + Q = 0, L = BᵀPĀ, and γ_max as the first γ where the
+    spectral radius of Ā - γBL reaches 1, bracketed on a grid and bisected on numpy's eigenvalues
+    (the design decides stability in rational arithmetic). States and inputs from the vocabulary."""
+    from scipy.linalg import solve_discrete_are, solve_discrete_lyapunov
+
+    from hexagen.model.vocabulary import SUBSYSTEMS
+
+    out = {}
+    for sub in SUBSYSTEMS:
+        t = af.tunings[sub.name]
+        n = sub.size
+        A, B = chain_model(sub.name, n, af.gravity)
+        if af.discretisation == "euler":
+            Ad, Bd = np.eye(n) + af.h * A, af.h * B
+        else:
+            E = expm(af.h * np.block([[A, B], [np.zeros((1, n + 1))]]))
+            Ad, Bd = E[:n, :n], E[:n, n:]
+        Q = np.array(t.Q, dtype=float)
+        if t.integral > 0:
+            a, b = integrator_row(A, B, af.h, af.discretisation)
+            Ad = np.block([[Ad, np.zeros((n, 1))], [a[None, :], np.ones((1, 1))]])
+            Bd = np.vstack([Bd, [[b]]])
+            Q = np.block([[Q, np.zeros((n, 1))], [np.zeros((1, n)), np.array([[t.integral]])]])
+        R = np.atleast_2d(np.array(t.R, dtype=float))
+        X = solve_discrete_are(Ad, Bd, Q, R)
+        K = -np.linalg.solve(R + Bd.T @ X @ Bd, Bd.T @ X @ Ad)
+        Abar = Ad + Bd @ K
+        P = solve_discrete_lyapunov(Abar.T, Q)
+        L = Bd.T @ P @ Abar
+
+        def rho(g, Abar=Abar, Bd=Bd, L=L):
+            return float(np.max(np.abs(np.linalg.eigvals(Abar - g * Bd @ L))))
+
+        gmax = math.inf
+        lo = 0.0
+        for hi in (10.0 ** k for k in np.arange(-3.0, 9.01, 0.05)):
+            if rho(hi) >= 1.0:
+                for _ in range(200):
+                    mid = 0.5 * (lo + hi)
+                    if rho(mid) >= 1.0:
+                        hi = mid
+                    else:
+                        lo = mid
+                gmax = hi
+                break
+            lo = hi
+        out[sub.name] = OwnDesign(list(sub.states), VIRTUAL_INPUTS.index(sub.input), K[0], L[0], gmax,
+                                  _float32_below(gmax) if math.isfinite(gmax) else float(np.finfo(np.float32).max))
+    return out
+
+
 def law(af: Airframe, design: dict) -> Law:
-    """The reference's constants for `af` and its `Design` (as a dict: dataclasses.asdict)."""
+    """The reference's constants for `af`: its gains of its own design (`own_design`; the `Design`, a
+    dict from dataclasses.asdict, gives only the documented input ranges and thresholds)."""
+    own = own_design(af)
     gains = {}
-    for s in design["subsystems"]:
-        n = len(s["states"])  # with integral action K and L carry the integral state's gain last
-        gains[s["name"]] = (list(s["states"]), np.array(s["K"][:n]), np.array(s["L"][:n]), float(s["gamma_limit"]),
-                            VIRTUAL_INPUTS.index(s["input"]))
+    for name, o in own.items():
+        n = len(o.states)  # with integral action K and L carry the integral state's gain last
+        gains[name] = (list(o.states), o.K[:n], o.L[:n], o.gamma_limit, o.input)
     x = ca.SX.sym("x", 12)
     w = ca.SX.sym("w", 4)
     om = ca.SX.sym("Omega")
@@ -171,7 +250,7 @@ def law(af: Airframe, design: dict) -> Law:
         position_error_limit=af.position_error_limit,
         pitch_singular=design["pitch_singular_rad"],
         quat_norm2=(design["quat_norm2_min"], design["quat_norm2_max"]),
-        integral=_integral_laws(af, design, _box_range(af, M[0]), torque_limit),
+        integral=_integral_laws(af, own, _box_range(af, M[0]), torque_limit),
         hold_speed=_hold_speed(af, gains),
     )
 
@@ -401,13 +480,13 @@ def integrator_row(A: np.ndarray, B: np.ndarray, h: float, method: str) -> tuple
     return E[n, :n].copy(), float(E[n, n + 1])
 
 
-def _integral_laws(af: Airframe, design: dict, thrust_range, torque_limit) -> dict:
+def _integral_laws(af: Airframe, own: dict, thrust_range, torque_limit) -> dict:
     out = {}
-    for s in design["subsystems"]:
-        if not s.get("integral"):
-            continue
-        name, n = s["name"], len(s["states"])
+    for name, o in own.items():
         t = af.tunings[name]
+        if not t.integral > 0:
+            continue
+        n = len(o.states)
         A, B = chain_model(name, n, af.gravity)
         a, b = integrator_row(A, B, af.h, af.discretisation)
         if name == "z":  # the vertical acceleration the rotors can add to or remove from hover
@@ -417,7 +496,7 @@ def _integral_laws(af: Airframe, design: dict, thrust_range, torque_limit) -> di
         else:  # the tilt limit (times |K - γL| of the angle at the γ in use)
             authority = math.radians(af.max_tilt_deg)
         angle = 2 if n == 4 else None  # the chain [position, velocity, angle, rate] of a horizontal loop
-        out[name] = IntegralLaw(float(s["K"][n]), float(s["L"][n]), a, b, float(t.integral_limit), float(authority),
+        out[name] = IntegralLaw(float(o.K[n]), float(o.L[n]), a, b, float(t.integral_limit), float(authority),
                                 angle)
     return out
 
