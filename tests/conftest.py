@@ -107,8 +107,9 @@ def generated_dirs(designs, tmp_path_factory):
     return out
 
 
-EQUIV_NAMES = (*AIRFRAME_NAMES, "s550-permuted")
-"""The shipped airframes and tests/airframes/s550-permuted.toml (rotors on permuted channels)."""
+EQUIV_NAMES = (*AIRFRAME_NAMES, "s550-permuted", "s550-zoh-integral")
+"""The shipped airframes, tests/airframes/s550-permuted.toml (rotors on permuted channels) and
+s550-zoh-integral.toml (integral action discretised by zero-order hold: every state term weighs)."""
 
 
 @pytest.fixture(scope="session")

@@ -291,3 +291,29 @@ def test_mean_judged_wind_offset_fails_a_wrong_prediction(monkeypatch):
     monkeypatch.setattr(S, "steady_wind_offset", lambda af, sc, d, design=None: 1.3 * true(af, sc, d, design))
     r = F.run_scenario("wind-gusts", S.airframe("s550"))
     assert r.failures and all(f.startswith("mean of 5 flights: mean offset") for f in r.failures), r.failures
+
+
+def test_zero_order_hold_integral_design_flies_as_the_euler_one():
+    """tests/airframes/s550-zoh-integral.toml (s550-integral discretised by exact zero-order hold, so
+    every term of its integral update weighs) flown in the plant: wind-gusts (the paper's circle in
+    its wind, five gust seeds) passes and flies within 10 % of s550-integral's horizontal error and
+    5 % of its vertical one (the same continuous design; at h = 10 ms the two discretisations differ
+    at second order: measured 3 %)."""
+    import dataclasses
+
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.flight import scenarios as S
+    from hexagen.verify.flight.fly import run_scenario
+
+    sc = S.load_scenarios()["wind-gusts"]
+    # judged by s550-integral's thresholds (its variant of the scenario: the same vehicle and tuning)
+    sc = dataclasses.replace(sc, variants={**sc.variants, "s550-zoh-integral": sc.variants["s550-integral"]})
+    euler = run_scenario(sc, load_airframe("model/airframes/s550-integral.toml"))
+    zoh_af = load_airframe("tests/airframes/s550-zoh-integral.toml")
+    assert zoh_af.discretisation == "zoh" and zoh_af.stem == "s550-zoh-integral"
+    zoh = run_scenario(sc, zoh_af)
+    assert euler.passed and zoh.passed, zoh.failures
+    e, z = euler.summary(), zoh.summary()
+    assert z["rms_xy_mean"] == pytest.approx(e["rms_xy_mean"], rel=0.10)
+    assert z["rms_z_mean"] == pytest.approx(e["rms_z_mean"], rel=0.05)
+    assert abs(z["tilt_worst"] - e["tilt_worst"]) < 1.0

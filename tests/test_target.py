@@ -28,7 +28,7 @@ from test_equivalence import (
 
 pytestmark = pytest.mark.verify
 
-TARGET_AIRFRAMES = ("s550-permuted", "typhoon-h480", "s550-integral")
+TARGET_AIRFRAMES = ("s550-permuted", "typhoon-h480", "s550-integral", "s550-zoh-integral")
 """Permuted channels; the Typhoon's THR_MDL_FAC = 1; the position error limit (its stratum) and
 the controller with integral action compiled for the target."""
 EVERY = {"controller": 5, "mixer": 3, "px4": 2}
