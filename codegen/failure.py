@@ -29,26 +29,14 @@ from itertools import combinations
 
 import mpmath
 
+from hexagen.codegen import exact
+
 _DIGITS = 40
 
 
 def _det(rows: list[list[Fraction]]) -> Fraction:
-    """Determinant by Gaussian elimination in fractions (exact)."""
-    a = [r[:] for r in rows]
-    n, det = len(a), Fraction(1)
-    for k in range(n):
-        p = next((i for i in range(k, n) if a[i][k] != 0), None)
-        if p is None:
-            return Fraction(0)
-        if p != k:
-            a[k], a[p] = a[p], a[k]
-            det = -det
-        det *= a[k][k]
-        for i in range(k + 1, n):
-            f = a[i][k] / a[k][k]
-            for j in range(k, n):
-                a[i][j] -= f * a[k][j]
-    return det
+    """Determinant, exactly: (-1)^n times the constant term of det(zI - M) (exact.charpoly)."""
+    return (-1) ** len(rows) * exact.charpoly(rows)[0]
 
 
 def _normal(vectors: list[list[Fraction]]) -> list[Fraction]:
@@ -97,11 +85,10 @@ def acai(center, generators, point) -> tuple[float, list[float]]:
             if norm2 == 0:
                 continue
             num = sum((abs(_dot(xi, gj)) for gj in g), Fraction(0)) - abs(_dot(xi, d))
-            value = mpmath.mpf(num.numerator) / num.denominator / mpmath.sqrt(
-                mpmath.mpf(norm2.numerator) / norm2.denominator)
+            scale = mpmath.sqrt(mpmath.mpf(norm2.numerator) / norm2.denominator)
+            value = mpmath.mpf(num.numerator) / num.denominator / scale
             if best is None or value < best:
                 sign = 1 if _dot(xi, d) >= 0 else -1  # towards the nearer facet of the pair
-                scale = mpmath.sqrt(mpmath.mpf(norm2.numerator) / norm2.denominator)
                 best, normal = value, [float(sign * mpmath.mpf(x.numerator) / x.denominator / scale) for x in xi]
         return float(best), normal
 

@@ -102,17 +102,11 @@ def test_gate_prints_its_time_per_area():
 def test_cli_mutation_end_to_end(tmp_path):
     """`hexagen mutation --only TEXT --jobs 1` as a developer types it: the named fault run and killed,
     exit 0; `--suite-junit` naming no file: one line, exit 2."""
-    import subprocess
-    import sys
-    from pathlib import Path
+    from test_campaign import hexagen
 
-    def hexagen(*args):
-        root = Path(__file__).resolve().parents[1]
-        return subprocess.run([sys.executable, "-m", "hexagen", "mutation", *args], cwd=root, capture_output=True,
-                              text=True, check=False)
-
-    r = hexagen("--only", "gate: a selection with a failing case", "--jobs", "1")
+    r = hexagen("mutation", "--only", "gate: a selection with a failing case", "--jobs", "1")
     assert r.returncode == 0, r.stdout + r.stderr
     assert "1 of 1 faults killed, 0 not killed" in r.stdout
-    bad = hexagen("--only", "gate: a selection with a failing case", "--suite-junit", str(tmp_path / "none.xml"))
+    bad = hexagen("mutation", "--only", "gate: a selection with a failing case", "--suite-junit",
+                  str(tmp_path / "none.xml"))
     assert bad.returncode == 2 and bad.stderr.startswith("error: --suite-junit") and bad.stderr.count("\n") == 1

@@ -182,6 +182,7 @@ def main(jobs: int | None = None, only: str | None = None, suite_junit: Path | N
         for name, why in bad:
             print(f"error: fault {name!r}: {why}", file=sys.stderr)
         return 2
+    union = _selections(faults)
     passed: set[str] = set()
     if suite_junit is not None:
         try:
@@ -189,10 +190,9 @@ def main(jobs: int | None = None, only: str | None = None, suite_junit: Path | N
         except (OSError, ValueError, SyntaxError) as e:  # (xml.etree's ParseError is a SyntaxError)
             print(f"error: --suite-junit: {suite_junit}: {e}", file=sys.stderr)
             return 2
-        passed = {s for s in _selections(faults) if passed_in_suite(s, cases)}
+        passed = {s for s in union if passed_in_suite(s, cases)}
     jobs = jobs or os.cpu_count() or 2
     t_start = time.perf_counter()
-    union = _selections(faults)
     print(f"mutation gate: {len(faults)} faults ({sum(f.px4 for f in faults)} flown in PX4's SIH, one at a time), "
           f"{jobs} in parallel; baseline = {len(union)} selections", flush=True)
     width = max(len(f.name) for f in faults)

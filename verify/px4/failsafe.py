@@ -638,7 +638,8 @@ def judge_setpoint_lost(log: Log) -> list[str]:
     hold_told = [tt for tt in log.marks(MARK["hold told"]) if tt > back[0]]
     if not hold_told:
         out.append("selected again with no stream, the module never said it holds")
-    if log.left_mode(back[0]).size and (log.left_mode(back[0])[0] - back[0]) * 1e-6 < 3.0:
+    left_again = log.left_mode(back[0])
+    if left_again.size and (left_again[0] - back[0]) * 1e-6 < 3.0:
         out.append("selected again with no stream, the mode was left within 3 s: it should hold")
     tilt = log.tilt_max(t, back[0] + 3e6)
     if not tilt < TILT_MAX_DEG:

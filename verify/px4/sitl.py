@@ -505,9 +505,9 @@ class SIHSession:
             names = EventCatalogue.of_tree(self.root.parents[2]).events
         except FileNotFoundError:
             names = {}
-        rows = [{"name": names.get(e.id, ("", ""))[0], "message": names.get(e.id, ("", ""))[1], "id": e.id,
-                 "time_boot_ms": e.time_boot_ms, "sequence": e.sequence, "log_level": e.log_level,
-                 "arguments": e.arguments.hex()} for e in self.listener.events]
+        rows = [dict(zip(("name", "message"), names.get(e.id, ("", "")), strict=True), id=e.id,
+                     time_boot_ms=e.time_boot_ms, sequence=e.sequence, log_level=e.log_level,
+                     arguments=e.arguments.hex()) for e in self.listener.events]
         side = self.ulog.with_suffix(EVENTS_SUFFIX)
         if side.parent.is_dir():  # (a stand-in PX4, as tests/test_px4_sitl.py's, names a log it never wrote)
             side.write_text(json.dumps(rows, indent=1) + "\n")
