@@ -188,6 +188,8 @@ class Design:
     px4_gram_pivot_min: float  # the geometry check's rank guard (a Cholesky pivot / its diagonal entry)
     px4_mix_nonzero: float  # PX4: a roll / pitch entry of the mix matrix above this counts as non-zero
     px4_mix_nonzero_thrust: float  # PX4: a thrust entry above this counts as a rotor with thrust (FLT_EPSILON)
+    px4_rotor_layout: list[list[float]]  # per output channel [x / r, y / r, spin] (codegen/px4.py rotor_layout)
+    px4_rotor_tolerance: float  # how far a CA_ROTOR* entry may be from the design's (hexa_px4_check_rotors)
     position_error_limit_m: float  # norm of the horizontal position error the law sees (m); 0: off
     position_hold_speed_mps: float  # x, y integrators held while limited and closing at least this fast; 0: off
     position_error_step: dict | None  # far-step analysis of that limit (`position_error_analysis`)
@@ -715,6 +717,8 @@ def build_design(af: Airframe) -> Design:
         px4_shape=px4.design_shape(M, af.thrust_max), px4_shape_tolerance=px4.SHAPE_TOLERANCE,
         px4_max_rotors=px4.MAX_ROTORS, px4_gram_pivot_min=px4.GRAM_PIVOT_MIN,
         px4_mix_nonzero=px4.NONZERO, px4_mix_nonzero_thrust=px4.NONZERO_THRUST,
+        px4_rotor_layout=px4.rotor_layout(M, af.thrust_max, [r.channel for r in af.rotors]),
+        px4_rotor_tolerance=px4.ROTOR_TOLERANCE,
         position_error_limit_m=af.position_error_limit, position_hold_speed_mps=hold_speed,
         position_error_step=position_error_analysis(af, subs, hold_speed),
         **envelope_fields(af, subs),

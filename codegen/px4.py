@@ -137,3 +137,28 @@ def design_shape(M: np.ndarray, thrust_max: float) -> list[float]:
     """The design's shape numbers: those of the airframe's rotors as CA_ROTOR* entries (FRD
     positions in m, KM = the yaw coefficient c with PX4's sign, CT = f_max)."""
     return shape_numbers(*rotors_from_effectiveness(effectiveness_frd(M, thrust_max)))
+
+
+# --- the direct route's rotor check (hexa_px4_check_rotors) ---------------------------------------
+
+ROTOR_TOLERANCE = 0.05
+"""How far a CA_ROTOR* entry may sit from the design's rotor of the same output channel and still
+be taken for it by hexa_px4_check_rotors (the direct route, where hexagen's own mixer drives the
+motors): its position, divided by the layout's mean radius, within 0.05 of the design's in each of
+x and y (about 3 degrees of angle, or 5 % of the arm), and its CT and |KM|, divided by their means,
+within 5 % of 1. The same hexagon in other units passes (rounded to PX4's 6 digits it is within
+1e-5); the Hexa-X that the shape check accepts for a Hexa-+ design is 0.5 away, two rotors swapped
+1 or more, and a reversed spin is refused by its sign."""
+
+
+def rotor_layout(M: np.ndarray, thrust_max: float, channels: list[int]) -> list[list[float]]:
+    """The design's rotors as hexa_px4_check_rotors compares them, in output-channel order
+    (CA_ROTORn is PX4's Motor n + 1, channel n + 1): [x / r, y / r, spin], the FRD position over
+    the mean radius r and the sign of PX4's KM (+1 for a counter-clockwise rotor)."""
+    px, py, km, _ = rotors_from_effectiveness(effectiveness_frd(M, thrust_max))
+    radius = math.fsum(math.hypot(x, y) for x, y in zip(px, py, strict=True)) / len(px)
+    rows = sorted(zip(channels, px, py, km, strict=True))
+    def tidy(v: float) -> float:  # sin 180 deg is 1e-17 of either sign: a zero, written 0
+        return 0.0 if abs(v) < 1e-12 else v
+
+    return [[tidy(x / radius), tidy(y / radius), math.copysign(1.0, k)] for _, x, y, k in rows]

@@ -344,6 +344,42 @@ static void hexa_px4_mix_row(const hexa_px4_mat4_t *l, const float e[HEXA_PX4_GE
     }
 }
 
+/* The units of a CA_ROTOR* layout: mean CT, mean radius |(PX, PY)| (each without overflow) and
+ * mean |KM|. HEXA_ERR_NONFINITE (*bad: the entry) for a non-finite entry, HEXA_ERR_RANGE (*bad:
+ * the entry, or n) for a CT <= 0 or units that are zero or beyond float. */
+static hexa_status_t hexa_px4_rotor_units(uint32_t n, const float px[], const float py[], const float km[],
+                                          const float ct[], float *ct_mean, float *radius, float *km_mean,
+                                          uint32_t *bad)
+{
+    *ct_mean = *radius = *km_mean = 0.0f;
+    for (uint32_t i = 0u; i < n; ++i) {
+        *bad = i;
+        if (!hexa_finite(px[i]) || !hexa_finite(py[i]) || !hexa_finite(km[i]) || !hexa_finite(ct[i])) {
+            return HEXA_ERR_NONFINITE;
+        }
+    }
+    for (uint32_t i = 0u; i < n; ++i) {
+        *bad = i;
+        if (!(ct[i] > 0.0f)) {
+            return HEXA_ERR_RANGE;
+        }
+        const float big = (fabsf(px[i]) > fabsf(py[i])) ? fabsf(px[i]) : fabsf(py[i]);
+        if (big > 0.0f) {
+            const float a = px[i] / big;
+            const float b = py[i] / big;
+            *radius += big * sqrtf(a * a + b * b) / (float)n;
+        }
+        *ct_mean += ct[i] / (float)n;
+        *km_mean += fabsf(km[i]) / (float)n;
+    }
+    *bad = n;
+    if (!(*radius > 0.0f) || !(*km_mean > 0.0f) || !hexa_finite(*radius) || !hexa_finite(*ct_mean)
+        || !hexa_finite(*km_mean)) {
+        return HEXA_ERR_RANGE;
+    }
+    return HEXA_OK;
+}
+
 hexa_status_t hexa_px4_check_geometry(uint32_t n, const float px[], const float py[], const float km[],
                                       const float ct[], float shape[3])
 {
@@ -354,31 +390,13 @@ hexa_status_t hexa_px4_check_geometry(uint32_t n, const float px[], const float 
     if (n == 0u || n > HEXA_PX4_MAX_ROTORS) {
         return HEXA_ERR_RANGE;
     }
-    for (uint32_t i = 0u; i < n; ++i) {
-        if (!hexa_finite(px[i]) || !hexa_finite(py[i]) || !hexa_finite(km[i]) || !hexa_finite(ct[i])) {
-            return HEXA_ERR_NONFINITE;
-        }
-    }
-    /* the units: mean CT, mean radius, mean |KM| (each rotor's radius without overflow) */
-    float ct_mean = 0.0f;
-    float radius = 0.0f;
-    float km_mean = 0.0f;
-    for (uint32_t i = 0u; i < n; ++i) {
-        if (!(ct[i] > 0.0f)) {
-            return HEXA_ERR_RANGE;
-        }
-        const float big = (fabsf(px[i]) > fabsf(py[i])) ? fabsf(px[i]) : fabsf(py[i]);
-        if (big > 0.0f) {
-            const float a = px[i] / big;
-            const float b = py[i] / big;
-            radius += big * sqrtf(a * a + b * b) / (float)n;
-        }
-        ct_mean += ct[i] / (float)n;
-        km_mean += fabsf(km[i]) / (float)n;
-    }
-    if (!(radius > 0.0f) || !(km_mean > 0.0f) || !hexa_finite(radius) || !hexa_finite(ct_mean)
-        || !hexa_finite(km_mean)) {
-        return HEXA_ERR_RANGE;
+    float ct_mean;
+    float radius;
+    float km_mean;
+    uint32_t bad;
+    const hexa_status_t units = hexa_px4_rotor_units(n, px, py, km, ct, &ct_mean, &radius, &km_mean, &bad);
+    if (units != HEXA_OK) {
+        return units;
     }
     /* PX4's effectiveness divided by its units: row j of E is d[j] times row j of e */
     float e[HEXA_PX4_MAX_ROTORS][HEXA_PX4_GEOMETRY_AXES];
@@ -440,6 +458,47 @@ hexa_status_t hexa_px4_check_geometry(uint32_t n, const float px[], const float 
         same = same && fabsf(shape[k] - design[k]) <= HEXA_PX4_SHAPE_TOLERANCE * design[k];
     }
     return same ? HEXA_OK : HEXA_ERR_RANGE;
+}
+
+/* The design's rotors in output-channel order: [x / r, y / r, spin] (design.json px4_rotor_layout) */
+static const float px4_rotor_layout[HEXA_NUM_ROTORS][3] = {
+    { 0.5f, -0.866025388f, -1.0f },
+    { -0.5f, 0.866025388f, 1.0f },
+    { -1.0f, 0.0f, -1.0f },
+    { 1.0f, 0.0f, 1.0f },
+    { -0.5f, -0.866025388f, 1.0f },
+    { 0.5f, 0.866025388f, -1.0f },
+};
+
+hexa_status_t hexa_px4_check_rotors(uint32_t n, const float px[], const float py[], const float km[],
+                                    const float ct[], uint32_t *mismatch)
+{
+    if (px == NULL || py == NULL || km == NULL || ct == NULL || mismatch == NULL) {
+        return HEXA_ERR_NULL;
+    }
+    *mismatch = n;
+    if (n != HEXA_NUM_ROTORS) {
+        return HEXA_ERR_RANGE;
+    }
+    float ct_mean;
+    float radius;
+    float km_mean;
+    const hexa_status_t units = hexa_px4_rotor_units(n, px, py, km, ct, &ct_mean, &radius, &km_mean, mismatch);
+    if (units != HEXA_OK) {
+        return units;
+    }
+    for (uint32_t i = 0u; i < n; ++i) {
+        const float *want = px4_rotor_layout[i];
+        *mismatch = i;
+        if (fabsf(px[i] / radius - want[0]) > HEXA_PX4_ROTOR_TOLERANCE
+            || fabsf(py[i] / radius - want[1]) > HEXA_PX4_ROTOR_TOLERANCE || !(km[i] * want[2] > 0.0f)
+            || fabsf(ct[i] / ct_mean - 1.0f) > HEXA_PX4_ROTOR_TOLERANCE
+            || fabsf(fabsf(km[i]) / km_mean - 1.0f) > HEXA_PX4_ROTOR_TOLERANCE) {
+            return HEXA_ERR_RANGE;
+        }
+    }
+    *mismatch = n;
+    return HEXA_OK;
 }
 
 hexa_status_t hexa_px4_envelope(const float px4[HEXA_PX4_ENVELOPE_PARAMS], hexa_envelope_t *env)

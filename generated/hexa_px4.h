@@ -228,6 +228,27 @@ hexa_status_t hexa_px4_setpoints(const hexa_wrench_t *w, float thrust_body[3], f
 hexa_status_t hexa_px4_check_geometry(uint32_t n, const float px[], const float py[], const float km[],
                                       const float ct[], float shape[3]);
 
+/* The direct route's rotor check (design.json px4_rotor_tolerance; px4_rotor_layout is its table
+ * in hexa_px4.c): in output-channel order, each rotor's FRD position over the mean radius and
+ * its spin (+1 CCW). */
+#define HEXA_PX4_ROTOR_TOLERANCE 0.0500000007f
+
+/** Check PX4's CA_ROTOR* entries rotor by rotor against the design's, for the direct route
+ *  (hexagen's own mixer drives actuator_motors channel by channel, so what the allocator would
+ *  normalise alike is not enough): px, py, km, ct as for hexa_px4_check_geometry.
+ *
+ *  Returns HEXA_OK when n == HEXA_NUM_ROTORS and every entry i (CA_ROTORi, PX4's Motor i + 1)
+ *  is the design's rotor of output channel i + 1: (px, py) divided by the layout's mean radius
+ *  within HEXA_PX4_ROTOR_TOLERANCE of the design's in x and in y, the sign of km its spin's,
+ *  and ct and |km| divided by their means over the layout within HEXA_PX4_ROTOR_TOLERANCE of
+ *  1 (in any units: the same hexagon at another size passes). Returns
+ *  HEXA_ERR_RANGE for another count, a CT <= 0, a layout with all positions or all KM zero, or
+ *  an entry that differs (*mismatch: the first such entry's index; n for a count or unit
+ *  error); HEXA_ERR_NONFINITE (*mismatch: the entry) for a non-finite entry among the first n;
+ *  HEXA_ERR_NULL, nothing written, for a NULL pointer. No static state, no allocation. */
+hexa_status_t hexa_px4_check_rotors(uint32_t n, const float px[], const float py[], const float km[],
+                                    const float ct[], uint32_t *mismatch);
+
 #ifdef __cplusplus
 }
 #endif

@@ -176,6 +176,8 @@ def test_design_values_follow_from_the_airframe(designs, airframes):
 
 PX4_NOT_DESIGN = {
     "REQUEST_ID": 1,  # the module's arming-check request id (any value; the commander echoes it)
+    "OUTPUT_MOTOR1": 101,  # PX4's output function Motor 1 (src/lib/mixer_module/output_functions.yaml)
+    "OUTPUT_FUNCTIONS_MAX": 16,  # PX4's most outputs of one family (PWM_MAIN_FUNC1..16 on SITL)
     "IDLE_STATUS_INTERVAL_US": 1_000_000,  # hexa_control_status at 1 Hz while idle
     "MAV_TYPE": 13,  # MAVLink's MAV_TYPE_HEXAROTOR
     "HEXA_EN": 1,  # the airframe enables the module

@@ -407,6 +407,24 @@ def _stand_in_px4_tree(root):
     (root / "src/modules/mavlink").mkdir(parents=True)
     (root / "src/modules/mavlink/mavlink_receiver.cpp").write_text(
         '#include "mavlink_receiver.h"\n\nvoid local_ned()\n{\n' + gate + '}\n\nvoid global_int()\n{\n' + gate + '}\n')
+    # PX4's SIH (main 02e73e3b): the parameter update, the fixed Hexa-X's terms, SIH's parameters,
+    # and the SITL airframes listed beside its hexacopter
+    sih = root / "src/modules/simulation/simulator_sih"
+    sih.mkdir(parents=True)
+    (sih / "sih.cpp").write_text(
+        '#include "sih.hpp"\n\nvoid Sih::parameters_updated()\n{\n\t_T_TAU = _sih_thrust_tau.get();\n}\n\n'
+        "void Sih::generate_force_and_torques(const float dt)\n{\n"
+        "\t} else if (_vehicle == VehicleType::Hexacopter) {\n"
+        "\t\t_T_B = Vector3f(0.0f, 0.0f, -_T_MAX * (+_u[0] + _u[1] + _u[2] + _u[3] + _u[4] + _u[5]));\n"
+        "\t\t_Mt_B = Vector3f(_L_ROLL * _T_MAX * (-.5f * _u[0] - _u[1] - .5f * _u[2] + .5f * _u[3] + _u[4]"
+        " + .5f * _u[5]),\n"
+        "\t\t\t\t _L_PITCH * _T_MAX * (M_SQRT3_F / 2.f) * (+_u[0] - _u[2] - _u[3] + _u[5]),\n"
+        "\t\t\t\t _Q_MAX * (+_u[0] - _u[1] + _u[2] - _u[3] + _u[4] - _u[5]));\n"
+        "\t\t_Fa_E = -_KDV * _v_E; // first order drag to slow down the aircraft\n}\n")
+    (sih / "sih_params.c").write_text("PARAM_DEFINE_FLOAT(SIH_MASS, 1.0f);\n")
+    posix = root / "ROMFS/px4fmu_common/init.d-posix/airframes"
+    posix.mkdir(parents=True)
+    (posix / "CMakeLists.txt").write_text("px4_add_romfs_files(\n\t10043_sihsim_standard_vtol\n\t10044_sihsim_hex\n)\n")
 
 
 def test_install_into_a_px4_tree_is_idempotent_and_incremental(tmp_path):
@@ -420,6 +438,8 @@ def test_install_into_a_px4_tree_is_idempotent_and_incremental(tmp_path):
     done = install(ROOT / "generated", tree, test_reference=True)
     assert done == ["src/lib/hexa_control", "src/modules/hexa_robust_control", "src/modules/hexa_sitl_reference",
                     "src/modules/hexa_sitl_relay", "ROMFS/px4fmu_common/init.d/airframes/7900_hexagen_s550",
+                    "src/modules/simulation/simulator_sih/sih.cpp", "src/modules/simulation/simulator_sih/sih_params.c",
+                    "ROMFS/px4fmu_common/init.d-posix/airframes/7900_hexagen_s550",
                     "ROMFS/px4fmu_common/init.d/rc.mc_apps", "src/modules/mavlink/mavlink_receiver.cpp",
                     "msg/HexaControlStatus.msg"]
     # the PX4 airframe: listed beside PX4's own Hexarotor + airframes, started from rc.mc_apps behind HEXA_EN
@@ -429,6 +449,19 @@ def test_install_into_a_px4_tree_is_idempotent_and_incremental(tmp_path):
     assert "param set-default CA_ROTOR_COUNT 6\n" in af and "param set-default HEXA_EN 1\n" in af
     assert "if param compare -s HEXA_EN 1\nthen\n\thexa_robust_control start\nfi" in (
         tree / "ROMFS/px4fmu_common/init.d/rc.mc_apps").read_text()
+    # SIH flies the generated airframe: its hexacopter's fixed terms replaced by the airframe's rotors and
+    # thrust curve (SIH_T_FAC defined), a SITL airframe that runs the ROMFS one, listed beside SIH's hexacopter
+    sih = (tree / "src/modules/simulation/simulator_sih/sih.cpp").read_text()
+    assert "(M_SQRT3_F / 2.f)" not in sih and sih.count("hexagen_rotors(_u, _T_MAX, _Q_MAX, _L_ROLL, _L_PITCH") == 1
+    assert sih.index("static void hexagen_rotors(") < sih.index("void Sih::parameters_updated()")
+    assert 'param_get(param_find("SIH_T_FAC"), &hexagen_thrust_factor);' in sih
+    params = (tree / "src/modules/simulation/simulator_sih/sih_params.c").read_text()
+    assert "PARAM_DEFINE_FLOAT(SIH_T_FAC, 0.0f);" in params
+    posix = tree / "ROMFS/px4fmu_common/init.d-posix/airframes"
+    assert "\t10044_sihsim_hex\n\t7900_hexagen_s550  # hexagen\n" in (posix / "CMakeLists.txt").read_text()
+    wrapper = (posix / "7900_hexagen_s550").read_text()
+    assert "param set SIH_VEHICLE_TYPE 4\n" in wrapper
+    assert wrapper.endswith(". ${R}etc/init.d/airframes/7900_hexagen_s550\n")
     # MAVLink offboard setpoints reach a mode standing in for Offboard: both gates opened, nothing else
     receiver = (tree / "src/modules/mavlink/mavlink_receiver.cpp").read_text()
     assert receiver.count("|| offboard_replaced(vehicle_status)) { // hexagen") == 2

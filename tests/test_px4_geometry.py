@@ -361,3 +361,116 @@ def test_px4_airframe_is_the_airframe_and_passes_the_check(built, airframes, des
     assert params["HEXA_EN"] == "1" and params["MAV_TYPE"] == "13"
     layout = tuple([float(params[f"CA_ROTOR{n}_{k}"]) for n in range(len(order))] for k in ("PX", "PY", "KM", "CT"))
     accepts(built[name], layout)
+
+
+# --- the direct route's rotor check (hexa_px4_check_rotors) ----------------------------------------
+# The reference: the airframe file's rotors (angle, spin, channel), as CA_ROTOR* entries in output
+# channel order (CA_ROTORn drives Motor n + 1 = channel n + 1), written from the angles here, not
+# from design.json's px4_rotor_layout.
+
+def channel_layout(af, scale=1.0):
+    """The airframe's rotors as CA_ROTOR* entries in channel order, positions times `scale`."""
+    px, py, km, ct = airframe_layout(af)
+    order = sorted(range(len(af.rotors)), key=lambda i: af.rotors[i].channel)
+    return tuple([v[i] * (scale if v is px or v is py else 1.0) for i in order] for v in (px, py, km, ct))
+
+
+def test_rotor_layout_is_the_airframes(designs, airframes):
+    """design.json px4_rotor_layout is, channel by channel, the airframe's rotor direction (FRD over
+    the arm) and spin (+1 CCW), from the airframe's angles; s550-permuted (no rotor on its own
+    channel) among them, so that a layout in the file's rotor order is seen."""
+    from conftest import ROOT
+    from hexagen.codegen.design import build_design
+    from hexagen.model.airframe import load_airframe
+
+    permuted = load_airframe(str(ROOT / "tests/airframes/s550-permuted.toml"))
+    for name, d in {**designs, "s550-permuted": build_design(permuted)}.items():
+        af = airframes.get(name, permuted)
+        for row, r in zip(d.px4_rotor_layout, sorted(af.rotors, key=lambda r: r.channel), strict=True):
+            a = math.radians(r.angle_deg)
+            assert row[0] == pytest.approx(math.cos(a), abs=1e-12) and row[1] == pytest.approx(-math.sin(a), abs=1e-12)
+            assert row[2] == (1.0 if r.spin == "ccw" else -1.0)
+        assert d.px4_rotor_tolerance == 0.05
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+@pytest.mark.parametrize("scale", [1.0, 1 / 0.275, 3.7])
+def test_rotors_of_the_airframe_pass_in_any_units(built, airframes, name, scale):
+    """The airframe's own rotors in channel order pass, at its arm length, at a unit arm (as PX4's
+    airframes often write them) and at another size, and with PX4's 6-digit rounding."""
+    px, py, km, ct = channel_layout(airframes[name], scale)
+    rounded = tuple([float(f"{v:.6g}") for v in a] for a in (px, py, km, ct))
+    for layout in ((px, py, km, ct), rounded):
+        assert built[name].px4_check_rotors(*layout) == (OK, 6)
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_hexa_x_is_refused_though_its_shape_passes(built, airframes, name):
+    """A Hexa-+ design's rotors turned by 30 degrees (PX4's SIH Hexa-X for s550): the shape check
+    accepts it, the rotor check does not, from the first rotor."""
+    layout = turned(channel_layout(airframes[name]), 30.0)
+    assert built[name].px4_check_geometry(*layout)[0] == OK
+    assert built[name].px4_check_rotors(*layout) == (ERR_RANGE, 0)
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+@pytest.mark.parametrize("pair", [(0, 1), (2, 5), (3, 4)])
+def test_two_rotors_swapped_are_refused(built, airframes, name, pair):
+    """Two entries exchanged (a motor order that is not the design's channels): same shape, refused
+    at the first of the two."""
+    layout = [list(v) for v in channel_layout(airframes[name])]
+    a, b = pair
+    for v in layout:
+        v[a], v[b] = v[b], v[a]
+    assert built[name].px4_check_geometry(*layout)[0] == OK
+    assert built[name].px4_check_rotors(*layout) == (ERR_RANGE, a)
+
+
+@pytest.mark.parametrize("name", AIRFRAME_NAMES)
+def test_spins_exchanged_are_refused(built, airframes, name):
+    """Two neighbours' spins exchanged (positions kept), and every spin reversed (the shape check
+    takes it for the hexagon turned by 60 degrees): refused at the first rotor that differs."""
+    px, py, km, ct = channel_layout(airframes[name])
+    assert built[name].px4_check_rotors(px, py, [-k for k in km], ct) == (ERR_RANGE, 0)
+    for i in range(6):
+        flipped = list(km)
+        flipped[i] = -flipped[i]
+        assert built[name].px4_check_rotors(px, py, flipped, ct) == (ERR_RANGE, i)
+
+
+@pytest.mark.parametrize("deg, refused", [(2.5, False), (3.0, True), (-3.0, True)])
+def test_a_rotor_moved_by_its_tolerance(built, airframes, deg, refused):
+    """One rotor turned about the centre: 0.05 of the radius in x or y is about 2.9 degrees, so 2.5
+    passes and 3 is refused (in whichever direction)."""
+    name = AIRFRAME_NAMES[0]
+    px, py, km, ct = (list(v) for v in channel_layout(airframes[name]))
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    px[2], py[2] = c * px[2] - s * py[2], s * px[2] + c * py[2]
+    assert built[name].px4_check_rotors(px, py, km, ct) == ((ERR_RANGE, 2) if refused else (OK, 6))
+
+
+@pytest.mark.parametrize("what, factor, refused", [("ct", 1.04, False), ("ct", 1.07, True), ("km", 1.04, False),
+                                                   ("km", 0.93, True)])
+def test_one_rotors_coefficient(built, airframes, what, factor, refused):
+    """One rotor's CT or |KM| off its mean: within 5 % passes (4 % off a rotor is 3.3 % off the new
+    mean), beyond is refused at that rotor."""
+    name = AIRFRAME_NAMES[0]
+    layout = {k: list(v) for k, v in zip(("px", "py", "km", "ct"), channel_layout(airframes[name]), strict=True)}
+    layout[what][4] *= factor
+    got = built[name].px4_check_rotors(*layout.values())
+    assert got == ((ERR_RANGE, 4) if refused else (OK, 6))
+
+
+def test_rotor_check_counts_units_and_pointers(built, airframes):
+    name = AIRFRAME_NAMES[0]
+    g = built[name]
+    px, py, km, ct = channel_layout(airframes[name])
+    assert g.px4_check_rotors(px[:5], py[:5], km[:5], ct[:5]) == (ERR_RANGE, 5)
+    assert g.px4_check_rotors([*px, 0.3], [*py, 0.0], [*km, 0.01], [*ct, 6.0]) == (ERR_RANGE, 7)
+    assert g.px4_check_rotors(px, py, km, [*ct[:4], 0.0, *ct[5:]]) == (ERR_RANGE, 4)
+    assert g.px4_check_rotors(px, py, [*km[:3], math.nan, *km[4:]], ct) == (ERR_NONFINITE, 3)
+    assert g.px4_check_rotors([0.0] * 6, [0.0] * 6, km, ct) == (ERR_RANGE, 6)
+    for i in range(4):
+        args = [px, py, km, ct]
+        args[i] = None
+        assert g.px4_check_rotors(*args, n=6) == (ERR_NULL, 0xFFFFFFFF)

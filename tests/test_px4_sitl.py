@@ -9,6 +9,7 @@ records.
 """
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -27,6 +28,66 @@ def test_module_flies_in_px4_sih(tmp_path):
     print("\n" + format_results(results))
     design = json.loads((gen / "design.json").read_text())
     assert not judge(results) + judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
+
+
+def test_direct_route_flies_in_px4_sih(tmp_path):
+    """The direct route (HEXA_OUT_MODE 1: hexagen's own mixer to actuator_motors) on the generated
+    airframe SIH flies: on the ground, each wrong rotor layout or motor output of verify/px4/direct.py
+    told to the ground station and cleared when put back; then the allocator route's flight and
+    criteria, the stock cascade in the same boot."""
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.flight.fly import generated_for
+    from hexagen.verify.px4 import direct
+    from hexagen.verify.px4.sitl import EVENTS_SUFFIX, FLY_AIRFRAME, format_results, judge, judge_effort, sitl_campaign
+
+    af = load_airframe(FLY_AIRFRAME)
+    gen = generated_for(af)
+    ran = []
+
+    def refusals(px4):  # judged at once: a step untold fails the test before the flight
+        ran.extend(direct.run(px4, gen))
+        px4.sleep(0.5)  # (the last event's trip over UDP)
+        assert not direct.judge(ran, px4.told())
+
+    results = sitl_campaign(px4_tree(), gen, af, build_log=tmp_path / "build.log", boot_params={"HEXA_OUT_MODE": 1},
+                            preflight=refusals)
+    print("\n" + format_results(results))
+    events = json.loads(Path(results[0].ulog).with_suffix(EVENTS_SUFFIX).read_text())
+    design = json.loads((gen / "design.json").read_text())
+    assert len(ran) == len(direct.steps(gen)) and not direct.judge(ran, events)
+    assert not judge(results) + judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
+
+
+def test_direct_route_steps_and_their_judge():
+    """The steps' layouts are what their names say (checked on the generated airframe's entries with
+    the host library's checks: the shape kept where the step says, the rotor check refusing at the
+    step's rotor), and the judge refuses a step whose event, or its argument, is missing, or came
+    after the step's parameters were put back."""
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.flight.cbind import Generated
+    from hexagen.verify.flight.fly import generated_for
+    from hexagen.verify.px4 import direct
+
+    gen = generated_for(load_airframe("s550-tuned"))
+    g = Generated(gen)
+    base = direct.airframe_params(gen)
+    for step in direct.steps(gen):
+        p = base | step.params
+        layout = [[p[f"CA_ROTOR{i}_{k}"] for i in range(6)] for k in ("PX", "PY", "KM", "CT")]
+        shape_ok = g.px4_check_geometry(*layout)[0] == 0
+        assert shape_ok == (step.event != direct.SHAPE_EVENT), step.name
+        if step.event == direct.ROTOR_EVENT:
+            assert g.px4_check_rotors(*layout) == (-3, step.argument), step.name
+        elif step.event == direct.OUTPUTS_EVENT:
+            assert g.px4_check_rotors(*layout)[0] == 0 and p["PWM_MAIN_FUNC1"] == 102
+    step = direct.steps(gen)[3]
+    ran = [(step, 10.0, 11.0)]
+    told = {"name": step.event, "time_boot_ms": 10_020, "arguments": "02"}
+    assert not direct.judge(ran, [told])
+    assert direct.judge(ran, [told | {"arguments": "01"}])  # another motor
+    assert direct.judge(ran, [told | {"time_boot_ms": 11_500}])  # after the step
+    assert direct.judge(ran, [told | {"name": direct.ROTOR_EVENT}])
+    assert direct.judge(ran, [])
 
 
 @pytest.mark.parametrize("record", ["px4-sitl.json", "px4-sitl-s550-integral.json", "px4-sitl-s550-tuned-boot-1.json"])
@@ -196,10 +257,13 @@ def _fake_px4(tmp_path, rate: float):
     root = tmp_path / "build/px4_sitl_default/rootfs"
     bindir.mkdir(parents=True)
     root.mkdir()
+    (root / "etc/init.d-posix/airframes").mkdir(parents=True)
+    (root / "etc/init.d-posix/airframes/7900_hexagen_fake").write_text("")
     scripts = {
         # its clock's origin written (whole, by a rename) before it says it is ready
         "px4": "#!/bin/sh\npython3 -c 'import time; print(time.time())' > clock0.tmp && mv clock0.tmp clock0\n"
-               "echo $$ > px4.pid\necho \"factor=${PX4_SIM_SPEED_FACTOR:-none}\"\necho 'Ready for takeoff'\n"
+               "echo $$ > px4.pid\necho \"factor=${PX4_SIM_SPEED_FACTOR:-none}\"\n"
+               "echo \"model=$PX4_SIM_MODEL out=${PX4_PARAM_HEXA_OUT_MODE:-none}\"\necho 'Ready for takeoff'\n"
                "echo 'INFO [logger] Opened full log file: ./log/2026-12-21/fake.ulg'\nexec sleep 60\n",
         "px4-hexa_sitl_relay": "#!/usr/bin/env python3\nimport time\n"
                                f"print('clock: %d' % ((time.time() - float(open('clock0').read())) * {rate} * 1e6))\n",
@@ -225,12 +289,15 @@ def test_session_waits_in_simulated_time(tmp_path):
 
     tree, root = _fake_px4(tmp_path, rate=0.5)
     console = tmp_path / "console.log"
-    with SIHSession(tree, SIHSetup({"SIH_MASS": 1.5}), console=console, speed=2) as px4:
+    setup = SIHSetup({"SIH_MASS": 1.5}, boot_params={"HEXA_OUT_MODE": 1})
+    with SIHSession(tree, setup, console=console, speed=2) as px4:
         t0, c0 = time.monotonic(), px4.clock()
         px4.sleep(0.6)
         waited, advanced = time.monotonic() - t0, px4.clock() - c0
     assert advanced >= 0.6 and waited >= 1.1, (advanced, waited)
     assert "factor=2" in console.read_text()
+    # the generated airframe's SITL wrapper booted, the start-time parameter given before the modules
+    assert "model=hexagen_fake out=1" in console.read_text()
     calls = (root / "params.log").read_text().splitlines()
     assert calls[0].split() == ["reset", *LOSS_TIMEOUTS] and calls[1].startswith("set SIH_MASS"), calls
     assert 0.35 < px4.achieved < 0.6, px4.achieved

@@ -124,6 +124,8 @@ class Generated:
         lib.hexa_px4_setpoints.restype = C.c_int
         lib.hexa_px4_check_geometry.argtypes = [C.c_uint32] + [C.POINTER(F)] * 5
         lib.hexa_px4_check_geometry.restype = C.c_int
+        lib.hexa_px4_check_rotors.argtypes = [C.c_uint32] + [C.POINTER(F)] * 4 + [C.POINTER(C.c_uint32)]
+        lib.hexa_px4_check_rotors.restype = C.c_int
         for name, args in (("hexa_envelope_init", [C.POINTER(Envelope)]),
                            ("hexa_envelope_check", [C.POINTER(Envelope)]),
                            ("hexa_envelope_apply", [C.POINTER(Envelope), C.POINTER(Config)]),
@@ -206,6 +208,17 @@ class Generated:
         n = len(px) if n is None else n
         status = self.lib.hexa_px4_check_geometry(n, arr(px), arr(py), arr(km), arr(ct), shape)
         return status, np.array(shape[:], dtype=float)
+
+    def px4_check_rotors(self, px, py, km, ct, n: int | None = None):
+        """hexa_px4_check_rotors of CA_ROTOR* entries in channel order: (status, mismatch). n is
+        the count passed (len(px) by default); an array given as None is passed as NULL."""
+        def arr(a):
+            return None if a is None else (F * max(len(a), 1))(*[float(v) for v in a])
+
+        mismatch = C.c_uint32(0xFFFFFFFF)
+        n = len(px) if n is None else n
+        status = self.lib.hexa_px4_check_rotors(n, arr(px), arr(py), arr(km), arr(ct), C.byref(mismatch))
+        return status, mismatch.value
 
     def state_from_px4(self, pos_ned, vel_ned, roll, pitch, yaw, rates_frd):
         st = State()

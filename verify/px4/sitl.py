@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from hexagen import resource
+from hexagen.verify.px4 import sih_vehicle
 
 FLY_AIRFRAME = "s550-tuned"
 """The airframe PX4 flies (tests/test_px4_sitl.py, tests/test_px4_failsafe.py, `make px4-sitl`, CI's
@@ -123,7 +124,7 @@ def install(generated: Path, tree: Path, test_reference: bool = False, board: st
     (``CONFIG_MODULES_HEXA_ROBUST_CONTROL=y``; default SITL, or a NuttX board such as
     px4_fmu-v6x_default); log message: ``msg/HexaControlStatus.msg``, listed in
     msg/CMakeLists.txt and logged by default. `test_reference` adds the SITL test's trajectory
-    generator module (SITL only).
+    generator module, the test relay, and SIH flying the generated airframe (`sih_vehicle`; SITL only).
     """
     generated, tree = Path(generated), Path(tree)
     if not (tree / BOARD).is_file():
@@ -134,6 +135,11 @@ def install(generated: Path, tree: Path, test_reference: bool = False, board: st
     if test_reference and board != SITL:
         raise PX4Error(f"--board {board}: the SITL test's reference module is for {SITL} only")
     _check_anchors(generated, tree)  # every edit's anchor first: a tree hexagen does not know is left untouched
+    if test_reference:
+        try:
+            sih_vehicle.check(tree)
+        except sih_vehicle.SIHPatchError as e:
+            raise PX4Error(str(e)) from None
     done = []
     lib = tree / "src/lib/hexa_control"
     _sync_tree(generated, lib, skip=("hexa_robust_control", "msg", "ROMFS"))
@@ -149,6 +155,9 @@ def install(generated: Path, tree: Path, test_reference: bool = False, board: st
         _add_line(tree / board_cfg, f"CONFIG_MODULES_{name.upper()}=y")
         done.append(str(dst.relative_to(tree)))
     done.append(_install_airframe(generated, tree))
+    if test_reference:  # SIH flies the generated airframe (verify/px4/sih_vehicle.py)
+        done += sih_vehicle.patch_sih(tree)
+        done.append(sih_vehicle.install_sitl_airframe(tree, *romfs_airframe(generated)))
     _add_line(tree / MC_APPS, MC_APPS_BLOCK, after=MC_APPS_ANCHOR)
     done.append(MC_APPS)
     _patch_receiver(tree / RECEIVER)
@@ -326,6 +335,7 @@ class SIHSetup:
     """PX4's SIH configured to an airframe; EKF2's noise matched to SIH's sensors."""
 
     params: dict[str, float] = field(default_factory=dict)
+    boot_params: dict[str, float] = field(default_factory=dict)  # set before the modules start
 
     @classmethod
     def for_airframe(cls, af, circle_speed: float) -> SIHSetup:
@@ -335,7 +345,7 @@ class SIHSetup:
             "SIH_T_MAX": af.thrust_max, "SIH_Q_MAX": af.yaw_coefficient * af.thrust_max,
             "SIH_L_ROLL": af.arm_length, "SIH_L_PITCH": af.arm_length, "SIH_T_TAU": af.time_constant,
             "SIH_KDV": drag,
-            "THR_MDL_FAC": 0.0,  # SIH's thrust is linear in the command
+            "SIH_T_FAC": af.thrust_model_factor,  # the props' curve; THR_MDL_FAC stays the airframe's (sih_vehicle.py)
             "MPC_THR_HOVER": af.mass * af.gravity / (6 * af.thrust_max),
             "MIS_TAKEOFF_ALT": 3.0,
             "EKF2_ACC_NOISE": 1.0, "EKF2_GYR_NOISE": 0.1,  # SIH's armed sensor noise
@@ -413,7 +423,15 @@ class SIHSession:
     def __enter__(self) -> SIHSession:
         for f in ("parameters.bson", "parameters_backup.bson"):
             (self.root / f).unlink(missing_ok=True)
-        env = dict(os.environ, PX4_SIM_MODEL="sihsim_hex", PX4_SIMULATOR="sihsim")
+        try:  # the generated airframe, SIH flying its rotors (sih_vehicle.py)
+            model = sih_vehicle.sim_model(self.root)
+        except FileNotFoundError as e:
+            raise PX4Error(str(e)) from None
+        env = dict(os.environ, PX4_SIM_MODEL=model, PX4_SIMULATOR="sihsim")
+        env = {k: v for k, v in env.items() if not k.startswith("PX4_PARAM_")}
+        # parameters a module reads once at start (HEXA_OUT_MODE): PX4's rcS sets PX4_PARAM_<name>
+        # after the airframe and before the modules start
+        env.update({f"PX4_PARAM_{k}": f"{v:.6g}" for k, v in self.setup.boot_params.items()})
         env.pop("PX4_SIM_SPEED_FACTOR", None)
         if self.speed != 1.0:
             env["PX4_SIM_SPEED_FACTOR"] = f"{self.speed:g}"
@@ -496,18 +514,23 @@ class SIHSession:
                   flush=True)
 
 
-    def _write_events(self) -> None:
-        """The events the ground-station link carried, named from the tree's metadata, beside the ULog
-        (EVENTS_SUFFIX): what a ground station was told, for the judges."""
+    def told(self) -> list[dict]:
+        """The events the ground-station link has carried so far, named from the tree's metadata
+        (as `_write_events` writes them): for a judge that refuses before the boot ends."""
         from hexagen.verify.px4.mavlink_events import EventCatalogue
 
         try:
             names = EventCatalogue.of_tree(self.root.parents[2]).events
         except FileNotFoundError:
             names = {}
-        rows = [dict(zip(("name", "message"), names.get(e.id, ("", "")), strict=True), id=e.id,
+        return [dict(zip(("name", "message"), names.get(e.id, ("", "")), strict=True), id=e.id,
                      time_boot_ms=e.time_boot_ms, sequence=e.sequence, log_level=e.log_level,
-                     arguments=e.arguments.hex()) for e in self.listener.events]
+                     arguments=e.arguments.hex()) for e in list(self.listener.events)]
+
+    def _write_events(self) -> None:
+        """The events the ground-station link carried, named from the tree's metadata, beside the ULog
+        (EVENTS_SUFFIX): what a ground station was told, for the judges."""
+        rows = self.told()
         side = self.ulog.with_suffix(EVENTS_SUFFIX)
         if side.parent.is_dir():  # (a stand-in PX4, as tests/test_px4_sitl.py's, names a log it never wrote)
             side.write_text(json.dumps(rows, indent=1) + "\n")
@@ -519,16 +542,21 @@ EVENTS_SUFFIX = ".events.json"
 
 def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 30.0, radius: float = 4.0,
             rate: float = 0.09, altitude: float = 3.0, laps: float = 1.0,
-            console: Path | None = None, speed: float | None = None) -> SIHSession:
+            console: Path | None = None, speed: float | None = None, preflight=None) -> SIHSession:
     """One headless SIH boot: take off with PX4's own Takeoff mode, then per segment switch to Hold,
     restart the reference generator (hover at the origin, 3 m up, then the circle from there: every segment flies the
     same reference, and a lap ends where it began) and switch to hexagen's
     mode (External 1) or to Offboard (PX4's stock controllers); return the ended session (its ULog,
-    the speed factor asked and achieved)."""
+    the speed factor asked and achieved). The generated airframe started hexagen's module at boot
+    (HEXA_EN 1, rc.mc_apps), as on a Pixhawk; `preflight(px4)`, if given, runs on the ground before
+    the takeoff."""
     with SIHSession(tree, setup, console, speed) as px4:
-        px4.cmd("param", "set", "HEXA_EN", 1)
-        px4.cmd("hexa_robust_control", "start")
         px4.sleep(2)
+        status = px4.cmd("hexa_robust_control", "status")
+        if "not running" in status or "rotor layout" not in status:
+            raise PX4Error(f"hexagen's module is not running after boot ({status.strip()[-160:]!r}); see {px4.console}")
+        if preflight is not None:
+            preflight(px4)
         px4.cmd("commander", "arm")
         px4.sleep(1)
         px4.cmd("commander", "takeoff")
@@ -651,8 +679,17 @@ def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), th
         circle_est = float(np.sqrt(np.mean(np.sum(e_est ** 2, axis=1)))) if e_est.size else float("nan")
         wth = (th["timestamp"] > t_on + hover_skip_s * 1e6) & (th["timestamp"] < t_hover_end)
         wtq = (tq["timestamp"] > t_on + hover_skip_s * 1e6) & (tq["timestamp"] < t_hover_end)
-        thrust_std = float(np.std(th["xyz[2]"][wth]) / thrust_scale)
-        torque_std = [float(np.std(tq[f"xyz[{i}]"][wtq]) / torque_scale[i]) for i in range(3)]
+        ws = np.zeros(0, dtype=bool)
+        if controller == "hexagen" and hs is not None:
+            ws = (hs["timestamp"] > t_on + hover_skip_s * 1e6) & (hs["timestamp"] < t_hover_end) & (hs["engaged"] > 0)
+        if ws.any() and np.all(hs["output_mode"][ws] == 1):
+            # the direct route publishes no torque setpoint (allocation is off): its effort is the
+            # wrench the law commanded, N and N m, as hexa_control_status logs it each step
+            thrust_std = float(np.std(hs["thrust"][ws]))
+            torque_std = [float(np.std(hs[f"torque[{i}]"][ws])) for i in range(3)]
+        else:
+            thrust_std = float(np.std(th["xyz[2]"][wth]) / thrust_scale)
+            torque_std = [float(np.std(tq[f"xyz[{i}]"][wtq]) / torque_scale[i]) for i in range(3)]
         flight = (t_st >= t_on) & (t_st < t_end)
         failsafe = bool(np.any(st["failsafe"][flight])) or bool(np.any(nav[flight] != want))
         period = None
@@ -668,13 +705,15 @@ def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), th
 
 def sitl_campaign(tree: Path, generated: Path, airframe, hover_s=30.0, radius=4.0, rate=0.09, altitude=3.0,
                   laps=1.0, build_log: Path | None = None, segments=SEGMENTS,
-                  speed: float | None = None) -> list[SIHResult]:
-    """Install, build, fly the segments in one boot; returns the judged results."""
+                  speed: float | None = None, boot_params: dict | None = None, preflight=None) -> list[SIHResult]:
+    """Install, build, fly the segments in one boot; returns the judged results. `boot_params` are
+    set before the modules start (HEXA_OUT_MODE 1: the direct route); `preflight` as `fly_sih`."""
     install(generated, tree, test_reference=True)
     build(tree, build_log)
     design = json.loads((Path(generated) / "design.json").read_text())
     setup = SIHSetup.for_airframe(airframe, radius * rate)
-    boot = fly_sih(tree, setup, segments, hover_s, radius, rate, altitude, laps, speed=speed)
+    setup.boot_params.update(boot_params or {})
+    boot = fly_sih(tree, setup, segments, hover_s, radius, rate, altitude, laps, speed=speed, preflight=preflight)
     results = analyse(boot.ulog, segments, design["px4_torque_scale"], design["px4_thrust_scale"])
     for r in results:
         r.sih_speed, r.sih_achieved = boot.speed, boot.achieved

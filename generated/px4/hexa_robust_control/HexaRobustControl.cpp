@@ -73,10 +73,9 @@ bool HexaRobustControl::init()
 	_replace_offboard = _param_hexa_offb.get();
 	_param_bat_scale_en = param_find("MC_BAT_SCALE_EN");
 
-	if (!check_geometry()) {
-		PX4_ERR("not registering the mode");
-		return false;
-	}
+	/* a layout that is not the design's refuses the mode (INHIBIT_GEOMETRY) with its reason, told to
+	 * the ground station at each request, until CA_ROTOR* (or the outputs) are put right */
+	check_geometry();
 
 	update_gammas();
 	update_envelope();
@@ -89,7 +88,10 @@ bool HexaRobustControl::init()
 bool HexaRobustControl::check_geometry()
 {
 	/* The thrust and torque scales were computed for the airframe's rotor layout: PX4's allocator
-	 * must have a layout of the same shape, or every normalised setpoint means another wrench. */
+	 * must have a layout of the same shape, or every normalised setpoint means another wrench. The
+	 * direct route mixes for the design's rotors channel by channel: there each CA_ROTORn must be the
+	 * design's rotor of channel n + 1 (a shape the allocator normalises alike is not enough), and
+	 * PX4's outputs must drive Motor n + 1 on that channel. */
 	int32_t count = 0;
 	const param_t count_param = param_find("CA_ROTOR_COUNT");
 
@@ -107,26 +109,68 @@ bool HexaRobustControl::check_geometry()
 		ct[i] = ca_rotor_param(i, "CT");
 	}
 
-	const bool ok = hexa_px4_check_geometry(n, px, py, km, ct, _shape) == HEXA_OK;
+	const uint8_t was = _geometry_checked ? _geometry_fault : 0xffu;
+	uint32_t rotor = 0;
+	uint32_t output = 0;
+	_geometry_fault = GEOMETRY_OK;
 
-	if (!ok && (_geometry_ok || !_geometry_checked)) { /* reported once per change to a wrong layout */
-		PX4_ERR("CA_ROTOR* layout (%" PRId32 " rotors, shape %.4f %.4f %.4f) is not the design's (%" PRIu32
-			" rotors, shape %.4f %.4f %.4f)", count, (double)_shape[0], (double)_shape[1], (double)_shape[2],
-			(uint32_t)HEXA_NUM_ROTORS, (double)HEXA_PX4_SHAPE_ROLL_PITCH, (double)HEXA_PX4_SHAPE_YAW,
-			(double)HEXA_PX4_SHAPE_THRUST);
-		/* EVENT
-		 * @description
-		 * The control allocator's rotor geometry (CA_ROTOR_COUNT, CA_ROTORn_PX/PY/KM/CT) does not have the
-		 * shape of the airframe hexagen generated its controller for. Load hexagen's airframe, or regenerate
-		 * the controller for this vehicle.
-		 */
-		events::send(events::ID("hexa_robust_control_geometry"), events::Log::Error,
-			     "hexagen robust: rotor geometry does not match the design");
+	if (hexa_px4_check_geometry(n, px, py, km, ct, _shape) != HEXA_OK) {
+		_geometry_fault = GEOMETRY_SHAPE;
+
+	} else if (_output_mode == 1 && hexa_px4_check_rotors(n, px, py, km, ct, &rotor) != HEXA_OK) {
+		_geometry_fault = GEOMETRY_ROTOR;
+
+	} else if (_output_mode == 1 && !check_outputs(&output)) {
+		_geometry_fault = GEOMETRY_OUTPUTS;
 	}
 
-	_geometry_ok = ok;
+	if (_geometry_fault != was) { /* told once per change to a wrong layout */
+		tell_geometry(count, rotor, output);
+	}
+
+	_geometry_ok = _geometry_fault == GEOMETRY_OK;
 	_geometry_checked = true;
-	return ok;
+	return _geometry_ok;
+}
+
+bool HexaRobustControl::check_outputs(uint32_t *output) const
+{
+	/* PX4's output functions: Motor m + 1 is function 101 + m. Each of the design's motors on one
+	 * output, on the channel its rotor has (the airframe's: output n + 1 drives Motor n + 1), and no
+	 * motor the design does not have. */
+	static const char *const families[] = {"PWM_MAIN_FUNC", "PWM_AUX_FUNC", "UAVCAN_EC_FUNC"};
+	uint8_t seen[HEXA_PX4_MAX_ROTORS] {};
+
+	for (const char *family : families) {
+		for (unsigned j = 1; j <= OUTPUT_FUNCTIONS_MAX; ++j) {
+			char key[20];
+			snprintf(key, sizeof(key), "%s%u", family, j);
+			const param_t p = param_find_no_notification(key);
+			int32_t function = 0;
+
+			if (p == PARAM_INVALID || param_get(p, &function) != PX4_OK || function < OUTPUT_MOTOR1
+			    || function >= OUTPUT_MOTOR1 + (int32_t)HEXA_PX4_MAX_ROTORS) {
+				continue;
+			}
+
+			const uint32_t m = (uint32_t)(function - OUTPUT_MOTOR1);
+			*output = m;
+
+			if (m >= HEXA_NUM_ROTORS || j != m + 1u || seen[m]++ > 0) {
+				return false;
+			}
+		}
+	}
+
+	for (uint32_t m = 0; m < HEXA_NUM_ROTORS; ++m) {
+		*output = m;
+
+		if (seen[m] == 0) {
+			return false;
+		}
+	}
+
+	return true;
 }
 
 void HexaRobustControl::update_gammas()

@@ -81,7 +81,7 @@ public:
 		INHIBIT_VELOCITY = 1u << 3,        /* velocity invalid */
 		INHIBIT_CONTROLLER = 1u << 4,      /* the last step returned an error status */
 		INHIBIT_OFFBOARD_SIGNAL = 1u << 5, /* standing in for Offboard: no offboard_control_mode stream */
-		INHIBIT_GEOMETRY = 1u << 6,        /* CA_ROTOR* changed to a layout of another shape */
+		INHIBIT_GEOMETRY = 1u << 6,        /* CA_ROTOR* not the design's (direct route: or the motor outputs) */
 		INHIBIT_LANDED = 1u << 7,          /* on the ground and not yet in the mode: take off in another mode */
 		INHIBIT_SETPOINT_LOST = 1u << 8,   /* External Mode 1: the setpoint stream seen since engagement stopped */
 	};
@@ -93,6 +93,9 @@ public:
 private:
 	static constexpr char MODE_NAME[] = "hexagen robust"; /* the name the commander registers and shows */
 	static constexpr int8_t REQUEST_ID = 1;                /* the registration's request id */
+	static constexpr int32_t OUTPUT_MOTOR1 = 101;          /* PX4's output function Motor 1 (Motor m: 100 + m) */
+	static constexpr unsigned OUTPUT_FUNCTIONS_MAX = 16;   /* outputs per family a board may have (PWM_MAIN_FUNC1..16) */
+	enum Geometry : uint8_t { GEOMETRY_OK, GEOMETRY_SHAPE, GEOMETRY_ROTOR, GEOMETRY_OUTPUTS };
 
 	void Run() override;
 
@@ -113,6 +116,8 @@ private:
 	void tell_setpoint_source(uint32_t inhibit, hrt_abstime now);
 	void check_mode_requests();
 	bool check_geometry();
+	bool check_outputs(uint32_t *output) const;
+	void tell_geometry(int32_t count, uint32_t rotor, uint32_t output);
 	void update_inhibit(uint32_t inhibit);
 	uint32_t shared_inhibit(hrt_abstime now) const;
 	float battery_scale();
@@ -184,6 +189,7 @@ private:
 	uint32_t _inhibit_since_reply{0};    /* every bit raised since the last arming-check reply */
 	bool _geometry_ok{false};
 	bool _geometry_checked{false};
+	uint8_t _geometry_fault{0};          /* GEOMETRY_*: what check_geometry found wrong */
 	bool _armed{false};
 	uint32_t _inhibit_reported{0};       /* the bits last reported to the log and the ground station */
 	hrt_abstime _engaged_at{0};          /* setpoints published before this are ignored */

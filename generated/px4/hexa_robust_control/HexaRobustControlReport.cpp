@@ -77,6 +77,48 @@ void HexaRobustControl::tell_setpoint_source(uint32_t inhibit, hrt_abstime now)
 	}
 }
 
+void HexaRobustControl::tell_geometry(int32_t count, uint32_t rotor, uint32_t output)
+{
+	if (_geometry_fault == GEOMETRY_SHAPE) {
+		PX4_ERR("CA_ROTOR* layout (%" PRId32 " rotors, shape %.4f %.4f %.4f) is not the design's (%" PRIu32
+			" rotors, shape %.4f %.4f %.4f)", count, (double)_shape[0], (double)_shape[1], (double)_shape[2],
+			(uint32_t)HEXA_NUM_ROTORS, (double)HEXA_PX4_SHAPE_ROLL_PITCH, (double)HEXA_PX4_SHAPE_YAW,
+			(double)HEXA_PX4_SHAPE_THRUST);
+		/* EVENT
+		 * @description
+		 * The control allocator's rotor geometry (CA_ROTOR_COUNT, CA_ROTORn_PX/PY/KM/CT) does not have the
+		 * shape of the airframe hexagen generated its controller for. Load hexagen's airframe, or regenerate
+		 * the controller for this vehicle.
+		 */
+		events::send(events::ID("hexa_robust_control_geometry"), events::Log::Error,
+			     "hexagen robust: rotor geometry does not match the design");
+
+	} else if (_geometry_fault == GEOMETRY_ROTOR) {
+		PX4_ERR("direct route: CA_ROTOR%" PRIu32 " is not the design's rotor of output %" PRIu32
+			" (position, spin or coefficient)", rotor, rotor + 1);
+		/* EVENT
+		 * @description
+		 * With HEXA_OUT_MODE 1 hexagen's own mixer drives the motors, each as the design's rotor of its
+		 * output channel: CA_ROTOR{1}'s position, spin or coefficients are not those of the design's
+		 * rotor on output {1} + 1. Load hexagen's airframe, or use the allocator route (HEXA_OUT_MODE 0).
+		 */
+		events::send<uint8_t>(events::ID("hexa_robust_control_rotor_order"), events::Log::Error,
+				      "hexagen robust: CA_ROTOR{1} is not the design's rotor", (uint8_t)rotor);
+
+	} else if (_geometry_fault == GEOMETRY_OUTPUTS) {
+		PX4_ERR("direct route: Motor %" PRIu32 " is not on output %" PRIu32 " alone, or is not the design's",
+			output + 1, output + 1);
+		/* EVENT
+		 * @description
+		 * With HEXA_OUT_MODE 1 hexagen's mixer writes Motor n for the design's rotor on output channel n:
+		 * the output functions (PWM_MAIN_FUNCn, PWM_AUX_FUNCn, UAVCAN_EC_FUNCn) must put each of the
+		 * design's motors on its own channel, once, and no other motor anywhere. Load hexagen's airframe.
+		 */
+		events::send<uint8_t>(events::ID("hexa_robust_control_motor_outputs"), events::Log::Error,
+				      "hexagen robust: Motor {1} is not on its output", (uint8_t)(output + 1));
+	}
+}
+
 void HexaRobustControl::tell_why(uint32_t inhibit)
 {
 	/* The ground station's line (STATUSTEXT) and, for a ground station that reads PX4's events, the
