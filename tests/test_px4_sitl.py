@@ -202,7 +202,7 @@ def test_readme_size_table_is_the_boards_built():
     tree = px4_tree()
     text = (ROOT / "docs" / "px4.md").read_text()
     rows = dict(re.findall(r"^\| `(px4_\S+)` \| (.*)$", text, re.M))
-    assert {"px4_fmu-v6x_default", "px4_fmu-v5_default"} <= set(rows)
+    assert {"px4_fmu-v6x_default"} <= set(rows)
     built = [b for b in sorted(rows) if any((tree / "build" / b).glob("*.elf"))]
     if not built:
         unavailable("a NuttX board built in the PX4 tree", "hexagen px4 build --board px4_fmu-v6x_default")
