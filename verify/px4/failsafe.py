@@ -41,7 +41,7 @@ from __future__ import annotations
 import json
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -207,11 +207,14 @@ def _hold_in_offboard(px4: SIHSession, altitude: float) -> None:
 
 
 def _start_module(px4: SIHSession, altitude: float, **params) -> None:
-    """hexagen's module started with `params` (RTL at the flight's altitude, so that a failsafe
+    """hexagen's module, started by the airframe at boot (those it reads once at start, HEXA_OFFB,
+    are the setup's boot_params), given `params` (RTL at the flight's altitude, so that a failsafe
     lands nearby), once the commander's preflight checks pass: a refusal to arm is then the mode's."""
-    for k, v in {"HEXA_EN": 1, "RTL_RETURN_ALT": altitude, "RTL_DESCEND_ALT": altitude, **params}.items():
+    for k, v in {"RTL_RETURN_ALT": altitude, "RTL_DESCEND_ALT": altitude, **params}.items():
         px4.cmd("param", "set", k, v)
-    px4.cmd("hexa_robust_control", "start")
+    status = px4.cmd("hexa_robust_control", "status")
+    if "not running" in status or "rotor layout" not in status:
+        raise PX4Error(f"hexagen's module is not running after boot ({status.strip()[-160:]!r}); see {px4.console}")
     if not _wait_status(px4, r"pre_flight_checks_pass: True", 90):
         raise PX4Error("the preflight checks did not pass: cannot test the arming refusal")
     px4.sleep(1)
@@ -778,8 +781,9 @@ def fly_mavsdk_square(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
     from hexagen.verify.px4 import edges
 
     texts: list[str] = []
+    setup = replace(setup, boot_params={**setup.boot_params, "HEXA_OFFB": 1})  # read once, at the module's start
     with SIHSession(tree, setup, console, speed) as px4:
-        _start_module(px4, altitude, HEXA_OFFB=1, COM_OF_LOSS_T=STREAM_LOSS_T_S, **edges.ENVELOPE_PARAMS)
+        _start_module(px4, altitude, COM_OF_LOSS_T=STREAM_LOSS_T_S, **edges.ENVELOPE_PARAMS)
         mavsdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
         try:
             mavsdk.add_any_connection(MAVLINK_URL)
