@@ -30,6 +30,7 @@ STEP_OF = {  # the failure boot's step each test judges (fly_failure_paths flies
     "test_setpoint_stream_lost_in_external_mode_the_commanders_loss_action": "lost",
     "test_estimator_reset_moves_the_held_point": "reset",
     "test_nan_position_keeps_the_attitude_and_tells_the_commander": "nan",
+    "test_lost_rotor_hands_over_to_px4_which_lands": "rotor",
     "test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe": "attitude",
     "test_stale_position_the_module_flies_on_and_tells_the_commander": "position",
     "test_position_lost_in_flight_the_commanders_failsafe_lands": "gps",
@@ -87,6 +88,15 @@ def test_nan_position_keeps_the_attitude_and_tells_the_commander(flight):
     from hexagen.verify.px4.failsafe import judge_nan_position
 
     assert judge_nan_position(flight[0]) == []
+
+
+def test_lost_rotor_hands_over_to_px4_which_lands(flight):
+    from hexagen.verify.px4.failsafe import judge_rotor_lost, rotor_figures
+
+    log, _ = flight
+    far, tilt, leave = rotor_figures(log)
+    print(f"lost rotor: {far:.2f} m, {tilt:.0f} deg, left the mode after {leave:.2f} s")
+    assert judge_rotor_lost(log) == []
 
 
 def test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe(flight):
@@ -180,3 +190,46 @@ def test_landing_in_the_mode_ends_disarmed_upright_integrators_held(mavsdk_boot)
     from hexagen.verify.px4.edges import judge_landing
 
     assert judge_landing(mavsdk_boot[0]) == []
+
+
+def _rotor_log(leave_s=0.05, drift_m=2.0, tilt_deg=15.0, event_s=0.01, motor=1, lands=True, again=False):
+    """A failure-boot log around the rotor step, written from the judge's rules: the rotor stops at
+    10 s in hexagen's mode (External 1 = nav_state 23 here), the commander leaves after `leave_s`
+    (RTL, 5), the vehicle drifts `drift_m` north at most and tilts `tilt_deg` at most, lands at 25 s
+    (if `lands`); the ground station is told the event after `event_s` with `motor`; `again`: the
+    mode is selected once more before touchdown."""
+    import numpy as np
+
+    from hexagen.verify.px4.failsafe import NAV_EXTERNAL1, Log
+
+    us = 1_000_000
+    t = np.arange(0, 30 * us, 20_000)
+    nav = np.where(t < 10 * us + leave_s * us, NAV_EXTERNAL1, 5)
+    if again:
+        nav = np.where((t > 15 * us) & (t < 16 * us), NAV_EXTERNAL1, nav)
+    status = {"timestamp": t, "nav_state": nav, "arming_state": np.where(t < 25 * us, 2, 1)}
+    ramp = np.clip((t - 10 * us) / (5 * us), 0, 1)
+    gt = {"timestamp": t, "x": drift_m * np.sin(np.pi * ramp), "y": np.zeros(t.size), "z": np.full(t.size, -3.0)}
+    half = np.radians(tilt_deg * np.sin(np.pi * ramp)) / 2
+    zero = np.zeros(t.size)
+    att = {"timestamp": t, "q[0]": np.cos(half), "q[1]": np.sin(half), "q[2]": zero, "q[3]": zero}
+    land = {"timestamp": t, "landed": ((t >= 25 * us) & lands).astype(int)}
+    events = [{"name": "hexa_robust_control_rotor_lost", "id": 1, "time_boot_ms": int(10_000 + 1000 * event_s),
+               "arguments": f"{motor:02x}"}]
+    return Log(status, None, None, None, None, att, land, [(10 * us, "INFO [hexa_sitl_relay] mark: rotor-off")],
+               local_gt=gt, events=events)
+
+
+def test_the_rotor_judge_refuses_each_rule_just_past_its_limit():
+    """judge_rotor_lost passes a log just inside each rule and refuses one just past it: the hand-over
+    later than 0.5 s, the event late or naming another motor, a drift past 3 m, a tilt past 35 deg,
+    no landing, the mode taken again in the same flight."""
+    from hexagen.verify.px4.failsafe import judge_rotor_lost
+
+    assert judge_rotor_lost(_rotor_log(leave_s=0.45, drift_m=2.9, tilt_deg=34.0, event_s=0.45)) == []
+    for bad, words in ((dict(leave_s=0.6), "did not leave"), (dict(event_s=0.6), "no event"),
+                       (dict(motor=2), "did not name Motor 1"), (dict(drift_m=3.1), "drifted 3.10 m"),
+                       (dict(tilt_deg=36.0), "tilt 36 deg"), (dict(lands=False), "did not land"),
+                       (dict(again=True), "active again")):
+        why = judge_rotor_lost(_rotor_log(**bad))
+        assert len(why) == 1 and words in why[0], (bad, why)

@@ -68,6 +68,7 @@ MARK = {  # console lines (PX4_INFO/ERR of the test's commands) that mark each s
     "setpoint lost": "setpoint stream lost for",
     "hold told": "no setpoint since the engagement: holding",
     "gps": "mark: gps-off",
+    "rotor off": "mark: rotor-off",
 }
 RESET_XY = (2.0, -1.0)
 """m, NED: the estimator reset the relay plays (then its opposite), far beyond the hover's noise."""
@@ -76,8 +77,15 @@ NONFINITE_FLAG = 0x1000
 """HEXA_PX4_EST_NONFINITE (hexa_px4.h): the module's status says a position was not usable."""
 
 
-STEPS = ("arming", "handovers", "stop", "lost", "reset", "nan", "attitude", "position", "gps")
-"""The failure boot's steps, in flying order (the module docstring's 1-7; 4a, 4b, 4c between 4 and 5)."""
+STEPS = ("arming", "handovers", "stop", "lost", "reset", "nan", "rotor", "attitude", "position", "gps")
+"""The failure boot's steps, in flying order (the module docstring's 1-7; 4a-4d between 4 and 5)."""
+ROTOR_LOST = 1
+"""The motor (PX4's Motor n, CA_ROTOR n - 1) the rotor step stops by PX4's failure injection."""
+ROTOR_EVENT = "hexa_robust_control_rotor_lost"
+ROTOR_DEVIATION_MAX = 3.0
+"""m: the largest horizontal distance from where the rotor stopped, from then until touchdown, that the
+rotor step accepts: the hand-over to PX4's controllers (issue 26 measured PX4's stock Hold 1.4 m after
+a lost rotor, hexagen's mode without this path 15.7 m and growing)."""
 LOST_DWELL_S = 2.0
 """s after the test's setpoint stream stops: the commander's loss action within COM_OF_LOSS_T (PX4's
 default 1 s, not set by the failure boot) and its 300-ms check, with the vehicle still in the air."""
@@ -150,6 +158,21 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
             px4.cmd("commander", "mode", "ext1")
             px4.sleep(2)
         landed = False
+        if "rotor" in steps:
+            # 4d. a rotor lost in the mode (PX4's failure injection; the allocator stops the motor): no
+            # degraded law yet, so the module refuses the mode and the commander hands the vehicle to
+            # PX4's controllers (its fallback, RTL at the flight's altitude), which land it on five
+            px4.cmd("param", "set", "SYS_FAILURE_EN", 1)
+            px4.cmd("param", "set", "CA_FAILURE_MODE", 1)
+            px4.sleep(1)
+            px4.cmd("hexa_sitl_relay", "mark", "rotor-off")
+            px4.cmd("failure", "motor", "off", "-i", ROTOR_LOST)
+            px4.sleep(10)
+            _wait_landed(px4, 60)
+            px4.cmd("failure", "motor", "ok", "-i", ROTOR_LOST)
+            px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
+            px4.sleep(2)
+            landed = True
         if "attitude" in steps:  # 5. stale attitude
             px4.cmd("hexa_sitl_relay", "freeze", "attitude")
             _wait_landed(px4, 60)
@@ -692,6 +715,58 @@ def judge_position_lost(log: Log) -> list[str]:
         out.append("the commander's failsafe did not engage within 0.5 s of the position loss"
                    + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
     return out + _no_flip_and_lands(log, t, "the position was lost")
+
+
+def judge_rotor_lost(log: Log) -> list[str]:
+    """From the rotor's stop (PX4's failure injection, ROTOR_LOST): the ground station is told
+    (ROTOR_EVENT, with the motor) and the commander leaves hexagen's mode, each within 0.5 s; until
+    touchdown the vehicle stays within ROTOR_DEVIATION_MAX of where it was, horizontally, and below
+    TILT_MAX_DEG; it lands, and hexagen's mode is not taken again in that flight."""
+    t = log.mark(MARK["rotor off"])
+    out = []
+    if log.nav_at(t) != NAV_EXTERNAL1:
+        return ["hexagen's mode was not active when the rotor stopped"]
+    left = log.left_mode(t)
+    if not left.size or (left[0] - t) * 1e-6 > FAILSAFE_WITHIN_S:
+        out.append("the commander did not leave hexagen's mode within 0.5 s of the lost rotor"
+                   + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
+    out += told(log, ROTOR_EVENT, t, FAILSAFE_WITHIN_S, "a rotor was lost")
+    if log.events is not None and not any(e["name"] == ROTOR_EVENT and e["arguments"][:2] == f"{ROTOR_LOST:02x}"
+                                          for e in log.events if 1000 * e["time_boot_ms"] >= t - 1000):
+        out.append(f"the rotor-lost event did not name Motor {ROTOR_LOST}")
+    ld = log.land
+    down = ld["timestamp"][(ld["timestamp"] > t) & (ld["landed"] > 0)]
+    t_down = down[0] if down.size else t + 60e6
+    gt = log.local_gt
+    w = (gt["timestamp"] >= t) & (gt["timestamp"] <= t_down)
+    if w.any():
+        x, y = gt["x"][w], gt["y"][w]
+        far = float(np.max(np.hypot(x - x[0], y - y[0])))
+        if not far <= ROTOR_DEVIATION_MAX:
+            out.append(f"drifted {far:.2f} m from where the rotor was lost (max {ROTOR_DEVIATION_MAX:g})")
+    tilt = log.tilt_max(t, t_down)
+    if not tilt < TILT_MAX_DEG:
+        out.append(f"tilt {tilt:.0f} deg after the lost rotor")
+    if not down.size:
+        out.append("did not land after the lost rotor")
+    st = log.status
+    ts = st["timestamp"]
+    if left.size and np.any((ts > left[0]) & (ts < t_down) & (st["nav_state"] == NAV_EXTERNAL1)):
+        out.append("hexagen's mode was active again after the lost rotor, in the same flight")
+    return out
+
+
+def rotor_figures(log: Log) -> tuple[float, float, float]:
+    """(largest horizontal deviation m, largest tilt deg, time to leave the mode s) after the rotor step."""
+    t = log.mark(MARK["rotor off"])
+    ld = log.land
+    down = ld["timestamp"][(ld["timestamp"] > t) & (ld["landed"] > 0)]
+    t_down = down[0] if down.size else t + 60e6
+    gt = log.local_gt
+    w = (gt["timestamp"] >= t) & (gt["timestamp"] <= t_down)
+    far = float(np.max(np.hypot(gt["x"][w] - gt["x"][w][0], gt["y"][w] - gt["y"][w][0]))) if w.any() else math.nan
+    left = log.left_mode(t)
+    return far, log.tilt_max(t, t_down), (left[0] - t) * 1e-6 if left.size else math.nan
 
 
 def summary(log: Log, hover_thrust: float) -> str:

@@ -173,6 +173,30 @@ bool HexaRobustControl::check_outputs(uint32_t *output) const
 	return true;
 }
 
+void HexaRobustControl::update_rotors()
+{
+	/* PX4's failure reports (failure_detector_status): a motor its ESC telemetry reports failed, or one
+	 * stopped by failure injection (SYS_FAILURE_EN, `failure motor off`). The design has no law for
+	 * five rotors yet, so a lost rotor refuses the mode (INHIBIT_ROTOR_LOST): the commander hands the
+	 * vehicle to PX4's own controllers (its fallback for a mode that cannot run), whose allocator
+	 * flies the five; latched until disarmed, so the mode is not taken again in that flight. */
+	failure_detector_status_s fds;
+
+	if (_failure_detector_sub.update(&fds)) {
+		const uint16_t ours = (uint16_t)((1u << HEXA_NUM_ROTORS) - 1u);
+		_rotors_reported = (uint16_t)(fds.motor_failure_mask | fds.motor_stop_mask) & ours;
+		_rotors_stopped = fds.motor_stop_mask & ours;
+	}
+
+	const uint16_t lost = _armed ? (uint16_t)(_rotors_lost | _rotors_reported) : _rotors_reported;
+
+	if (lost & ~_rotors_lost) {
+		tell_rotor_lost(lost & ~_rotors_lost);
+	}
+
+	_rotors_lost = lost;
+}
+
 void HexaRobustControl::update_gammas()
 {
 	hexa_controller_set_gamma(&_config, HEXA_SUBSYSTEM_Z, _param_hexa_gamma_z.get());
@@ -484,6 +508,8 @@ void HexaRobustControl::Run()
 		_armed = vs.arming_state == vehicle_status_s::ARMING_STATE_ARMED;
 		_mode_active = _mode_id >= 0 && vs.nav_state == _mode_id && _armed;
 	}
+
+	update_rotors();
 
 	if (_mode_active) {
 		step(now);

@@ -33,6 +33,7 @@
 #include <uORB/topics/actuator_motors.h>
 #include <uORB/topics/arming_check_reply.h>
 #include <uORB/topics/arming_check_request.h>
+#include <uORB/topics/failure_detector_status.h>
 #include <uORB/topics/battery_status.h>
 #include <uORB/topics/control_allocator_status.h>
 #include <uORB/topics/hexa_control_status.h>
@@ -84,6 +85,7 @@ public:
 		INHIBIT_GEOMETRY = 1u << 6,        /* CA_ROTOR* not the design's (direct route: or the motor outputs) */
 		INHIBIT_LANDED = 1u << 7,          /* on the ground and not yet in the mode: take off in another mode */
 		INHIBIT_SETPOINT_LOST = 1u << 8,   /* External Mode 1: the setpoint stream seen since engagement stopped */
+		INHIBIT_ROTOR_LOST = 1u << 9,      /* PX4 reported a motor failed or stopped: no degraded law yet */
 	};
 
 	/** Armed (in any mode): `stop` is refused, since the commander ignores an external mode's
@@ -118,6 +120,8 @@ private:
 	bool check_geometry();
 	bool check_outputs(uint32_t *output) const;
 	void tell_geometry(int32_t count, uint32_t rotor, uint32_t output);
+	void update_rotors();
+	void tell_rotor_lost(uint16_t newly);
 	void update_inhibit(uint32_t inhibit);
 	uint32_t shared_inhibit(hrt_abstime now) const;
 	float battery_scale();
@@ -135,6 +139,7 @@ private:
 	uORB::Subscription _arming_check_request_sub{ORB_ID(arming_check_request)};
 	uORB::Subscription _vehicle_status_sub{ORB_ID(vehicle_status)};
 	uORB::Subscription _land_detected_sub{ORB_ID(vehicle_land_detected)};
+	uORB::Subscription _failure_detector_sub{ORB_ID(failure_detector_status)};
 	uORB::Subscription _battery_status_sub{ORB_ID(battery_status)};
 	uORB::Subscription _allocator_status_sub{ORB_ID(control_allocator_status)};
 	uORB::Subscription _trajectory_setpoint_sub{ORB_ID(trajectory_setpoint)};
@@ -191,6 +196,9 @@ private:
 	bool _geometry_checked{false};
 	uint8_t _geometry_fault{0};          /* GEOMETRY_*: what check_geometry found wrong */
 	bool _armed{false};
+	uint16_t _rotors_reported{0};        /* the failure detector's last motor failure | stop mask (Motor n: bit n - 1) */
+	uint16_t _rotors_lost{0};            /* latched while armed: a lost rotor is not flown again in flight */
+	uint16_t _rotors_stopped{0};         /* stopped by PX4's failure injection: the direct route stops them too */
 	uint32_t _inhibit_reported{0};       /* the bits last reported to the log and the ground station */
 	hrt_abstime _engaged_at{0};          /* setpoints published before this are ignored */
 	hrt_abstime _last_step{0};

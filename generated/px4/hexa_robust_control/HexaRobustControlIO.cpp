@@ -199,7 +199,9 @@ void HexaRobustControl::publish_output(const hexa_wrench_t &wrench_in, hrt_absti
 		motors.timestamp_sample = sample;
 
 		for (int i = 0; i < actuator_motors_s::NUM_CONTROLS; ++i) {
-			motors.control[i] = (i < static_cast<int>(HEXA_NUM_ROTORS)) ? mix.thrust_normalised[i] : NAN;
+			/* a motor PX4's failure injection stopped stays stopped, as the allocator does */
+			const bool stopped = (_rotors_stopped >> i) & 1u;
+			motors.control[i] = (i < static_cast<int>(HEXA_NUM_ROTORS) && !stopped) ? mix.thrust_normalised[i] : NAN;
 		}
 
 		motors.timestamp = hrt_absolute_time();

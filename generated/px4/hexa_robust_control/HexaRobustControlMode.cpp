@@ -124,6 +124,10 @@ uint32_t HexaRobustControl::shared_inhibit(hrt_abstime now) const
 	if (_landed && !_mode_active) {
 		inhibit |= INHIBIT_LANDED;
 	}
+
+	if (_rotors_lost != 0) {
+		inhibit |= INHIBIT_ROTOR_LOST;
+	}
 	const hrt_abstime loss_us = static_cast<hrt_abstime>(1e6f * _offboard_loss_timeout_s);
 
 	if (_replace_offboard && (_offboard_signal_at == 0 || (now > _offboard_signal_at && now - _offboard_signal_at > loss_us))) {

@@ -119,6 +119,26 @@ void HexaRobustControl::tell_geometry(int32_t count, uint32_t rotor, uint32_t ou
 	}
 }
 
+void HexaRobustControl::tell_rotor_lost(uint16_t newly)
+{
+	uint32_t motor = 1;
+
+	while (motor < 16 && !(newly & (1u << (motor - 1)))) {
+		++motor;
+	}
+
+	PX4_ERR("Motor %" PRIu32 " reported lost: no law for five rotors yet, the mode hands over", motor);
+	mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: motor %" PRIu32 " lost, handing over to PX4\t", motor);
+	/* EVENT
+	 * @description
+	 * PX4 reported motor {1} failed (ESC telemetry) or stopped (failure injection). hexagen's design has
+	 * no degraded law for the remaining rotors yet: the mode cannot run, and the commander hands the
+	 * vehicle to PX4's own controllers, which fly on the others. The mode stays refused until disarmed.
+	 */
+	events::send<uint8_t>(events::ID("hexa_robust_control_rotor_lost"), events::Log::Critical,
+			      "hexagen robust: motor {1} lost, handing over to PX4", (uint8_t)motor);
+}
+
 void HexaRobustControl::tell_why(uint32_t inhibit)
 {
 	/* The ground station's line (STATUSTEXT) and, for a ground station that reads PX4's events, the
@@ -191,7 +211,7 @@ void HexaRobustControl::report_inhibit(uint32_t inhibit)
 		return;
 	}
 
-	PX4_WARN("cannot run:%s%s%s%s%s%s%s%s%s", (raised & INHIBIT_ATTITUDE) ? " attitude stale" : "",
+	PX4_WARN("cannot run:%s%s%s%s%s%s%s%s%s%s", (raised & INHIBIT_ATTITUDE) ? " attitude stale" : "",
 		 (raised & INHIBIT_RATES) ? " angular velocity stale" : "",
 		 (raised & INHIBIT_POSITION) ? " position stale or invalid" : "",
 		 (raised & INHIBIT_VELOCITY) ? " velocity invalid" : "",
@@ -199,7 +219,8 @@ void HexaRobustControl::report_inhibit(uint32_t inhibit)
 		 (raised & INHIBIT_OFFBOARD_SIGNAL) ? " offboard signal lost" : "",
 		 (raised & INHIBIT_GEOMETRY) ? " CA_ROTOR* geometry" : "",
 		 (raised & INHIBIT_LANDED) ? " on the ground" : "",
-		 (raised & INHIBIT_SETPOINT_LOST) ? " setpoint stream lost" : "");
+		 (raised & INHIBIT_SETPOINT_LOST) ? " setpoint stream lost" : "",
+		 (raised & INHIBIT_ROTOR_LOST) ? " rotor lost" : "");
 
 
 	if (_mode_active) {
