@@ -452,7 +452,10 @@ def test_install_into_a_px4_tree_is_idempotent_and_incremental(tmp_path):
     # SIH flies the generated airframe: its hexacopter's fixed terms replaced by the airframe's rotors and
     # thrust curve (SIH_T_FAC defined), a SITL airframe that runs the ROMFS one, listed beside SIH's hexacopter
     sih = (tree / "src/modules/simulation/simulator_sih/sih.cpp").read_text()
-    assert "(M_SQRT3_F / 2.f)" not in sih and sih.count("hexagen_rotors(_u, _T_MAX, _Q_MAX, _L_ROLL, _L_PITCH") == 1
+    assert sih.count("hexagen_rotors(_u, _T_MAX, _Q_MAX, _L_ROLL, _L_PITCH") == 1
+    posix_only = sih.split("#if defined(__PX4_POSIX)")  # SITL only: a NuttX board keeps SIH's own terms
+    assert len(posix_only) == 4 and all("#endif" in part for part in posix_only[1:])
+    assert "hexagen_rotors(_u" in posix_only[3].split("#else")[0] and "(M_SQRT3_F / 2.f)" in posix_only[3]
     assert sih.index("static void hexagen_rotors(") < sih.index("void Sih::parameters_updated()")
     assert 'param_get(param_find("SIH_T_FAC"), &hexagen_thrust_factor);' in sih
     params = (tree / "src/modules/simulation/simulator_sih/sih_params.c").read_text()

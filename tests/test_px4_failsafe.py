@@ -94,8 +94,9 @@ def test_lost_rotor_hands_over_to_px4_which_lands(flight):
     from hexagen.verify.px4.failsafe import judge_rotor_lost, rotor_figures
 
     log, _ = flight
-    far, tilt, leave = rotor_figures(log)
-    print(f"lost rotor: {far:.2f} m, {tilt:.0f} deg, left the mode after {leave:.2f} s")
+    far, tilt, home_tilt, leave = rotor_figures(log)
+    print(f"lost rotor: left the mode after {leave:.2f} s; over the hand-over {far:.2f} m, {tilt:.0f} deg; "
+          f"after it {home_tilt:.0f} deg")
     assert judge_rotor_lost(log) == []
 
 
@@ -192,12 +193,14 @@ def test_landing_in_the_mode_ends_disarmed_upright_integrators_held(mavsdk_boot)
     assert judge_landing(mavsdk_boot[0]) == []
 
 
-def _rotor_log(leave_s=0.05, drift_m=2.0, tilt_deg=15.0, event_s=0.01, motor=1, lands=True, again=False):
+def _rotor_log(leave_s=0.05, drift_m=1.0, tilt_deg=15.0, event_s=0.01, motor=1, lands=True, again=False,
+               home_tilt_deg=20.0, home_m=6.0):
     """A failure-boot log around the rotor step, written from the judge's rules: the rotor stops at
     10 s in hexagen's mode (External 1 = nav_state 23 here), the commander leaves after `leave_s`
     (RTL, 5), the vehicle drifts `drift_m` north at most and tilts `tilt_deg` at most, lands at 25 s
     (if `lands`); the ground station is told the event after `event_s` with `motor`; `again`: the
-    mode is selected once more before touchdown."""
+    mode is selected once more before touchdown. The hand-over's drift and tilt peak 1 s after the
+    stop; from 14 to 18 s the commander's RTL flies `home_m` home at up to `home_tilt_deg`."""
     import numpy as np
 
     from hexagen.verify.px4.failsafe import NAV_EXTERNAL1, Log
@@ -208,9 +211,10 @@ def _rotor_log(leave_s=0.05, drift_m=2.0, tilt_deg=15.0, event_s=0.01, motor=1, 
     if again:
         nav = np.where((t > 15 * us) & (t < 16 * us), NAV_EXTERNAL1, nav)
     status = {"timestamp": t, "nav_state": nav, "arming_state": np.where(t < 25 * us, 2, 1)}
-    ramp = np.clip((t - 10 * us) / (5 * us), 0, 1)
-    gt = {"timestamp": t, "x": drift_m * np.sin(np.pi * ramp), "y": np.zeros(t.size), "z": np.full(t.size, -3.0)}
-    half = np.radians(tilt_deg * np.sin(np.pi * ramp)) / 2
+    bump = np.sin(np.pi * np.clip((t - 10 * us) / (2 * us), 0, 1))
+    home = np.clip((t - 14 * us) / (4 * us), 0, 1)
+    gt = {"timestamp": t, "x": drift_m * bump + home_m * home, "y": np.zeros(t.size), "z": np.full(t.size, -3.0)}
+    half = np.radians(tilt_deg * bump + home_tilt_deg * np.sin(np.pi * home)) / 2
     zero = np.zeros(t.size)
     att = {"timestamp": t, "q[0]": np.cos(half), "q[1]": np.sin(half), "q[2]": zero, "q[3]": zero}
     land = {"timestamp": t, "landed": ((t >= 25 * us) & lands).astype(int)}
@@ -222,14 +226,17 @@ def _rotor_log(leave_s=0.05, drift_m=2.0, tilt_deg=15.0, event_s=0.01, motor=1, 
 
 def test_the_rotor_judge_refuses_each_rule_just_past_its_limit():
     """judge_rotor_lost passes a log just inside each rule and refuses one just past it: the hand-over
-    later than 0.5 s, the event late or naming another motor, a drift past 3 m, a tilt past 35 deg,
-    no landing, the mode taken again in the same flight."""
+    later than 0.5 s, the event late or naming another motor, a drift past 2.5 m or a tilt past 35 deg
+    over the hand-over, a tilt past 60 deg on the way home, no landing, the mode taken again in the
+    same flight; the way home itself (6 m here) is RTL's route, not a drift."""
     from hexagen.verify.px4.failsafe import judge_rotor_lost
 
-    assert judge_rotor_lost(_rotor_log(leave_s=0.45, drift_m=2.9, tilt_deg=34.0, event_s=0.45)) == []
+    assert judge_rotor_lost(_rotor_log(leave_s=0.45, drift_m=2.45, tilt_deg=34.0, event_s=0.45,
+                                       home_tilt_deg=59.0)) == []
     for bad, words in ((dict(leave_s=0.6), "did not leave"), (dict(event_s=0.6), "no event"),
-                       (dict(motor=2), "did not name Motor 1"), (dict(drift_m=3.1), "drifted 3.10 m"),
-                       (dict(tilt_deg=36.0), "tilt 36 deg"), (dict(lands=False), "did not land"),
+                       (dict(motor=2), "did not name Motor 1"), (dict(drift_m=2.6), "drifted 2.60 m"),
+                       (dict(tilt_deg=36.0), "tilt 36 deg over the hand-over"),
+                       (dict(home_tilt_deg=61.0), "tilt 61 deg after the hand-over"), (dict(lands=False), "did not land"),
                        (dict(again=True), "active again")):
         why = judge_rotor_lost(_rotor_log(**bad))
         assert len(why) == 1 and words in why[0], (bad, why)

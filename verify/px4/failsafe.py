@@ -82,10 +82,22 @@ STEPS = ("arming", "handovers", "stop", "lost", "reset", "nan", "rotor", "attitu
 ROTOR_LOST = 1
 """The motor (PX4's Motor n, CA_ROTOR n - 1) the rotor step stops by PX4's failure injection."""
 ROTOR_EVENT = "hexa_robust_control_rotor_lost"
-ROTOR_DEVIATION_MAX = 3.0
-"""m: the largest horizontal distance from where the rotor stopped, from then until touchdown, that the
-rotor step accepts: the hand-over to PX4's controllers (issue 26 measured PX4's stock Hold 1.4 m after
-a lost rotor, hexagen's mode without this path 15.7 m and growing)."""
+ROTOR_ALTITUDE_M = 10.0
+"""m: the height of the rotor step, as issue 26's trial (PX4's stock Hold lost a rotor there)."""
+ROTOR_CLIMB_S = 8.0
+ROTOR_HOLD_S = 10.0
+"""s in the climb to ROTOR_ALTITUDE_M in hexagen's mode, and in Hold after the lost rotor before the
+test lands."""
+ROTOR_DEVIATION_MAX = 2.5
+"""m: the largest horizontal distance from where the rotor stopped, over the hand-over (until 2 s after
+the mode was left), that the rotor step accepts. Over that window it is PX4's Hold that flies (the mode
+is left within tens of milliseconds): issue 26 measured PX4's stock Hold 0.9 and 1.4 m after a lost
+rotor on SIH's Hexa-X, the first boot of this step 1.73 m on the generated airframe; 2.5 m leaves room
+for the spread of PX4's own response and is a sixth of hexagen's 15.7 m without the hand-over."""
+ROTOR_HANDOVER_S = 2.0
+"""s after the mode was left that the hand-over window lasts."""
+ROTOR_TILT_MAX_DEG = 60.0
+"""deg: the tilt the rest of the way (PX4's Hold and landing on five rotors) may not reach: upright."""
 LOST_DWELL_S = 2.0
 """s after the test's setpoint stream stops: the commander's loss action within COM_OF_LOSS_T (PX4's
 default 1 s, not set by the failure boot) and its 300-ms check, with the vehicle still in the air."""
@@ -159,21 +171,27 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
             px4.sleep(2)
         landed = False
         if "rotor" in steps:
-            # 4d. a rotor lost in the mode (PX4's failure injection; the allocator stops the motor): no
-            # degraded law yet, so the module refuses the mode and the commander hands the vehicle to
-            # PX4's controllers (its fallback, RTL at the flight's altitude), which land it on five
+            # 4d. a rotor lost in the mode (PX4's failure injection; the allocator stops the motor), at
+            # ROTOR_ALTITUDE_M (3 m leaves no room to catch the first half second, for any controller):
+            # no degraded law yet, so the module refuses the mode and asks for Hold, where PX4's
+            # controllers fly the five rotors; then the test lands in Hold's place
             px4.cmd("param", "set", "SYS_FAILURE_EN", 1)
             px4.cmd("param", "set", "CA_FAILURE_MODE", 1)
-            px4.sleep(1)
+            px4.cmd("hexa_sitl_reference", "stop")
+            px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, ROTOR_ALTITUDE_M)
+            px4.sleep(ROTOR_CLIMB_S)
             px4.cmd("hexa_sitl_relay", "mark", "rotor-off")
             px4.cmd("failure", "motor", "off", "-i", ROTOR_LOST)
-            px4.sleep(10)
+            px4.sleep(ROTOR_HOLD_S)
+            px4.cmd("commander", "land")
             _wait_landed(px4, 60)
             px4.cmd("failure", "motor", "ok", "-i", ROTOR_LOST)
             px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
             px4.sleep(2)
             landed = True
         if "attitude" in steps:  # 5. stale attitude
+            if landed:
+                _again_in_the_mode(px4, altitude)
             px4.cmd("hexa_sitl_relay", "freeze", "attitude")
             _wait_landed(px4, 60)
             px4.cmd("hexa_sitl_relay", "resume")
@@ -717,16 +735,38 @@ def judge_position_lost(log: Log) -> list[str]:
     return out + _no_flip_and_lands(log, t, "the position was lost")
 
 
+def _rotor_windows(log: Log) -> tuple[int, np.ndarray, int, int]:
+    """(the rotor's stop, the times the mode was not active after it, the hand-over window's end,
+    touchdown) in us."""
+    t = log.mark(MARK["rotor off"])
+    left = log.left_mode(t)
+    ld = log.land
+    down = ld["timestamp"][(ld["timestamp"] > t) & (ld["landed"] > 0)]
+    t_down = int(down[0]) if down.size else int(t + 60e6)
+    t_hand = int(min((left[0] if left.size else t) + ROTOR_HANDOVER_S * 1e6, t_down))
+    return t, left, t_hand, t_down
+
+
+def _drift(log: Log, t0: int, t1: int) -> float:
+    gt = log.local_gt
+    w = (gt["timestamp"] >= t0) & (gt["timestamp"] <= t1)
+    if not w.any():
+        return math.nan
+    x, y = gt["x"][w], gt["y"][w]
+    return float(np.max(np.hypot(x - x[0], y - y[0])))
+
+
 def judge_rotor_lost(log: Log) -> list[str]:
     """From the rotor's stop (PX4's failure injection, ROTOR_LOST): the ground station is told
-    (ROTOR_EVENT, with the motor) and the commander leaves hexagen's mode, each within 0.5 s; until
-    touchdown the vehicle stays within ROTOR_DEVIATION_MAX of where it was, horizontally, and below
-    TILT_MAX_DEG; it lands, and hexagen's mode is not taken again in that flight."""
-    t = log.mark(MARK["rotor off"])
+    (ROTOR_EVENT, with the motor) and the commander leaves hexagen's mode, each within 0.5 s; over the
+    hand-over (until ROTOR_HANDOVER_S after the mode was left) the vehicle stays within
+    ROTOR_DEVIATION_MAX of where it was, horizontally, and below TILT_MAX_DEG; the rest of the way
+    (Hold, then the landing, on PX4's controllers) below ROTOR_TILT_MAX_DEG; it lands, and hexagen's
+    mode is not taken again in that flight."""
+    t, left, t_hand, t_down = _rotor_windows(log)
     out = []
     if log.nav_at(t) != NAV_EXTERNAL1:
         return ["hexagen's mode was not active when the rotor stopped"]
-    left = log.left_mode(t)
     if not left.size or (left[0] - t) * 1e-6 > FAILSAFE_WITHIN_S:
         out.append("the commander did not leave hexagen's mode within 0.5 s of the lost rotor"
                    + (f" (after {(left[0] - t) * 1e-6:.2f} s)" if left.size else ""))
@@ -734,20 +774,16 @@ def judge_rotor_lost(log: Log) -> list[str]:
     if log.events is not None and not any(e["name"] == ROTOR_EVENT and e["arguments"][:2] == f"{ROTOR_LOST:02x}"
                                           for e in log.events if 1000 * e["time_boot_ms"] >= t - 1000):
         out.append(f"the rotor-lost event did not name Motor {ROTOR_LOST}")
-    ld = log.land
-    down = ld["timestamp"][(ld["timestamp"] > t) & (ld["landed"] > 0)]
-    t_down = down[0] if down.size else t + 60e6
-    gt = log.local_gt
-    w = (gt["timestamp"] >= t) & (gt["timestamp"] <= t_down)
-    if w.any():
-        x, y = gt["x"][w], gt["y"][w]
-        far = float(np.max(np.hypot(x - x[0], y - y[0])))
-        if not far <= ROTOR_DEVIATION_MAX:
-            out.append(f"drifted {far:.2f} m from where the rotor was lost (max {ROTOR_DEVIATION_MAX:g})")
-    tilt = log.tilt_max(t, t_down)
+    far = _drift(log, t, t_hand)
+    if not far <= ROTOR_DEVIATION_MAX:
+        out.append(f"drifted {far:.2f} m over the hand-over (max {ROTOR_DEVIATION_MAX:g})")
+    tilt = log.tilt_max(t, t_hand)
     if not tilt < TILT_MAX_DEG:
-        out.append(f"tilt {tilt:.0f} deg after the lost rotor")
-    if not down.size:
+        out.append(f"tilt {tilt:.0f} deg over the hand-over")
+    rest = log.tilt_max(t_hand, t_down)
+    if rest >= ROTOR_TILT_MAX_DEG:
+        out.append(f"tilt {rest:.0f} deg after the hand-over")
+    if t_down >= t + 60e6:
         out.append("did not land after the lost rotor")
     st = log.status
     ts = st["timestamp"]
@@ -756,17 +792,12 @@ def judge_rotor_lost(log: Log) -> list[str]:
     return out
 
 
-def rotor_figures(log: Log) -> tuple[float, float, float]:
-    """(largest horizontal deviation m, largest tilt deg, time to leave the mode s) after the rotor step."""
-    t = log.mark(MARK["rotor off"])
-    ld = log.land
-    down = ld["timestamp"][(ld["timestamp"] > t) & (ld["landed"] > 0)]
-    t_down = down[0] if down.size else t + 60e6
-    gt = log.local_gt
-    w = (gt["timestamp"] >= t) & (gt["timestamp"] <= t_down)
-    far = float(np.max(np.hypot(gt["x"][w] - gt["x"][w][0], gt["y"][w] - gt["y"][w][0]))) if w.any() else math.nan
-    left = log.left_mode(t)
-    return far, log.tilt_max(t, t_down), (left[0] - t) * 1e-6 if left.size else math.nan
+def rotor_figures(log: Log) -> tuple[float, float, float, float]:
+    """(largest horizontal deviation m and tilt deg over the hand-over, largest tilt deg on the way
+    home, time to leave the mode s) after the rotor step."""
+    t, left, t_hand, t_down = _rotor_windows(log)
+    return (_drift(log, t, t_hand), log.tilt_max(t, t_hand), log.tilt_max(t_hand, t_down),
+            (left[0] - t) * 1e-6 if left.size else math.nan)
 
 
 def summary(log: Log, hover_thrust: float) -> str:

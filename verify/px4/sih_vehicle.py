@@ -49,12 +49,14 @@ TERMS = (
 )
 """SIH's fixed Hexa-X, the terms the patch replaces (PX4 main 02e73e3b)."""
 
-TERMS_PATCHED = (f"\t\t{MARK} (hexagen_rotors above)\n"
-                 "\t\thexagen_rotors(_u, _T_MAX, _Q_MAX, _L_ROLL, _L_PITCH, _T_B, _Mt_B);\n")
+TERMS_PATCHED = (f"#if defined(__PX4_POSIX) {MARK} (hexagen_rotors above; SITL only)\n"
+                 "\t\thexagen_rotors(_u, _T_MAX, _Q_MAX, _L_ROLL, _L_PITCH, _T_B, _Mt_B);\n"
+                 "#else\n" + TERMS + "#endif\n")
 
 FORCES_ANCHOR = "void Sih::parameters_updated()\n"
 
-HELPER = f"""{MARK}, in place of SIH's fixed Hexa-X
+HELPER = f"""#if defined(__PX4_POSIX) // SITL only: a board built from this tree flies SIH's own terms
+{MARK}, in place of SIH's fixed Hexa-X
 // (installed by hexagen's test modules; see hexagen's verify/px4/sih_vehicle.py). Rotor i, on output
 // channel i + 1, points from the centre as CA_ROTORi_PX/PY (FRD) and spins as the sign of
 // CA_ROTORi_KM, read once at the first step; SIH_L_ROLL / SIH_L_PITCH scale its arm, SIH_T_FAC
@@ -114,12 +116,13 @@ static void hexagen_rotors(const float u[], float t_max, float q_max, float l_ro
 		moment(2) += q_max * f * layout[i][2];
 	}}
 }}
+#endif
 
 """
 
 PARAMS_ANCHOR = "\t_T_TAU = _sih_thrust_tau.get();\n"
-PARAMS_LINE = ("\tparam_get(param_find(\"SIH_T_FAC\"), &hexagen_thrust_factor); "
-               "// hexagen (test builds): the rotors' thrust curve\n")
+PARAMS_LINE = ("#if defined(__PX4_POSIX) // hexagen (test builds): the rotors' thrust curve\n"
+               "\tparam_get(param_find(\"SIH_T_FAC\"), &hexagen_thrust_factor);\n#endif\n")
 
 PARAM_DEFINE = """
 /**

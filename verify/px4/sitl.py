@@ -427,6 +427,7 @@ class SIHSession:
             model = sih_vehicle.sim_model(self.root)
         except FileNotFoundError as e:
             raise PX4Error(str(e)) from None
+        self.model = model
         env = dict(os.environ, PX4_SIM_MODEL=model, PX4_SIMULATOR="sihsim")
         env = {k: v for k, v in env.items() if not k.startswith("PX4_PARAM_")}
         # parameters a module reads once at start (HEXA_OUT_MODE): PX4's rcS sets PX4_PARAM_<name>
@@ -595,6 +596,7 @@ class SIHResult:
     ulog: str
     sih_speed: float | None = None  # the speed factor asked of SIH (None: a record from before it was logged)
     sih_achieved: float | None = None  # simulated over wall time of the whole boot
+    sih_model: str | None = None  # the SITL airframe SIH flew (None: PX4's sihsim_hex, before sih_vehicle.py)
 
     def row(self) -> str:
         src = "ground truth" if self.ground_truth else "EKF2"
@@ -716,7 +718,7 @@ def sitl_campaign(tree: Path, generated: Path, airframe, hover_s=30.0, radius=4.
     boot = fly_sih(tree, setup, segments, hover_s, radius, rate, altitude, laps, speed=speed, preflight=preflight)
     results = analyse(boot.ulog, segments, design["px4_torque_scale"], design["px4_thrust_scale"])
     for r in results:
-        r.sih_speed, r.sih_achieved = boot.speed, boot.achieved
+        r.sih_speed, r.sih_achieved, r.sih_model = boot.speed, boot.achieved, boot.model
     return results
 
 
@@ -861,9 +863,9 @@ def pooled_effort(records: list, torque_limit_nm) -> list[str]:
     return out
 
 
-BOOTS_HEADER = ("| boot (ULog) | SIH speed: asked / achieved | thrust σ, N: hexagen (predicted) / stock | torque σ "
-                "x, y, z, N m: hexagen (predicted) / stock | tracking vs stock, hover / circle | circle on the "
-                "estimate, cm: hexagen / stock |\n|---|---|---|---|---|---|")
+BOOTS_HEADER = ("| boot (ULog) | SIH vehicle; speed: asked / achieved | thrust σ, N: hexagen (predicted) / stock "
+                "| torque σ x, y, z, N m: hexagen (predicted) / stock | tracking vs stock, hover / circle "
+                "| circle on the estimate, cm: hexagen / stock |\n|---|---|---|---|---|---|")
 
 
 def format_boots(records: list, prediction: dict) -> str:
@@ -879,6 +881,7 @@ def format_boots(records: list, prediction: dict) -> str:
         hover, circle = (a / b for a, b in tracking(e, s).values())
         torque = ", ".join(f"{a:.4f} ({p:.4f})" for a, p in zip(e.torque_std_nm, w["torque_std_nm"], strict=True))
         speed = "1 (real time)" if e.sih_speed is None else f"{e.sih_speed:g} / {e.sih_achieved:.2f}"
+        speed = f"{e.sih_model or 'sihsim_hex'}; {speed}"
         lines.append(f"| {i} ({e.ulog}) | {speed} | {e.thrust_std_n:.3f} ({w['thrust_std_n']:.3f}) / "
                      f"{s.thrust_std_n:.3f} | "
                      f"{torque} / {', '.join(f'{b:.4f}' for b in s.torque_std_nm)} | {hover:.2f}x / {circle:.2f}x | "
@@ -926,10 +929,11 @@ class Spread:
 
 
 def _of_this_harness(record) -> bool:
-    """A record of the current harness: one that logs SIH's speed factor. Earlier ones waited in wall
-    time and ended the hover window at the circle's first moving setpoint as logged (5 Hz), which let
-    up to 0.2 s of the circle's start count as hover."""
-    return _rows(record)[0].sih_speed is not None
+    """A record of the current harness: SIH flew the generated airframe (its SITL airframe, the
+    rotors and thrust curve of sih_vehicle.py), which the record names. Earlier records flew PX4's
+    sihsim_hex (a Hexa-X with linear rotors and THR_MDL_FAC 0); they are still judged, each, but a
+    spread is a property of one vehicle and harness, so only this one's records enter it."""
+    return _rows(record)[0].sih_model is not None
 
 
 def current(records: list) -> list:
@@ -937,21 +941,14 @@ def current(records: list) -> list:
     return [r for r in records if _of_this_harness(r)]
 
 
-EARLIER_HARNESS_SKIPS = ("ground truth: hover",)
-"""The criteria an earlier harness's record does not measure as this one does, left out of the spread
-for those records: up to 0.2 s of the circle's start, a transient of several millimetres, in the
-sub-millimetre hover on ground truth (0.03-0.2 cm then, 0.002-0.005 cm now). On EKF2 the same slice
-is a small part of a 20-40 cm error and of the noise; if it counted there, it only widens the spread."""
-
-
 def spreads(records: list, design: dict) -> list[Spread]:
-    """Each criterion of `boot_criteria` over the records, in its order (an earlier harness's records
-    without the criteria of EARLIER_HARNESS_SKIPS)."""
-    per = [(_of_this_harness(r), _speed(r) > 1.0, boot_criteria(r, design)) for r in records]
+    """Each criterion of `boot_criteria` over the current harness's records, in its order."""
+    per = [(_speed(r) > 1.0, boot_criteria(r, design)) for r in current(records)]
+    if not per:
+        return []
     out = []
-    for i, name in enumerate(c.name for c in per[0][2]):
-        kept = [(b[i].margin, fast) for fresh, fast, b in per if fresh or not name.startswith(EARLIER_HARNESS_SKIPS)]
-        out.append(Spread(name, tuple(m for m, _ in kept), tuple(f for _, f in kept)))
+    for i, name in enumerate(c.name for c in per[0][1]):
+        out.append(Spread(name, tuple(b[i].margin for _, b in per), tuple(fast for fast, _ in per)))
     return out
 
 
@@ -972,7 +969,7 @@ def format_spread(records: list, design: dict) -> str:
     which bounds the chance that CI's one boot fails any (a union bound), and the failsafe count."""
     rows = spreads(records, design)
     older = len(records) - len(current(records))
-    speeds = np.array([_speed(r) > 1.0 for r in records])
+    speeds = np.array([_speed(r) > 1.0 for r in current(records)])
     lines = [SPREAD_HEADER]
     for s in rows:
         m, fast = np.asarray(s.margins), np.asarray(s.faster, dtype=bool)
@@ -982,11 +979,12 @@ def format_spread(records: list, design: dict) -> str:
                      f"{'< 1e-6' if p < 1e-6 else f'{p:.1e}'} |")
     total = sum(s.p_fail for s in rows)
     failsafes = sum(any(r.failsafe for r in _rows(rec)) for rec in records)
-    lines.append(f"\nOver {len(records)} boots ({int((~speeds).sum())} in real time, {int(speeds.sum())} faster; the "
-                 f"{older} of an earlier harness without {', '.join(EARLIER_HARNESS_SKIPS)}): an "
+    lines.append(f"\nOver the {len(speeds)} boots of this harness, SIH flying the generated airframe "
+                 f"({int((~speeds).sum())} in real time, {int(speeds.sum())} faster; the {older} earlier boots, on "
+                 f"PX4's sihsim_hex, are judged each but not counted here): an "
                  f"honest boot fails some criterion with probability at most {100 * total:.2f} % (the sum), so CI "
                  f"passes with at least {100 * (1 - total):.2f} % (target {100 * CI_PASS_TARGET:g} %); failsafes "
-                 f"or modes lost: {failsafes} of {len(records)}.")
+                 f"or modes lost, over all {len(records)} boots: {failsafes}.")
     return "\n".join(lines)
 
 

@@ -177,9 +177,9 @@ void HexaRobustControl::update_rotors()
 {
 	/* PX4's failure reports (failure_detector_status): a motor its ESC telemetry reports failed, or one
 	 * stopped by failure injection (SYS_FAILURE_EN, `failure motor off`). The design has no law for
-	 * five rotors yet, so a lost rotor refuses the mode (INHIBIT_ROTOR_LOST): the commander hands the
-	 * vehicle to PX4's own controllers (its fallback for a mode that cannot run), whose allocator
-	 * flies the five; latched until disarmed, so the mode is not taken again in that flight. */
+	 * five rotors yet, so a lost rotor refuses the mode (INHIBIT_ROTOR_LOST) and, if it is active, asks
+	 * for Hold at once (hand_over): PX4's own controllers fly the five; latched until disarmed, so the
+	 * mode is not taken again in that flight. */
 	failure_detector_status_s fds;
 
 	if (_failure_detector_sub.update(&fds)) {
@@ -192,6 +192,10 @@ void HexaRobustControl::update_rotors()
 
 	if (lost & ~_rotors_lost) {
 		tell_rotor_lost(lost & ~_rotors_lost);
+
+		if (_mode_active) {
+			hand_over();
+		}
 	}
 
 	_rotors_lost = lost;

@@ -122,6 +122,7 @@ private:
 	void tell_geometry(int32_t count, uint32_t rotor, uint32_t output);
 	void update_rotors();
 	void tell_rotor_lost(uint16_t newly);
+	void hand_over();
 	void update_inhibit(uint32_t inhibit);
 	uint32_t shared_inhibit(hrt_abstime now) const;
 	float battery_scale();
@@ -160,6 +161,7 @@ private:
 	int32_t _sim_input{0};               /* HEXA_SIM_IN: 0 estimator, 1 ground truth, 2 relay (instance 1) */
 #endif
 
+	uORB::Publication<vehicle_command_s> _vehicle_command_pub{ORB_ID(vehicle_command)};
 	uORB::Publication<register_ext_component_request_s> _register_request_pub{ORB_ID(register_ext_component_request)};
 	uORB::Publication<unregister_ext_component_s> _unregister_pub{ORB_ID(unregister_ext_component)};
 	uORB::Publication<vehicle_control_mode_s> _config_control_setpoints_pub{ORB_ID(config_control_setpoints)};

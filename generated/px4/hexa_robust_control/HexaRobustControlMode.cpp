@@ -152,6 +152,21 @@ void HexaRobustControl::update_inhibit(uint32_t inhibit)
 	report_inhibit(inhibit);
 }
 
+void HexaRobustControl::hand_over()
+{
+	/* A lost rotor tips a hexacopter within a few hundred milliseconds (one rotor's hover thrust at the
+	 * arm's length), sooner than the commander acts on the arming-check reply (every 300 ms): the mode
+	 * asks for Hold itself, as a pilot would, and PX4's controllers fly the five rotors from there. */
+	vehicle_command_s cmd{};
+	cmd.command = vehicle_command_s::VEHICLE_CMD_DO_SET_MODE;
+	cmd.param1 = 1.0f; /* MAV_MODE_FLAG_CUSTOM_MODE_ENABLED */
+	cmd.param2 = PX4_CUSTOM_MAIN_MODE_AUTO;
+	cmd.param3 = PX4_CUSTOM_SUB_MODE_AUTO_LOITER;
+	cmd.from_external = false;
+	cmd.timestamp = hrt_absolute_time();
+	_vehicle_command_pub.publish(cmd);
+}
+
 void HexaRobustControl::check_mode_requests()
 {
 	/* A request for this mode (or for Offboard, which it stands in for) while it cannot run: the

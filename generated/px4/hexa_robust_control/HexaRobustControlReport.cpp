@@ -94,8 +94,7 @@ void HexaRobustControl::tell_geometry(int32_t count, uint32_t rotor, uint32_t ou
 			     "hexagen robust: rotor geometry does not match the design");
 
 	} else if (_geometry_fault == GEOMETRY_ROTOR) {
-		PX4_ERR("direct route: CA_ROTOR%" PRIu32 " is not the design's rotor of output %" PRIu32
-			" (position, spin or coefficient)", rotor, rotor + 1);
+		PX4_ERR("direct route: CA_ROTOR%" PRIu32 " is not the design's rotor of output %" PRIu32, rotor, rotor + 1);
 		/* EVENT
 		 * @description
 		 * With HEXA_OUT_MODE 1 hexagen's own mixer drives the motors, each as the design's rotor of its
@@ -106,8 +105,7 @@ void HexaRobustControl::tell_geometry(int32_t count, uint32_t rotor, uint32_t ou
 				      "hexagen robust: CA_ROTOR{1} is not the design's rotor", (uint8_t)rotor);
 
 	} else if (_geometry_fault == GEOMETRY_OUTPUTS) {
-		PX4_ERR("direct route: Motor %" PRIu32 " is not on output %" PRIu32 " alone, or is not the design's",
-			output + 1, output + 1);
+		PX4_ERR("direct route: Motor %" PRIu32 " not on output %" PRIu32 " alone", output + 1, output + 1);
 		/* EVENT
 		 * @description
 		 * With HEXA_OUT_MODE 1 hexagen's mixer writes Motor n for the design's rotor on output channel n:
@@ -127,7 +125,7 @@ void HexaRobustControl::tell_rotor_lost(uint16_t newly)
 		++motor;
 	}
 
-	PX4_ERR("Motor %" PRIu32 " reported lost: no law for five rotors yet, the mode hands over", motor);
+	PX4_ERR("Motor %" PRIu32 " lost: no law for five rotors, handing over", motor);
 	mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: motor %" PRIu32 " lost, handing over to PX4\t", motor);
 	/* EVENT
 	 * @description
