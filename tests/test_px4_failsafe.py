@@ -236,7 +236,8 @@ def test_the_rotor_judge_refuses_each_rule_just_past_its_limit():
     for bad, words in ((dict(leave_s=0.6), "did not leave"), (dict(event_s=0.6), "no event"),
                        (dict(motor=2), "did not name Motor 1"), (dict(drift_m=2.6), "drifted 2.60 m"),
                        (dict(tilt_deg=36.0), "tilt 36 deg over the hand-over"),
-                       (dict(home_tilt_deg=61.0), "tilt 61 deg after the hand-over"), (dict(lands=False), "did not land"),
+                       (dict(home_tilt_deg=61.0), "tilt 61 deg after the hand-over"),
+                       (dict(lands=False), "did not land"),
                        (dict(again=True), "active again")):
         why = judge_rotor_lost(_rotor_log(**bad))
         assert len(why) == 1 and words in why[0], (bad, why)

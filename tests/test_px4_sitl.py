@@ -191,7 +191,7 @@ def test_spread_and_pooled_judges_refuse():
 
 def test_readme_size_table_is_the_boards_built():
     """docs/px4.md's flash table is `hexagen px4 size` of the NuttX boards built in the tree (CI
-    builds fmu-v6x). hexagen's own share (its symbols in the ELF) is compiled from the same sources
+    builds fmu-v6x's multicopter variant). hexagen's own share (its symbols in the ELF) is compiled from the same sources
     by the same compiler and is checked exactly; the firmware's total within 4 KB (0.2 % of the
     flash), since PX4's build embeds its tree's git state and paths."""
     import re
@@ -202,10 +202,10 @@ def test_readme_size_table_is_the_boards_built():
     tree = px4_tree()
     text = (ROOT / "docs" / "px4.md").read_text()
     rows = dict(re.findall(r"^\| `(px4_\S+)` \| (.*)$", text, re.M))
-    assert {"px4_fmu-v6x_default"} <= set(rows)
+    assert {"px4_fmu-v6x_multicopter"} <= set(rows)
     built = [b for b in sorted(rows) if any((tree / "build" / b).glob("*.elf"))]
     if not built:
-        unavailable("a NuttX board built in the PX4 tree", "hexagen px4 build --board px4_fmu-v6x_default")
+        unavailable("a NuttX board built in the PX4 tree", "hexagen px4 build --board px4_fmu-v6x_multicopter")
     for board in built:
         size = firmware_size(tree, board)
         region, used, _, module_flash, module_ram = re.match(
