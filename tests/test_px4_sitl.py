@@ -191,7 +191,8 @@ def test_spread_and_pooled_judges_refuse():
 
 def test_readme_size_table_is_the_boards_built():
     """docs/px4.md's flash table is `hexagen px4 size` of the NuttX boards built in the tree (CI
-    builds fmu-v6x's multicopter variant). hexagen's own share (its symbols in the ELF) is compiled from the same sources
+    builds fmu-v6x's multicopter variant).
+    hexagen's own share (its symbols in the ELF) is compiled from the same sources
     by the same compiler and is checked exactly; the firmware's total within 4 KB (0.2 % of the
     flash), since PX4's build embeds its tree's git state and paths."""
     import re
