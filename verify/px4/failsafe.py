@@ -88,12 +88,13 @@ ROTOR_CLIMB_S = 8.0
 ROTOR_HOLD_S = 10.0
 """s in the climb to ROTOR_ALTITUDE_M in hexagen's mode, and in Hold after the lost rotor before the
 test lands."""
-ROTOR_DEVIATION_MAX = 2.5
+ROTOR_DEVIATION_MAX = 3.0
 """m: the largest horizontal distance from where the rotor stopped, over the hand-over (until 2 s after
 the mode was left), that the rotor step accepts. Over that window it is PX4's Hold that flies (the mode
 is left within tens of milliseconds): issue 26 measured PX4's stock Hold 0.9 and 1.4 m after a lost
-rotor on SIH's Hexa-X, the first boot of this step 1.73 m on the generated airframe; 2.5 m leaves room
-for the spread of PX4's own response and is a sixth of hexagen's 15.7 m without the hand-over."""
+rotor on SIH's Hexa-X, three boots of this step 1.59, 1.73 and 2.11 m on the generated airframe (mean
+1.81, σ 0.27); 3.0 m is 4σ above that mean, room for the spread of PX4's own response, and a fifth
+of hexagen's 15.7 m without the hand-over."""
 ROTOR_HANDOVER_S = 2.0
 """s after the mode was left that the hand-over window lasts."""
 ROTOR_TILT_MAX_DEG = 60.0
@@ -182,7 +183,9 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
             px4.sleep(ROTOR_CLIMB_S)
             px4.cmd("hexa_sitl_relay", "mark", "rotor-off")
             px4.cmd("failure", "motor", "off", "-i", ROTOR_LOST)
-            px4.sleep(ROTOR_HOLD_S)
+            px4.sleep(ROTOR_HOLD_S / 2)
+            px4.cmd("commander", "mode", "ext1")  # asked for again: refused while the rotor is lost
+            px4.sleep(ROTOR_HOLD_S / 2)
             px4.cmd("commander", "land")
             _wait_landed(px4, 60)
             px4.cmd("failure", "motor", "ok", "-i", ROTOR_LOST)
@@ -762,7 +765,7 @@ def judge_rotor_lost(log: Log) -> list[str]:
     hand-over (until ROTOR_HANDOVER_S after the mode was left) the vehicle stays within
     ROTOR_DEVIATION_MAX of where it was, horizontally, and below TILT_MAX_DEG; the rest of the way
     (Hold, then the landing, on PX4's controllers) below ROTOR_TILT_MAX_DEG; it lands, and hexagen's
-    mode is not taken again in that flight."""
+    mode is not taken again in that flight (the step asks for it again in Hold)."""
     t, left, t_hand, t_down = _rotor_windows(log)
     out = []
     if log.nav_at(t) != NAV_EXTERNAL1:
