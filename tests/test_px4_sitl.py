@@ -258,8 +258,9 @@ def _fake_px4(tmp_path, rate: float):
     root = tmp_path / "build/px4_sitl_default/rootfs"
     bindir.mkdir(parents=True)
     root.mkdir()
-    (root / "etc/init.d-posix/airframes").mkdir(parents=True)
-    (root / "etc/init.d-posix/airframes/7900_hexagen_fake").write_text("")
+    # the build's etc/ (PX4 links it into rootfs/ only when it first runs: a fresh build has no rootfs/etc)
+    (root.parent / "etc/init.d-posix/airframes").mkdir(parents=True)
+    (root.parent / "etc/init.d-posix/airframes/7900_hexagen_fake").write_text("")
     scripts = {
         # its clock's origin written (whole, by a rename) before it says it is ready
         "px4": "#!/bin/sh\npython3 -c 'import time; print(time.time())' > clock0.tmp && mv clock0.tmp clock0\n"

@@ -224,10 +224,12 @@ def install_sitl_airframe(tree: Path, romfs_name: str, kind: str) -> str:
     return f"{POSIX_AIRFRAMES}/{romfs_name}"
 
 
-def sim_model(root: Path) -> str:
-    """PX4_SIM_MODEL of the hexagen SITL airframe in a built tree's rootfs (`root`), or
-    FileNotFoundError when the tree has none (installed without the test modules)."""
-    found = sorted((Path(root) / "etc/init.d-posix/airframes").glob("*_hexagen_*"))
+def sim_model(build: Path) -> str:
+    """PX4_SIM_MODEL of the hexagen SITL airframe in a built SITL folder (`build`, e.g.
+    build/px4_sitl_default: its etc/, which PX4 links into rootfs/ only when it first runs), or
+    FileNotFoundError when the build has none (the tree installed without the test modules)."""
+    folder = Path(build) / "etc/init.d-posix/airframes"
+    found = sorted(folder.glob("*_hexagen_*"))
     if not found:
-        raise FileNotFoundError(f"{root}: no hexagen SITL airframe; install the tree with the test modules")
+        raise FileNotFoundError(f"{folder}: no hexagen SITL airframe; install the tree with the test modules")
     return found[0].name.split("_", 1)[1]

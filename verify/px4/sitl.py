@@ -424,7 +424,7 @@ class SIHSession:
         for f in ("parameters.bson", "parameters_backup.bson"):
             (self.root / f).unlink(missing_ok=True)
         try:  # the generated airframe, SIH flying its rotors (sih_vehicle.py)
-            model = sih_vehicle.sim_model(self.root)
+            model = sih_vehicle.sim_model(self.root.parent)
         except FileNotFoundError as e:
             raise PX4Error(str(e)) from None
         self.model = model
