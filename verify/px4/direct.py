@@ -73,6 +73,11 @@ def steps(generated: Path) -> list[Step]:
             Step("one spin reversed (another shape)", one_spin, SHAPE_EVENT, -1)]
 
 
+def _set(px4, name: str, value: float) -> None:
+    """`param set`: an output function (PWM_*) as the integer it is, the rest as PX4 prints floats."""
+    px4.cmd("param", "set", name, int(value) if name.startswith("PWM") else f"{value:.6g}")
+
+
 def run(px4, generated: Path) -> list[tuple[Step, float, float]]:
     """Each step on the running SIH session `px4`: its parameters set, HOLD_S, the airframe's put
     back, HOLD_S. Returns (step, t0, t1) in PX4's clock (s): when its parameters were set and when
@@ -82,12 +87,11 @@ def run(px4, generated: Path) -> list[tuple[Step, float, float]]:
     for step in steps(generated):
         t0 = px4.clock()
         for k, v in step.params.items():
-            px4.cmd("param", "set", k, f"{v:.6g}" if not k.startswith("PWM") else int(v))
+            _set(px4, k, v)
         px4.sleep(HOLD_S)
         t1 = px4.clock()
         for k in step.params:
-            v = base[k]
-            px4.cmd("param", "set", k, f"{v:.6g}" if not k.startswith("PWM") else int(v))
+            _set(px4, k, base[k])
         px4.sleep(HOLD_S)
         ran.append((step, t0, t1))
     return ran

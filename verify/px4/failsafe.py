@@ -256,9 +256,7 @@ def _start_module(px4: SIHSession, altitude: float, **params) -> None:
     lands nearby), once the commander's preflight checks pass: a refusal to arm is then the mode's."""
     for k, v in {"RTL_RETURN_ALT": altitude, "RTL_DESCEND_ALT": altitude, **params}.items():
         px4.cmd("param", "set", k, v)
-    status = px4.cmd("hexa_robust_control", "status")
-    if "not running" in status or "rotor layout" not in status:
-        raise PX4Error(f"hexagen's module is not running after boot ({status.strip()[-160:]!r}); see {px4.console}")
+    px4.require_module()
     if not _wait_status(px4, r"pre_flight_checks_pass: True", 90):
         raise PX4Error("the preflight checks did not pass: cannot test the arming refusal")
     px4.sleep(1)

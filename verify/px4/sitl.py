@@ -465,6 +465,13 @@ class SIHSession:
                            capture_output=True, timeout=30, text=True, errors="replace")
         return r.stdout + r.stderr
 
+    def require_module(self) -> None:
+        """PX4Error unless hexagen's module runs (the generated airframe starts it at boot)."""
+        status = self.cmd("hexa_robust_control", "status")
+        if "not running" in status or "rotor layout" not in status:
+            raise PX4Error(f"hexagen's module is not running after boot ({status.strip()[-160:]!r}); "
+                           f"see {self.console}")
+
     def clock(self) -> float:
         """PX4's clock, s: in lockstep SITL the simulated time (the test relay's ``clock`` verb)."""
         out = self.cmd("hexa_sitl_relay", "clock")
@@ -553,9 +560,7 @@ def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 30.
     the takeoff."""
     with SIHSession(tree, setup, console, speed) as px4:
         px4.sleep(2)
-        status = px4.cmd("hexa_robust_control", "status")
-        if "not running" in status or "rotor layout" not in status:
-            raise PX4Error(f"hexagen's module is not running after boot ({status.strip()[-160:]!r}); see {px4.console}")
+        px4.require_module()
         if preflight is not None:
             preflight(px4)
         px4.cmd("commander", "arm")
