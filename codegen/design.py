@@ -165,6 +165,9 @@ class Design:
     rotor_momentum_signs: list[float]
     allocation: list[list[float]]  # M, 4 x 6: [T, τx, τy, τz] = M f
     allocation_pinv: list[list[float]]  # M⁺, 6 x 4
+    allocation_yaw: list[float]  # M's yaw row: yaw torque per newton of each rotor's thrust
+    lost_rotor_pinv: list[list[list[float]]]  # per lost rotor: 6 x 4 [P₃ | n] (codegen/failure.py lost_rotor_mixer)
+    lost_rotor_mixable: list[int]  # per lost rotor: 1 where its five-rotor mixer's thrust column loads every live rotor
     torque_limit_nm: list[float]  # max |τx|, |τy|, |τz| any rotor thrusts within the limits can give
     limit_position_m: float
     limit_velocity_mps: float
@@ -571,6 +574,12 @@ def _check_c_range(af: Airframe, d: Design) -> None:
     rp = (np.abs(Mp[:, 1]) + np.abs(Mp[:, 2])) * d.mixer_input_limit
     bounds.append(("rotor", "mixer thrust interval (f_max + |rp|) / d",
                    float(np.max((d.rotor_thrust_max_n + rp) / Mp[:, 0]))))
+    for i, (P, ok) in enumerate(zip(d.lost_rotor_pinv, d.lost_rotor_mixable, strict=True)):
+        P = np.delete(np.array(P), i, axis=0)
+        if ok:
+            rp = (np.abs(P[:, 1]) + np.abs(P[:, 2])) * d.mixer_input_limit
+            bounds.append(("rotor", f"rotor {i + 1} lost: mixer thrust interval (f_max + |rp|) / d",
+                           float(np.max((d.rotor_thrust_max_n + rp) / P[:, 0]))))
     for s in d.subsystems:  # the action the integrator may reach must be an input the next step accepts
         it = s.integral
         if it is None:
@@ -688,6 +697,7 @@ def build_design(af: Airframe) -> Design:
         else:
             subs.append(design_subsystem(af, sp.name, A, B, idx, VIRTUAL_INPUTS[sp.input]))
     hold_speed = position_hold_speed(af, subs)
+    lost = [failure.lost_rotor_mixer(M, i) for i in range(M.shape[1])]
     major, minor, patch = (int(p) for p in __version__.split("."))
     max_tilt_rad = math.radians(af.max_tilt_deg)
     d = Design(
@@ -707,7 +717,9 @@ def build_design(af: Airframe) -> Design:
         rotor_channels=[r.channel for r in af.rotors],
         rotor_channel_index=[r.channel - 1 for r in af.rotors],
         rotor_momentum_signs=rotor_momentum_signs(af).tolist(),
-        allocation=M.tolist(), allocation_pinv=Mp.tolist(),
+        allocation=M.tolist(), allocation_pinv=Mp.tolist(), allocation_yaw=M[3].tolist(),
+        lost_rotor_pinv=[[p + [n] for p, n in zip(m[0], m[1], strict=True)] for m in lost],
+        lost_rotor_mixable=[int(m[2]) for m in lost],
         torque_limit_nm=torque_limit,
         **INPUT_LIMITS, pitch_singular_rad=PITCH_SINGULAR_RAD, bisection_steps=int(BISECTION_STEPS),
         quat_norm2_min=QUAT_NORM2_RANGE[0], quat_norm2_max=QUAT_NORM2_RANGE[1],

@@ -28,6 +28,7 @@ from fractions import Fraction
 from itertools import combinations
 
 import mpmath
+import numpy as np
 
 from hexagen.codegen import exact
 
@@ -194,3 +195,35 @@ def format_report(rf: dict) -> str:
         lines.append(f"  {name:<9} {r['acai']:>9.4g} {r['acai_yaw_released']:>18.4g} {r['hover_margin']:>12.2f}x "
                      f"{yaw_s:>26}  {r['keeps']}")
     return "\n".join(lines)
+
+
+def lost_rotor_mixer(M, dead: int) -> tuple[list[list[float]], list[float], bool]:
+    """The five-rotor mixer of rotor `dead` (0-based) lost, yaw given up first: rows [T, τx, τy] of
+    the live rotors' allocation A₃ inverted (P₃ = A₃⁺, 5 x 3), and the yaw direction n, the yaw
+    row m_ψ projected on the null space of A₃ and scaled to m_ψ · n = 1 (n moves yaw torque and
+    nothing else). The mixer keeps thrust, roll and pitch exact with f = P₃ [T, τx, τy], then
+    moves along n as far as the rotor limits let it toward the yaw torque asked for (the yaw the
+    five rotors then make is a by-product of that thrust: Du et al.'s degraded mode, yaw
+    released where it must be, held where it can be). Returned in all six rotors' rows (the dead
+    rotor's zero) with whether P₃'s thrust column loads every live rotor (> 0), which the
+    mixer's thrust interval needs; n is zero where the layout leaves yaw no null-space direction.
+    Computed in extended precision (exact.pinv, exact.matmul), rounded once: the same numbers on
+    every machine."""
+    M = np.asarray(M, dtype=float)
+    live = [j for j in range(M.shape[1]) if j != dead]
+    A3 = M[:3][:, live]
+    my = M[3, live]
+    P3 = exact.pinv(A3)
+    P3[np.abs(P3) < 1e-12 * np.abs(P3).max()] = 0.0  # round-off of the SVD, not geometry
+    n = my - exact.matmul(P3, A3, my.reshape(-1, 1)).ravel()
+    scale = exact.dot(my, n)
+    if abs(scale) <= 1e-12 * exact.dot(my, my):
+        n = np.zeros_like(n)
+    else:
+        n = n / scale
+        n[np.abs(n) < 1e-12 * np.abs(n).max()] = 0.0
+    pinv = np.zeros((M.shape[1], 3))
+    yaw = np.zeros(M.shape[1])
+    pinv[live] = P3
+    yaw[live] = n
+    return pinv.tolist(), yaw.tolist(), bool(np.all(P3[:, 0] > 1e-9))

@@ -33,13 +33,79 @@ static const uint8_t HEXA_CHANNEL[HEXA_NUM_ROTORS] = { 0u, 1u, 2u, 3u, 4u, 5u };
 /* sigma_i with Omega = sum sigma_i omega_i: +1 counter-clockwise, -1 clockwise. */
 static const float HEXA_MOMENTUM_SIGN[HEXA_NUM_ROTORS] = { -1.0f, 1.0f, -1.0f, 1.0f, 1.0f, -1.0f };
 
-/* Interval [lo, hi] of collective thrust t with t d_i + s rp_i inside the rotor limits. */
-static void hexa_thrust_interval(const float rp[HEXA_NUM_ROTORS], float s, float *lo, float *hi)
+/* The five-rotor mixers, one per lost rotor (rotor order), yaw given up first: columns T, tau_x,
+ * tau_y of the live rotors' allocation inverted, and the yaw direction n (moves yaw torque only,
+ * m_yaw . n = 1); the lost rotor's row is zero (codegen/failure.py lost_rotor_mixer). */
+static const float HEXA_LOST_ROTOR_PINV[HEXA_NUM_ROTORS][HEXA_NUM_ROTORS][4] = {
+    { /* rotor 1 lost */
+        { 0.0f, 0.0f, 0.0f, 0.0f },
+        { 0.111111112f, -1.43887913f, 0.830737293f, -22.6757374f },
+        { 0.166666672f, 0.0f, 1.24610591f, 17.0068035f },
+        { 0.277777791f, 0.719439566f, -1.66147459f, -5.66893435f },
+        { 0.277777791f, 1.798599f, 0.207684323f, -5.66893435f },
+        { 0.166666672f, -1.07915938f, -0.623052955f, 17.0068035f },
+    },
+    { /* rotor 2 lost */
+        { 0.111111112f, 1.43887913f, -0.830737293f, 22.6757374f },
+        { 0.0f, 0.0f, 0.0f, 0.0f },
+        { 0.277777791f, -0.719439566f, 1.66147459f, 5.66893435f },
+        { 0.166666672f, 0.0f, -1.24610591f, -17.0068035f },
+        { 0.166666672f, 1.07915938f, 0.623052955f, -17.0068035f },
+        { 0.277777791f, -1.798599f, -0.207684323f, 5.66893435f },
+    },
+    { /* rotor 3 lost */
+        { 0.166666672f, 1.07915938f, -0.623052955f, 17.0068035f },
+        { 0.277777791f, -1.07915938f, 1.45379019f, -5.66893435f },
+        { 0.0f, 0.0f, 0.0f, 0.0f },
+        { 0.111111112f, 0.0f, -1.66147459f, -22.6757374f },
+        { 0.277777791f, 1.07915938f, 1.45379019f, -5.66893435f },
+        { 0.166666672f, -1.07915938f, -0.623052955f, 17.0068035f },
+    },
+    { /* rotor 4 lost */
+        { 0.277777791f, 1.07915938f, -1.45379019f, 5.66893435f },
+        { 0.166666672f, -1.07915938f, 0.623052955f, -17.0068035f },
+        { 0.111111112f, 0.0f, 1.66147459f, 22.6757374f },
+        { 0.0f, 0.0f, 0.0f, 0.0f },
+        { 0.166666672f, 1.07915938f, 0.623052955f, -17.0068035f },
+        { 0.277777791f, -1.07915938f, -1.45379019f, 5.66893435f },
+    },
+    { /* rotor 5 lost */
+        { 0.277777791f, 1.798599f, -0.207684323f, 5.66893435f },
+        { 0.166666672f, -1.07915938f, 0.623052955f, -17.0068035f },
+        { 0.277777791f, 0.719439566f, 1.66147459f, 5.66893435f },
+        { 0.166666672f, 0.0f, -1.24610591f, -17.0068035f },
+        { 0.0f, 0.0f, 0.0f, 0.0f },
+        { 0.111111112f, -1.43887913f, -0.830737293f, 22.6757374f },
+    },
+    { /* rotor 6 lost */
+        { 0.166666672f, 1.07915938f, -0.623052955f, 17.0068035f },
+        { 0.277777791f, -1.798599f, 0.207684323f, -5.66893435f },
+        { 0.166666672f, 0.0f, 1.24610591f, 17.0068035f },
+        { 0.277777791f, -0.719439566f, -1.66147459f, -5.66893435f },
+        { 0.111111112f, 1.43887913f, 0.830737293f, -22.6757374f },
+        { 0.0f, 0.0f, 0.0f, 0.0f },
+    },
+};
+
+/* 1 where that mixer's thrust column loads every live rotor (its thrust interval exists); 0: the
+ * six-rotor mixer is used for that loss. */
+static const uint8_t HEXA_LOST_ROTOR_MIXABLE[HEXA_NUM_ROTORS] = { 1u, 1u, 1u, 1u, 1u, 1u };
+
+/* Yaw torque of each rotor per newton of its thrust (the allocation's yaw row), N m / N. */
+static const float HEXA_ALLOCATION_YAW[HEXA_NUM_ROTORS] = { 0.0147000002f, -0.0147000002f, 0.0147000002f, -0.0147000002f, -0.0147000002f, 0.0147000002f };
+
+/* Interval [lo, hi] of collective thrust t with t d_i + s rp_i inside the rotor limits (the rotor
+ * `skip` left out: a lost rotor carries nothing; HEXA_NUM_ROTORS: none). */
+static void hexa_thrust_interval(const float P[HEXA_NUM_ROTORS][4], const float rp[HEXA_NUM_ROTORS], float s,
+                                 size_t skip, float *lo, float *hi)
 {
     *lo = -HEXA_FLOAT_MAX;
     *hi = HEXA_FLOAT_MAX;
     for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
-        const float d = HEXA_PINV[i][0];
+        if (i == skip) {
+            continue;
+        }
+        const float d = P[i][0];
         const float a = (HEXA_ROTOR_THRUST_MIN_N - s * rp[i]) / d;
         const float b = (HEXA_ROTOR_THRUST_MAX_N - s * rp[i]) / d;
         *lo = (a > *lo) ? a : *lo;
@@ -72,46 +138,28 @@ static void hexa_mixer_outputs(const float *f, hexa_mixer_output_t *out)
     }
 }
 
-hexa_status_t hexa_mixer_step(const hexa_wrench_t *wrench, hexa_mixer_output_t *out)
+/* The priority mixer over the table P (columns T, tau_x, tau_y, yaw direction), the rotor `skip`
+ * lost (HEXA_NUM_ROTORS: none). With a rotor lost the yaw a thrust and tilt make is a by-product
+ * (byproduct: true): yaw is then moved from it toward the command as far as the limits allow. */
+static void hexa_mix(const float w[4], const float P[HEXA_NUM_ROTORS][4], size_t skip, bool byproduct,
+                     hexa_mixer_output_t *out)
 {
-    if (wrench == NULL || out == NULL) {
-        return HEXA_ERR_NULL;
-    }
-    out->saturation = 0u;
-    const float w[4] = { wrench->thrust, wrench->torque[0], wrench->torque[1], wrench->torque[2] };
-    hexa_status_t status = HEXA_OK;
-    for (size_t j = 0u; j < 4u; ++j) {
-        if (!hexa_finite(w[j])) {
-            status = HEXA_ERR_NONFINITE;
-            break;
-        }
-        if (fabsf(w[j]) > HEXA_MIXER_INPUT_LIMIT) {
-            status = HEXA_ERR_RANGE;
-        }
-    }
-    if (status != HEXA_OK) {
-        hexa_mixer_outputs(NULL, out);
-        return status;
-    }
-
     /* 1. Roll and pitch: keep them whole if some collective thrust can hold them, else
      *    the largest fraction s that can (bisection; s = 0 is always feasible). */
     float rp[HEXA_NUM_ROTORS];
-    float yaw[HEXA_NUM_ROTORS];
     for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
-        rp[i] = HEXA_PINV[i][1] * w[1] + HEXA_PINV[i][2] * w[2];
-        yaw[i] = HEXA_PINV[i][3] * w[3];
+        rp[i] = P[i][1] * w[1] + P[i][2] * w[2];
     }
     float lo;
     float hi;
     float s = 1.0f;
-    hexa_thrust_interval(rp, s, &lo, &hi);
+    hexa_thrust_interval(P, rp, s, skip, &lo, &hi);
     if (lo > hi) {
         float s_ok = 0.0f;
         float s_bad = 1.0f;
         for (unsigned int k = 0u; k < HEXA_BISECTION_STEPS; ++k) {
             const float mid = 0.5f * (s_ok + s_bad);
-            hexa_thrust_interval(rp, mid, &lo, &hi);
+            hexa_thrust_interval(P, rp, mid, skip, &lo, &hi);
             if (lo <= hi) {
                 s_ok = mid;
             } else {
@@ -119,7 +167,7 @@ hexa_status_t hexa_mixer_step(const hexa_wrench_t *wrench, hexa_mixer_output_t *
             }
         }
         s = s_ok;
-        hexa_thrust_interval(rp, s, &lo, &hi);
+        hexa_thrust_interval(P, rp, s, skip, &lo, &hi);
         out->saturation |= HEXA_MIXER_SAT_ROLL_PITCH;
         /* scaled toward zero: the direction that saturated is the sign of each command */
         out->saturation |= (w[1] > 0.0f) ? HEXA_SAT_ROLL_POS : ((w[1] < 0.0f) ? HEXA_SAT_ROLL_NEG : 0u);
@@ -137,12 +185,27 @@ hexa_status_t hexa_mixer_step(const hexa_wrench_t *wrench, hexa_mixer_output_t *
     }
     float f[HEXA_NUM_ROTORS];
     for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
-        f[i] = t * HEXA_PINV[i][0] + s * rp[i];
+        f[i] = t * P[i][0] + s * rp[i];
     }
 
-    /* 3. Yaw: the largest fraction y in [0, 1] of the yaw part that still fits. */
+    /* 3. Yaw: the largest fraction y in [0, 1] of the yaw part that still fits (from the
+     *    by-product yaw b toward the command). */
+    float b = 0.0f;
+    if (byproduct) {
+        for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+            b += HEXA_ALLOCATION_YAW[i] * f[i];
+        }
+    }
+    const float yaw_asked = w[3] - b;
+    float yaw[HEXA_NUM_ROTORS];
+    for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+        yaw[i] = P[i][3] * yaw_asked;
+    }
     float y = 1.0f;
     for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+        if (i == skip) {
+            continue;
+        }
         if (yaw[i] > 0.0f && f[i] + yaw[i] > HEXA_ROTOR_THRUST_MAX_N) {
             const float room = (HEXA_ROTOR_THRUST_MAX_N - f[i]) / yaw[i];
             y = (room < y) ? room : y;
@@ -154,7 +217,7 @@ hexa_status_t hexa_mixer_step(const hexa_wrench_t *wrench, hexa_mixer_output_t *
     if (y < 1.0f) {
         y = (y > 0.0f) ? y : 0.0f;
         out->saturation |= HEXA_MIXER_SAT_YAW;
-        out->saturation |= (w[3] > 0.0f) ? HEXA_SAT_YAW_POS : ((w[3] < 0.0f) ? HEXA_SAT_YAW_NEG : 0u);
+        out->saturation |= (yaw_asked > 0.0f) ? HEXA_SAT_YAW_POS : ((yaw_asked < 0.0f) ? HEXA_SAT_YAW_NEG : 0u);
     }
     for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
         f[i] += y * yaw[i];
@@ -162,5 +225,48 @@ hexa_status_t hexa_mixer_step(const hexa_wrench_t *wrench, hexa_mixer_output_t *
 
     /* 4. Speeds and commands; the final clamp only removes float rounding. */
     hexa_mixer_outputs(f, out);
+}
+
+hexa_status_t hexa_mixer_step_lost(const hexa_wrench_t *wrench, uint32_t lost_channel, hexa_mixer_output_t *out)
+{
+    if (wrench == NULL || out == NULL) {
+        return HEXA_ERR_NULL;
+    }
+    out->saturation = 0u;
+    out->lost_channel = 0u;
+    const float w[4] = { wrench->thrust, wrench->torque[0], wrench->torque[1], wrench->torque[2] };
+    hexa_status_t status = HEXA_OK;
+    for (size_t j = 0u; j < 4u; ++j) {
+        if (!hexa_finite(w[j])) {
+            status = HEXA_ERR_NONFINITE;
+            break;
+        }
+        if (fabsf(w[j]) > HEXA_MIXER_INPUT_LIMIT) {
+            status = HEXA_ERR_RANGE;
+        }
+    }
+    size_t lost = HEXA_NUM_ROTORS;
+    if (lost_channel > HEXA_NUM_ROTORS) {
+        status = (status == HEXA_OK) ? HEXA_ERR_RANGE : status;
+    } else if (lost_channel > 0u) {
+        for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+            lost = (HEXA_CHANNEL[i] == lost_channel - 1u) ? i : lost;
+        }
+    }
+    if (status != HEXA_OK) {
+        hexa_mixer_outputs(NULL, out);
+        return status;
+    }
+    if (lost < HEXA_NUM_ROTORS && HEXA_LOST_ROTOR_MIXABLE[lost] != 0u) {
+        out->lost_channel = lost_channel;
+        hexa_mix(w, HEXA_LOST_ROTOR_PINV[lost], lost, true, out);
+    } else {
+        hexa_mix(w, HEXA_PINV, HEXA_NUM_ROTORS, false, out);
+    }
     return (out->saturation != 0u) ? HEXA_SATURATED : HEXA_OK;
+}
+
+hexa_status_t hexa_mixer_step(const hexa_wrench_t *wrench, hexa_mixer_output_t *out)
+{
+    return hexa_mixer_step_lost(wrench, 0u, out);
 }

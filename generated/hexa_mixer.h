@@ -60,6 +60,8 @@ typedef struct {
     float rotor_momentum;           /**< Omega = sum(ccw) - sum(cw) of omega, rad/s, for the controller */
     uint32_t saturation;            /**< HEXA_MIXER_SAT_* and HEXA_SAT_* flags; pass to the next
                                          hexa_controller_step (anti-windup) */
+    uint32_t lost_channel;          /**< the output channel whose rotor the five-rotor mixer left out
+                                         (hexa_mixer_step_lost); 0: the six-rotor mixer ran */
 } hexa_mixer_output_t;
 
 /** Wrench to rotor thrusts, speeds and normalised commands.
@@ -74,6 +76,20 @@ typedef struct {
  *  Safe output on error (HEXA_ERR_NONFINITE, HEXA_ERR_RANGE): every rotor at
  *  HEXA_ROTOR_THRUST_MIN_N and its command (idle); the caller's failsafe decides. */
 hexa_status_t hexa_mixer_step(const hexa_wrench_t *wrench, hexa_mixer_output_t *out);
+
+/** The same with the rotor on output channel lost_channel (1..HEXA_NUM_ROTORS, the PX4 motor
+ *  number; 0: none, as hexa_mixer_step) lost: the five others carry the wrench with yaw given
+ *  up first. Thrust, roll and pitch come from the live rotors' [T, tau_x, tau_y] allocation
+ *  inverted (roll and pitch kept, then collective thrust, as above); the yaw torque those
+ *  thrusts make is a by-product, and the mixer moves it toward the command along the one
+ *  direction that changes yaw alone, as far as the rotor limits allow (an alternating-spin
+ *  hexacopter holds its heading at hover only on the boundary of what five rotors can do: Du,
+ *  Quan and Cai, arXiv:1307.0276). The lost rotor's output is idle (HEXA_ROTOR_THRUST_MIN_N);
+ *  out->lost_channel says which mixer ran. A loss the design found no five-rotor mixer for
+ *  (design.json lost_rotor_mixable 0) runs the six-rotor mixer. The caller latches a loss:
+ *  pass it on every step until the vehicle is on the ground (PX4: disarmed).
+ *  lost_channel > HEXA_NUM_ROTORS: HEXA_ERR_RANGE and the safe output. */
+hexa_status_t hexa_mixer_step_lost(const hexa_wrench_t *wrench, uint32_t lost_channel, hexa_mixer_output_t *out);
 
 #ifdef __cplusplus
 }

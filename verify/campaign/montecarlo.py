@@ -91,6 +91,11 @@ PARAMETERS: dict[str, Domain] = {
     "roll0_deg": Domain(-60.0, 60.0, False, False, "deg", "initial roll"),
     "pitch0_deg": Domain(-60.0, 60.0, False, False, "deg", "initial pitch"),
     "yaw0_deg": Domain(-INF, INF, True, True, "deg", "initial yaw"),
+    "lost_channel": Domain(1.0, 6.0, False, False, "", "output channel of the rotor lost (a rotor_failure "
+                           "scenario)", integer=True),
+    "failure_time": Domain(0.0, INF, False, True, "s", "when the rotor is lost (a rotor_failure scenario)"),
+    "report_delay": Domain(0.0, INF, False, True, "s", "how long after the loss the mixer is told (a "
+                           "rotor_failure scenario)"),
     **{f"gamma_{s}": Domain(0.0, INF, False, True, "", f"robust gain of subsystem {s} (absolute; "
                             "must stay below the design's gamma_max)") for s in SUBSYSTEM_NAMES},
     "gamma_scale": Domain(0.0, INF, False, True, "x design", "every subsystem's robust gain, as a factor "
@@ -108,7 +113,9 @@ _TOP = {"name", "description", "scenario", "airframe", "seed", "batch", "duratio
         "effort_noise", "noise_model", "success", "report", "parameters"}
 WHITE_NOISE = ("noise_pos", "noise_vel", "noise_angle", "noise_rate")
 """The white-noise parameters (σ per state kind); with noise_model "airframe" only noise_scale."""
-_SUCCESS = {"rms_xy", "rms_z", "tilt_deg"}
+_SUCCESS = {"rms_xy", "rms_z", "tilt_deg", "max_xy", "touchdown_speed"}
+FAILURE_DRAWS = ("lost_channel", "failure_time", "report_delay")
+"""Draws that change the base scenario's rotor_failure (which it must have)."""
 _REPORT = {"envelope", "versus"}
 DEFAULT_BATCH = 20
 
@@ -323,11 +330,11 @@ def load_campaign(spec: str | Path) -> Campaign:
                                                  f"got {noise_model!r}")
     if noise_model == "airframe" and af.noise is None:
         raise CampaignError(path, "noise_model", f"\"airframe\" needs a [noise] table in {af.path}")
-    success = {"rms_xy": sc.thresholds["rms_xy"], "rms_z": sc.thresholds["rms_z"],
-               "tilt_deg": sc.thresholds["tilt_deg"]}
+    success = {k: sc.thresholds[k] for k in ("rms_xy", "rms_z", "tilt_deg", "max_xy", "touchdown_speed")
+               if k in sc.thresholds}
     succ = data.get("success", {})
     if not isinstance(succ, dict):
-        raise CampaignError(path, "success", "must be a table of rms_xy, rms_z, tilt_deg")
+        raise CampaignError(path, "success", "must be a table of " + ", ".join(sorted(_SUCCESS)))
     for k, v in succ.items():
         if k not in _SUCCESS:
             raise CampaignError(path, f"success.{k}", f"unknown key (known: {', '.join(sorted(_SUCCESS))})")
@@ -349,6 +356,8 @@ def load_campaign(spec: str | Path) -> Campaign:
                                          "(a factor on the airframe's [noise] sigmas)")
         params[name] = _distribution(path, f, pspec, PARAMETERS[name])
         _check_gamma(path, f, name, params[name], gamma_design, gamma_limit)
+        if name in FAILURE_DRAWS and not sc.rotor_failure:
+            raise CampaignError(path, f, f"draws a rotor failure: the base scenario {sc.name!r} has no rotor_failure")
     groups = [("inertia", ("Ix", "Iy", "Iz")), ("drag", ("CdA_x", "CdA_y", "CdA_z")),
               ("gamma_scale", tuple(f"gamma_{s}" for s in SUBSYSTEM_NAMES)),
               ("noise_scale", WHITE_NOISE)]
@@ -435,6 +444,7 @@ class RunInputs:
     noise: np.ndarray | None
     delay: int
     gamma: np.ndarray
+    rotor_failure: tuple[int, float, float] | None = None  # ClosedLoop.fly's: (channel, t_fail, t_report)
 
 
 def inputs(c: Campaign, af, values: dict) -> RunInputs:
@@ -469,6 +479,13 @@ def inputs(c: Campaign, af, values: dict) -> RunInputs:
         wind_direction_deg=v.get("wind_direction_deg", sc.wind_direction_deg),
         turbulence_w20=v.get("turbulence_w20", sc.turbulence_w20), delay=int(v.get("delay", sc.delay)),
         seed=v["gust_seed"])
+    failure = None
+    if sc.rotor_failure:
+        rf = dict(sc.rotor_failure)
+        rf["time"] = v.get("failure_time", rf["time"])
+        rf["report_delay"] = v.get("report_delay", rf.get("report_delay", 0.0))
+        sc = dataclasses.replace(sc, rotor_failure=rf)
+        failure = sc.failure_of(int(v.get("lost_channel", sc.failed_channels()[0])))
     p = S.plant_params(af, sc)
     ref = S.reference(sc, af.h)
     n = ref.shape[0]
@@ -484,7 +501,7 @@ def inputs(c: Campaign, af, values: dict) -> RunInputs:
         noise = np.random.default_rng(v["noise_seed"]).standard_normal((n, 12)) * std
     gamma = np.array([v.get(f"gamma_{s}", g * v.get("gamma_scale", 1.0))
                       for s, g in zip(SUBSYSTEM_NAMES, c.gamma_design, strict=True)])
-    return RunInputs(sc, p, s0, w0, ref, S.wind(sc, n, af.h), noise, sc.delay, gamma)
+    return RunInputs(sc, p, s0, w0, ref, S.wind(sc, n, af.h), noise, sc.delay, gamma, failure)
 
 
 EFFORT_NAMES = ("thrust_noise", "tau_x_noise", "tau_y_noise", "tau_z_noise")
@@ -578,12 +595,12 @@ def fly_run(c: Campaign, run: int, seed: int | None = None):
     loop = loop_for(c)
     values = draw(c, run, seed)
     x = inputs(c, loop.af, values)
-    traj = loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, x.noise, x.delay, x.gamma)
+    traj = loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, x.noise, x.delay, x.gamma, rotor_failure=x.rotor_failure)
     m = M.compute(traj, x.scenario.settle_time)
     # the noise-free twin (without noise, the run itself), flown once for whichever needs it
     twin = traj
     if x.noise is not None and (c.noise_model == "airframe" or c.effort_noise):
-        twin = loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, None, x.delay, x.gamma)
+        twin = loop.fly(x.p, x.s0, x.w0, x.ref, x.wind, None, x.delay, x.gamma, rotor_failure=x.rotor_failure)
     if c.noise_model == "airframe":  # the tracking limits judge the wind's share (noise_shares)
         fails = M.judge(m, c.success, report_only=True)
         if m.max_tilt_deg >= c.success["tilt_deg"]:
@@ -594,6 +611,7 @@ def fly_run(c: Campaign, run: int, seed: int | None = None):
         fails = M.judge(m, c.success, report_only=False)
     row = {"run": run, **{k: values[k] for k in c.parameters}, "gust_seed": values["gust_seed"],
            "noise_seed": values["noise_seed"], **m.as_row(), "success": not fails,
+           **({"max_xy": m.max_xy, "touchdown_speed": m.touchdown_speed} if x.rotor_failure else {}),
            "failure": "; ".join(fails)}
     after = traj.t >= x.scenario.settle_time
     w = traj.wrench[after].astype(float)
@@ -620,6 +638,8 @@ def columns(c: Campaign) -> list[str]:
     """Column order of the results table."""
     cols = ["run", *c.parameters, "gust_seed", "noise_seed", "rms_x", "rms_y", "rms_z", "max_x", "max_y",
             "max_z", "rms_xy", "tilt_deg", "saturated", "diverged", "success", "failure", "thrust_std"]
+    if c.scenario.rotor_failure:
+        cols[cols.index("tilt_deg") + 1:cols.index("tilt_deg") + 1] = ["max_xy", "touchdown_speed"]
     return (cols + (list(NOISE_SHARE_NAMES) if c.noise_model == "airframe" else [])
             + (list(EFFORT_NAMES) if c.effort_noise else []))
 

@@ -45,6 +45,8 @@ def success_rate(successes: int, n: int, confidence: float = CONFIDENCE) -> Rate
 METRICS = (("rms_xy", "horizontal RMS error", "m"), ("rms_z", "vertical RMS error", "m"),
            ("tilt_deg", "max tilt", "deg"), ("saturated", "saturated fraction", ""),
            ("thrust_std", "thrust std after settle", "N"))
+FAILURE_METRICS = (("max_xy", "largest horizontal error", "m"), ("touchdown_speed", "touchdown speed", "m/s"))
+"""Rotor-failure campaigns' further metrics (the rotor-loss scenarios' rules)."""
 
 
 def _plt():
@@ -77,6 +79,9 @@ def write_report(job, table: pa.Table) -> Path:
              "", "## Success", "",
              f"A flight succeeds when it stays bounded and rms_xy < {c.success['rms_xy']:g} m, "
              f"rms_z < {c.success['rms_z']:g} m, max tilt < {c.success['tilt_deg']:g} deg"
+             + (f", the largest horizontal error after settling <= {c.success['max_xy']:g} m"
+                if "max_xy" in c.success else "")
+             + (f", touchdown at <= {c.success['touchdown_speed']:g} m/s" if "touchdown_speed" in c.success else "")
              + (f". The sensor noise is the airframe's [noise] (Gauss-Markov, EKF2's): the rms limits judge the "
                 "wind's share of the error (the run's noise-free twin), and the noise's share (the run's error minus "
                 f"the twin's) must stay within {NOISE_SHARE_MARGIN:g} x the design's prediction at the run's "
@@ -92,7 +97,7 @@ def write_report(job, table: pa.Table) -> Path:
     lines += ["", "## Percentiles", "",
               "| metric | " + " | ".join(f"p{p}" for p in PERCENTILES) + " | max |",
               "|---|" + "---|" * (len(PERCENTILES) + 1)]
-    for name, label, unit in METRICS:
+    for name, label, unit in METRICS + (FAILURE_METRICS if c.scenario.rotor_failure else ()):
         v = _col(table, name)
         q = np.nanpercentile(v, PERCENTILES) if len(v) else [np.nan] * len(PERCENTILES)
         lines.append(f"| {label} [{unit}] | " + " | ".join(f"{x:.4g}" for x in q) + f" | {np.nanmax(v):.4g} |")

@@ -57,7 +57,7 @@ class ControllerOutput(C.Structure):
 
 class MixerOutput(C.Structure):
     _fields_ = [("thrust", F * 6), ("omega", F * 6), ("command", F * 6), ("thrust_normalised", F * 6),
-                ("rotor_momentum", F), ("saturation", C.c_uint32)]
+                ("rotor_momentum", F), ("saturation", C.c_uint32), ("lost_channel", C.c_uint32)]
 
 
 class PX4Setpoint(C.Structure):
@@ -101,6 +101,8 @@ class Generated:
         self.lib.hexa_integrator_reset.restype = C.c_int
         self.lib.hexa_mixer_step.argtypes = [C.POINTER(Wrench), C.POINTER(MixerOutput)]
         self.lib.hexa_mixer_step.restype = C.c_int
+        self.lib.hexa_mixer_step_lost.argtypes = [C.POINTER(Wrench), C.c_uint32, C.POINTER(MixerOutput)]
+        self.lib.hexa_mixer_step_lost.restype = C.c_int
         self.lib.hexa_state_from_px4.argtypes = [C.POINTER(F), C.POINTER(F), F, F, F, C.POINTER(F),
                                                  C.POINTER(State)]
         self.lib.hexa_state_from_px4.restype = C.c_int
@@ -181,10 +183,13 @@ class Generated:
                                                float(omega_sum), int(mixer_saturation), C.byref(out))
         return status, out
 
-    def mixer(self, thrust: float, torque) -> tuple[int, MixerOutput]:
+    def mixer(self, thrust: float, torque, lost_channel: int | None = None) -> tuple[int, MixerOutput]:
+        """hexa_mixer_step, or hexa_mixer_step_lost where lost_channel is given."""
         w = Wrench(float(thrust), (F * 3)(*[float(t) for t in torque]))
         out = MixerOutput()
-        return self.lib.hexa_mixer_step(C.byref(w), C.byref(out)), out
+        if lost_channel is None:
+            return self.lib.hexa_mixer_step(C.byref(w), C.byref(out)), out
+        return self.lib.hexa_mixer_step_lost(C.byref(w), int(lost_channel), C.byref(out)), out
 
     def state_from_px4_quat(self, pos_ned, vel_ned, q, rates_frd):
         st = State()

@@ -79,6 +79,7 @@ class Flight:
     seed: int = 1
     anti_windup: bool = True
     predicted_offset: tuple | None = None  # m, x y: wind_offset scenarios, S.steady_wind_offset
+    lost_channel: int | None = None  # rotor_failure scenarios: the output channel whose rotor was lost
 
     @property
     def passed(self) -> bool:
@@ -86,9 +87,11 @@ class Flight:
 
 
 def fly(scenario: S.Scenario | str, airframe: Airframe | None = None, generated: str | Path | None = None,
-        direction_deg: float | None = None, seed: int | None = None, anti_windup: bool = True) -> Flight:
+        direction_deg: float | None = None, seed: int | None = None, anti_windup: bool = True,
+        lost_channel: int | None = None) -> Flight:
     """One flight of a scenario (its first wind direction and seed unless given) on `airframe`
-    (default: the scenario's own), judged by the thresholds for that airframe."""
+    (default: the scenario's own), judged by the thresholds for that airframe; a rotor_failure
+    scenario loses the rotor on `lost_channel` (default: its first)."""
     sc = S.load_scenarios()[scenario] if isinstance(scenario, str) else scenario
     af = airframe or S.airframe(sc.airframe)
     d0, s0_ = sc.runs()[0]
@@ -99,7 +102,9 @@ def fly(scenario: S.Scenario | str, airframe: Airframe | None = None, generated:
     ref = S.reference(sc, af.h)
     s0, w0 = S.initial_state(af, sc, p)
     wind = S.wind(sc, ref.shape[0], af.h, direction_deg, seed)
-    traj = loop.fly(p, s0, w0, ref, wind, S.noise(sc, ref.shape[0], af), sc.delay)
+    lost_channel = sc.failed_channels()[0] if lost_channel is None else lost_channel
+    traj = loop.fly(p, s0, w0, ref, wind, S.noise(sc, ref.shape[0], af), sc.delay,
+                    rotor_failure=sc.failure_of(lost_channel))
     m = M.compute(traj, sc.settle_time, sc.step, sc.step_time)
     th = sc.thresholds_for(af)
     pred = None
@@ -107,7 +112,7 @@ def fly(scenario: S.Scenario | str, airframe: Airframe | None = None, generated:
         design = json.loads((generated_for(af, generated) / "design.json").read_text())
         pred = tuple(S.steady_wind_offset(af, sc, direction_deg, design).tolist())
     return Flight(sc, af, traj, m, M.judge(m, th, sc.report_only_for(af), pred), direction_deg, seed, anti_windup,
-                  pred)
+                  pred, lost_channel)
 
 
 @dataclass
@@ -144,13 +149,14 @@ def run_scenario(scenario: S.Scenario | str, airframe: Airframe | None = None,
     sc = S.load_scenarios()[scenario] if isinstance(scenario, str) else scenario
     af = airframe or S.airframe(sc.airframe)
     th = sc.thresholds_for(af)
-    flights = [fly(sc, af, generated, d, s) for d, s in sc.runs()]
+    flights = [fly(sc, af, generated, d, s, lost_channel=c) for c in sc.failed_channels() for d, s in sc.runs()]
     multi = len(flights) > 1
     fails = []
     if sc.judge == "every" or not multi:
         for f in flights:
             tag = f"{f.direction_deg:g} deg: " if len(sc.directions_deg) > 1 else (
                 f"seed {f.seed}: " if len(sc.seeds) > 1 else "")
+            tag = (f"rotor on channel {f.lost_channel} lost: " if f.lost_channel else "") + tag
             fails += [tag + x for x in f.failures]
     else:
         for f in flights:
@@ -209,6 +215,8 @@ def flight_rows(r: Result) -> list[str]:
             name += f" {f.direction_deg:g}deg"
         elif len(sc.seeds) > 1:
             name += f" seed {f.seed}"
+        if f.lost_channel:
+            name += f" ch{f.lost_channel}"
         rows.append(_row(name, r.airframe, f.metrics, ""))
     if r.without_anti_windup is not None:
         rows.append(_row(sc.name + " no-aw", r.airframe, r.without_anti_windup.metrics, ""))
@@ -234,6 +242,10 @@ def format_table(results: list) -> str:
                          f"({r.without_anti_windup.metrics.recovery_s:.2f} s) without anti-windup")
         if "offset_z" in r.scenario.thresholds_for(r.airframe):
             extra.append(f"offset z {1000 * r.flights[0].metrics.offset_z:.2f} mm")
+        th = r.scenario.thresholds_for(r.airframe)
+        if "max_xy" in th or "touchdown_speed" in th:
+            extra.append(f"largest xy error {max(f.metrics.max_xy for f in r.flights):.3f} m, touchdown "
+                         f"{max(f.metrics.touchdown_speed for f in r.flights):.2f} m/s")
         if r.reference_rms_xy is not None:
             extra.append(f"{r.scenario.thresholds_for(r.airframe)['no_worse_than']} {r.reference_rms_xy:.4f}")
         rows[-1] += ("; ".join(extra) + "  " if extra else "") + _verdict(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import ctypes as C
 import hashlib
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -73,7 +74,7 @@ class ClosedLoop:
         self.lib = C.CDLL(str(lib))
         d, f, i, u = C.POINTER(C.c_double), C.POINTER(C.c_float), C.POINTER(C.c_int), C.POINTER(C.c_uint32)
         self.lib.hexa_loop_run.argtypes = [C.c_int, C.c_int, d, d, d, f, d, f, C.c_int, f, i,
-                                           C.c_double, C.c_double, d, f, f, f, f, f, d, i, u, f, f, u, f]
+                                           C.c_double, C.c_double, d, f, f, f, f, f, d, i, u, f, f, u, f, i]
         self.lib.hexa_loop_run.restype = C.c_int
         self.lib.hexa_plant_step_once.argtypes = [d] * 7
         self.lib.hexa_plant_deriv_once.argtypes = [d] * 5
@@ -104,10 +105,12 @@ class ClosedLoop:
     # -- closed loop --------------------------------------------------------------------
     def fly(self, p: np.ndarray, s0: np.ndarray, w0: np.ndarray, ref: np.ndarray, wind: np.ndarray,
             noise: np.ndarray | None = None, delay: int = 0, gamma=None, envelope=None,
-            shape_mode: np.ndarray | None = None) -> Trajectory:
+            shape_mode: np.ndarray | None = None, rotor_failure: tuple[int, float, float] | None = None) -> Trajectory:
         """`ref` as the setpoint; with `envelope` (the 10 values of hexa_envelope_t, in its order) through
         the generated shaper (per-period mode `shape_mode`) and the envelope's thrust bounds;
-        Trajectory.ref is then the shaped reference the law flew, Trajectory.setpoint `ref`."""
+        Trajectory.ref is then the shaped reference the law flew, Trajectory.setpoint `ref`.
+        `rotor_failure` (channel, t_fail, t_report): the rotor on that output channel gives no thrust
+        from t_fail (s) on, and the mixer is told from t_report on (hexa_mixer_step_lost)."""
         af = self.af
         n = ref.shape[0]
         sub = round(af.h / PLANT_DT)
@@ -121,6 +124,11 @@ class ClosedLoop:
         if env32 is not None and env32.shape != (10,):
             raise ValueError(f"envelope: 10 values (hexa_envelope_t), got shape {env32.shape}")
         mode = None if shape_mode is None else np.ascontiguousarray(shape_mode, dtype=np.uint32)
+        failure = None
+        if rotor_failure is not None:
+            ch, t_fail, t_report = rotor_failure
+            at = [min(math.ceil(t / af.h - 1e-9), n) for t in (t_fail, t_report)]  # past the end: never
+            failure = np.array([int(ch), *at], dtype=np.int32)
         shaped = np.zeros((n, 11), np.float32)
         out = dict(s=np.zeros((n + 1, 12)), x=np.zeros((n, 12), np.float32),
                    wrench=np.zeros((n, 4), np.float32), rotor_thrust=np.zeros((n, 6), np.float32),
@@ -146,7 +154,7 @@ class ClosedLoop:
             _ptr(out["rotor_speed"], C.c_double), _ptr(out["status"], C.c_int),
             _ptr(out["saturation"], C.c_uint32), _ptr(out["integral"], C.c_float),
             None if env32 is None else _ptr(env32, C.c_float), None if mode is None else _ptr(mode, C.c_uint32),
-            _ptr(shaped, C.c_float))
+            _ptr(shaped, C.c_float), None if failure is None else _ptr(failure, C.c_int))
         if done < 0:
             raise RuntimeError("closed-loop driver failed to allocate its work arrays")
         cut = {k: (v[: done + 1] if k == "s" else v[:done]) for k, v in out.items()}

@@ -12,6 +12,9 @@ from hexagen.verify.flight.loop import Trajectory
 DIVERGENCE_ERROR_M = 50.0
 DIVERGENCE_TILT_DEG = 90.0
 OFFSET_WINDOW_S = 10.0
+TOUCHDOWN_HEIGHT_M = 0.1
+"""The truth plant has no ground: a descending scenario's vehicle touches down where it first comes
+within this of z = 0, the touchdown speed its sink rate there."""
 RECOVERY_BAND = 0.05
 """Fraction of the step size within which a step counts as recovered."""
 
@@ -30,6 +33,8 @@ class Metrics:
     overshoot: float = 0.0  # m, step trajectories: largest travel beyond the target along the step
     recovery_s: float = 0.0  # s, step trajectories: from the step until the error stays < RECOVERY_BAND
     mean_xy: tuple[float, float] = (0.0, 0.0)  # m, mean horizontal error after settle (a steady wind's offset)
+    max_xy: float = 0.0  # m, largest horizontal error norm after settle
+    touchdown_speed: float = math.nan  # m/s, sink rate where z first falls below TOUCHDOWN_HEIGHT_M; nan: never
 
     def as_row(self) -> dict:
         return {"rms_x": self.rms[0], "rms_y": self.rms[1], "rms_z": self.rms[2],
@@ -77,7 +82,9 @@ def compute(traj: Trajectory, settle_time: float, step=(), step_time: float = 0.
                 or np.nanmax(tilt) > DIVERGENCE_TILT_DEG)
     last = traj.t >= traj.t[-1] - OFFSET_WINDOW_S
     overshoot, recovery = step_response(traj, step, step_time) if len(step) else (0.0, 0.0)
-    return Metrics(offset_z=float(np.mean(err[last, 2])), overshoot=overshoot, recovery_s=recovery,
+    low = np.nonzero(traj.s[:, 2] < TOUCHDOWN_HEIGHT_M)[0]
+    touchdown = float(-traj.s[low[0], 5]) if low.size else math.nan
+    return Metrics(max_xy=float(np.max(np.hypot(e[:, 0], e[:, 1]))), touchdown_speed=touchdown,offset_z=float(np.mean(err[last, 2])), overshoot=overshoot, recovery_s=recovery,
                    rms=tuple(float(v) for v in rms),
                    max_abs=tuple(float(v) for v in np.max(np.abs(e), axis=0)),
                    rms_xy=float(np.sqrt(np.mean(np.sum(e[:, :2] ** 2, axis=1)))),
@@ -131,6 +138,11 @@ def judge(m: Metrics, thresholds: dict, report_only: bool, predicted_offset=None
                      "(the scenario must keep the tilt compensation in use)")
     if "wind_offset" in thresholds:
         fails += offset_failures(m.mean_xy, predicted_offset, thresholds["wind_offset"])
+    if "max_xy" in thresholds and not m.max_xy <= thresholds["max_xy"]:
+        fails.append(f"largest horizontal error {m.max_xy:.3f} m > {thresholds['max_xy']} m")
+    if "touchdown_speed" in thresholds and not m.touchdown_speed <= thresholds["touchdown_speed"]:
+        fails.append("never came down to the ground" if math.isnan(m.touchdown_speed) else
+                     f"touchdown at {m.touchdown_speed:.2f} m/s > {thresholds['touchdown_speed']} m/s")
     if "rms_yaw_deg" in thresholds and m.rms_yaw_deg >= thresholds["rms_yaw_deg"]:
         fails.append(f"rms yaw {m.rms_yaw_deg:.3f} deg >= {thresholds['rms_yaw_deg']} deg")
     return fails

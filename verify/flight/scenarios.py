@@ -21,13 +21,20 @@ _KEYS = {"airframe", "description", "trajectory", "radius", "angular_rate", "alt
          "settle_time", "feedforward", "initial_attitude_deg", "wind_mean", "wind_direction_deg",
          "turbulence_w20", "noise_std", "delay", "seed", "report_only", "plant", "absolute",
          "thresholds", "directions_deg", "seeds", "step", "step_time", "variants", "judge", "rotor_drag",
-         "heading", "climb_amplitude", "climb_rate", "yaw_amplitude", "yaw_frequency", "noise_model"}
+         "heading", "climb_amplitude", "climb_rate", "yaw_amplitude", "yaw_frequency", "noise_model",
+         "rotor_failure", "descent_time", "descent_rate"}
+ROTOR_FAILURE_KEYS = {"channels", "time", "report_delay", "reported"}
+"""rotor_failure: the output channels whose rotor is lost (one flight each), when (s), how long
+after it the mixer is told (s), and whether it is told at all (a vehicle without ESC telemetry)."""
 THRESHOLD_KEYS = {"rms_xy", "rms_z", "tilt_deg", "offset_z", "overshoot_ratio", "no_worse_than",
-                  "rms_yaw_deg", "min_mean_tilt_deg", "wind_offset"}
+                  "rms_yaw_deg", "min_mean_tilt_deg", "wind_offset", "max_xy", "touchdown_speed"}
 """rms_xy, rms_z, tilt_deg always; wind_offset (a steady wind: the mean horizontal error after
 settling within this fraction of `steady_wind_offset`'s prediction); offset_z (|mean z error| over the last 10 s),
 overshoot_ratio (windup: overshoot with / without anti-windup), no_worse_than (an airframe
-whose rms_xy in the same scenario this one must not exceed) where a scenario names them."""
+whose rms_xy in the same scenario this one must not exceed), max_xy (the largest horizontal
+error after settling, m), touchdown_speed (descending scenarios: the sink rate where the vehicle
+first comes within TOUCHDOWN_HEIGHT_M of the ground, m/s; never coming down fails) where a
+scenario names them."""
 JUDGES = ("every", "mean")
 """How a scenario flown several times (directions, seeds) is judged: every flight, or the mean."""
 
@@ -68,6 +75,23 @@ class Scenario:
     judge: str = "every"
     rotor_drag: bool = False  # the airframe's rotor drag in the plant (the wind scenarios); else 0
     noise_model: str = "white"  # "airframe": the airframe's [noise] (Gauss-Markov); "white": noise_std
+    rotor_failure: dict = field(default_factory=dict)  # ROTOR_FAILURE_KEYS; {}: all six rotors throughout
+    descent_time: float = 0.0  # s: from then the altitude reference sinks at descent_rate to the ground
+    descent_rate: float = 0.0  # m/s; 0: no descent
+
+    def failed_channels(self) -> list[int | None]:
+        """The lost rotor's output channel of each flight (None: no rotor lost)."""
+        return list(self.rotor_failure.get("channels", [])) or [None]
+
+    def failure_of(self, channel: int | None) -> tuple[int, float, float] | None:
+        """ClosedLoop.fly's rotor_failure for the flight losing `channel`: (channel, t_fail, t_report);
+        a failure never reported is told after the flight's end."""
+        if channel is None:
+            return None
+        rf = self.rotor_failure
+        t = float(rf["time"])
+        told = t + float(rf.get("report_delay", 0.0)) if rf.get("reported", True) else math.inf
+        return channel, t, told
 
     def airframes(self) -> list[str]:
         """The airframes this scenario is flown on: its own, then its variants'."""
@@ -106,6 +130,12 @@ def load_scenarios(path: Path = SCENARIO_FILE) -> dict[str, Scenario]:
                                  f"may have {sorted(THRESHOLD_KEYS)}")
         if merged.get("judge", "every") not in JUDGES:
             raise ValueError(f"{path}: scenario.{name}.judge: must be one of {JUDGES}")
+        rf = merged.get("rotor_failure", {})
+        if rf and (set(rf) - ROTOR_FAILURE_KEYS or not {"channels", "time"} <= set(rf)
+                   or not all(isinstance(c, int) and 1 <= c <= 6 for c in rf["channels"])
+                   or rf["time"] < 0 or rf.get("report_delay", 0.0) < 0):
+            raise ValueError(f"{path}: scenario.{name}.rotor_failure: needs channels (1..6) and time (s, >= 0); "
+                             f"may have report_delay (s, >= 0) and reported (bool)")
         if merged.get("noise_model", "white") not in NOISE_MODELS:
             raise ValueError(f"{path}: scenario.{name}.noise_model: must be one of {NOISE_MODELS}")
         out[name] = Scenario(name=name, **merged)
@@ -155,6 +185,11 @@ def reference(sc: Scenario, h: float) -> np.ndarray:
         ref[:, 6], ref[:, 7], ref[:, 8] = acc[0], acc[1], A * wz * wz * np.cos(wz * t)
     if sc.trajectory == "step":
         ref[t >= sc.step_time, 0:3] += np.array(sc.step, dtype=float)
+    if sc.descent_rate > 0:  # a landing: from descent_time the altitude sinks at descent_rate to the ground
+        sinking = t >= sc.descent_time
+        z = np.maximum(ref[sinking, 2] - sc.descent_rate * (t[sinking] - sc.descent_time), 0.0)
+        ref[sinking, 2], ref[sinking, 5] = z, np.where(z > 0, -sc.descent_rate, 0.0)
+        ref[sinking, 8] = 0.0
     if sc.heading == "tangent":
         ref[:, 9] = np.angle(np.exp(1j * np.arctan2(vel[1], vel[0])))
         ref[:, 10] = (vel[0] * acc[1] - vel[1] * acc[0]) / (vel[0] ** 2 + vel[1] ** 2)

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-from scipy.linalg import expm, pinv
+from scipy.linalg import expm, null_space, pinv
 from scipy.optimize import linprog
 from scipy.spatial.transform import Rotation
 
@@ -657,25 +657,55 @@ def _mixer_outputs(lw: Law, f: np.ndarray, tol_f: np.ndarray):
             rel, tol_rel)
 
 
-def mixer(lw: Law, wrench) -> MixerResult:
-    """What hexa_mixer_step must output for `wrench` = [T, τx, τy, τz], with tolerances."""
+def lost_rotor_table(lw: Law, dead: int) -> np.ndarray | None:
+    """The reference's five-rotor mixer of rotor `dead` (0-based) lost, from its own allocation: the
+    live rotors' [T, τx, τy] rows inverted (scipy's pinv), and the yaw direction as the projection
+    of the yaw row on their null space (scipy's null_space), scaled to one N m per unit; 6 x 4, the
+    dead rotor's row zero. None where the thrust column does not load every live rotor (no
+    five-rotor mixer: the C then runs the six-rotor one)."""
+    live = [j for j in range(6) if j != dead]
+    A3, my = lw.M[:3, live], lw.M[3, live]
+    P3 = pinv(A3)
+    if not np.all(P3[:, 0] > 1e-9):
+        return None
+    N = null_space(A3)
+    n = N @ (N.T @ my)
+    n = n / (my @ n)
+    P = np.zeros((6, 4))
+    P[live, :3] = P3
+    P[live, 3] = n
+    return P
+
+
+def mixer(lw: Law, wrench, lost_channel: int = 0) -> MixerResult:
+    """What hexa_mixer_step (lost_channel 0) or hexa_mixer_step_lost must output for `wrench` =
+    [T, τx, τy, τz], with tolerances."""
     af = lw.af
     w = np.asarray(wrench, dtype=float)
     status = _input_status(w, [lw.limits["mixer_input"]] * 4)
+    if status == OK and not 0 <= lost_channel <= 6:
+        status = ERR_RANGE
     fmin, fmax = af.thrust_min, af.thrust_max
     if status != OK:
         f = np.full(6, fmin)
         tol_f = np.full(6, TOL_FACTOR * EPS * fmax)
         omega, cmd, tol_w, tol_u, mom, tol_m, rel, tol_rel = _mixer_outputs(lw, f, tol_f)
         return MixerResult(status, f, omega, cmd, rel, mom, 0, 0, tol_f, tol_w, tol_u, tol_rel, tol_m)
-    P = lw.M_pinv
-    d = P[:, 0]
-    rp = P[:, 1:3] @ w[1:3]
-    yv = P[:, 3] * w[3]
+    P, live, byproduct = lw.M_pinv, np.arange(6), False
+    if lost_channel:
+        dead = int(np.flatnonzero(lw.channel == lost_channel - 1)[0])
+        table = lost_rotor_table(lw, dead)
+        if table is not None:
+            P, live, byproduct = table, np.array([j for j in range(6) if j != dead]), True
+    nl = len(live)
+    d = P[live, 0]
+    rp = P[live, 1:3] @ w[1:3]
     tol_f = TOL_FACTOR * EPS * (np.abs(P) @ np.abs(w) + fmax)
-    tol_t = float(np.max(tol_f / d))
+    if byproduct:  # the yaw move is n (τz - b), b up to Σ|m_ψ| f_max
+        tol_f += TOL_FACTOR * EPS * np.abs(P[:, 3]) * (np.abs(lw.M[3]).sum() * fmax)
+    tol_t = float(np.max(tol_f[live] / d))
     box_A = lambda cols: np.vstack([cols, -cols])  # noqa: E731
-    box_b = np.concatenate([np.full(6, fmax), np.full(6, -fmin)])
+    box_b = np.concatenate([np.full(nl, fmax), np.full(nl, -fmin)])
 
     # LP 1: the largest roll/pitch fraction s in [0, 1] that some collective thrust t holds
     _, s = _lp([0.0, -1.0], box_A(np.c_[d, rp]), box_b, [(None, None), (0.0, 1.0)])
@@ -684,7 +714,7 @@ def mixer(lw: Law, wrench) -> MixerResult:
         flags |= SAT_ROLL_PITCH
     # the margin of s = 1 in thrust units decides whether float32 can tell
     if s > 1.0 - 1e-3:
-        A = np.vstack([np.c_[d, np.ones(6)], np.c_[-d, np.ones(6)]])
+        A = np.vstack([np.c_[d, np.ones(nl)], np.c_[-d, np.ones(nl)]])
         b = np.concatenate([fmax - rp, rp - fmin])
         _, mu = _lp([0.0, -1.0], A, b, [(None, None), (None, None)])
         if abs(mu) <= 2 * tol_f.max():
@@ -692,7 +722,7 @@ def mixer(lw: Law, wrench) -> MixerResult:
     s = min(s, 1.0)
 
     # LP 2: with s fixed, the collective thrust closest to the command: min |t - T|
-    A = np.vstack([np.c_[d, np.zeros(6)], np.c_[-d, np.zeros(6)], [[1.0, -1.0], [-1.0, -1.0]]])
+    A = np.vstack([np.c_[d, np.zeros(nl)], np.c_[-d, np.zeros(nl)], [[1.0, -1.0], [-1.0, -1.0]]])
     b = np.concatenate([fmax - s * rp + 1e-9, s * rp - fmin + 1e-9, [w[0], -w[0]]])
     t, _ = _lp([0.0, 1.0], A, b, [(None, None), (0.0, None)])
     f2 = t * d + s * rp
@@ -703,31 +733,38 @@ def mixer(lw: Law, wrench) -> MixerResult:
         if abs(t - w[0]) > 1e-9 * (1 + abs(w[0])) or margin <= tol_t:
             ambiguous |= SAT_THRUST
 
-    # LP 3: with s and t fixed, the largest yaw fraction y in [0, 1] that fits
+    # LP 3: with s and t fixed, the largest yaw fraction y in [0, 1] that fits; with a rotor lost,
+    # from the yaw the live rotors' thrusts make (b) toward the command
+    f_all = np.zeros(6)
+    f_all[live] = f2
+    yaw_asked = w[3] - (float(lw.M[3] @ f_all) if byproduct else 0.0)
+    yv = P[live, 3] * yaw_asked
     (y,) = _lp([-1.0], np.concatenate([yv, -yv])[:, None], np.concatenate([fmax - f2, f2 - fmin]) + 1e-9,
                [(0.0, 1.0)])
-    f = f2 + y * yv
+    f_live = f2 + y * yv
     if (1.0 - y) * np.max(np.abs(yv)) > 2 * tol_f.max():
         flags |= SAT_YAW
-    elif y < 1.0 - 1e-9 or np.min(np.minimum(f - fmin, fmax - f)) <= 2 * tol_f.max():
+    elif y < 1.0 - 1e-9 or np.min(np.minimum(f_live - fmin, fmax - f_live)) <= 2 * tol_f.max():
         ambiguous |= SAT_YAW
     if flags & SAT_ROLL_PITCH:  # roll/pitch at its limit: thrust and yaw are pinned, no margin
         ambiguous |= (SAT_THRUST | SAT_YAW) & ~flags
     # directions: roll/pitch scaled toward zero (the sign of each command), thrust moved up
-    # (LOW: delivered above the command) or down (HIGH), yaw reduced (the sign of the command)
+    # (LOW: delivered above the command) or down (HIGH), yaw reduced (the sign of what was asked)
     if flags & SAT_ROLL_PITCH:
         flags |= (SAT_ROLL_POS if w[1] > 0 else SAT_ROLL_NEG if w[1] < 0 else 0)
         flags |= (SAT_PITCH_POS if w[2] > 0 else SAT_PITCH_NEG if w[2] < 0 else 0)
     if flags & SAT_THRUST:
         flags |= SAT_THRUST_LOW if t > w[0] else SAT_THRUST_HIGH
     if flags & SAT_YAW:
-        flags |= SAT_YAW_POS if w[3] > 0 else SAT_YAW_NEG
+        flags |= SAT_YAW_POS if yaw_asked > 0 else SAT_YAW_NEG
     if ambiguous & SAT_ROLL_PITCH:
         ambiguous |= SAT_ROLL_POS | SAT_ROLL_NEG | SAT_PITCH_POS | SAT_PITCH_NEG
     if ambiguous & SAT_THRUST:
         ambiguous |= SAT_THRUST_HIGH | SAT_THRUST_LOW
     if ambiguous & SAT_YAW:
         ambiguous |= SAT_YAW_POS | SAT_YAW_NEG
+    f = np.zeros(6)
+    f[live] = f_live
     f = np.clip(f, fmin, fmax)
     omega, cmd, tol_w, tol_u, mom, tol_m, rel, tol_rel = _mixer_outputs(lw, f, tol_f)
     status = SATURATED if flags else OK

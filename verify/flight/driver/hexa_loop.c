@@ -122,6 +122,9 @@ static int finite_state(const double *s)
  * reference is then the setpoint of hexa_shaper_step (started from the plant's first measured
  * state, in mode shape_mode[k] per period, NULL: 0), the envelope's thrust bounds go into the
  * controller's config, and out_ref (11 per period, may be NULL) gets the shaped reference.
+ * rotor_failure (NULL: none): {output channel c (1..6), period k_fail, period k_report}: from period
+ * k_fail on, the rotor on channel c gives no thrust (its speed held at zero: a lost propeller or a
+ * stopped motor); from k_report on, the mixer is told (hexa_mixer_step_lost), latched.
  * Returns the number of periods flown (< n_ctrl when the state became non-finite), or -1.
  */
 int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, const double *w0,
@@ -130,7 +133,7 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
                   double *out_s, float *out_x, float *out_wrench, float *out_thrust,
                   float *out_cmd, float *out_virtual, double *out_rotor, int *out_status,
                   uint32_t *out_sat, float *out_integral, const float *envelope,
-                  const uint32_t *shape_mode, float *out_ref)
+                  const uint32_t *shape_mode, float *out_ref, const int *rotor_failure)
 {
     fn_t step, meas;
     double s[12], w[6], sn[12], wn[6], xm[12], omega_cmd[6];
@@ -211,7 +214,8 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
 
         out_status[2 * k] = hexa_controller_step(&cfg, &integ, &st, &r, omega_sum,
                                                  mixer_sat | (shaped ? HEXA_SAT_SHAPED : 0u), &u);
-        out_status[2 * k + 1] = hexa_mixer_step(&u.wrench, &m);
+        const bool reported = rotor_failure != NULL && k >= rotor_failure[2];
+        out_status[2 * k + 1] = hexa_mixer_step_lost(&u.wrench, reported ? (uint32_t)rotor_failure[0] : 0u, &m);
         omega_sum = m.rotor_momentum;
         mixer_sat = m.saturation;
         memcpy(out_integral + 4 * k, integ.action, 4 * sizeof(float));
@@ -227,13 +231,28 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
             const double rel = fac * c * c + (1.0 - fac) * c;
             omega_cmd[i] = omega_max * sqrt(rel > 0.0 ? rel : 0.0);
         }
+        int dead = -1;
+        if (rotor_failure != NULL && k >= rotor_failure[1]) {
+            for (int i = 0; i < 6; ++i) {
+                dead = (rotor_channel[i] == rotor_failure[0]) ? i : dead;
+            }
+        }
+        if (dead >= 0) {
+            omega_cmd[dead] = 0.0;
+        }
         for (int j = 0; j < substeps; ++j) {
+            if (dead >= 0) {
+                w[dead] = 0.0;
+            }
             step.arg[0] = s; step.arg[1] = w; step.arg[2] = omega_cmd;
             step.arg[3] = wind + 3 * ((size_t)k * (size_t)substeps + (size_t)j); step.arg[4] = p;
             step.res[0] = sn; step.res[1] = wn;
             step.fn(step.arg, step.res, step.iw, step.w, 0);
             memcpy(s, sn, sizeof s);
             memcpy(w, wn, sizeof w);
+            if (dead >= 0) {
+                w[dead] = 0.0;
+            }
         }
         memcpy(out_s + 12 * (k + 1), s, sizeof s);
         memcpy(out_rotor + 6 * k, w, sizeof w);
