@@ -65,6 +65,13 @@ MIXER_STRATA = {
     "thrust_low": 150,
     "yaw": 150,  # only yaw given up
 }
+LOST_STRATA = {
+    "lost_held": 20,  # a rotor lost, the wrench delivered whole (yaw held)
+    "lost_yaw": 30,  # yaw moved from its by-product only part of the way: released
+    "lost_roll_pitch": 20,  # roll/pitch scaled down on five rotors
+    "lost_thrust": 20,  # collective thrust moved into the five rotors' range
+}
+"""Per lost rotor (output channel 1..6), hexa_mixer_step_lost's cases."""
 PX4_STRATA = {"normal": 400, "yaw_wrap": 100, "near_singular": 100}
 QUAT_STRATA = {"unit": 300, "scaled": 100, "near_singular": 100, "not_a_rotation": 50}
 
@@ -316,6 +323,61 @@ def mixer_cases(lw, seed):
             yield "range", w, R.mixer(lw, w)
 
 
+def _lost_proposal(rng, lw, stratum, dead):
+    af = lw.af
+    fmin, fmax = af.thrust_min, af.thrust_max
+    if stratum == "lost_held":  # five live rotors inside their box, the dead one at zero
+        f = rng.uniform(fmin + 0.02 * (fmax - fmin), fmax - 0.02 * (fmax - fmin), 6)
+        f[dead] = 0.0
+        w = lw.M @ f
+        w[3] *= rng.uniform(0.0, 0.3)  # a yaw the five rotors' null direction can still reach
+        return f32(w)
+    weight = af.mass * af.gravity
+    T = rng.uniform(0.6, 1.6) * weight
+    tau = rng.uniform(-0.1, 0.1, 3) * lw.torque_limit
+    if stratum == "lost_roll_pitch":
+        tau[:2] = rng.uniform(-1.5, 1.5, 2) * lw.torque_limit[:2]
+    elif stratum == "lost_thrust":
+        T = rng.choice([rng.uniform(0.0, 0.3), rng.uniform(4.5, 7.0)]) * weight
+    elif stratum == "lost_yaw":
+        tau[2] = rng.uniform(-1.0, 1.0) * lw.torque_limit[2]
+    return f32([T, *tau])
+
+
+def _lost_stratum(res):
+    if res.ambiguous:
+        return None
+    f = res.saturation
+    if f == 0:
+        return "lost_held"
+    if f & R.SAT_ROLL_PITCH:
+        return "lost_roll_pitch"
+    if f & R.SAT_THRUST:
+        return "lost_thrust"
+    return "lost_yaw" if (f & 0x7) == R.SAT_YAW else None
+
+
+def lost_mixer_cases(lw, seed):
+    """(stratum, wrench, lost channel, reference) for each output channel and LOST_STRATA, then a
+    channel out of range."""
+    rng = np.random.default_rng(seed)
+    for ch in range(1, 7):
+        dead = int(np.flatnonzero(lw.channel == ch - 1)[0])
+        for stratum, quota in LOST_STRATA.items():
+            n = tries = 0
+            while n < quota:
+                tries += 1
+                assert tries < 400 * quota, f"channel {ch}: stratum {stratum} cannot be filled"
+                w = _lost_proposal(rng, lw, stratum, dead)
+                res = R.mixer(lw, w, ch)
+                if _lost_stratum(res) == stratum:
+                    n += 1
+                    yield stratum, w, ch, res
+    for ch in (7, 255):
+        w = f32([10.0, 0.1, 0.1, 0.01])
+        yield "range", w, ch, R.mixer(lw, w, ch)
+
+
 def check_mixer(lw, res, status, saturation, thrust, omega, cmd, normalised, momentum, case) -> float:
     """Assert one mixer output against the reference; returns the rotor-thrust error as a fraction of the bound."""
     if res.status < 0:
@@ -348,6 +410,42 @@ def test_mixer_matches_reference_per_stratum(built, laws, name):
         assert counts[stratum] == n
     assert counts["nonfinite"] == 12 and counts["range"] == 8
     print(f"{name}: mixer cases per stratum {dict(counts)}; worst rotor-thrust error {worst:.3f} of the bound")
+
+
+@pytest.mark.parametrize("name", EQUIV_NAMES)
+def test_lost_rotor_mixer_matches_reference_per_stratum(built, laws, name):
+    """hexa_mixer_step_lost against the reference's own five-rotor mixer (its allocation, scipy's
+    pinv and null space, LPs), for every lost channel and stratum; the dead rotor idle."""
+    g, lw = built[name], laws[name]
+    counts, worst = Counter(), 0.0
+    for stratum, w, ch, res in lost_mixer_cases(lw, 60 + EQUIV_NAMES.index(name)):
+        status, out = g.mixer(w[0], w[1:], ch)
+        err = check_mixer(lw, res, status, out.saturation, np.array(out.thrust), np.array(out.omega),
+                          np.array(out.command), np.array(out.thrust_normalised), out.rotor_momentum,
+                          (stratum, ch, w.tolist()))
+        worst = max(worst, err)
+        counts[stratum] += 1
+        if stratum != "range":
+            assert out.lost_channel == ch and out.command[ch - 1] == np.float32(R.command_of(lw, lw.af.thrust_min
+                                                                                            / lw.af.thrust_max))
+    for stratum, n in LOST_STRATA.items():
+        assert counts[stratum] == 6 * n
+    assert counts["range"] == 2
+    print(f"{name}: lost-rotor mixer cases per stratum {dict(counts)}; worst rotor-thrust error {worst:.3f} of the bound")
+
+
+def test_lost_rotor_mixer_holds_hover_heading_on_five_rotors(built, laws):
+    """At hover with no torque asked, five rotors of the alternating hexacopter hold the heading only
+    on the boundary (Du et al.: the opposite rotor at zero, the other four a rectangle): the mixer
+    reaches it exactly, yaw torque zero, every lost channel."""
+    g, lw = built["s550"], laws["s550"]
+    weight = lw.af.mass * lw.af.gravity
+    for ch in range(1, 7):
+        status, out = g.mixer(weight, [0.0, 0.0, 0.0], ch)
+        f = np.array(out.thrust, dtype=float)
+        assert abs(lw.M[0] @ f - weight) <= 1e-5 * weight
+        assert np.all(np.abs(lw.M[1:] @ f) <= 1e-5), (ch, f)
+        assert np.sum(f <= lw.af.thrust_min + 1e-6) == 2, (ch, f)  # the lost rotor and its opposite
 
 
 # ----------------------------------------------------------------- PX4 conversion cases

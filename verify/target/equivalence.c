@@ -75,7 +75,8 @@ int hexa_target_main(void)
         const uint32_t *v = HEXA_VEC_MIXER[k];
         const hexa_wrench_t w = {f_of(v[0]), {f_of(v[1]), f_of(v[2]), f_of(v[3])}};
         hexa_mixer_output_t m;
-        const int st = (int)hexa_mixer_step(&w, &m);
+        const uint32_t lost = (uint32_t)f_of(v[4]); /* 0: the six-rotor mixer */
+        const int st = (lost == 0u) ? (int)hexa_mixer_step(&w, &m) : (int)hexa_mixer_step_lost(&w, lost, &m);
         put_status('M', st);
         hexa_target_put_hex(m.saturation);
         for (unsigned int i = 0u; i < 6u; ++i) {

@@ -45,10 +45,11 @@ def _bits(v) -> str:
 
 def write_vectors(path: Path, controller=(), mixer=(), px4=()) -> None:
     """vectors.h: float32 bit patterns of each case (controller: 24 inputs + 4 γ; mixer: the
-    wrench; PX4: position, velocity, roll, pitch, yaw, rates)."""
+    wrench and the lost output channel, 0 for none, as a float; PX4: position, velocity, roll, pitch,
+    yaw, rates)."""
     lines = ["/* Written by hexagen.verify.target.qemu: input vectors as float32 bit patterns. */",
              "#include <stdint.h>"]
-    for name, rows, width in (("CONTROLLER", controller, 28), ("MIXER", mixer, 4), ("PX4", px4, 12)):
+    for name, rows, width in (("CONTROLLER", controller, 28), ("MIXER", mixer, 5), ("PX4", px4, 12)):
         rows = [list(r) for r in rows]
         assert all(len(r) == width for r in rows)
         lines.append(f"#define HEXA_VEC_N_{name} {len(rows)}u")
