@@ -718,7 +718,7 @@ def build_design(af: Airframe) -> Design:
         rotor_channel_index=[r.channel - 1 for r in af.rotors],
         rotor_momentum_signs=rotor_momentum_signs(af).tolist(),
         allocation=M.tolist(), allocation_pinv=Mp.tolist(), allocation_yaw=M[3].tolist(),
-        lost_rotor_pinv=[[p + [n] for p, n in zip(m[0], m[1], strict=True)] for m in lost],
+        lost_rotor_pinv=[[[*p, n] for p, n in zip(m[0], m[1], strict=True)] for m in lost],
         lost_rotor_mixable=[int(m[2]) for m in lost],
         torque_limit_nm=torque_limit,
         **INPUT_LIMITS, pitch_singular_rad=PITCH_SINGULAR_RAD, bisection_steps=int(BISECTION_STEPS),

@@ -431,7 +431,8 @@ def test_lost_rotor_mixer_matches_reference_per_stratum(built, laws, name):
     for stratum, n in LOST_STRATA.items():
         assert counts[stratum] == 6 * n
     assert counts["range"] == 2
-    print(f"{name}: lost-rotor mixer cases per stratum {dict(counts)}; worst rotor-thrust error {worst:.3f} of the bound")
+    print(f"{name}: lost-rotor mixer cases per stratum {dict(counts)}; worst rotor-thrust error {worst:.3f} "
+          "of the bound")
 
 
 def test_lost_rotor_mixer_holds_hover_heading_on_five_rotors(built, laws):
@@ -441,7 +442,7 @@ def test_lost_rotor_mixer_holds_hover_heading_on_five_rotors(built, laws):
     g, lw = built["s550"], laws["s550"]
     weight = lw.af.mass * lw.af.gravity
     for ch in range(1, 7):
-        status, out = g.mixer(weight, [0.0, 0.0, 0.0], ch)
+        _, out = g.mixer(weight, [0.0, 0.0, 0.0], ch)
         f = np.array(out.thrust, dtype=float)
         assert abs(lw.M[0] @ f - weight) <= 1e-5 * weight
         assert np.all(np.abs(lw.M[1:] @ f) <= 1e-5), (ch, f)

@@ -84,7 +84,8 @@ def compute(traj: Trajectory, settle_time: float, step=(), step_time: float = 0.
     overshoot, recovery = step_response(traj, step, step_time) if len(step) else (0.0, 0.0)
     low = np.nonzero(traj.s[:, 2] < TOUCHDOWN_HEIGHT_M)[0]
     touchdown = float(-traj.s[low[0], 5]) if low.size else math.nan
-    return Metrics(max_xy=float(np.max(np.hypot(e[:, 0], e[:, 1]))), touchdown_speed=touchdown,offset_z=float(np.mean(err[last, 2])), overshoot=overshoot, recovery_s=recovery,
+    return Metrics(max_xy=float(np.max(np.hypot(e[:, 0], e[:, 1]))), touchdown_speed=touchdown,
+                   offset_z=float(np.mean(err[last, 2])), overshoot=overshoot, recovery_s=recovery,
                    rms=tuple(float(v) for v in rms),
                    max_abs=tuple(float(v) for v in np.max(np.abs(e), axis=0)),
                    rms_xy=float(np.sqrt(np.mean(np.sum(e[:, :2] ** 2, axis=1)))),
