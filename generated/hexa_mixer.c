@@ -270,3 +270,24 @@ hexa_status_t hexa_mixer_step(const hexa_wrench_t *wrench, hexa_mixer_output_t *
 {
     return hexa_mixer_step_lost(wrench, 0u, out);
 }
+
+uint32_t hexa_mixer_lost_channel(uint32_t lost_mask)
+{
+    const uint32_t mask = lost_mask & ((1u << HEXA_NUM_ROTORS) - 1u);
+    if (mask == 0u) {
+        return 0u;
+    }
+    if ((mask & (mask - 1u)) != 0u) {
+        return HEXA_MIXER_NO_LOST_MIXER; /* two or more: no design for them */
+    }
+    uint32_t channel = 1u;
+    while ((mask >> (channel - 1u)) != 1u) {
+        ++channel;
+    }
+    for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+        if (HEXA_CHANNEL[i] == channel - 1u) {
+            return (HEXA_LOST_ROTOR_MIXABLE[i] != 0u) ? channel : HEXA_MIXER_NO_LOST_MIXER;
+        }
+    }
+    return HEXA_MIXER_NO_LOST_MIXER;
+}

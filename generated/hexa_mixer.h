@@ -91,6 +91,17 @@ hexa_status_t hexa_mixer_step(const hexa_wrench_t *wrench, hexa_mixer_output_t *
  *  lost_channel > HEXA_NUM_ROTORS: HEXA_ERR_RANGE and the safe output. */
 hexa_status_t hexa_mixer_step_lost(const hexa_wrench_t *wrench, uint32_t lost_channel, hexa_mixer_output_t *out);
 
+/** hexa_mixer_lost_channel's answer when no five-rotor mixer carries the loss. */
+#define HEXA_MIXER_NO_LOST_MIXER 0xFFu
+
+/** Which lost_channel to pass to hexa_mixer_step_lost for a mask of lost rotors (bit c - 1: the
+ *  rotor on output channel c, as PX4's failure_detector_status motor masks count motors): 0 for
+ *  none; c when exactly the rotor on channel c is lost and the design has its five-rotor mixer;
+ *  HEXA_MIXER_NO_LOST_MIXER when two or more are lost, or one without a mixer (the caller hands
+ *  the vehicle to another controller). Bits above HEXA_NUM_ROTORS are no rotor of this airframe
+ *  and are ignored. */
+uint32_t hexa_mixer_lost_channel(uint32_t lost_mask);
+
 #ifdef __cplusplus
 }
 #endif

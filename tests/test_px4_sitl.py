@@ -34,7 +34,8 @@ def test_direct_route_flies_in_px4_sih(tmp_path):
     """The direct route (HEXA_OUT_MODE 1: hexagen's own mixer to actuator_motors) on the generated
     airframe SIH flies: on the ground, each wrong rotor layout or motor output of verify/px4/direct.py
     told to the ground station and cleared when put back; then the allocator route's flight and
-    criteria, the stock cascade in the same boot."""
+    criteria, the stock cascade in the same boot; then, in the same boot, a rotor lost in the mode
+    (verify/px4/direct.py fly_rotor_loss): flown on five rotors, no hand-back, landed in the mode."""
     from hexagen.model.airframe import load_airframe
     from hexagen.verify.flight.fly import generated_for
     from hexagen.verify.px4 import direct
@@ -50,12 +51,19 @@ def test_direct_route_flies_in_px4_sih(tmp_path):
         assert not direct.judge(ran, px4.told())
 
     results = sitl_campaign(px4_tree(), gen, af, build_log=tmp_path / "build.log", boot_params={"HEXA_OUT_MODE": 1},
-                            preflight=refusals)
+                            preflight=refusals, postflight=direct.fly_rotor_loss)
     print("\n" + format_results(results))
     events = json.loads(Path(results[0].ulog).with_suffix(EVENTS_SUFFIX).read_text())
     design = json.loads((gen / "design.json").read_text())
     assert len(ran) == len(direct.steps(gen)) and not direct.judge(ran, events)
     assert not judge(results) + judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
+    from hexagen.verify.px4.failsafe import Log
+
+    log = Log.read(Path(results[0].ulog))
+    far, tilt, turn = direct.rotor_figures(log)
+    print(f"rotor {direct.ROTOR_LOST} lost in the direct route: {far:.2f} m from where it stopped, tilt {tilt:.1f} deg, "
+          f"heading turned {turn:.0f} deg over the hold")
+    assert not direct.judge_rotor_flown(log)
 
 
 def test_direct_route_steps_and_their_judge():

@@ -15,6 +15,11 @@ exchanged and every spin reversed keep PX4's shape numbers (the allocator would 
 alike), so only the rotor check refuses them, at rotor 0; one spin reversed changes the yaw shape,
 so the shape check refuses it (the event both routes send); Motor 2 on output 1 is refused at
 Motor 2. SIH's vehicle does not move with them (sih_vehicle.py reads its rotors once, at boot).
+
+After the flight the same boot loses a rotor in the direct route (`fly_rotor_loss`): PX4's failure
+injection stops Motor ROTOR_LOST at ROTOR_ALTITUDE_M, the module flies on the other five with the
+design's five-rotor mixer (hexa_mixer_step_lost), holds for ROTOR_HOLD_S and lands in the mode on a
+reference at the ground; `judge_rotor_flown` reads it from the ULog.
 """
 
 from __future__ import annotations
@@ -24,9 +29,27 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 ROTOR_EVENT = "hexa_robust_control_rotor_order"
 OUTPUTS_EVENT = "hexa_robust_control_motor_outputs"
 SHAPE_EVENT = "hexa_robust_control_geometry"
+FLOWN_EVENT = "hexa_robust_control_rotor_flown"
+ROTOR_LOST = 1
+"""PX4's Motor n the rotor step stops (channel 1: a clockwise rotor of the generated airframe)."""
+ROTOR_ALTITUDE_M = 10.0
+"""m: the rotor step's height, issue 26's trial's (where PX4's stock Hold lost a rotor)."""
+ROTOR_CLIMB_S = 8.0
+ROTOR_HOLD_S = 10.0
+"""s: the climb to ROTOR_ALTITUDE_M in the mode, and the hover on five rotors before the landing."""
+ROTOR_DEVIATION_MAX = 1.4
+"""m: the largest horizontal distance from where the rotor stopped, over the hold, the step accepts:
+PX4's stock cascade in the same trial (issue 26: 1.4 m and 0.9 m, two boots, SIH's Hexa-X)."""
+ROTOR_TILT_MAX_DEG = 30.0
+"""deg: issue 26's tilt bound, over the hold and the landing."""
+LAND_WITHIN_S = 60.0
+MARK_ROTOR_OFF = "mark: direct-rotor-off"
+MARK_LAND = "mark: direct-land"
 HOLD_S = 1.0
 """How long each step's parameters stand (s of PX4's clock): the module re-checks on the next
 parameter update, one 10-ms step later."""
@@ -109,3 +132,88 @@ def judge(ran: list[tuple[Step, float, float]], events: list[dict]) -> list[str]
                            if t0 * 1000 - 1 <= e["time_boot_ms"] <= t1 * 1000 + 1})
             why.append(f"{step.name}: no {step.event} (argument {step.argument}) while it stood (got {seen})")
     return why
+
+
+def fly_rotor_loss(px4) -> None:
+    """On the running SIH session, in Hold after the flight: the mode at ROTOR_ALTITUDE_M, Motor
+    ROTOR_LOST stopped (PX4's failure injection: SYS_FAILURE_EN), ROTOR_HOLD_S in the mode on five
+    rotors, then a reference at the ground, still in the mode, until the land detector disarms."""
+    px4.cmd("param", "set", "SYS_FAILURE_EN", 1)
+    px4.cmd("hexa_sitl_reference", "stop")
+    px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, ROTOR_ALTITUDE_M)
+    px4.sleep(1)
+    px4.cmd("commander", "mode", "ext1")
+    px4.sleep(ROTOR_CLIMB_S)
+    px4.cmd("hexa_sitl_relay", "mark", "direct-rotor-off")
+    px4.cmd("failure", "motor", "off", "-i", ROTOR_LOST)
+    px4.sleep(ROTOR_HOLD_S)
+    px4.cmd("hexa_sitl_relay", "mark", "direct-land")
+    px4.cmd("hexa_sitl_reference", "stop")
+    px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, -1.0)  # below the ground: the land detector ends it
+    t = px4.clock()
+    while px4.clock() - t < LAND_WITHIN_S and "arming_state: 1" not in px4.cmd("listener", "vehicle_status", "-n", 1):
+        px4.sleep(1)
+    px4.cmd("failure", "motor", "ok", "-i", ROTOR_LOST)
+    px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
+    px4.sleep(1)
+
+
+def rotor_windows(log) -> tuple[int, int, int]:
+    """(the rotor's stop, the landing's start, touchdown: the land detector's first landed sample after
+    it, or LAND_WITHIN_S after the start) in us, from a failsafe.Log."""
+    t_off, t_land = log.mark(MARK_ROTOR_OFF), log.mark(MARK_LAND)
+    ld = log.land
+    down = ld["timestamp"][(ld["timestamp"] > t_land) & (ld["landed"] > 0)]
+    return t_off, t_land, int(down[0]) if down.size else int(t_land + LAND_WITHIN_S * 1e6)
+
+
+def rotor_figures(log) -> tuple[float, float, float]:
+    """(largest horizontal distance m from where the rotor stopped, over the hold; largest tilt deg
+    over the hold and the landing; heading change deg over the hold) from the ground truth."""
+    t_off, t_land, t_down = rotor_windows(log)
+    gt = log.local_gt
+    w = (gt["timestamp"] >= t_off) & (gt["timestamp"] <= t_land)
+    far = float(np.max(np.hypot(gt["x"][w] - gt["x"][w][0], gt["y"][w] - gt["y"][w][0]))) if w.any() else math.nan
+    tilt = log.tilt(t_off, t_down)
+    a = log.attitude_gt
+    wa = (a["timestamp"] >= t_off) & (a["timestamp"] <= t_land)
+    q0, q1, q2, q3 = (a[f"q[{i}]"][wa] for i in range(4))
+    yaw = np.unwrap(np.arctan2(2 * (q0 * q3 + q1 * q2), 1 - 2 * (q2 ** 2 + q3 ** 2)))
+    turn = float(np.degrees(np.max(np.abs(yaw - yaw[0])))) if yaw.size else math.nan
+    return far, float(np.max(tilt)) if tilt.size else math.nan, turn
+
+
+def judge_rotor_flown(log) -> list[str]:
+    """From the rotor's stop: the ground station told (FLOWN_EVENT naming Motor ROTOR_LOST) within
+    0.5 s; the mode kept (External 1, no hand-back) until the vehicle is down; the five-rotor mixer
+    logged running (hexa_control_status.lost_channel) within 0.5 s; within ROTOR_DEVIATION_MAX of where
+    the rotor stopped over the hold, below ROTOR_TILT_MAX_DEG over the hold and the landing; and down
+    within LAND_WITHIN_S of the landing's start."""
+    from hexagen.verify.px4.failsafe import NAV_EXTERNAL1
+
+    t_off, t_land, t_down = rotor_windows(log)
+    if log.nav_at(t_off) != NAV_EXTERNAL1:
+        return ["hexagen's mode was not active when the rotor stopped"]
+    out = []
+    told = [e for e in log.events or [] if e["name"] == FLOWN_EVENT and t_off - 1000 <= 1000 * e["time_boot_ms"]
+            <= t_off + 500_000]
+    if not told:
+        out.append(f"the ground station got no {FLOWN_EVENT} within 0.5 s of the lost rotor")
+    elif bytes.fromhex(told[0]["arguments"])[:1] != bytes([ROTOR_LOST]):
+        out.append(f"the rotor-flown event did not name Motor {ROTOR_LOST}")
+    st = log.status
+    w = (st["timestamp"] >= t_off) & (st["timestamp"] < t_down)
+    if np.any(st["nav_state"][w] != NAV_EXTERNAL1):
+        out.append("left hexagen's mode after the lost rotor (a hand-back to PX4's controllers)")
+    hs = log.hexa
+    run = hs["timestamp"][(hs["timestamp"] >= t_off) & (hs["lost_channel"] == ROTOR_LOST)]
+    if not run.size or run[0] - t_off > 500_000:
+        out.append(f"the five-rotor mixer of channel {ROTOR_LOST} did not run within 0.5 s (hexa_control_status)")
+    far, tilt, _ = rotor_figures(log)
+    if not far <= ROTOR_DEVIATION_MAX:
+        out.append(f"{far:.2f} m from where the rotor stopped over the hold (max {ROTOR_DEVIATION_MAX:g} m, PX4's stock)")
+    if not tilt <= ROTOR_TILT_MAX_DEG:
+        out.append(f"tilt {tilt:.0f} deg on five rotors (max {ROTOR_TILT_MAX_DEG:g})")
+    if t_down >= t_land + LAND_WITHIN_S * 1e6:
+        out.append(f"not down within {LAND_WITHIN_S:g} s of the landing's start")
+    return out

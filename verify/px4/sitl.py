@@ -550,14 +550,15 @@ EVENTS_SUFFIX = ".events.json"
 
 def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 30.0, radius: float = 4.0,
             rate: float = 0.09, altitude: float = 3.0, laps: float = 1.0,
-            console: Path | None = None, speed: float | None = None, preflight=None) -> SIHSession:
+            console: Path | None = None, speed: float | None = None, preflight=None,
+            postflight=None) -> SIHSession:
     """One headless SIH boot: take off with PX4's own Takeoff mode, then per segment switch to Hold,
     restart the reference generator (hover at the origin, 3 m up, then the circle from there: every segment flies the
     same reference, and a lap ends where it began) and switch to hexagen's
     mode (External 1) or to Offboard (PX4's stock controllers); return the ended session (its ULog,
     the speed factor asked and achieved). The generated airframe started hexagen's module at boot
     (HEXA_EN 1, rc.mc_apps), as on a Pixhawk; `preflight(px4)`, if given, runs on the ground before
-    the takeoff."""
+    the takeoff, `postflight(px4)` after the last segment, in Hold (in the air)."""
     with SIHSession(tree, setup, console, speed) as px4:
         px4.sleep(2)
         px4.require_module()
@@ -581,6 +582,8 @@ def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 30.
             px4.sleep(hover_s + laps * 2 * math.pi / rate + 1)
         px4.cmd("commander", "mode", "auto:loiter")
         px4.sleep(1)
+        if postflight is not None:
+            postflight(px4)
     return px4
 
 
@@ -712,15 +715,18 @@ def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), th
 
 def sitl_campaign(tree: Path, generated: Path, airframe, hover_s=30.0, radius=4.0, rate=0.09, altitude=3.0,
                   laps=1.0, build_log: Path | None = None, segments=SEGMENTS,
-                  speed: float | None = None, boot_params: dict | None = None, preflight=None) -> list[SIHResult]:
+                  speed: float | None = None, boot_params: dict | None = None, preflight=None,
+                  postflight=None) -> list[SIHResult]:
     """Install, build, fly the segments in one boot; returns the judged results. `boot_params` are
-    set before the modules start (HEXA_OUT_MODE 1: the direct route); `preflight` as `fly_sih`."""
+    set before the modules start (HEXA_OUT_MODE 1: the direct route); `preflight`, `postflight` as
+    `fly_sih`."""
     install(generated, tree, test_reference=True)
     build(tree, build_log)
     design = json.loads((Path(generated) / "design.json").read_text())
     setup = SIHSetup.for_airframe(airframe, radius * rate)
     setup.boot_params.update(boot_params or {})
-    boot = fly_sih(tree, setup, segments, hover_s, radius, rate, altitude, laps, speed=speed, preflight=preflight)
+    boot = fly_sih(tree, setup, segments, hover_s, radius, rate, altitude, laps, speed=speed, preflight=preflight,
+                   postflight=postflight)
     results = analyse(boot.ulog, segments, design["px4_torque_scale"], design["px4_thrust_scale"])
     for r in results:
         r.sih_speed, r.sih_achieved, r.sih_model = boot.speed, boot.achieved, boot.model

@@ -176,10 +176,13 @@ bool HexaRobustControl::check_outputs(uint32_t *output) const
 void HexaRobustControl::update_rotors()
 {
 	/* PX4's failure reports (failure_detector_status): a motor its ESC telemetry reports failed, or one
-	 * stopped by failure injection (SYS_FAILURE_EN, `failure motor off`). The design has no law for
-	 * five rotors yet, so a lost rotor refuses the mode (INHIBIT_ROTOR_LOST) and, if it is active, asks
-	 * for Hold at once (hand_over): PX4's own controllers fly the five; latched until disarmed, so the
-	 * mode is not taken again in that flight. */
+	 * stopped by failure injection (SYS_FAILURE_EN, `failure motor off`); latched while armed, so a
+	 * rotor lost is not flown again in that flight. In the direct route one lost rotor with a
+	 * five-rotor mixer in the design is flown on the five from the next step (hexa_mixer_step_lost:
+	 * thrust, roll and pitch kept, yaw given up first); anything else (the allocator route, whose
+	 * desaturation does not keep tilt before yaw for this law, two rotors, a loss without a mixer)
+	 * refuses the mode (INHIBIT_ROTOR_LOST) and, if it is active, asks for Hold at once (hand_over):
+	 * PX4's own controllers fly the five. */
 	failure_detector_status_s fds;
 
 	if (_failure_detector_sub.update(&fds)) {
@@ -189,11 +192,14 @@ void HexaRobustControl::update_rotors()
 	}
 
 	const uint16_t lost = _armed ? (uint16_t)(_rotors_lost | _rotors_reported) : _rotors_reported;
+	const uint32_t channel = hexa_mixer_lost_channel(lost);
+	_lost_channel = (_output_mode == 1 && channel != HEXA_MIXER_NO_LOST_MIXER) ? channel : 0u;
+	_rotors_unflown = lost != 0 && _lost_channel == 0u;
 
 	if (lost & ~_rotors_lost) {
 		tell_rotor_lost(lost & ~_rotors_lost);
 
-		if (_mode_active) {
+		if (_mode_active && _rotors_unflown) {
 			hand_over();
 		}
 	}
@@ -283,6 +289,7 @@ void HexaRobustControl::step(hrt_abstime now)
 	s.ground_truth = (_sim_input == 1);
 #endif
 	s.output_mode = _output_mode;
+	s.rotors_lost = _rotors_lost;
 	s.period = (_last_step > 0) ? 1e-6f * static_cast<float>(now - _last_step) : 0.0f;
 	_last_step = now;
 

@@ -200,6 +200,8 @@ private:
 	bool _armed{false};
 	uint16_t _rotors_reported{0};        /* the failure detector's last motor failure | stop mask (Motor n: bit n - 1) */
 	uint16_t _rotors_lost{0};            /* latched while armed: a lost rotor is not flown again in flight */
+	uint32_t _lost_channel{0};           /* direct route: the lost rotor's channel the five-rotor mixer flies without; 0: none */
+	bool _rotors_unflown{false};         /* a rotor is lost that this module does not fly without (INHIBIT_ROTOR_LOST) */
 	uint16_t _rotors_stopped{0};         /* stopped by PX4's failure injection: the direct route stops them too */
 	uint32_t _inhibit_reported{0};       /* the bits last reported to the log and the ground station */
 	hrt_abstime _engaged_at{0};          /* setpoints published before this are ignored */

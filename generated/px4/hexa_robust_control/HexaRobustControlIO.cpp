@@ -120,6 +120,7 @@ void HexaRobustControl::publish_idle_status(hrt_abstime now)
 	s.ground_truth = (_sim_input == 1);
 #endif
 	s.output_mode = _output_mode;
+	s.rotors_lost = _rotors_lost;
 	s.inhibit = _inhibit;
 	_status_pub.publish(s);
 }
@@ -192,15 +193,17 @@ void HexaRobustControl::publish_output(const hexa_wrench_t &wrench_in, hrt_absti
 
 	} else {
 		hexa_mixer_output_t mix;
-		s.status_output = static_cast<int8_t>(hexa_mixer_step(&wrench, &mix));
+		s.status_output = static_cast<int8_t>(hexa_mixer_step_lost(&wrench, _lost_channel, &mix));
 		s.mixer_saturation = mix.saturation;
+		s.lost_channel = static_cast<uint8_t>(mix.lost_channel);
 		_mixer_saturation = mix.saturation;
 		actuator_motors_s motors{};
 		motors.timestamp_sample = sample;
 
 		for (int i = 0; i < actuator_motors_s::NUM_CONTROLS; ++i) {
-			/* a motor PX4's failure injection stopped stays stopped, as the allocator does */
-			const bool stopped = (_rotors_stopped >> i) & 1u;
+			/* a motor PX4's failure injection stopped stays stopped, as the allocator does; the rotor
+			 * the five-rotor mixer left out too */
+			const bool stopped = ((_rotors_stopped >> i) & 1u) || (_lost_channel == static_cast<uint32_t>(i + 1));
 			motors.control[i] = (i < static_cast<int>(HEXA_NUM_ROTORS) && !stopped) ? mix.thrust_normalised[i] : NAN;
 		}
 

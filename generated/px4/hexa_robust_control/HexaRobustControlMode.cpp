@@ -125,7 +125,7 @@ uint32_t HexaRobustControl::shared_inhibit(hrt_abstime now) const
 		inhibit |= INHIBIT_LANDED;
 	}
 
-	if (_rotors_lost != 0) {
+	if (_rotors_unflown) {
 		inhibit |= INHIBIT_ROTOR_LOST;
 	}
 	const hrt_abstime loss_us = static_cast<hrt_abstime>(1e6f * _offboard_loss_timeout_s);

@@ -125,13 +125,29 @@ void HexaRobustControl::tell_rotor_lost(uint16_t newly)
 		++motor;
 	}
 
-	PX4_ERR("Motor %" PRIu32 " lost: no law for five rotors, handing over", motor);
+	if (!_rotors_unflown) {
+		PX4_ERR("Motor %" PRIu32 " lost: flying on the other five, heading released", motor);
+		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: motor %" PRIu32 " lost, flying on five\t", motor);
+		/* EVENT
+		 * @description
+		 * PX4 reported motor {1} failed (ESC telemetry) or stopped (failure injection). The direct route
+		 * flies on the other five from the next step with the design's five-rotor mixer: thrust, roll
+		 * and pitch are kept and yaw is given up where five rotors cannot hold it, so the vehicle may
+		 * turn. Land as soon as you can; the mode stays on five rotors until disarmed.
+		 */
+		events::send<uint8_t>(events::ID("hexa_robust_control_rotor_flown"), events::Log::Critical,
+				      "hexagen robust: motor {1} lost, flying on five rotors", (uint8_t)motor);
+		return;
+	}
+
+	PX4_ERR("Motor %" PRIu32 " lost: not flown on the others here, handing over", motor);
 	mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: motor %" PRIu32 " lost, handing over to PX4\t", motor);
 	/* EVENT
 	 * @description
-	 * PX4 reported motor {1} failed (ESC telemetry) or stopped (failure injection). hexagen's design has
-	 * no degraded law for the remaining rotors yet: the mode cannot run, and the commander hands the
-	 * vehicle to PX4's own controllers, which fly on the others. The mode stays refused until disarmed.
+	 * PX4 reported motor {1} failed (ESC telemetry) or stopped (failure injection), and hexagen does not
+	 * fly this loss: the allocator route (PX4's allocator desaturates yaw and tilt together), or more
+	 * than one rotor lost. The mode cannot run, and it asks for Hold: PX4's own controllers fly on the
+	 * others. The mode stays refused until disarmed.
 	 */
 	events::send<uint8_t>(events::ID("hexa_robust_control_rotor_lost"), events::Log::Critical,
 			      "hexagen robust: motor {1} lost, handing over to PX4", (uint8_t)motor);
