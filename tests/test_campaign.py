@@ -311,7 +311,7 @@ def _figures(text: str) -> list[str]:
     return re.findall(r"-?\d+(?:\.\d+)?(?:e[-+]?\d+)?", text)
 
 
-@pytest.mark.parametrize("name", ["circle-gusts", "circle-gusts-tuned"])
+@pytest.mark.parametrize("name", ["circle-gusts", "circle-gusts-tuned", "rotor-loss"])
 def test_readme_campaign_figures_are_current(tmp_path, name):
     """docs/campaigns.md's figures of the airframe to fly (circle-gusts: s550-integral; circle-gusts-
     tuned: s550-tuned with EKF2's noise; 1000 uncertain vehicles in gusty wind with rotor drag) are

@@ -449,6 +449,22 @@ def test_lost_rotor_mixer_holds_hover_heading_on_five_rotors(built, laws):
         assert np.sum(f <= lw.af.thrust_min + 1e-6) == 2, (ch, f)  # the lost rotor and its opposite
 
 
+@pytest.mark.parametrize("name", ["s550", "s550-permuted"])
+def test_lost_channel_of_every_failure_mask(built, laws, name):
+    """hexa_mixer_lost_channel over every mask of the six motors and some bits above: none lost gives
+    0, exactly one the channel (the reference's five-rotor mixer exists for each), two or more the
+    hand-over answer; bits above the six motors are no rotor of the airframe."""
+    g, lw = built[name], laws[name]
+    none_fits = 0xFF
+    for mask in range(1 << 8):
+        ours = [c for c in range(1, 7) if mask >> (c - 1) & 1]
+        want = 0 if not ours else ours[0] if len(ours) == 1 else none_fits
+        if len(ours) == 1:
+            assert R.lost_rotor_table(lw, int(np.flatnonzero(lw.channel == ours[0] - 1)[0])) is not None
+        assert g.mixer_lost_channel(mask) == want, (name, bin(mask))
+    assert g.mixer_lost_channel(1 << 31) == 0
+
+
 # ----------------------------------------------------------------- PX4 conversion cases
 
 

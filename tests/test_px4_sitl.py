@@ -321,3 +321,50 @@ def test_speed_factor_is_checked():
     for bad in (0.5, 11, float("nan")):
         with pytest.raises(PX4Error, match="speed factor"):
             sih_speed(bad)
+
+
+def _flown_log(left=False, far_m=1.0, tilt_deg=20.0, event_s=0.01, motor=1, mixer_s=0.02, lands=True):
+    """A direct-route log around the rotor step, written from judge_rotor_flown's rules: the rotor
+    stops at 10 s in hexagen's mode (External 1 = nav_state 23), the landing starts at 20 s and the
+    land detector lands it at 35 s (if `lands`); the vehicle moves `far_m` north at most and tilts
+    `tilt_deg` at most, both peaking 1 s after the stop; the ground station is told after `event_s`
+    with `motor`, the five-rotor mixer logged running after `mixer_s`; `left`: the mode is left (to
+    Hold, 4) at 12 s."""
+    import numpy as np
+
+    from hexagen.verify.px4 import direct
+    from hexagen.verify.px4.failsafe import NAV_EXTERNAL1, Log
+
+    us = 1_000_000
+    t = np.arange(0, 40 * us, 20_000)
+    nav = np.full(t.size, NAV_EXTERNAL1)
+    if left:
+        nav = np.where(t > 12 * us, 4, nav)
+    status = {"timestamp": t, "nav_state": nav}
+    bump = np.sin(np.pi * np.clip((t - 10 * us) / (2 * us), 0, 1))
+    gt = {"timestamp": t, "x": far_m * bump, "y": np.zeros(t.size), "z": np.full(t.size, -10.0)}
+    half = np.radians(tilt_deg * bump) / 2
+    zero = np.zeros(t.size)
+    att = {"timestamp": t, "q[0]": np.cos(half), "q[1]": np.sin(half), "q[2]": zero, "q[3]": zero}
+    land = {"timestamp": t, "landed": ((t >= 35 * us) & lands).astype(int)}
+    hexa = {"timestamp": t, "lost_channel": np.where(t >= 10 * us + mixer_s * us, direct.ROTOR_LOST, 0)}
+    events = [{"name": direct.FLOWN_EVENT, "id": 1, "time_boot_ms": int(10_000 + 1000 * event_s),
+               "arguments": f"{motor:02x}"}]
+    marks = [(10 * us, f"INFO [hexa_sitl_relay] {direct.MARK_ROTOR_OFF}"),
+             (20 * us, f"INFO [hexa_sitl_relay] {direct.MARK_LAND}")]
+    return Log(status, hexa, None, None, None, att, land, marks, local_gt=gt, events=events)
+
+
+def test_the_rotor_flown_judge_refuses_each_rule_just_past_its_limit():
+    """judge_rotor_flown passes a log just inside each rule and refuses one just past it: the event
+    late or naming another motor, the mode left (a hand-back), the five-rotor mixer not logged within
+    0.5 s, more than 1.4 m from where the rotor stopped, a tilt past 30 deg, no landing."""
+    from hexagen.verify.px4 import direct
+
+    assert direct.judge_rotor_flown(_flown_log(far_m=1.39, tilt_deg=29.5, event_s=0.45, mixer_s=0.45)) == []
+    for bad, words in ((dict(event_s=0.6), "no hexa_robust_control_rotor_flown"),
+                       (dict(motor=2), "did not name Motor 1"), (dict(left=True), "left hexagen's mode"),
+                       (dict(mixer_s=0.6), "did not run within 0.5 s"), (dict(far_m=1.45), "1.45 m from"),
+                       (dict(tilt_deg=31.0), "tilt 31 deg"), (dict(lands=False), "not down")):
+        why = direct.judge_rotor_flown(_flown_log(**bad))
+        assert len(why) == 1 and words in why[0], (bad, why)

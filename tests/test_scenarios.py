@@ -317,3 +317,55 @@ def test_zero_order_hold_integral_design_flies_as_the_euler_one():
     assert z["rms_xy_mean"] == pytest.approx(e["rms_xy_mean"], rel=0.10)
     assert z["rms_z_mean"] == pytest.approx(e["rms_z_mean"], rel=0.05)
     assert abs(z["tilt_worst"] - e["tilt_worst"]) < 1.0
+
+
+def test_rotor_loss_scenarios_as_the_issue_asks():
+    """Issue 26 item 5: each of the six rotors lost in hover; on the paper's circle in the paper's
+    wind at least one rotor of each spin; within 1.0 m horizontally, tilt <= 30 deg, then a landing;
+    the report comes late (PX4's failure detector needs time), not at the instant of the loss."""
+    hover, circle = SCENARIOS["rotor-loss-hover"], SCENARIOS["rotor-loss-circle-wind"]
+    assert sorted(hover.rotor_failure["channels"]) == [1, 2, 3, 4, 5, 6] and hover.trajectory == "hover"
+    af = load_airframe(circle.airframe)
+    spins = {r.spin for r in af.rotors if r.channel in circle.rotor_failure["channels"]}
+    assert spins == {"cw", "ccw"} and circle.trajectory == "circle" and circle.radius == 4.0
+    assert circle.wind_mean == 5.9 and circle.turbulence_w20 > 0 and circle.rotor_drag
+    for sc in (hover, circle):
+        th = sc.thresholds
+        assert th["max_xy"] == 1.0 and th["tilt_deg"] == 30.0 and th["touchdown_speed"] <= 1.0
+        assert sc.descent_rate > 0 and sc.descent_time > sc.rotor_failure["time"] and not sc.report_only
+        assert sc.rotor_failure["report_delay"] >= 0.1 and sc.rotor_failure.get("reported", True)
+
+
+def test_a_rotor_loss_never_reported_fails_the_scenario():
+    """The same loss with the mixer never told (a vehicle without ESC telemetry): the six-rotor mixer
+    keeps asking the dead rotor for thrust, and the scenario's rules refuse the flight; the five-rotor
+    mixer is what holds it."""
+    from dataclasses import replace
+
+    sc = SCENARIOS["rotor-loss-hover"]
+    told = fly(sc, lost_channel=1)
+    silent = fly(replace(sc, rotor_failure=dict(sc.rotor_failure, reported=False)), lost_channel=1)
+    assert told.passed, told.failures
+    assert not silent.passed and silent.metrics.max_xy > 1.0 and silent.metrics.max_tilt_deg > 30.0
+    print(f"channel 1 lost, told after 0.1 s: {told.metrics.max_xy:.3f} m, {told.metrics.max_tilt_deg:.1f} deg; "
+          f"never told: {silent.metrics.max_xy:.3f} m, {silent.metrics.max_tilt_deg:.1f} deg")
+
+
+def test_the_rotor_loss_rules_refuse_just_past_their_limits():
+    """max_xy and touchdown_speed (metrics.judge): just past each limit refused, just inside passed; a
+    vehicle that never came down refused."""
+    from dataclasses import replace
+
+    from hexagen.verify.flight import metrics as M
+
+    th = {"rms_xy": 1.0, "rms_z": 1.0, "tilt_deg": 30.0, "max_xy": 1.0, "touchdown_speed": 1.0}
+    base = M.Metrics(rms=(0.01, 0.01, 0.01), max_abs=(0.1, 0.1, 0.1), rms_xy=0.02, max_tilt_deg=10.0,
+                     rms_yaw_deg=1.0, mean_tilt_deg=1.0, saturated_fraction=0.5, diverged=False, max_xy=0.5,
+                     touchdown_speed=0.5)
+    assert not M.judge(base, th, False)
+    assert not M.judge(replace(base, max_xy=0.999, touchdown_speed=0.999), th, False)
+    assert any("horizontal error" in f for f in M.judge(replace(base, max_xy=1.001), th, False))
+    assert any("touchdown" in f for f in M.judge(replace(base, touchdown_speed=1.001), th, False))
+    assert any("never came down" in f for f in M.judge(replace(base, touchdown_speed=float("nan")), th, False))
+    hover = fly("hover").metrics  # 3 m up throughout: no touchdown to measure
+    assert np.isnan(hover.touchdown_speed) and hover.max_xy < 0.001

@@ -103,6 +103,8 @@ class Generated:
         self.lib.hexa_mixer_step.restype = C.c_int
         self.lib.hexa_mixer_step_lost.argtypes = [C.POINTER(Wrench), C.c_uint32, C.POINTER(MixerOutput)]
         self.lib.hexa_mixer_step_lost.restype = C.c_int
+        self.lib.hexa_mixer_lost_channel.argtypes = [C.c_uint32]
+        self.lib.hexa_mixer_lost_channel.restype = C.c_uint32
         self.lib.hexa_state_from_px4.argtypes = [C.POINTER(F), C.POINTER(F), F, F, F, C.POINTER(F),
                                                  C.POINTER(State)]
         self.lib.hexa_state_from_px4.restype = C.c_int
@@ -190,6 +192,9 @@ class Generated:
         if lost_channel is None:
             return self.lib.hexa_mixer_step(C.byref(w), C.byref(out)), out
         return self.lib.hexa_mixer_step_lost(C.byref(w), int(lost_channel), C.byref(out)), out
+
+    def mixer_lost_channel(self, mask: int) -> int:
+        return int(self.lib.hexa_mixer_lost_channel(int(mask)))
 
     def state_from_px4_quat(self, pos_ned, vel_ned, q, rates_frd):
         st = State()

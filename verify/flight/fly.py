@@ -335,6 +335,11 @@ def markdown_table(results: list[Result]) -> str:
                          f"(no anti-windup: {off.overshoot:.2f} m, {off.recovery_s:.1f} s)")
         if r.reference_rms_xy is not None:
             other.append(f"{th['no_worse_than']}: {_cm(r.reference_rms_xy)}")
+        if r.scenario.rotor_failure:
+            chans = sorted({f.lost_channel for f in r.flights if f.lost_channel})
+            other.append(f"rotor lost on channel {', '.join(map(str, chans))}: largest xy error "
+                         f"{_cm(max(f.metrics.max_xy for f in r.flights))}, touchdown "
+                         f"{max(f.metrics.touchdown_speed for f in r.flights):.2f} m/s")
         if len(r.scenario.directions_deg) > 1:
             other.append(f"{len(r.flights)} directions")
         elif len(r.scenario.seeds) > 1:

@@ -48,6 +48,8 @@ PX4's stock cascade in the same trial (issue 26: 1.4 m and 0.9 m, two boots, SIH
 ROTOR_TILT_MAX_DEG = 30.0
 """deg: issue 26's tilt bound, over the hold and the landing."""
 LAND_WITHIN_S = 60.0
+LAND_SPEED_MPS = 0.7
+"""m/s: the landing's sink rate (verify/px4/edges.py's, NED down)."""
 MARK_ROTOR_OFF = "mark: direct-rotor-off"
 MARK_LAND = "mark: direct-land"
 HOLD_S = 1.0
@@ -137,7 +139,7 @@ def judge(ran: list[tuple[Step, float, float]], events: list[dict]) -> list[str]
 def fly_rotor_loss(px4) -> None:
     """On the running SIH session, in Hold after the flight: the mode at ROTOR_ALTITUDE_M, Motor
     ROTOR_LOST stopped (PX4's failure injection: SYS_FAILURE_EN), ROTOR_HOLD_S in the mode on five
-    rotors, then a reference at the ground, still in the mode, until the land detector disarms."""
+    rotors, then a sink-rate setpoint, still in the mode, until the land detector disarms."""
     px4.cmd("param", "set", "SYS_FAILURE_EN", 1)
     px4.cmd("hexa_sitl_reference", "stop")
     px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, ROTOR_ALTITUDE_M)
@@ -149,7 +151,9 @@ def fly_rotor_loss(px4) -> None:
     px4.sleep(ROTOR_HOLD_S)
     px4.cmd("hexa_sitl_relay", "mark", "direct-land")
     px4.cmd("hexa_sitl_reference", "stop")
-    px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, -1.0)  # below the ground: the land detector ends it
+    # a sink rate where the vehicle is, as a landing setpoint (the land detector looks for a descent
+    # that the ground stops): edges.py's rate
+    px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, "nan", "nan", "nan", LAND_SPEED_MPS)
     t = px4.clock()
     while px4.clock() - t < LAND_WITHIN_S and "arming_state: 1" not in px4.cmd("listener", "vehicle_status", "-n", 1):
         px4.sleep(1)

@@ -35,7 +35,7 @@ public:
 	static int task_spawn(int argc, char *argv[])
 	{
 		if (argc < 4) {
-			return print_usage("start HOVER_S RADIUS_M RATE_RADPS [ALT_M]");
+			return print_usage("start HOVER_S RADIUS_M RATE_RADPS [ALT_M [NORTH_M EAST_M [DESCEND_MPS]]]");
 		}
 
 		const float alt = (argc > 4) ? static_cast<float>(atof(argv[4])) : NAN;
@@ -45,6 +45,10 @@ public:
 		if (argc > 6) {
 			r->_north = static_cast<float>(atof(argv[5]));
 			r->_east = static_cast<float>(atof(argv[6]));
+		}
+
+		if (argc > 7) { /* a landing: the hover point's horizontal position, a sink rate down to the ground */
+			r->_descend = static_cast<float>(atof(argv[7]));
 		}
 
 		desc.object.store(r);
@@ -115,6 +119,12 @@ private:
 				sp.acceleration[i] = 0.f;
 			}
 
+			if (PX4_ISFINITE(_descend) && _descend > 0.f) { /* the altitude a velocity setpoint alone, as a landing */
+				sp.position[2] = NAN;
+				sp.velocity[2] = _descend;
+				sp.acceleration[2] = NAN;
+			}
+
 		} else {
 			/* ENU: x = r cos(w tau), y = r sin(w tau) about the centre; NED: north = y, east = x */
 			const float tau = t - _hover;
@@ -165,6 +175,7 @@ private:
 	float _hover, _radius, _rate, _alt;
 	float _north{NAN};
 	float _east{NAN};
+	float _descend{NAN};
 	float _start[3] {};
 	float _centre[3] {};
 	float _yaw{0.f};
