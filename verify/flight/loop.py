@@ -127,7 +127,8 @@ class ClosedLoop:
         failure = None
         if rotor_failure is not None:
             ch, t_fail, t_report = rotor_failure
-            at = [min(math.ceil(t / af.h - 1e-9), n) for t in (t_fail, t_report)]  # past the end: never
+            at = [min(math.ceil(t / af.h - 1e-9), n) if math.isfinite(t) else n  # past the end: never
+                  for t in (t_fail, t_report)]
             failure = np.array([int(ch), *at], dtype=np.int32)
         shaped = np.zeros((n, 11), np.float32)
         out = dict(s=np.zeros((n + 1, 12)), x=np.zeros((n, 12), np.float32),
