@@ -59,11 +59,9 @@ def test_direct_route_flies_in_px4_sih(tmp_path):
     assert not judge(results) + judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
     from hexagen.verify.px4.failsafe import Log
 
-    log = Log.read(Path(results[0].ulog))
-    far, tilt, turn = direct.rotor_figures(log)
-    print(f"rotor {direct.ROTOR_LOST} lost in the direct route: {far:.2f} m from where it stopped, tilt {tilt:.1f} deg, "
-          f"heading turned {turn:.0f} deg over the hold")
-    assert not direct.judge_rotor_flown(log)
+    why, lines = direct.judge_rotor_losses(Log.read(Path(results[0].ulog)))
+    print("rotors lost in the direct route's boot:\n" + "\n".join(lines))
+    assert not why
 
 
 def test_direct_route_steps_and_their_judge():
@@ -347,18 +345,19 @@ def _flown_log(left=False, far_m=1.0, tilt_deg=20.0, event_s=0.01, motor=1, mixe
     zero = np.zeros(t.size)
     att = {"timestamp": t, "q[0]": np.cos(half), "q[1]": np.sin(half), "q[2]": zero, "q[3]": zero}
     land = {"timestamp": t, "landed": ((t >= 35 * us) & lands).astype(int)}
-    hexa = {"timestamp": t, "lost_channel": np.where(t >= 10 * us + mixer_s * us, direct.ROTOR_LOST, 0)}
+    hexa = {"timestamp": t, "lost_channel": np.where(t >= 10 * us + mixer_s * us, 1, 0)}
     events = [{"name": direct.FLOWN_EVENT, "id": 1, "time_boot_ms": int(10_000 + 1000 * event_s),
                "arguments": f"{motor:02x}"}]
-    marks = [(10 * us, f"INFO [hexa_sitl_relay] {direct.MARK_ROTOR_OFF}"),
-             (20 * us, f"INFO [hexa_sitl_relay] {direct.MARK_LAND}")]
+    marks = [(10 * us, f"INFO [hexa_sitl_relay] {direct.mark_off('hexagen', 1)}"),
+             (20 * us, f"INFO [hexa_sitl_relay] {direct.mark_land('hexagen', 1)}")]
     return Log(status, hexa, None, None, None, att, land, marks, local_gt=gt, events=events)
 
 
 def test_the_rotor_flown_judge_refuses_each_rule_just_past_its_limit():
     """judge_rotor_flown passes a log just inside each rule and refuses one just past it: the event
     late or naming another motor, the mode left (a hand-back), the five-rotor mixer not logged within
-    0.5 s, more than 1.4 m from where the rotor stopped, a tilt past 30 deg, no landing."""
+    0.5 s, more than 1.4 m from where the rotor stopped (or than the boot's stock loss), a tilt past
+    30 deg, no landing."""
     from hexagen.verify.px4 import direct
 
     assert direct.judge_rotor_flown(_flown_log(far_m=1.39, tilt_deg=29.5, event_s=0.45, mixer_s=0.45)) == []
@@ -368,3 +367,7 @@ def test_the_rotor_flown_judge_refuses_each_rule_just_past_its_limit():
                        (dict(tilt_deg=31.0), "tilt 31 deg"), (dict(lands=False), "not down")):
         why = direct.judge_rotor_flown(_flown_log(**bad))
         assert len(why) == 1 and words in why[0], (bad, why)
+    # against the boot's stock loss: no farther than the stock went
+    assert direct.judge_rotor_flown(_flown_log(far_m=0.49), stock_far=0.5) == []
+    why = direct.judge_rotor_flown(_flown_log(far_m=0.51), stock_far=0.5)
+    assert len(why) == 1 and "this boot's stock" in why[0], why

@@ -35,23 +35,35 @@ ROTOR_EVENT = "hexa_robust_control_rotor_order"
 OUTPUTS_EVENT = "hexa_robust_control_motor_outputs"
 SHAPE_EVENT = "hexa_robust_control_geometry"
 FLOWN_EVENT = "hexa_robust_control_rotor_flown"
-ROTOR_LOST = 1
-"""PX4's Motor n the rotor step stops (channel 1: a clockwise rotor of the generated airframe)."""
+LOSSES = (("hexagen", 1), ("hexagen", 2), ("stock", 1))
+"""The rotor step's losses, in flying order: (who flies, PX4's Motor n stopped). Motor 1 is a
+clockwise rotor of the generated airframe, Motor 2 a counter-clockwise one; PX4's stock cascade
+loses Motor 1 in the same boot (Offboard, `CA_FAILURE_MODE 1`: its allocator drops the motor), the
+comparison issue 26 asks for."""
 ROTOR_ALTITUDE_M = 10.0
 """m: the rotor step's height, issue 26's trial's (where PX4's stock Hold lost a rotor)."""
 ROTOR_CLIMB_S = 8.0
 ROTOR_HOLD_S = 10.0
 """s: the climb to ROTOR_ALTITUDE_M in the mode, and the hover on five rotors before the landing."""
 ROTOR_DEVIATION_MAX = 1.4
-"""m: the largest horizontal distance from where the rotor stopped, over the hold, the step accepts:
-PX4's stock cascade in the same trial (issue 26: 1.4 m and 0.9 m, two boots, SIH's Hexa-X)."""
+"""m: the largest horizontal distance from where the rotor stopped, over the hold, hexagen may reach
+when the boot's stock loss gives no figure: PX4's stock cascade in issue 26's trial (1.4 m and 0.9 m,
+two boots, SIH's Hexa-X). With the stock's loss in the boot, hexagen may reach no more than its."""
 ROTOR_TILT_MAX_DEG = 30.0
 """deg: issue 26's tilt bound, over the hold and the landing."""
 LAND_WITHIN_S = 60.0
 LAND_SPEED_MPS = 0.7
 """m/s: the landing's sink rate (verify/px4/edges.py's, NED down)."""
-MARK_ROTOR_OFF = "mark: direct-rotor-off"
-MARK_LAND = "mark: direct-land"
+
+
+def mark_off(who: str, motor: int) -> str:
+    return f"mark: rotor-off-{who}-{motor}"
+
+
+def mark_land(who: str, motor: int) -> str:
+    return f"mark: rotor-land-{who}-{motor}"
+
+
 HOLD_S = 1.0
 """How long each step's parameters stand (s of PX4's clock): the module re-checks on the next
 parameter update, one 10-ms step later."""
@@ -137,44 +149,56 @@ def judge(ran: list[tuple[Step, float, float]], events: list[dict]) -> list[str]
 
 
 def fly_rotor_loss(px4) -> None:
-    """On the running SIH session, in Hold after the flight: the mode at ROTOR_ALTITUDE_M, Motor
-    ROTOR_LOST stopped (PX4's failure injection: SYS_FAILURE_EN), ROTOR_HOLD_S in the mode on five
-    rotors, then a sink-rate setpoint, still in the mode, until the land detector disarms."""
+    """On the running SIH session, in Hold after the flight, each loss of LOSSES: hexagen's mode (or
+    Offboard, PX4's stock cascade) at ROTOR_ALTITUDE_M, the motor stopped by PX4's failure injection
+    (SYS_FAILURE_EN), ROTOR_HOLD_S on five rotors, then a sink-rate setpoint in the same mode until the
+    land detector disarms; the next loss takes off again with PX4's Takeoff."""
     px4.cmd("param", "set", "SYS_FAILURE_EN", 1)
-    px4.cmd("hexa_sitl_reference", "stop")
-    px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, ROTOR_ALTITUDE_M)
-    px4.sleep(1)
-    px4.cmd("commander", "mode", "ext1")
-    px4.sleep(ROTOR_CLIMB_S)
-    px4.cmd("hexa_sitl_relay", "mark", "direct-rotor-off")
-    px4.cmd("failure", "motor", "off", "-i", ROTOR_LOST)
-    px4.sleep(ROTOR_HOLD_S)
-    px4.cmd("hexa_sitl_relay", "mark", "direct-land")
-    px4.cmd("hexa_sitl_reference", "stop")
-    # a sink rate where the vehicle is, as a landing setpoint (the land detector looks for a descent
-    # that the ground stops): edges.py's rate
-    px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, "nan", "nan", "nan", LAND_SPEED_MPS)
-    t = px4.clock()
-    while px4.clock() - t < LAND_WITHIN_S and "arming_state: 1" not in px4.cmd("listener", "vehicle_status", "-n", 1):
+    px4.cmd("param", "set", "CA_FAILURE_MODE", 1)
+    for k, (who, motor) in enumerate(LOSSES):
+        if k > 0:
+            px4.cmd("commander", "mode", "auto:loiter")
+            px4.sleep(1)
+            px4.cmd("commander", "arm")
+            px4.sleep(1)
+            px4.cmd("commander", "takeoff")
+            px4.sleep(12)
+        px4.cmd("hexa_sitl_reference", "stop")
+        px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, ROTOR_ALTITUDE_M)
         px4.sleep(1)
-    px4.cmd("failure", "motor", "ok", "-i", ROTOR_LOST)
+        px4.cmd("commander", "mode", "ext1" if who == "hexagen" else "offboard")
+        px4.sleep(ROTOR_CLIMB_S)
+        px4.cmd("hexa_sitl_relay", "mark", mark_off(who, motor).removeprefix("mark: "))
+        px4.cmd("failure", "motor", "off", "-i", motor)
+        px4.sleep(ROTOR_HOLD_S)
+        px4.cmd("hexa_sitl_relay", "mark", mark_land(who, motor).removeprefix("mark: "))
+        # a sink rate where the vehicle is, as a landing setpoint (the land detector looks for a
+        # descent that the ground stops): edges.py's rate
+        px4.cmd("hexa_sitl_reference", "stop")
+        px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, "nan", "nan", "nan", LAND_SPEED_MPS)
+        t = px4.clock()
+        while px4.clock() - t < LAND_WITHIN_S and "arming_state: 1" not in px4.cmd("listener", "vehicle_status",
+                                                                                    "-n", 1):
+            px4.sleep(1)
+        px4.cmd("failure", "motor", "ok", "-i", motor)
+        px4.cmd("hexa_sitl_reference", "stop")
+        px4.sleep(2)
     px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
-    px4.sleep(1)
 
 
-def rotor_windows(log) -> tuple[int, int, int]:
+def rotor_windows(log, who: str = "hexagen", motor: int = 1) -> tuple[int, int, int]:
     """(the rotor's stop, the landing's start, touchdown: the land detector's first landed sample after
     it, or LAND_WITHIN_S after the start) in us, from a failsafe.Log."""
-    t_off, t_land = log.mark(MARK_ROTOR_OFF), log.mark(MARK_LAND)
+    t_off, t_land = log.mark(mark_off(who, motor)), log.mark(mark_land(who, motor))
     ld = log.land
     down = ld["timestamp"][(ld["timestamp"] > t_land) & (ld["landed"] > 0)]
     return t_off, t_land, int(down[0]) if down.size else int(t_land + LAND_WITHIN_S * 1e6)
 
 
-def rotor_figures(log) -> tuple[float, float, float]:
+def rotor_figures(log, who: str = "hexagen", motor: int = 1) -> tuple[float, float, float]:
     """(largest horizontal distance m from where the rotor stopped, over the hold; largest tilt deg
     over the hold and the landing; heading change deg over the hold) from the ground truth."""
-    t_off, t_land, t_down = rotor_windows(log)
+    t_off, t_land, t_down = rotor_windows(log, who, motor)
     gt = log.local_gt
     w = (gt["timestamp"] >= t_off) & (gt["timestamp"] <= t_land)
     far = float(np.max(np.hypot(gt["x"][w] - gt["x"][w][0], gt["y"][w] - gt["y"][w][0]))) if w.any() else math.nan
@@ -187,15 +211,16 @@ def rotor_figures(log) -> tuple[float, float, float]:
     return far, float(np.max(tilt)) if tilt.size else math.nan, turn
 
 
-def judge_rotor_flown(log) -> list[str]:
-    """From the rotor's stop: the ground station told (FLOWN_EVENT naming Motor ROTOR_LOST) within
-    0.5 s; the mode kept (External 1, no hand-back) until the vehicle is down; the five-rotor mixer
-    logged running (hexa_control_status.lost_channel) within 0.5 s; within ROTOR_DEVIATION_MAX of where
-    the rotor stopped over the hold, below ROTOR_TILT_MAX_DEG over the hold and the landing; and down
-    within LAND_WITHIN_S of the landing's start."""
+def judge_rotor_flown(log, motor: int = 1, stock_far: float | None = None) -> list[str]:
+    """From the rotor's stop (hexagen's loss of `motor`): the ground station told (FLOWN_EVENT naming
+    the motor) within 0.5 s; the mode kept (External 1, no hand-back) until the vehicle is down; the
+    five-rotor mixer logged running (hexa_control_status.lost_channel) within 0.5 s; no farther from
+    where the rotor stopped over the hold than the stock cascade's loss of the same boot (`stock_far`,
+    m; ROTOR_DEVIATION_MAX without one); below ROTOR_TILT_MAX_DEG over the hold and the landing; and
+    down within LAND_WITHIN_S of the landing's start."""
     from hexagen.verify.px4.failsafe import NAV_EXTERNAL1
 
-    t_off, t_land, t_down = rotor_windows(log)
+    t_off, t_land, t_down = rotor_windows(log, "hexagen", motor)
     if log.nav_at(t_off) != NAV_EXTERNAL1:
         return ["hexagen's mode was not active when the rotor stopped"]
     out = []
@@ -203,21 +228,40 @@ def judge_rotor_flown(log) -> list[str]:
             <= t_off + 500_000]
     if not told:
         out.append(f"the ground station got no {FLOWN_EVENT} within 0.5 s of the lost rotor")
-    elif bytes.fromhex(told[0]["arguments"])[:1] != bytes([ROTOR_LOST]):
-        out.append(f"the rotor-flown event did not name Motor {ROTOR_LOST}")
+    elif bytes.fromhex(told[0]["arguments"])[:1] != bytes([motor]):
+        out.append(f"the rotor-flown event did not name Motor {motor}")
     st = log.status
     w = (st["timestamp"] >= t_off) & (st["timestamp"] < t_down)
     if np.any(st["nav_state"][w] != NAV_EXTERNAL1):
         out.append("left hexagen's mode after the lost rotor (a hand-back to PX4's controllers)")
     hs = log.hexa
-    run = hs["timestamp"][(hs["timestamp"] >= t_off) & (hs["lost_channel"] == ROTOR_LOST)]
+    run = hs["timestamp"][(hs["timestamp"] >= t_off) & (hs["lost_channel"] == motor)]
     if not run.size or run[0] - t_off > 500_000:
-        out.append(f"the five-rotor mixer of channel {ROTOR_LOST} did not run within 0.5 s (hexa_control_status)")
-    far, tilt, _ = rotor_figures(log)
-    if not far <= ROTOR_DEVIATION_MAX:
-        out.append(f"{far:.2f} m from where the rotor stopped over the hold (max {ROTOR_DEVIATION_MAX:g} m, PX4's stock)")
+        out.append(f"the five-rotor mixer of channel {motor} did not run within 0.5 s (hexa_control_status)")
+    far, tilt, _ = rotor_figures(log, "hexagen", motor)
+    limit, whose = (ROTOR_DEVIATION_MAX, "issue 26's stock") if stock_far is None else (stock_far, "this boot's stock")
+    if not far <= limit:
+        out.append(f"{far:.2f} m from where the rotor stopped over the hold (max {limit:.2f} m, {whose})")
     if not tilt <= ROTOR_TILT_MAX_DEG:
         out.append(f"tilt {tilt:.0f} deg on five rotors (max {ROTOR_TILT_MAX_DEG:g})")
     if t_down >= t_land + LAND_WITHIN_S * 1e6:
         out.append(f"not down within {LAND_WITHIN_S:g} s of the landing's start")
     return out
+
+
+def judge_rotor_losses(log) -> tuple[list[str], list[str]]:
+    """Every loss of LOSSES judged (hexagen's by judge_rotor_flown against the stock's deviation), and
+    a line of figures per loss: (why not, figures)."""
+    figures, why = {}, []
+    for who, motor in LOSSES:
+        figures[who, motor] = rotor_figures(log, who, motor)
+    stock = [f[0] for (who, _), f in figures.items() if who == "stock"]
+    stock_far = max(stock) if stock else None
+    for who, motor in LOSSES:
+        if who == "hexagen":
+            why += [f"Motor {motor}: {w}" for w in judge_rotor_flown(log, motor, stock_far)]
+        elif rotor_windows(log, who, motor)[2] >= rotor_windows(log, who, motor)[1] + LAND_WITHIN_S * 1e6:
+            why.append(f"the stock cascade did not land after losing Motor {motor}")
+    lines = [f"{who:<8} Motor {motor}: {far:.2f} m from where it stopped, tilt {tilt:.1f} deg, heading turned "
+             f"{turn:.0f} deg over the hold" for (who, motor), (far, tilt, turn) in figures.items()]
+    return why, lines
