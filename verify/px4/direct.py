@@ -157,12 +157,7 @@ def fly_rotor_loss(px4) -> None:
     px4.cmd("param", "set", "CA_FAILURE_MODE", 1)
     for k, (who, motor) in enumerate(LOSSES):
         if k > 0:
-            px4.cmd("commander", "mode", "auto:loiter")
-            px4.sleep(1)
-            px4.cmd("commander", "arm")
-            px4.sleep(1)
-            px4.cmd("commander", "takeoff")
-            px4.sleep(12)
+            _take_off(px4)
         px4.cmd("hexa_sitl_reference", "stop")
         px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, ROTOR_ALTITUDE_M)
         px4.sleep(1)
@@ -184,6 +179,27 @@ def fly_rotor_loss(px4) -> None:
         px4.cmd("hexa_sitl_reference", "stop")
         px4.sleep(2)
     px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
+
+
+TAKEOFF_WITHIN_S = 30.0
+"""s: a takeoff after a landing in the boot spools up slower than the first (PX4's hover-thrust
+estimate starts again from nothing: 13.4 s from the command to the land detector's takeoff,
+measured in this boot), so the step waits for the land detector rather than a fixed time."""
+
+
+def _take_off(px4) -> None:
+    """PX4's Takeoff from the ground, waited for until the land detector has the vehicle in the air,
+    then 3 s up."""
+    px4.cmd("commander", "mode", "auto:loiter")
+    px4.sleep(1)
+    px4.cmd("commander", "arm")
+    px4.sleep(1)
+    px4.cmd("commander", "takeoff")
+    t = px4.clock()
+    while px4.clock() - t < TAKEOFF_WITHIN_S and not re.search(r"\blanded: (False|0)\b",
+                                                                  px4.cmd("listener", "vehicle_land_detected", "-n", 1)):
+        px4.sleep(1)
+    px4.sleep(3)
 
 
 def rotor_windows(log, who: str = "hexagen", motor: int = 1) -> tuple[int, int, int]:
