@@ -196,8 +196,10 @@ def _take_off(px4) -> None:
     px4.sleep(1)
     px4.cmd("commander", "takeoff")
     t = px4.clock()
-    while px4.clock() - t < TAKEOFF_WITHIN_S and not re.search(r"\blanded: (False|0)\b",
-                                                                  px4.cmd("listener", "vehicle_land_detected", "-n", 1)):
+    def flying() -> bool:
+        return bool(re.search(r"\blanded: (False|0)\b", px4.cmd("listener", "vehicle_land_detected", "-n", 1)))
+
+    while px4.clock() - t < TAKEOFF_WITHIN_S and not flying():
         px4.sleep(1)
     px4.sleep(3)
 
