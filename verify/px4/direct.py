@@ -35,11 +35,15 @@ ROTOR_EVENT = "hexa_robust_control_rotor_order"
 OUTPUTS_EVENT = "hexa_robust_control_motor_outputs"
 SHAPE_EVENT = "hexa_robust_control_geometry"
 FLOWN_EVENT = "hexa_robust_control_rotor_flown"
-LOSSES = (("hexagen", 1), ("hexagen", 2), ("stock", 1))
-"""The rotor step's losses, in flying order: (who flies, PX4's Motor n stopped). Motor 1 is a
-clockwise rotor of the generated airframe, Motor 2 a counter-clockwise one; PX4's stock cascade
-loses Motor 1 in the same boot (Offboard, `CA_FAILURE_MODE 1`: its allocator drops the motor), the
-comparison issue 26 asks for."""
+LOSSES = (("hexagen", 1, False), ("stock", 1, True), ("hexagen", 2, True))
+"""The rotor step's losses, in flying order: (who flies, PX4's Motor n stopped, whether it lands on
+five). Motor 1 is a clockwise rotor of the generated airframe, Motor 2 a counter-clockwise one; PX4's
+stock cascade loses Motor 1 in the same boot (Offboard, `CA_FAILURE_MODE 1`: its allocator drops the
+motor), the comparison issue 26 asks for. The first loss ends in the air (the motor given back and
+Hold asked for, PX4's controllers on six rotors), so that the stock's loss starts from the air as
+hexagen's did; the stock lands, and the last takes off again after that landing and lands in
+hexagen's mode. (A PX4 Takeoff after a landing in hexagen's mode did not leave the ground in SIH,
+twice, the position controller's thrust held at zero for 30 s: not understood yet, so not relied on.)"""
 ROTOR_ALTITUDE_M = 10.0
 """m: the rotor step's height, issue 26's trial's (where PX4's stock Hold lost a rotor)."""
 ROTOR_CLIMB_S = 8.0
@@ -151,12 +155,13 @@ def judge(ran: list[tuple[Step, float, float]], events: list[dict]) -> list[str]
 def fly_rotor_loss(px4) -> None:
     """On the running SIH session, in Hold after the flight, each loss of LOSSES: hexagen's mode (or
     Offboard, PX4's stock cascade) at ROTOR_ALTITUDE_M, the motor stopped by PX4's failure injection
-    (SYS_FAILURE_EN), ROTOR_HOLD_S on five rotors, then a sink-rate setpoint in the same mode until the
-    land detector disarms; the next loss takes off again with PX4's Takeoff."""
+    (SYS_FAILURE_EN), ROTOR_HOLD_S on five rotors, then (where it lands) a sink-rate setpoint in the
+    same mode until the land detector disarms, the next loss taking off again with PX4's Takeoff, or
+    (where it does not) the motor given back and Hold."""
     px4.cmd("param", "set", "SYS_FAILURE_EN", 1)
     px4.cmd("param", "set", "CA_FAILURE_MODE", 1)
-    for k, (who, motor) in enumerate(LOSSES):
-        if k > 0:
+    for k, (who, motor, lands) in enumerate(LOSSES):
+        if k > 0 and LOSSES[k - 1][2]:
             _take_off(px4)
         px4.cmd("hexa_sitl_reference", "stop")
         px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, ROTOR_ALTITUDE_M)
@@ -167,6 +172,11 @@ def fly_rotor_loss(px4) -> None:
         px4.cmd("failure", "motor", "off", "-i", motor)
         px4.sleep(ROTOR_HOLD_S)
         px4.cmd("hexa_sitl_relay", "mark", mark_land(who, motor).removeprefix("mark: "))
+        if not lands:  # the motor back, PX4's Hold on six rotors
+            px4.cmd("failure", "motor", "ok", "-i", motor)
+            px4.cmd("commander", "mode", "auto:loiter")
+            px4.sleep(2)
+            continue
         # a sink rate where the vehicle is, as a landing setpoint (the land detector looks for a
         # descent that the ground stops): edges.py's rate
         px4.cmd("hexa_sitl_reference", "stop")
@@ -204,19 +214,22 @@ def _take_off(px4) -> None:
     px4.sleep(3)
 
 
-def rotor_windows(log, who: str = "hexagen", motor: int = 1) -> tuple[int, int, int]:
-    """(the rotor's stop, the landing's start, touchdown: the land detector's first landed sample after
-    it, or LAND_WITHIN_S after the start) in us, from a failsafe.Log."""
+def rotor_windows(log, who: str = "hexagen", motor: int = 1, lands: bool = True) -> tuple[int, int, int]:
+    """(the rotor's stop, the hold's end (the landing's start), touchdown: the land detector's first
+    landed sample after it, or LAND_WITHIN_S after the start; the hold's end for a loss that does not
+    land) in us, from a failsafe.Log."""
     t_off, t_land = log.mark(mark_off(who, motor)), log.mark(mark_land(who, motor))
+    if not lands:
+        return t_off, t_land, t_land
     ld = log.land
     down = ld["timestamp"][(ld["timestamp"] > t_land) & (ld["landed"] > 0)]
     return t_off, t_land, int(down[0]) if down.size else int(t_land + LAND_WITHIN_S * 1e6)
 
 
-def rotor_figures(log, who: str = "hexagen", motor: int = 1) -> tuple[float, float, float]:
+def rotor_figures(log, who: str = "hexagen", motor: int = 1, lands: bool = True) -> tuple[float, float, float]:
     """(largest horizontal distance m from where the rotor stopped, over the hold; largest tilt deg
     over the hold and the landing; heading change deg over the hold) from the ground truth."""
-    t_off, t_land, t_down = rotor_windows(log, who, motor)
+    t_off, t_land, t_down = rotor_windows(log, who, motor, lands)
     gt = log.local_gt
     w = (gt["timestamp"] >= t_off) & (gt["timestamp"] <= t_land)
     far = float(np.max(np.hypot(gt["x"][w] - gt["x"][w][0], gt["y"][w] - gt["y"][w][0]))) if w.any() else math.nan
@@ -229,16 +242,16 @@ def rotor_figures(log, who: str = "hexagen", motor: int = 1) -> tuple[float, flo
     return far, float(np.max(tilt)) if tilt.size else math.nan, turn
 
 
-def judge_rotor_flown(log, motor: int = 1, stock_far: float | None = None) -> list[str]:
+def judge_rotor_flown(log, motor: int = 1, stock_far: float | None = None, lands: bool = True) -> list[str]:
     """From the rotor's stop (hexagen's loss of `motor`): the ground station told (FLOWN_EVENT naming
     the motor) within 0.5 s; the mode kept (External 1, no hand-back) until the vehicle is down; the
     five-rotor mixer logged running (hexa_control_status.lost_channel) within 0.5 s; no farther from
     where the rotor stopped over the hold than the stock cascade's loss of the same boot (`stock_far`,
     m; ROTOR_DEVIATION_MAX without one); below ROTOR_TILT_MAX_DEG over the hold and the landing; and
-    down within LAND_WITHIN_S of the landing's start."""
+    (`lands`) down within LAND_WITHIN_S of the landing's start."""
     from hexagen.verify.px4.failsafe import NAV_EXTERNAL1
 
-    t_off, t_land, t_down = rotor_windows(log, "hexagen", motor)
+    t_off, t_land, t_down = rotor_windows(log, "hexagen", motor, lands)
     if log.nav_at(t_off) != NAV_EXTERNAL1:
         return ["hexagen's mode was not active when the rotor stopped"]
     out = []
@@ -256,13 +269,13 @@ def judge_rotor_flown(log, motor: int = 1, stock_far: float | None = None) -> li
     run = hs["timestamp"][(hs["timestamp"] >= t_off) & (hs["lost_channel"] == motor)]
     if not run.size or run[0] - t_off > 500_000:
         out.append(f"the five-rotor mixer of channel {motor} did not run within 0.5 s (hexa_control_status)")
-    far, tilt, _ = rotor_figures(log, "hexagen", motor)
+    far, tilt, _ = rotor_figures(log, "hexagen", motor, lands)
     limit, whose = (ROTOR_DEVIATION_MAX, "issue 26's stock") if stock_far is None else (stock_far, "this boot's stock")
     if not far <= limit:
         out.append(f"{far:.2f} m from where the rotor stopped over the hold (max {limit:.2f} m, {whose})")
     if not tilt <= ROTOR_TILT_MAX_DEG:
         out.append(f"tilt {tilt:.0f} deg on five rotors (max {ROTOR_TILT_MAX_DEG:g})")
-    if t_down >= t_land + LAND_WITHIN_S * 1e6:
+    if lands and t_down >= t_land + LAND_WITHIN_S * 1e6:
         out.append(f"not down within {LAND_WITHIN_S:g} s of the landing's start")
     return out
 
@@ -271,15 +284,17 @@ def judge_rotor_losses(log) -> tuple[list[str], list[str]]:
     """Every loss of LOSSES judged (hexagen's by judge_rotor_flown against the stock's deviation), and
     a line of figures per loss: (why not, figures)."""
     figures, why = {}, []
-    for who, motor in LOSSES:
-        figures[who, motor] = rotor_figures(log, who, motor)
+    for who, motor, lands in LOSSES:
+        figures[who, motor] = rotor_figures(log, who, motor, lands)
     stock = [f[0] for (who, _), f in figures.items() if who == "stock"]
     stock_far = max(stock) if stock else None
-    for who, motor in LOSSES:
+    for who, motor, lands in LOSSES:
         if who == "hexagen":
-            why += [f"Motor {motor}: {w}" for w in judge_rotor_flown(log, motor, stock_far)]
-        elif rotor_windows(log, who, motor)[2] >= rotor_windows(log, who, motor)[1] + LAND_WITHIN_S * 1e6:
-            why.append(f"the stock cascade did not land after losing Motor {motor}")
+            why += [f"Motor {motor}: {w}" for w in judge_rotor_flown(log, motor, stock_far, lands)]
+        elif lands:
+            _, t_land, t_down = rotor_windows(log, who, motor)
+            if t_down >= t_land + LAND_WITHIN_S * 1e6:
+                why.append(f"the stock cascade did not land after losing Motor {motor}")
     lines = [f"{who:<8} Motor {motor}: {far:.2f} m from where it stopped, tilt {tilt:.1f} deg, heading turned "
              f"{turn:.0f} deg over the hold" for (who, motor), (far, tilt, turn) in figures.items()]
     return why, lines
