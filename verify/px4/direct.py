@@ -35,15 +35,15 @@ ROTOR_EVENT = "hexa_robust_control_rotor_order"
 OUTPUTS_EVENT = "hexa_robust_control_motor_outputs"
 SHAPE_EVENT = "hexa_robust_control_geometry"
 FLOWN_EVENT = "hexa_robust_control_rotor_flown"
-LOSSES = (("hexagen", 1, False), ("stock", 1, True), ("hexagen", 2, True))
-"""The rotor step's losses, in flying order: (who flies, PX4's Motor n stopped, whether it lands on
-five). Motor 1 is a clockwise rotor of the generated airframe, Motor 2 a counter-clockwise one; PX4's
-stock cascade loses Motor 1 in the same boot (Offboard, `CA_FAILURE_MODE 1`: its allocator drops the
-motor), the comparison issue 26 asks for. The first loss ends in the air (the motor given back and
-Hold asked for, PX4's controllers on six rotors), so that the stock's loss starts from the air as
-hexagen's did; the stock lands, and the last takes off again after that landing and lands in
-hexagen's mode. (A PX4 Takeoff after a landing in hexagen's mode did not leave the ground in SIH,
-twice, the position controller's thrust held at zero for 30 s: not understood yet, so not relied on.)"""
+LOSSES = (("stock", 1), ("hexagen", 1))
+"""The rotor step's losses, in flying order: (who flies, PX4's Motor n stopped; Motor 1 is a
+clockwise rotor of the generated airframe). PX4's stock cascade first, from the air after the flight
+(Offboard, `CA_FAILURE_MODE 1`: its allocator drops the motor; then PX4's Land), the comparison
+issue 26 asks for; then, after a takeoff, hexagen's loss of the same motor, landed in its mode.
+One hexagen loss per flight: the module keeps a lost rotor lost until disarmed, and a PX4 Takeoff
+after a landing in hexagen's mode, or after an Offboard landing, did not leave the ground in this
+boot (twice each, the position controller's thrust held at zero for 30 s; not understood yet), so
+the other spin is not flown here (the project's plant flies all six: rotor-loss-hover)."""
 ROTOR_ALTITUDE_M = 10.0
 """m: the rotor step's height, issue 26's trial's (where PX4's stock Hold lost a rotor)."""
 ROTOR_CLIMB_S = 8.0
@@ -155,14 +155,15 @@ def judge(ran: list[tuple[Step, float, float]], events: list[dict]) -> list[str]
 def fly_rotor_loss(px4) -> None:
     """On the running SIH session, in Hold after the flight, each loss of LOSSES: hexagen's mode (or
     Offboard, PX4's stock cascade) at ROTOR_ALTITUDE_M, the motor stopped by PX4's failure injection
-    (SYS_FAILURE_EN), ROTOR_HOLD_S on five rotors, then (where it lands) a sink-rate setpoint in the
-    same mode until the land detector disarms, the next loss taking off again with PX4's Takeoff, or
-    (where it does not) the motor given back and Hold."""
+    (SYS_FAILURE_EN), ROTOR_HOLD_S on five rotors, then a landing until the land detector disarms
+    (hexagen: a sink-rate setpoint in its mode; the stock: PX4's Land), the next loss taking off again
+    with PX4's Takeoff."""
     px4.cmd("param", "set", "SYS_FAILURE_EN", 1)
     px4.cmd("param", "set", "CA_FAILURE_MODE", 1)
-    for k, (who, motor, lands) in enumerate(LOSSES):
-        if k > 0 and LOSSES[k - 1][2]:
+    for k, (who, motor) in enumerate(LOSSES):
+        if k > 0:
             _take_off(px4)
+        px4.cmd("param", "set", "SYS_FAILURE_EN", 1)
         px4.cmd("hexa_sitl_reference", "stop")
         px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, ROTOR_ALTITUDE_M)
         px4.sleep(1)
@@ -172,23 +173,21 @@ def fly_rotor_loss(px4) -> None:
         px4.cmd("failure", "motor", "off", "-i", motor)
         px4.sleep(ROTOR_HOLD_S)
         px4.cmd("hexa_sitl_relay", "mark", mark_land(who, motor).removeprefix("mark: "))
-        if not lands:  # the motor back, PX4's Hold on six rotors
-            px4.cmd("failure", "motor", "ok", "-i", motor)
-            px4.cmd("commander", "mode", "auto:loiter")
-            px4.sleep(2)
-            continue
-        # a sink rate where the vehicle is, as a landing setpoint (the land detector looks for a
-        # descent that the ground stops): edges.py's rate
-        px4.cmd("hexa_sitl_reference", "stop")
-        px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, "nan", "nan", "nan", LAND_SPEED_MPS)
+        if who == "hexagen":
+            # a sink rate where the vehicle is, as a landing setpoint in the mode (the land detector
+            # looks for a descent that the ground stops): edges.py's rate
+            px4.cmd("hexa_sitl_reference", "stop")
+            px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, "nan", "nan", "nan", LAND_SPEED_MPS)
+        else:
+            px4.cmd("commander", "land")
         t = px4.clock()
         while px4.clock() - t < LAND_WITHIN_S and "arming_state: 1" not in px4.cmd("listener", "vehicle_status",
                                                                                     "-n", 1):
             px4.sleep(1)
         px4.cmd("failure", "motor", "ok", "-i", motor)
         px4.cmd("hexa_sitl_reference", "stop")
+        px4.cmd("param", "set", "SYS_FAILURE_EN", 0)  # as the failure boot, before a takeoff
         px4.sleep(2)
-    px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
 
 
 TAKEOFF_WITHIN_S = 30.0
@@ -284,14 +283,14 @@ def judge_rotor_losses(log) -> tuple[list[str], list[str]]:
     """Every loss of LOSSES judged (hexagen's by judge_rotor_flown against the stock's deviation), and
     a line of figures per loss: (why not, figures)."""
     figures, why = {}, []
-    for who, motor, lands in LOSSES:
-        figures[who, motor] = rotor_figures(log, who, motor, lands)
+    for who, motor in LOSSES:
+        figures[who, motor] = rotor_figures(log, who, motor)
     stock = [f[0] for (who, _), f in figures.items() if who == "stock"]
     stock_far = max(stock) if stock else None
-    for who, motor, lands in LOSSES:
+    for who, motor in LOSSES:
         if who == "hexagen":
-            why += [f"Motor {motor}: {w}" for w in judge_rotor_flown(log, motor, stock_far, lands)]
-        elif lands:
+            why += [f"Motor {motor}: {w}" for w in judge_rotor_flown(log, motor, stock_far)]
+        else:
             _, t_land, t_down = rotor_windows(log, who, motor)
             if t_down >= t_land + LAND_WITHIN_S * 1e6:
                 why.append(f"the stock cascade did not land after losing Motor {motor}")
