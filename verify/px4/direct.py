@@ -35,15 +35,16 @@ ROTOR_EVENT = "hexa_robust_control_rotor_order"
 OUTPUTS_EVENT = "hexa_robust_control_motor_outputs"
 SHAPE_EVENT = "hexa_robust_control_geometry"
 FLOWN_EVENT = "hexa_robust_control_rotor_flown"
-LOSSES = (("stock", 1), ("hexagen", 1))
-"""The rotor step's losses, in flying order: (who flies, PX4's Motor n stopped; Motor 1 is a
-clockwise rotor of the generated airframe). PX4's stock cascade first, from the air after the flight
-(Offboard, `CA_FAILURE_MODE 1`: its allocator drops the motor; then PX4's Land), the comparison
-issue 26 asks for; then, after a takeoff, hexagen's loss of the same motor, landed in its mode.
-One hexagen loss per flight: the module keeps a lost rotor lost until disarmed, and a PX4 Takeoff
-after a landing in hexagen's mode, or after an Offboard landing, did not leave the ground in this
-boot (twice each, the position controller's thrust held at zero for 30 s; not understood yet), so
-the other spin is not flown here (the project's plant flies all six: rotor-loss-hover)."""
+LOSSES = (("hexagen", 1),)
+"""The rotor step's losses, in flying order: (who flies: "hexagen" or "stock", PX4's Motor n stopped;
+Motor 1 is a clockwise rotor of the generated airframe). One: hexagen's, landed in its mode. PX4's
+stock cascade in the same boot is not flown: a loss needs the vehicle in the air on six rotors (the
+module keeps a lost rotor lost until disarmed, so two losses in one flight are two rotors), and a
+PX4 Takeoff after a landing does not leave the ground in this direct-route boot (tried after a
+landing in hexagen's mode, after an Offboard landing and after PX4's Land, four boots: the position
+controller's thrust held at zero for 30 s, the takeoff state at "flight" and the land detector at
+landed; not understood, the allocator route's failure boot takes off again after its landings).
+hexagen is judged against PX4's stock cascade as issue 26 measured it (ROTOR_DEVIATION_MAX)."""
 ROTOR_ALTITUDE_M = 10.0
 """m: the rotor step's height, issue 26's trial's (where PX4's stock Hold lost a rotor)."""
 ROTOR_CLIMB_S = 8.0
