@@ -87,9 +87,10 @@ def test_direct_route_steps_and_their_judge():
         elif step.event == direct.OUTPUTS_EVENT:
             assert g.px4_check_rotors(*layout)[0] == 0 and p["PWM_MAIN_FUNC1"] == 102
     step = direct.steps(gen)[3]
-    ran = [(step, 10.0, 11.0)]
+    ran = [(step, 10.0, 11.0, True)]
     told = {"name": step.event, "time_boot_ms": 10_020, "arguments": "02"}
     assert not direct.judge(ran, [told])
+    assert direct.judge([(step, 10.0, 11.0, False)], [told])  # told, but cleared before the hold's end
     assert direct.judge(ran, [told | {"arguments": "01"}])  # another motor
     assert direct.judge(ran, [told | {"time_boot_ms": 11_500}])  # after the step
     assert direct.judge(ran, [told | {"name": direct.ROTOR_EVENT}])

@@ -69,9 +69,12 @@ def mark_land(who: str, motor: int) -> str:
     return f"mark: rotor-land-{who}-{motor}"
 
 
-HOLD_S = 1.0
+HOLD_S = 2.5
 """How long each step's parameters stand (s of PX4's clock): the module re-checks on the next
-parameter update, one 10-ms step later."""
+parameter update, one 10-ms step later; 2.5 s so that its 1-Hz idle hexa_control_status, read at the
+end of the hold, was published after the step's last parameter."""
+INHIBIT_GEOMETRY = 1 << 6
+"""HexaRobustControl's INHIBIT_GEOMETRY bit of hexa_control_status.inhibit."""
 
 
 @dataclass(frozen=True)
@@ -120,10 +123,18 @@ def _set(px4, name: str, value: float) -> None:
     px4.cmd("param", "set", name, int(value) if name.startswith("PWM") else f"{value:.6g}")
 
 
-def run(px4, generated: Path) -> list[tuple[Step, float, float]]:
+def _refused_now(px4) -> bool:
+    """The module's last hexa_control_status (1 Hz while idle) has the mode refused for the layout."""
+    m = re.search(r"\binhibit: (\d+)", px4.cmd("listener", "hexa_control_status", "-n", 1))
+    return bool(m and int(m.group(1)) & INHIBIT_GEOMETRY)
+
+
+def run(px4, generated: Path) -> list[tuple[Step, float, float, bool]]:
     """Each step on the running SIH session `px4`: its parameters set, HOLD_S, the airframe's put
-    back, HOLD_S. Returns (step, t0, t1) in PX4's clock (s): when its parameters were set and when
-    they were put back."""
+    back, HOLD_S. Returns (step, t0, t1, refused) in PX4's clock (s): when its parameters were set and
+    when they were put back, and whether the mode was still refused for the layout at the end of the
+    hold (a step of two parameters passes through a layout of its own between them: a refusal told
+    for that one alone, and cleared by the step's second parameter, is not the step's)."""
     base = airframe_params(generated)
     ran = []
     for step in steps(generated):
@@ -131,19 +142,23 @@ def run(px4, generated: Path) -> list[tuple[Step, float, float]]:
         for k, v in step.params.items():
             _set(px4, k, v)
         px4.sleep(HOLD_S)
+        refused = _refused_now(px4)
         t1 = px4.clock()
         for k in step.params:
             _set(px4, k, base[k])
         px4.sleep(HOLD_S)
-        ran.append((step, t0, t1))
+        ran.append((step, t0, t1, refused))
     return ran
 
 
-def judge(ran: list[tuple[Step, float, float]], events: list[dict]) -> list[str]:
+def judge(ran: list[tuple[Step, float, float, bool]], events: list[dict]) -> list[str]:
     """Why a step was not told as it should have been (empty: each was): the step's event, with its
-    argument (where it has one), sent while the step's parameters stood."""
+    argument (where it has one), sent while the step's parameters stood, and the mode still refused
+    at the end of the hold."""
     why = []
-    for step, t0, t1 in ran:
+    for step, t0, t1, refused in ran:
+        if not refused:
+            why.append(f"{step.name}: the mode no longer refused at the end of the hold (hexa_control_status)")
         got = [e for e in events if e["name"] == step.event and t0 * 1000 - 1 <= e["time_boot_ms"] <= t1 * 1000 + 1
                and (step.argument < 0 or bytes.fromhex(e["arguments"])[:1] == bytes([step.argument]))]
         if not got:
