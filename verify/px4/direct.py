@@ -6,8 +6,9 @@ the direct route the module checks CA_ROTOR* rotor by rotor (`hexa_px4_check_rot
 output functions (each of the design's motors on its own channel, once), beside the shape check
 both routes make. Each step here sets a layout or an output mapping on the booted airframe's
 parameters, waits, and puts them back; the judge asks that the ground station was told the step's
-event, with its argument, while the step's parameters stood. A refusal that did not clear when the
-parameters were put back leaves the next step of the same kind untold (the module tells each change
+event, with its argument, while the step's parameters stood, and that the mode was still refused at
+the end of the hold (a step of two parameters passes through a layout of its own in between). A
+refusal that did not clear when the parameters were put back leaves the next step of the same kind untold (the module tells each change
 to a wrong layout once), and the flight that follows engages only if the last one cleared.
 
 The steps' layouts follow from the mathematics, not from the checks: a turned hexagon, two entries
