@@ -8,8 +8,9 @@ both routes make. Each step here sets a layout or an output mapping on the boote
 parameters, waits, and puts them back; the judge asks that the ground station was told the step's
 event, with its argument, while the step's parameters stood, and that the mode was still refused at
 the end of the hold (a step of two parameters passes through a layout of its own in between). A
-refusal that did not clear when the parameters were put back leaves the next step of the same kind untold (the module tells each change
-to a wrong layout once), and the flight that follows engages only if the last one cleared.
+refusal that did not clear when the parameters were put back leaves the next step of the same kind
+untold (the module tells each change to a wrong layout once), and the flight that follows engages
+only if the last one cleared.
 
 The steps' layouts follow from the mathematics, not from the checks: a turned hexagon, two entries
 exchanged and every spin reversed keep PX4's shape numbers (the allocator would normalise them
