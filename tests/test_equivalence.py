@@ -345,16 +345,9 @@ def _lost_proposal(rng, lw, stratum, dead):
 
 
 def _lost_stratum(res):
-    if res.ambiguous:
-        return None
-    f = res.saturation
-    if f == 0:
-        return "lost_held"
-    if f & R.SAT_ROLL_PITCH:
-        return "lost_roll_pitch"
-    if f & R.SAT_THRUST:
-        return "lost_thrust"
-    return "lost_yaw" if (f & 0x7) == R.SAT_YAW else None
+    """The six-rotor strata (_mixer_stratum), named for a lost rotor: "inside" is the wrench held whole."""
+    s = _mixer_stratum(res)
+    return None if s is None else "lost_held" if s == "inside" else f"lost_{s}"
 
 
 def lost_mixer_cases(lw, seed):

@@ -176,7 +176,6 @@ def fly_rotor_loss(px4) -> None:
     (SYS_FAILURE_EN), ROTOR_HOLD_S on five rotors, then a landing until the land detector disarms
     (hexagen: a sink-rate setpoint in its mode; the stock: PX4's Land), the next loss taking off again
     with PX4's Takeoff."""
-    px4.cmd("param", "set", "SYS_FAILURE_EN", 1)
     px4.cmd("param", "set", "CA_FAILURE_MODE", 1)
     for k, (who, motor) in enumerate(LOSSES):
         if k > 0:
@@ -231,22 +230,19 @@ def _take_off(px4) -> None:
     px4.sleep(3)
 
 
-def rotor_windows(log, who: str = "hexagen", motor: int = 1, lands: bool = True) -> tuple[int, int, int]:
+def rotor_windows(log, who: str = "hexagen", motor: int = 1) -> tuple[int, int, int]:
     """(the rotor's stop, the hold's end (the landing's start), touchdown: the land detector's first
-    landed sample after it, or LAND_WITHIN_S after the start; the hold's end for a loss that does not
-    land) in us, from a failsafe.Log."""
+    landed sample after it, or LAND_WITHIN_S after the start) in us, from a failsafe.Log."""
     t_off, t_land = log.mark(mark_off(who, motor)), log.mark(mark_land(who, motor))
-    if not lands:
-        return t_off, t_land, t_land
     ld = log.land
     down = ld["timestamp"][(ld["timestamp"] > t_land) & (ld["landed"] > 0)]
     return t_off, t_land, int(down[0]) if down.size else int(t_land + LAND_WITHIN_S * 1e6)
 
 
-def rotor_figures(log, who: str = "hexagen", motor: int = 1, lands: bool = True) -> tuple[float, float, float]:
+def rotor_figures(log, who: str = "hexagen", motor: int = 1) -> tuple[float, float, float]:
     """(largest horizontal distance m from where the rotor stopped, over the hold; largest tilt deg
     over the hold and the landing; heading change deg over the hold) from the ground truth."""
-    t_off, t_land, t_down = rotor_windows(log, who, motor, lands)
+    t_off, t_land, t_down = rotor_windows(log, who, motor)
     gt = log.local_gt
     w = (gt["timestamp"] >= t_off) & (gt["timestamp"] <= t_land)
     far = float(np.max(np.hypot(gt["x"][w] - gt["x"][w][0], gt["y"][w] - gt["y"][w][0]))) if w.any() else math.nan
@@ -259,16 +255,16 @@ def rotor_figures(log, who: str = "hexagen", motor: int = 1, lands: bool = True)
     return far, float(np.max(tilt)) if tilt.size else math.nan, turn
 
 
-def judge_rotor_flown(log, motor: int = 1, stock_far: float | None = None, lands: bool = True) -> list[str]:
+def judge_rotor_flown(log, motor: int = 1, stock_far: float | None = None) -> list[str]:
     """From the rotor's stop (hexagen's loss of `motor`): the ground station told (FLOWN_EVENT naming
     the motor) within 0.5 s; the mode kept (External 1, no hand-back) until the vehicle is down; the
     five-rotor mixer logged running (hexa_control_status.lost_channel) within 0.5 s; no farther from
     where the rotor stopped over the hold than the stock cascade's loss of the same boot (`stock_far`,
     m; ROTOR_DEVIATION_MAX without one); below ROTOR_TILT_MAX_DEG over the hold and the landing; and
-    (`lands`) down within LAND_WITHIN_S of the landing's start."""
+    down within LAND_WITHIN_S of the landing's start."""
     from hexagen.verify.px4.failsafe import NAV_EXTERNAL1
 
-    t_off, t_land, t_down = rotor_windows(log, "hexagen", motor, lands)
+    t_off, t_land, t_down = rotor_windows(log, "hexagen", motor)
     if log.nav_at(t_off) != NAV_EXTERNAL1:
         return ["hexagen's mode was not active when the rotor stopped"]
     out = []
@@ -286,13 +282,13 @@ def judge_rotor_flown(log, motor: int = 1, stock_far: float | None = None, lands
     run = hs["timestamp"][(hs["timestamp"] >= t_off) & (hs["lost_channel"] == motor)]
     if not run.size or run[0] - t_off > 500_000:
         out.append(f"the five-rotor mixer of channel {motor} did not run within 0.5 s (hexa_control_status)")
-    far, tilt, _ = rotor_figures(log, "hexagen", motor, lands)
+    far, tilt, _ = rotor_figures(log, "hexagen", motor)
     limit, whose = (ROTOR_DEVIATION_MAX, "issue 26's stock") if stock_far is None else (stock_far, "this boot's stock")
     if not far <= limit:
         out.append(f"{far:.2f} m from where the rotor stopped over the hold (max {limit:.2f} m, {whose})")
     if not tilt <= ROTOR_TILT_MAX_DEG:
         out.append(f"tilt {tilt:.0f} deg on five rotors (max {ROTOR_TILT_MAX_DEG:g})")
-    if lands and t_down >= t_land + LAND_WITHIN_S * 1e6:
+    if t_down >= t_land + LAND_WITHIN_S * 1e6:
         out.append(f"not down within {LAND_WITHIN_S:g} s of the landing's start")
     return out
 
