@@ -11,6 +11,8 @@ SCENARIO ?= paper-circle
 CAMPAIGN ?= circle-gusts
 RUNS     ?= 1000
 SEED     ?= 1
+# make test's workers (pytest-xdist): every core; the PX4 tests share one (tests/conftest.py)
+JOBS     ?= auto
 
 .PHONY: all generate design test verify fly bench mutation campaign study px4-sitl px4-failsafe clean
 
@@ -29,7 +31,7 @@ design: $(VENV)/.installed
 	$(HEXAGEN) design --airframe $(AIRFRAME)
 
 test: $(VENV)/.installed
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(JOBS) --dist loadgroup
 
 verify: $(VENV)/.installed
 	$(HEXAGEN) verify

@@ -146,3 +146,35 @@ def laws(equiv):
 
     afs, ds, _ = equiv
     return {n: R.law(afs[n], asdict(ds[n])) for n in EQUIV_NAMES}
+
+
+# -- running the suite on every core (pytest-xdist, `make test`) ---------------------------------
+
+def _harness_files():
+    from hexagen.verify.mutation import HARNESS_FILES
+
+    return tuple(Path(f).name for f in HARNESS_FILES)
+
+
+PX4_FILES = _harness_files()
+"""The files whose tests build in and boot the one PX4 tree (HEXAGEN_PX4_DIR), or a stand-in on its
+ports: under xdist they run on one worker, one after the other (two SITL boots at once would share
+the ground station's port and the build folder), as in the mutation gate's serial lane."""
+
+GROUPED_FILES = {"test_tune.py": "tune"}
+"""Files whose module-scoped fixtures cost tens of seconds: one worker computes them once."""
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under `make test` (pytest -n N --dist loadgroup): the PX4 tests are one group on one worker,
+    put first, so that the longest unit of work starts at once and the other workers share the rest
+    beside it; `GROUPED_FILES` one group each. Without xdist the marks do nothing and the order is
+    pytest's own."""
+    for item in items:
+        name = item.path.name
+        if name in PX4_FILES:
+            item.add_marker(pytest.mark.xdist_group("px4"))
+        elif name in GROUPED_FILES:
+            item.add_marker(pytest.mark.xdist_group(GROUPED_FILES[name]))
+    if getattr(config.option, "numprocesses", None):
+        items.sort(key=lambda it: it.path.name not in PX4_FILES)  # (a stable sort: each file's order kept)

@@ -1,7 +1,7 @@
 """The mutation gate's catalogue stays applicable to the code as it is (the gate itself is
 `make mutation`, a CI step: it runs each fault's test selection on a temporary copy)."""
 
-from hexagen.verify.mutation import check_applies, load_catalogue
+from hexagen.verify.mutation import ROOT, check_applies, load_catalogue
 
 
 def test_catalogue_applies_to_the_current_code():
@@ -110,3 +110,20 @@ def test_cli_mutation_end_to_end(tmp_path):
     bad = hexagen("mutation", "--only", "gate: a selection with a failing case", "--suite-junit",
                   str(tmp_path / "none.xml"))
     assert bad.returncode == 2 and bad.stderr.startswith("error: --suite-junit") and bad.stderr.count("\n") == 1
+
+
+def test_faults_whose_tests_drive_the_sih_harness_run_in_the_serial_lane():
+    """Every test file that boots PX4 or a stand-in of it (SIHSession, the SIH flights of
+    verify/px4) or binds the ground station's port (EventListener) is one of the gate's serial lane
+    (HARNESS_FILES, found here from the test files' sources): two of them at once would share the
+    port 14550 and the PX4 tree, and a fault 'killed' by that clash would be no kill."""
+    import re
+
+    from hexagen.verify.mutation import HARNESS_FILES, Fault, _serial
+
+    drives = re.compile(r"SIHSession\(|EventListener\(|px4_tree\(\)|fly_sih\(|fly_failures\(")
+    found = {f"tests/{p.name}" for p in (ROOT / "tests").glob("test_*.py") if drives.search(p.read_text())}
+    assert found <= set(HARNESS_FILES), sorted(found - set(HARNESS_FILES))
+    assert _serial(Fault("x: y", "f", "a", "b", ("tests/test_px4_sitl.py::test_session_waits_in_simulated_time",)))
+    assert not _serial(Fault("x: y", "f", "a", "b", ("tests/test_mixer.py",)))
+    assert _serial(Fault("x: y", "f", "a", "b", ("tests/test_mixer.py",), px4=True))

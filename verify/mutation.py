@@ -5,7 +5,8 @@ source tree, never the working copy), and the fault's test selection is run ther
 copy first on the import path. A fault is killed when its selection fails. Before the faults,
 the union of all selections runs on an unmodified copy: it must pass, or a "kill" would mean
 nothing. Prints one table (fault, killed by) and returns non-zero if the baseline fails or any
-fault survives. Runs the faults in parallel (one per core).
+fault survives. Runs the faults in parallel (one per core); the faults flown in PX4's SIH, and
+those whose tests drive the SIH harness (`_serial`), one after the other beside them.
 
 Given the JUnit XML of this checkout's own test-suite run (`--suite-junit`, pytest's
 `--junitxml`, written after every file of the project was last changed), a selection every
@@ -21,6 +22,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import tomllib
 from concurrent.futures import ThreadPoolExecutor, as_completed
@@ -164,6 +166,17 @@ def _selections(faults: list[Fault]) -> tuple[str, ...]:
     return tuple(dict.fromkeys(t for f in faults for t in f.tests))
 
 
+HARNESS_FILES = ("tests/test_px4_sitl.py", "tests/test_px4_failsafe.py", "tests/test_px4_events.py")
+"""The test files of the SIH harness: where they boot PX4 (or a stand-in of it) they take its
+ports (the ground station's 14550) and its tree, so no two of them run at once."""
+
+
+def _serial(f: Fault) -> bool:
+    """Run in the serial lane: a fault flown in PX4's SIH, or one whose tests are the SIH harness's
+    (e.g. the simulated-time session on a stand-in PX4, which binds the ground station's port)."""
+    return f.px4 or any(t.split("::")[0] in HARNESS_FILES for t in f.tests)
+
+
 def main(jobs: int | None = None, only: str | None = None, suite_junit: Path | None = None) -> int:
     """The gate over the whole catalogue, or over the faults whose name contains `only` (a developer's
     check of the faults being written; CI runs them all). `suite_junit`: this checkout's suite run,
@@ -193,25 +206,30 @@ def main(jobs: int | None = None, only: str | None = None, suite_junit: Path | N
         passed = {s for s in union if passed_in_suite(s, cases)}
     jobs = jobs or os.cpu_count() or 2
     t_start = time.perf_counter()
-    print(f"mutation gate: {len(faults)} faults ({sum(f.px4 for f in faults)} flown in PX4's SIH, one at a time), "
-          f"{jobs} in parallel; baseline = {len(union)} selections", flush=True)
+    print(f"mutation gate: {len(faults)} faults ({sum(f.px4 for f in faults)} flown in PX4's SIH), {jobs} in parallel "
+          f"and a serial lane beside them ({sum(map(_serial, faults))}: the SIH harness's, one at a time); "
+          f"baseline = {len(union)} selections", flush=True)
     width = max(len(f.name) for f in faults)
     print(f"{'fault':<{width}}  {'result':<8}  killed by (the first failing test: the fault's killer)", flush=True)
     survived = 0
 
     spent: dict[str, list[float]] = {}  # area -> each fault's seconds
+    lock = threading.Lock()  # the two lanes report from their own threads
 
     def report(f: Fault, rc: int, why: str, dt: float) -> None:
         nonlocal survived
         killed = rc == 1  # tests failed; 2-5 (interrupted, internal, usage error, none collected) are no kill
-        survived += not killed
-        spent.setdefault(area(f), []).append(dt)
         result = "killed" if killed else ("SURVIVED" if rc == 0 else f"ERROR {rc}")
-        print(f"{f.name:<{width}}  {result:<8}  {why if rc else '-'} ({dt:.0f} s)", flush=True)
+        with lock:
+            survived += not killed
+            spent.setdefault(area(f), []).append(dt)
+            print(f"{f.name:<{width}}  {result:<8}  {why if rc else '-'} ({dt:.0f} s)", flush=True)
 
-    local = [f for f in faults if not f.px4]
-    px4 = [f for f in faults if f.px4]
-    ok_base = True
+    have_tree = bool(os.environ.get("HEXAGEN_PX4_DIR"))
+    local = [f for f in faults if not _serial(f)]
+    serial = [f for f in faults if _serial(f) and (have_tree or not f.px4)]
+    not_flown = [f for f in faults if f.px4 and not have_tree]
+
     def baseline_of(selections: tuple[str, ...]) -> tuple[str, ...]:
         """The selections still to run unmodified (none passed in the suite run)."""
         return tuple(s for s in selections if s not in passed)
@@ -219,33 +237,41 @@ def main(jobs: int | None = None, only: str | None = None, suite_junit: Path | N
     if passed:
         print(f"baseline: {len(passed)} of {len(union)} selections passed in the suite run ({suite_junit}): "
               f"not run again", flush=True)
-    if local:  # (with --only, there may be none: an empty selection would be the whole suite)
-        todo = baseline_of(_selections(local))
-        with ThreadPoolExecutor(max_workers=jobs) as pool:
+
+    def serial_lane() -> bool:
+        """The serial lane's baseline (unmodified copy), then its faults one after the other (one PX4
+        tree: each PX4 fault installs, builds and flies its mutant). True if its baseline passed."""
+        todo = baseline_of(_selections(serial))
+        rc, why, dt = _run(todo, None) if todo else (0, "", 0.0)
+        with lock:
+            print(f"serial lane's baseline (unmodified copy, {len(todo)} selections): "
+                  f"{'passed' if rc == 0 else 'FAILED: ' + why} ({dt:.0f} s)", flush=True)
+        for f in serial:
+            report(f, *_run(f.tests, f))
+        # the tree keeps the last mutant's module: every PX4 test installs the module it flies first
+        return rc == 0
+
+    ok_base = True
+    # the serial lane in its own thread beside the parallel one: a SIH flight leaves a core partly idle
+    # (PX4's lockstep paces it), which the other faults fill; every SIH judgement is in simulated time
+    with ThreadPoolExecutor(max_workers=1) as lanes, ThreadPoolExecutor(max_workers=jobs) as pool:
+        lane = lanes.submit(serial_lane) if serial else None
+        if local:  # (with --only, there may be none: an empty selection would be the whole suite)
+            todo = baseline_of(_selections(local))
             base = pool.submit(_run, todo, None) if todo else None
             futures = {pool.submit(_run, f.tests, f): f for f in local}
             for fut in as_completed(futures):
                 report(futures[fut], *fut.result())
             base_rc, base_why, base_t = base.result() if base else (0, "", 0.0)
-        ok_base = base_rc == 0
-        print(f"baseline (unmodified copy, {len(todo)} selections): {'passed' if ok_base else 'FAILED: ' + base_why} "
-              f"({base_t:.0f} s)")
-    not_run = 0
-    if px4 and not os.environ.get("HEXAGEN_PX4_DIR"):
-        not_run = len(px4)
-        for f in px4:
-            print(f"{f.name:<{width}}  {'not run':<8}  no PX4 tree (HEXAGEN_PX4_DIR unset)", flush=True)
-    elif px4:
-        # one PX4 tree: the PX4 faults one after the other, each installing, building and flying its
-        # mutant; their baseline is the same selection on an unmodified copy, first
-        union_px4 = baseline_of(_selections(px4))
-        rc, why, dt = _run(union_px4, None) if union_px4 else (0, "", 0.0)
-        ok_base = ok_base and rc == 0
-        print(f"PX4 baseline (unmodified copy, {len(union_px4)} selections): "
-              f"{'passed' if rc == 0 else 'FAILED: ' + why} ({dt:.0f} s)", flush=True)
-        for f in px4:
-            report(f, *_run(f.tests, f))
-        # the tree keeps the last mutant's module: every PX4 test installs the module it flies first
+            ok_base = base_rc == 0
+            with lock:
+                print(f"baseline (unmodified copy, {len(todo)} selections): "
+                      f"{'passed' if ok_base else 'FAILED: ' + base_why} ({base_t:.0f} s)", flush=True)
+        if lane is not None:
+            ok_base = lane.result() and ok_base
+    not_run = len(not_flown)
+    for f in not_flown:
+        print(f"{f.name:<{width}}  {'not run':<8}  no PX4 tree (HEXAGEN_PX4_DIR unset)", flush=True)
     print(area_table(spent))
     ran = len(faults) - not_run
     print(f"{ran - survived} of {ran} faults killed, {survived} not killed"
