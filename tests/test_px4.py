@@ -420,7 +420,9 @@ def _stand_in_px4_tree(root):
         " + .5f * _u[5]),\n"
         "\t\t\t\t _L_PITCH * _T_MAX * (M_SQRT3_F / 2.f) * (+_u[0] - _u[2] - _u[3] + _u[5]),\n"
         "\t\t\t\t _Q_MAX * (+_u[0] - _u[1] + _u[2] - _u[3] + _u[4] - _u[5]));\n"
-        "\t\t_Fa_E = -_KDV * _v_E; // first order drag to slow down the aircraft\n}\n")
+        "\t\t_Fa_E = -_KDV * _v_E; // first order drag to slow down the aircraft\n"
+        "\t\t_Ma_B = -_KDW * _w_B; // first order angular damper\n\n"
+        "\t} else if (_vehicle == VehicleType::FixedWing) {\n\t}\n}\n")
     (sih / "sih_params.c").write_text("PARAM_DEFINE_FLOAT(SIH_MASS, 1.0f);\n")
     posix = root / "ROMFS/px4fmu_common/init.d-posix/airframes"
     posix.mkdir(parents=True)
@@ -454,12 +456,22 @@ def test_install_into_a_px4_tree_is_idempotent_and_incremental(tmp_path):
     sih = (tree / "src/modules/simulation/simulator_sih/sih.cpp").read_text()
     assert sih.count("hexagen_rotors(_u, _T_MAX, _Q_MAX, _L_ROLL, _L_PITCH") == 1
     posix_only = sih.split("#if defined(__PX4_POSIX)")  # SITL only: a NuttX board keeps SIH's own terms
-    assert len(posix_only) == 4 and all("#endif" in part for part in posix_only[1:])
-    assert "hexagen_rotors(_u" in posix_only[3].split("#else")[0] and "(M_SQRT3_F / 2.f)" in posix_only[3]
+    assert len(posix_only) == 7 and all("#endif" in part for part in posix_only[1:])
+    terms = [p for p in posix_only if "hexagen_rotors(_u" in p.split("#else")[0] and "(M_SQRT3_F / 2.f)" in p]
+    assert len(terms) == 1
+    # and the wind (sih_wind.py): drag on the air-relative velocity, SIH's own drag on a NuttX board
+    drag = [p for p in posix_only if "_Fa_E = hexagen_air(dt" in p.split("#else")[0]
+            and "_Fa_E = -_KDV * _v_E;" in p.split("#else")[-1]]
+    assert len(drag) == 1 and sih.count("_Fa_E = -_KDV * _v_E;") == 1
+    assert sih.index("static matrix::Vector3f hexagen_air(") < sih.index("void Sih::parameters_updated()")
+    assert 'param_get(param_find("SIH_WIND_N"), &hexagen_wind[0]);' in sih
     assert sih.index("static void hexagen_rotors(") < sih.index("void Sih::parameters_updated()")
     assert 'param_get(param_find("SIH_T_FAC"), &hexagen_thrust_factor);' in sih
     params = (tree / "src/modules/simulation/simulator_sih/sih_params.c").read_text()
     assert "PARAM_DEFINE_FLOAT(SIH_T_FAC, 0.0f);" in params
+    wind = ("SIH_WIND_N", "SIH_WIND_E", "SIH_KDV2_X", "SIH_GUST_W20")
+    assert all(f"PARAM_DEFINE_FLOAT({n}, " in params for n in wind)
+    assert "PARAM_DEFINE_INT32(SIH_GUST_SEED, 1);" in params
     posix = tree / "ROMFS/px4fmu_common/init.d-posix/airframes"
     assert "\t10044_sihsim_hex\n\t7900_hexagen_s550  # hexagen\n" in (posix / "CMakeLists.txt").read_text()
     wrapper = (posix / "7900_hexagen_s550").read_text()

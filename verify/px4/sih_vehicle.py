@@ -27,6 +27,9 @@ props' curve the airframe file states, as it sets SIH_MASS from its mass) and le
 at the airframe's value, so PX4's output stage inverts the curve the simulated props have. Before
 this, SIH's linear props were flown with THR_MDL_FAC forced to 0, a vehicle other than the one
 the airframe describes.
+
+- **wind**: drag on the velocity relative to the air, a steady wind and seeded Dryden gusts
+  (`sih_wind`, its parameters SIH_WIND_N/E, SIH_KDV2_X/Y/Z, SIH_GUST_*; all zero: SIH as before).
 """
 
 from __future__ import annotations
@@ -147,7 +150,9 @@ class SIHPatchError(RuntimeError):
 def check(tree: Path) -> None:
     """SIHPatchError naming the first file the patch cannot anchor in (nothing written)."""
     tree = Path(tree)
-    checks = [(SIH_CPP, (TERMS, MARK)), (SIH_CPP, (FORCES_ANCHOR,)), (SIH_CPP, (PARAMS_ANCHOR,)),
+    from hexagen.verify.px4 import sih_wind
+
+    checks = [(SIH_CPP, (TERMS, MARK)), (SIH_CPP, (FORCES_ANCHOR,)), (SIH_CPP, (PARAMS_ANCHOR,)), *sih_wind.anchors(),
               (SIH_PARAMS, ("PARAM_DEFINE_FLOAT(SIH_MASS",)), (f"{POSIX_AIRFRAMES}/CMakeLists.txt", (POSIX_ANCHOR,))]
     for rel, anchors in checks:
         path = tree / rel
@@ -169,7 +174,14 @@ def patch_sih(tree: Path) -> list[str]:
     params = tree / SIH_PARAMS
     ptext = params.read_text()
     if "SIH_T_FAC" not in ptext:
-        params.write_text(ptext.rstrip("\n") + "\n" + PARAM_DEFINE)
+        ptext = ptext.rstrip("\n") + "\n" + PARAM_DEFINE
+    from hexagen.verify.px4 import sih_wind
+
+    wtext, ptext = sih_wind.patch(text, ptext)  # the wind (sih_wind.py)
+    if wtext != cpp.read_text():
+        cpp.write_text(wtext)
+    if ptext != params.read_text():
+        params.write_text(ptext)
     return [SIH_CPP, SIH_PARAMS]
 
 

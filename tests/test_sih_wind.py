@@ -1,0 +1,163 @@
+"""The wind hexagen's test modules put into PX4's SIH (verify/px4/sih_wind.py), checked on the host:
+the gust generator SIH runs (its C++ compiled here) against MIL-F-8785C's spectra, the lean the drag
+predicts against a force balance solved by hand, and the wind check's judge refusing each rule."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+
+import numpy as np
+import pytest
+
+from conftest import require_tool
+
+H = 0.004  # s: SIH's step (250 Hz)
+
+
+@pytest.fixture(scope="module")
+def gusts(tmp_path_factory):
+    require_tool("g++", "apt-get install g++")
+    from hexagen.verify.px4.sih_wind import compile_gusts
+
+    exe = compile_gusts(tmp_path_factory.mktemp("gusts"))
+
+    def run(w20: float, alt: float, v: float, seed: int, n: int) -> np.ndarray:
+        out = subprocess.run([str(exe), str(w20), str(alt), str(v), str(seed), str(H), str(n)],
+                             capture_output=True, text=True, check=True).stdout
+        return np.array(out.split(), dtype=float).reshape(-1, 3)
+
+    return run
+
+
+@pytest.mark.parametrize(("w20", "alt", "v"), [(5.9, 3.0, 5.9), (2.0, 6.0, 12.0)])
+def test_sih_gusts_have_the_dryden_variance_and_spectrum(gusts, w20, alt, v):
+    """Two hours of SIH's gusts (its C++, exact sampling by closed forms) have, per axis, the σ of
+    verify/flight/wind.py's MIL-F-8785C scales (within 5 %: the u axis's correlation time L/V is at
+    most 4 s here, so two hours hold 900 of them and σ's sampling spread is under 1.7 %) and the
+    spec's spectrum: the geometric mean of the Welch PSD over the spec's, 0.01-20 Hz, within 3 % of
+    1 (Welch's own log bias is about 1 % at these averages)."""
+    from scipy.signal import welch
+
+    from hexagen.verify.flight.wind import dryden_low_altitude
+    from hexagen.verify.px4.sih_wind import dryden_psd
+
+    x = gusts(w20, alt, v, 7, int(7200 / H))
+    for j, axis in enumerate(dryden_low_altitude(alt, w20)):
+        assert x[:, j].std() == pytest.approx(axis.sigma, rel=0.05), (j, x[:, j].std(), axis.sigma)
+        f, p = welch(x[:, j], fs=1 / H, nperseg=2 ** 16)
+        sel = (f > 0.01) & (f < 20)
+        ratio = float(np.exp(np.mean(np.log(p[sel] / dryden_psd(axis, max(v, 1.0), f[sel])))))
+        assert ratio == pytest.approx(1.0, abs=0.03), (j, ratio)
+
+
+def test_dryden_psd_integrates_to_the_variance():
+    """The spectra as `dryden_psd` writes them (one-sided, per Hz) integrate to σ² (scipy's quad)."""
+    from scipy.integrate import quad
+
+    from hexagen.verify.flight.wind import dryden_low_altitude
+    from hexagen.verify.px4.sih_wind import dryden_psd
+
+    for axis in dryden_low_altitude(3.0, 5.9):
+        total, _ = quad(lambda f, a=axis: float(dryden_psd(a, 5.9, np.array([f]))[0]), 0, np.inf, limit=200)
+        assert total == pytest.approx(axis.sigma ** 2, rel=1e-6)
+
+
+def test_sih_gusts_are_seeded_and_start_stationary(gusts):
+    """The same seed gives the same gusts, another seed others; no gusts at W20 0; and the first
+    steps are already at the stationary σ (over 400 seeds, the first sample's σ within 12 %)."""
+    from hexagen.verify.flight.wind import dryden_low_altitude
+
+    a, b, c = gusts(5.9, 3.0, 5.9, 3, 100), gusts(5.9, 3.0, 5.9, 3, 100), gusts(5.9, 3.0, 5.9, 4, 100)
+    assert np.array_equal(a, b) and not np.allclose(a, c)
+    assert not np.any(gusts(0.0, 3.0, 5.9, 3, 50))
+    first = np.array([gusts(5.9, 3.0, 5.9, s, 1)[0] for s in range(1, 401)])
+    for j, axis in enumerate(dryden_low_altitude(3.0, 5.9)):
+        assert first[:, j].std() == pytest.approx(axis.sigma, rel=0.12), j
+
+
+def test_spectrum_range_is_four_spreads_of_the_check_window(gusts):
+    """SPECTRUM_RANGE as its docstring argues it: over 40 seeds of the check's 60 judged seconds, the
+    log-spectrum ratio averages 0.93-1.0 with a spread under 8 %, and the range lies at least 3.5
+    spreads beyond the mean on each side (an honest boot fails one axis with well under 0.1 %)."""
+    from hexagen.verify.px4.sih_wind import GUSTS_S, SPECTRUM_RANGE, gust_spectrum_ratios
+
+    n = int((GUSTS_S - 2) / H)
+    t = np.arange(n) * H
+    r = []
+    for seed in range(1, 41):
+        g = gusts(5.9, 3.0, 5.9, seed, n)
+        r.append(gust_spectrum_ratios(t, np.column_stack([5.9 + g[:, 0], g[:, 1], -g[:, 2]]), 5.9, 0.0, 5.9, 3.0))
+    r = np.log(np.array(r))
+    mean, sd = r.mean(axis=0), r.std(axis=0, ddof=1)
+    assert np.all(np.exp(mean) > 0.93) and np.all(np.exp(mean) < 1.0) and np.all(sd < 0.08), (mean, sd)
+    lo, hi = np.log(SPECTRUM_RANGE)
+    assert np.all((mean - lo) / sd >= 3.5) and np.all((hi - mean) / sd >= 3.5), ((mean - lo) / sd, (hi - mean) / sd)
+
+
+def _lean_by_hand(af, w: float) -> float:
+    """The steady lean (rad) in a wind w along the heading, from the force balance in the vertical
+    plane written out: pitch θ (nose up), body x = (cos θ, 0, -sin θ), z = (sin θ, 0, cos θ) in NED,
+    the air-relative velocity (-w, 0, 0); drag (kx w² cos²θ, 0, kz w² sin²θ) in the body; the
+    thrust eliminated between the two force equations, θ found by bisection (scipy's brentq)."""
+    from scipy.optimize import brentq
+
+    kx, _, kz = (0.5 * af.air_density * c for c in af.drag_area)
+    m, g = af.mass, af.gravity
+
+    def horizontal(th):
+        c, s = math.cos(th), math.sin(th)
+        thrust = (m * g - kx * w * w * c * c * s + kz * w * w * s * s * c) / c
+        return -thrust * s + kx * w * w * c ** 3 + kz * w * w * s ** 3
+
+    return brentq(horizontal, 0.0, 0.5, xtol=1e-14)
+
+
+@pytest.mark.parametrize("name", ["s550-tuned", "typhoon-h480"])
+def test_lean_prediction_is_the_force_balance(name):
+    """`lean_prediction` (3D, scipy's fsolve on the rotated forces) equals the plane balance solved by
+    hand, for the wind along the heading (north, or at 0.3 rad) and across it (x and y drag alike in
+    these airframes), and grows with the wind as k w² / (m g) for small angles. (An oblique wind meets
+    less drag: per body axis |u| u, whose sum is shorter than |u| u along the wind.)"""
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.px4.sih_wind import lean_prediction
+
+    af = load_airframe(name)
+    for w in (2.0, 5.9, 12.0):
+        hand = _lean_by_hand(af, w)
+        assert lean_prediction(af, w, 0.0, 0.0) == pytest.approx(hand, rel=1e-7)
+        assert lean_prediction(af, 0.0, w, 0.0) == pytest.approx(hand, rel=1e-7)  # across: roll
+        assert lean_prediction(af, w * math.cos(0.3), w * math.sin(0.3), 0.3) == pytest.approx(hand, rel=1e-7)
+    kx = 0.5 * af.air_density * af.drag_area[0]
+    assert lean_prediction(af, 1.0, 0.0, 0.0) == pytest.approx(kx / (af.mass * af.gravity), rel=1e-3)
+
+
+def _figures(**over):
+    fig = {"lean_deg": 2.0, "lean_predicted_deg": 2.0, "direction_err_deg": 0.0, "logged_err": 0.0,
+           "spectrum": (1.0, 1.0, 1.0), "gust_s": 60.0}
+    fig.update(over)
+    return fig
+
+
+def test_the_wind_judge_refuses_each_rule_just_past_its_limit():
+    from hexagen.verify.px4.sih_wind import (
+        GUSTS_S,
+        LEAN_DIRECTION_TOL_DEG,
+        LEAN_TOL,
+        LOGGED_TOL,
+        SPECTRUM_RANGE,
+        judge_wind,
+    )
+
+    lo, hi = SPECTRUM_RANGE
+    inside = [_figures(lean_deg=2.0 * (1 + 0.99 * LEAN_TOL)), _figures(lean_deg=2.0 * (1 - 0.99 * LEAN_TOL)),
+              _figures(direction_err_deg=0.99 * LEAN_DIRECTION_TOL_DEG), _figures(logged_err=0.99 * LOGGED_TOL),
+              _figures(spectrum=(lo * 1.01, hi * 0.99, 1.0)), _figures(gust_s=GUSTS_S - 2.9)]
+    past = [_figures(lean_deg=2.0 * (1 + 1.01 * LEAN_TOL)), _figures(lean_deg=2.0 * (1 - 1.01 * LEAN_TOL)),
+            _figures(direction_err_deg=1.01 * LEAN_DIRECTION_TOL_DEG), _figures(logged_err=1.01 * LOGGED_TOL),
+            _figures(spectrum=(1.0, lo * 0.99, 1.0)), _figures(spectrum=(1.0, 1.0, hi * 1.01)),
+            _figures(spectrum=(math.nan, 1.0, 1.0)), _figures(lean_deg=math.nan), _figures(gust_s=GUSTS_S - 3.1)]
+    for fig in inside:
+        assert not judge_wind(fig), fig
+    for fig in past:
+        assert len(judge_wind(fig)) == 1, fig

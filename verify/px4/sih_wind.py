@@ -1,0 +1,508 @@
+"""Wind in the test tree's SIH: drag on the velocity relative to the air, a steady wind and
+seeded Dryden gusts (test builds only, installed with `sih_vehicle.patch_sih`).
+
+PX4's SIH at main 02e73e3b has no wind: its multicopter drag is ``_Fa_E = -_KDV * _v_E``, on the
+ground velocity (``sih.cpp``, ``generate_force_and_torques``). Upstream added a steady wind later
+(``SIH_WIND_N`` / ``SIH_WIND_E``, PX4 #26467, its sign fixed in #27376), still without gusts. The
+patch here replaces the hexacopter's drag, SITL only (``#if defined(__PX4_POSIX)``), by
+
+    u = v - w  (the velocity relative to the air, NED),   w = (SIH_WIND_N, SIH_WIND_E, 0) + gust,
+    F = -SIH_KDV u + R F_B,   F_B,j = -SIH_KDV2_j |u_B,j| u_B,j,  u_B = Rᵀ u  (body x, y, z),
+
+the quadratic body drag of the project's truth plant (``model/truth_plant.py``, ½ ρ CdA per body
+axis; its rotor drag is not modelled here) beside SIH's own linear term. The wind's parameters
+are the velocity of the air (the direction it blows toward, as the project's scenarios give it).
+
+The gusts are the project's wind model (``verify/flight/wind.py``): MIL-F-8785C low-altitude
+Dryden turbulence, its intensities and scale lengths from SIH_GUST_W20 (the wind speed at 20 ft)
+at the altitude SIH_GUST_ALT, airspeed V = max(|mean wind|, 1 m/s), u along the mean wind (north
+when there is none), v across it, w vertical. Each forming filter is sampled exactly at SIH's
+step: the first-order u filter as e^{-βh}, the second-order ones, k (1 + √3 T s) / (1 + T s)²,
+as the cascade k (√3 F + (1 - √3) F²) of F = 1 / (1 + T s), whose exact step and noise covariance
+are closed forms (incomplete gamma functions of 2βh, β = V / L); the states start in the filters'
+stationary distribution. The white noise is a splitmix64 stream (SIH_GUST_SEED) through
+Box-Muller: the same gusts for the same seed on any machine. wind.py samples the same filters by
+Van Loan's matrix exponential instead: two computations of one model, which
+`tests/test_px4_sitl.py` compares.
+
+The wind SIH flew is logged: ``debug_vect`` named ``sih_wind`` (x, y, z: the air's velocity, NED,
+gusts included) at every SIH step, in the ULog where SDLOG_PROFILE has its debug bit (32), which
+the wind check's setup sets at boot; the parameters are in every ULog.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+MARK = "// hexagen (test builds): wind, gusts and drag on the air-relative velocity"
+
+DRAG = ("\t\t_Fa_E = -_KDV * _v_E; // first order drag to slow down the aircraft\n"
+        "\t\t_Ma_B = -_KDW * _w_B; // first order angular damper\n\n"
+        "\t} else if (_vehicle == VehicleType::FixedWing) {\n")
+"""SIH's hexacopter drag on the ground velocity (PX4 main 02e73e3b), the terms the patch replaces."""
+
+DRAG_PATCHED = (f"#if defined(__PX4_POSIX) {MARK} (hexagen_air above; SITL only)\n"
+                "\t\t_Fa_E = hexagen_air(dt, _v_E, _q_E, _R_N2E, _KDV);\n"
+                "#else\n"
+                "\t\t_Fa_E = -_KDV * _v_E; // first order drag to slow down the aircraft\n"
+                "#endif\n"
+                "\t\t_Ma_B = -_KDW * _w_B; // first order angular damper\n\n"
+                "\t} else if (_vehicle == VehicleType::FixedWing) {\n")
+
+GUSTS_BEGIN = "// hexagen gusts: begin (self-contained C++; hexagen's tests compile it on the host)\n"
+GUSTS_END = "// hexagen gusts: end\n"
+
+GUSTS = GUSTS_BEGIN + r"""#include <math.h>
+#include <stdint.h>
+
+struct HexagenGusts {
+	uint64_t rng = 0;
+	int32_t seed = -1;
+	double beta[3] {}, gain[3] {};  // per axis u, v, w: V / L and the filter's gain k
+	double x[5] {};                 // states: u's F; v's F and F^2; w's F and F^2
+	bool on = false;
+
+	double uniform() // (0, 1), splitmix64
+	{
+		uint64_t z = (rng += 0x9E3779B97F4A7C15ULL);
+		z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ULL;
+		z = (z ^ (z >> 27)) * 0x94D049BB133111EBULL;
+		z ^= z >> 31;
+		return (double(z >> 11) + 0.5) * (1.0 / 9007199254740992.0);
+	}
+
+	double normal() // Box-Muller, one of the pair
+	{
+		const double r = sqrt(-2.0 * log(uniform()));
+		return r * cos(6.283185307179586 * uniform());
+	}
+
+	// 1 - e^{-y} sum_{k<n} y^k / k!  (the regularised lower incomplete gamma P(n, y)), without the
+	// cancellation of that form for small y
+	static double p_gamma(int n, double y)
+	{
+		if (!(y > 0.0)) { return 0.0; }
+
+		if (y > 1.0) {
+			double s = 0.0, t = 1.0;
+
+			for (int k = 0; k < n; k++) { s += t; t *= y / (k + 1); }
+
+			return 1.0 - exp(-y) * s;
+		}
+
+		double t = 1.0;
+
+		for (int k = 1; k <= n; k++) { t *= y / k; }
+
+		double s = 0.0;
+
+		for (int k = n; t > 1e-18 * s || s == 0.0; k++) { s += t; t *= y / (k + 1); }
+
+		return exp(-y) * s;
+	}
+
+	// the gusts' scales (MIL-F-8785C low altitude) and a fresh stationary state where they change
+	void configure(double w20, double altitude_m, double airspeed, int32_t new_seed)
+	{
+		const double ft = 0.3048;
+		double h = altitude_m / ft;
+		h = h < 10.0 ? 10.0 : (h > 1000.0 ? 1000.0 : h);
+		const double d = 0.177 + 0.000823 * h;
+		const double sw = 0.1 * w20, su = sw / pow(d, 0.4);
+		const double lu = h / pow(d, 1.2) * ft, lw = h * ft;
+		const double sigma[3] {su, su, sw}, length[3] {lu, lu, lw};
+		const double v = airspeed < 1.0 ? 1.0 : airspeed;
+		bool changed = !on || new_seed != seed;
+
+		for (int j = 0; j < 3; j++) {
+			const double b = v / length[j];
+			const double k = sigma[j] * sqrt((j == 0 ? 2.0 : 1.0) * length[j] / (3.141592653589793 * v));
+			changed = changed || b != beta[j] || k != gain[j];
+			beta[j] = b;
+			gain[j] = k;
+		}
+
+		on = w20 > 0.0;
+
+		if (!on || !changed) { return; }
+
+		if (new_seed != seed) { rng = uint64_t(uint32_t(new_seed)); seed = new_seed; }
+
+		// the stationary covariance of (F, F^2) driven by white noise of PSD pi: pi beta [1/2 1/4; 1/4 1/4]
+		x[0] = sqrt(3.141592653589793 * beta[0] / 2.0) * normal();
+
+		for (int j = 1; j < 3; j++) {
+			const double s = sqrt(3.141592653589793 * beta[j] / 8.0);
+			const double a = normal(), b = normal();
+			x[2 * j - 1] = 2.0 * s * a;
+			x[2 * j] = s * a + s * b;
+		}
+	}
+
+	// one step of h seconds; out: u, v, w (m/s)
+	void step(double h, double out[3])
+	{
+		if (!on) { out[0] = out[1] = out[2] = 0.0; return; }
+
+		const double pi = 3.141592653589793, r3 = 1.7320508075688772;
+		// u: a' = beta (-a + n)
+		{
+			const double b = beta[0], e = exp(-b * h);
+			x[0] = e * x[0] + sqrt(pi * b / 2.0 * p_gamma(1, 2.0 * b * h)) * normal();
+			out[0] = gain[0] * x[0];
+		}
+
+		for (int j = 1; j < 3; j++) { // (a, c): a' = beta (-a + n), c' = beta (-c + a)
+			const double b = beta[j], y = 2.0 * b * h, e = exp(-b * h);
+			const double q00 = pi * b / 2.0 * p_gamma(1, y), q01 = pi * b / 4.0 * p_gamma(2, y);
+			const double q11 = pi * b / 4.0 * p_gamma(3, y);
+			const double l00 = sqrt(q00), l10 = q01 / l00, l11 = sqrt(q11 - l10 * l10);
+			const double n0 = normal(), n1 = normal();
+			double &a = x[2 * j - 1], &c = x[2 * j];
+			const double a1 = e * a + l00 * n0;
+			const double c1 = e * (b * h * a + c) + l10 * n0 + l11 * n1;
+			a = a1;
+			c = c1;
+			out[j] = gain[j] * (r3 * a + (1.0 - r3) * c);
+		}
+	}
+};
+""" + GUSTS_END
+
+HELPER = f"""#if defined(__PX4_POSIX) // SITL only
+{MARK}
+// (installed by hexagen's test modules; see hexagen's verify/px4/sih_wind.py). The air moves at
+// (SIH_WIND_N, SIH_WIND_E, 0) m/s plus Dryden gusts (SIH_GUST_W20 at SIH_GUST_ALT, SIH_GUST_SEED);
+// drag acts on the velocity relative to it: SIH's linear SIH_KDV and a quadratic body drag
+// SIH_KDV2_X/Y/Z (1/2 rho CdA per body axis). The air's velocity is published as debug_vect sih_wind.
+#include <uORB/topics/debug_vect.h>
+{GUSTS}
+static HexagenGusts hexagen_gusts;
+static float hexagen_wind[2] {{}}, hexagen_kdv2[3] {{}}, hexagen_gust_w20 = 0.f, hexagen_gust_alt = 3.f;
+static int32_t hexagen_gust_seed = 1;
+static uORB::Publication<debug_vect_s> hexagen_wind_pub{{ORB_ID(debug_vect)}};
+
+static matrix::Vector3f hexagen_air(float dt, const matrix::Vector3f &v_E, const matrix::Quatf &q_E,
+					const matrix::Dcmf &R_N2E, float kdv)
+{{
+	const double wn = hexagen_wind[0], we = hexagen_wind[1], speed = sqrt(wn * wn + we * we);
+	hexagen_gusts.configure(hexagen_gust_w20, hexagen_gust_alt, speed, hexagen_gust_seed);
+	double g[3];
+	hexagen_gusts.step(dt, g);
+	const double cn = speed > 0.0 ? wn / speed : 1.0, ce = speed > 0.0 ? we / speed : 0.0; // along the mean
+	const matrix::Vector3f air_N(float(wn + g[0] * cn - g[1] * ce), float(we + g[0] * ce + g[1] * cn), float(-g[2]));
+	const matrix::Vector3f u_E = v_E - R_N2E * air_N;
+	const matrix::Vector3f u_B = q_E.rotateVectorInverse(u_E);
+	matrix::Vector3f f_B;
+
+	for (int j = 0; j < 3; j++) {{
+		f_B(j) = -hexagen_kdv2[j] * fabsf(u_B(j)) * u_B(j);
+	}}
+
+	debug_vect_s dv{{}};
+	dv.timestamp = hrt_absolute_time();
+	strncpy(dv.name, "sih_wind", sizeof(dv.name));
+	dv.x = air_N(0);
+	dv.y = air_N(1);
+	dv.z = air_N(2);
+	hexagen_wind_pub.publish(dv);
+	return -kdv * u_E + q_E.rotateVector(f_B);
+}}
+#endif
+
+"""
+
+PARAMS_LINES = ("#if defined(__PX4_POSIX) // hexagen (test builds): the wind (sih_wind.py)\n"
+                "\tparam_get(param_find(\"SIH_WIND_N\"), &hexagen_wind[0]);\n"
+                "\tparam_get(param_find(\"SIH_WIND_E\"), &hexagen_wind[1]);\n"
+                "\tparam_get(param_find(\"SIH_KDV2_X\"), &hexagen_kdv2[0]);\n"
+                "\tparam_get(param_find(\"SIH_KDV2_Y\"), &hexagen_kdv2[1]);\n"
+                "\tparam_get(param_find(\"SIH_KDV2_Z\"), &hexagen_kdv2[2]);\n"
+                "\tparam_get(param_find(\"SIH_GUST_W20\"), &hexagen_gust_w20);\n"
+                "\tparam_get(param_find(\"SIH_GUST_ALT\"), &hexagen_gust_alt);\n"
+                "\tparam_get(param_find(\"SIH_GUST_SEED\"), &hexagen_gust_seed);\n#endif\n")
+
+
+def _param(name: str, title: str, text: str, unit: str, default: str, kind: str = "FLOAT",
+           lo: str | None = None) -> str:
+    lines = [f" * {title} (hexagen, test builds)", " *", *(f" * {t}" for t in text.split("\n")), " *"]
+    if unit:
+        lines.append(f" * @unit {unit}")
+    if lo is not None:
+        lines.append(f" * @min {lo}")
+    if kind == "FLOAT":
+        lines.append(" * @decimal 3")
+    lines.append(" * @group Simulation In Hardware")
+    return "\n/**\n" + "\n".join(lines) + f"\n */\nPARAM_DEFINE_{kind}({name}, {default});\n"
+
+
+PARAM_DEFINES = "".join([
+    _param("SIH_WIND_N", "Wind toward north", "The air's velocity north (the direction it blows toward).\n"
+           "Drag acts on the vehicle's velocity relative to the air. Installed by hexagen's test modules.",
+           "m/s", "0.0f"),
+    _param("SIH_WIND_E", "Wind toward east", "The air's velocity east (the direction it blows toward).", "m/s",
+           "0.0f"),
+    _param("SIH_KDV2_X", "Quadratic drag along body x", "1/2 rho CdA along the body x axis: the force on that axis\n"
+           "is -SIH_KDV2_X |u| u for the air-relative velocity u along it.", "", "0.0f", lo="0.0"),
+    _param("SIH_KDV2_Y", "Quadratic drag along body y", "1/2 rho CdA along the body y axis.", "", "0.0f", lo="0.0"),
+    _param("SIH_KDV2_Z", "Quadratic drag along body z", "1/2 rho CdA along the body z axis.", "", "0.0f", lo="0.0"),
+    _param("SIH_GUST_W20", "Dryden gust intensity", "The wind speed at 20 ft of MIL-F-8785C's low-altitude\n"
+           "Dryden turbulence (sigma_w = 0.1 W20); 0: no gusts.", "m/s", "0.0f", lo="0.0"),
+    _param("SIH_GUST_ALT", "Altitude of the gusts' scales", "The altitude MIL-F-8785C's intensities and\n"
+           "scale lengths are taken at (clamped to 10-1000 ft).", "m", "3.0f", lo="0.0"),
+    _param("SIH_GUST_SEED", "Seed of the gusts", "The seed of the gusts' white noise: the same gusts for the\n"
+           "same seed.", "", "1", kind="INT32"),
+])
+
+PARAMS_ANCHOR = "\t_T_TAU = _sih_thrust_tau.get();\n"
+FORCES_ANCHOR = "void Sih::parameters_updated()\n"
+
+
+def anchors() -> list[tuple[str, tuple[str, ...]]]:
+    """(file in the tree, the texts one of which it must hold) for `sih_vehicle.check`."""
+    from hexagen.verify.px4.sih_vehicle import SIH_CPP
+
+    return [(SIH_CPP, (DRAG, MARK))]
+
+
+def patch(cpp_text: str, params_text: str) -> tuple[str, str]:
+    """SIH's sources with the wind (idempotent): (sih.cpp, sih_params.c)."""
+    if MARK not in cpp_text:
+        cpp_text = cpp_text.replace(DRAG, DRAG_PATCHED, 1).replace(FORCES_ANCHOR, HELPER + FORCES_ANCHOR, 1)
+        cpp_text = cpp_text.replace(PARAMS_ANCHOR, PARAMS_ANCHOR + PARAMS_LINES, 1)
+    if "SIH_WIND_N" not in params_text:
+        params_text = params_text.rstrip("\n") + "\n" + PARAM_DEFINES
+    return cpp_text, params_text
+
+
+# -- what the drag predicts, and the wind the log says blew ------------------------------------------
+
+
+def quadratic_drag(af) -> tuple[float, float, float]:
+    """SIH_KDV2_X/Y/Z of an airframe: ½ ρ CdA per body axis, the truth plant's body drag."""
+    return tuple(0.5 * af.air_density * c for c in af.drag_area)
+
+
+def wind_params(af, north: float, east: float, w20: float = 0.0, altitude: float = 3.0, seed: int = 1) -> dict:
+    """SIH's parameters for a wind (the air's velocity north and east, m/s) with gusts of intensity
+    `w20` at `altitude`: SIH's linear drag off, the airframe's quadratic body drag on."""
+    kx, ky, kz = quadratic_drag(af)
+    return {"SIH_KDV": 0.0, "SIH_KDV2_X": kx, "SIH_KDV2_Y": ky, "SIH_KDV2_Z": kz, "SIH_WIND_N": north,
+            "SIH_WIND_E": east, "SIH_GUST_W20": w20, "SIH_GUST_ALT": altitude, "SIH_GUST_SEED": seed}
+
+
+def lean_prediction(af, north: float, east: float, yaw: float) -> float:
+    """The tilt (rad) at which a vehicle of airframe `af` at rest, heading `yaw` (rad, NED), holds in
+    a steady wind (north, east): thrust along body -z, the quadratic body drag of the air-relative
+    velocity and the weight in balance, solved for roll, pitch and thrust (scipy's fsolve) from
+    the force balance alone."""
+    from scipy.optimize import fsolve
+    from scipy.spatial.transform import Rotation
+
+    k = np.array(quadratic_drag(af))
+    m, g = af.mass, af.gravity
+    air = np.array([north, east, 0.0])
+
+    def residual(p):
+        roll, pitch, thrust = p
+        R = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()  # body FRD -> NED
+        u_b = R.T @ (-air)
+        f = R @ (np.array([0.0, 0.0, -thrust]) - k * np.abs(u_b) * u_b) + np.array([0.0, 0.0, m * g])
+        return f
+
+    roll, pitch, _ = fsolve(residual, [0.0, 0.0, m * g], xtol=1e-12)
+    R = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
+    return float(math.acos(np.clip(R[2, 2], -1.0, 1.0)))
+
+
+def dryden_psd(axis, V: float, f_hz: np.ndarray) -> np.ndarray:
+    """One-sided PSD (m²/s² per Hz) of a Dryden axis of `verify/flight/wind.py` (its σ, L and order)
+    at airspeed V: the spectra MIL-F-8785C gives, Φ(ω) = σ² (L / (π V)) (1 + 3 (Lω/V)²) / (1 +
+    (Lω/V)²)² for v and w, σ² (2 L / (π V)) / (1 + (Lω/V)²) for u (one-sided in ω, rad/s: its
+    integral over ω > 0 is σ²), times 2π per Hz."""
+    w = 2 * math.pi * np.asarray(f_hz)
+    x = (axis.length * w / V) ** 2
+    s2 = axis.sigma ** 2
+    phi = s2 * 2 * axis.length / (math.pi * V) / (1 + x) if axis.order == 1 else (
+        s2 * axis.length / (math.pi * V) * (1 + 3 * x) / (1 + x) ** 2)
+    return 2 * math.pi * phi
+
+
+def gust_spectrum_ratios(t_s: np.ndarray, air_ned: np.ndarray, north: float, east: float, w20: float,
+                         altitude: float, band=(0.1, 5.0), fs: float = 50.0) -> tuple[float, float, float]:
+    """Per gust axis (u along the mean wind, v across, w vertical) the geometric mean, over `band`
+    (Hz), of the measured PSD (Welch, 10-s segments, on the series resampled to `fs`) over the
+    model's: 1 where the log's gusts have the model's spectrum."""
+    from scipy.signal import welch
+
+    from hexagen.verify.flight.wind import dryden_low_altitude
+
+    speed = math.hypot(north, east)
+    c, s = (north / speed, east / speed) if speed > 0 else (1.0, 0.0)
+    grid = np.arange(t_s[0], t_s[-1], 1.0 / fs)
+    a = np.column_stack([np.interp(grid, t_s, air_ned[:, j]) for j in range(3)])
+    gn, ge = a[:, 0] - north, a[:, 1] - east
+    series = (gn * c + ge * s, -gn * s + ge * c, -a[:, 2])
+    out = []
+    for axis, x in zip(dryden_low_altitude(altitude, w20), series, strict=True):
+        f, p = welch(x, fs=fs, nperseg=int(10 * fs), detrend="constant")
+        sel = (f >= band[0]) & (f <= band[1])
+        out.append(float(np.exp(np.mean(np.log(p[sel] / dryden_psd(axis, max(speed, 1.0), f[sel]))))))
+    return tuple(out)
+
+
+def compile_gusts(folder: Path) -> Path:
+    """The patch's gust generator compiled on the host (g++) as a program: `prog w20 alt V seed h n`
+    prints n steps of (u, v, w). For tests: the C++ SIH flies, not a copy of it."""
+    import subprocess
+
+    folder = Path(folder)
+    src = folder / "gusts.cpp"
+    src.write_text(GUSTS + r"""
+#include <stdio.h>
+#include <stdlib.h>
+int main(int argc, char **argv)
+{
+	HexagenGusts g;
+	g.configure(atof(argv[1]), atof(argv[2]), atof(argv[3]), atoi(argv[4]));
+	const double h = atof(argv[5]);
+	const long n = atol(argv[6]);
+	double out[3];
+	for (long i = 0; i < n; i++) { g.step(h, out); printf("%.9g %.9g %.9g\n", out[0], out[1], out[2]); }
+	return 0;
+}
+""")
+    exe = folder / "gusts"
+    subprocess.run(["g++", "-O2", "-std=c++17", "-Wall", "-Werror", str(src), "-o", str(exe)], check=True)
+    return exe
+
+
+# -- the check in SIH: PX4's stock Hold leans into a steady wind as the drag predicts; the gusts the
+# log records have the model's spectrum ---------------------------------------------------------------
+
+WIND_N, WIND_E = 5.9, 0.0
+"""The check's wind (m/s, the air's velocity north and east): the paper's 5.9 m/s."""
+GUST_W20 = 5.9
+"""The check's gust intensity (the wind speed at 20 ft), as the project's wind scenarios."""
+STEADY_S, SETTLE_S, GUSTS_S = 25.0, 15.0, 62.0
+"""s: the steady wind's hold, of which the first SETTLE_S let PX4's position and velocity integrators
+settle (the lean is measured over the rest); then the gusts, of which the first 2 s are not judged."""
+LEAN_TOL = 0.10
+"""The measured lean within 10 % of the drag's prediction (issue 27)."""
+LEAN_DIRECTION_TOL_DEG = 10.0
+"""The lean's direction (the thrust's horizontal part) within 10 deg of the wind's opposite."""
+SPECTRUM_RANGE = (0.75, 1.33)
+"""Per gust axis the geometric mean of the log's PSD over the model's, 0.1-5 Hz, over the 60 s judged:
+over 40 seeds of the generator on the host the ratio is 0.96-0.97 on average with a spread of 6 %
+(`tests/test_sih_wind.py`), so this range is about four of its spreads either side."""
+LOGGED_TOL = 1e-3
+"""m/s: the logged air velocity's mean in the steady window against the wind the parameters set."""
+SDLOG_DEBUG = 1 | 32
+"""SDLOG_PROFILE at boot: PX4's default set and its debug topics (debug_vect: the wind SIH flew)."""
+
+
+def mark(what: str) -> str:
+    return f"wind-{what}"
+
+
+def fly_wind_check(px4, af, north: float = WIND_N, east: float = WIND_E, w20: float = GUST_W20) -> None:
+    """In Hold (PX4's stock position controller, in the air): the steady wind for STEADY_S, then the
+    gusts on top for GUSTS_S, each step marked in the log (`hexa_sitl_relay mark`)."""
+    px4.cmd("hexa_sitl_relay", "mark", mark("steady"))
+    for k, v in wind_params(af, north, east).items():
+        px4.cmd("param", "set", k, v)
+    px4.sleep(STEADY_S)
+    px4.cmd("hexa_sitl_relay", "mark", mark("gusts"))
+    px4.cmd("param", "set", "SIH_GUST_W20", w20)
+    px4.sleep(GUSTS_S)
+    px4.cmd("hexa_sitl_relay", "mark", mark("end"))
+    px4.cmd("param", "set", "SIH_GUST_W20", 0.0)
+    px4.cmd("param", "set", "SIH_WIND_N", 0.0)
+    px4.cmd("param", "set", "SIH_WIND_E", 0.0)
+
+
+def _quat_to_dcm(q: np.ndarray) -> np.ndarray:
+    """(n, 3, 3) body FRD -> NED of PX4's (w, x, y, z) quaternions."""
+    from scipy.spatial.transform import Rotation
+
+    return Rotation.from_quat(np.column_stack([q[:, 1], q[:, 2], q[:, 3], q[:, 0]])).as_matrix()
+
+
+def wind_figures(ulog: Path, af, north: float = WIND_N, east: float = WIND_E, w20: float = GUST_W20) -> dict:
+    """What the check measures in a ULog: the lean (deg) measured and predicted, its direction's
+    error (deg), the logged steady wind's error (m/s), the gusts' spectrum ratios (u, v, w)."""
+    from pyulog import ULog
+
+    from hexagen.verify.px4.sitl import PX4Error, ulog_topic
+
+    u = ULog(str(ulog))
+    msgs = [(m.timestamp, m.message) for m in u.logged_messages]
+
+    def at(what: str) -> int:
+        times = [t for t, m in msgs if mark(what) in m]
+        if not times:
+            raise PX4Error(f"{ulog}: no console line {mark(what)!r}: the wind check did not run")
+        return times[0]
+
+    t_steady, t_gusts, t_end = at("steady"), at("gusts"), at("end")
+    att = ulog_topic(u, "vehicle_attitude_groundtruth", ulog)
+    try:
+        dv = ulog_topic(u, "debug_vect", ulog)
+    except PX4Error:
+        raise PX4Error(f"{ulog}: no debug_vect: SIH's wind not logged (SDLOG_PROFILE {SDLOG_DEBUG} at boot, "
+                       "the test tree's SIH)") from None
+    a0 = t_steady + int(SETTLE_S * 1e6)
+    w = (att["timestamp"] >= a0) & (att["timestamp"] <= t_gusts)
+    q = np.column_stack([att[f"q[{i}]"][w] for i in range(4)])
+    R = _quat_to_dcm(q)
+    thrust = -R[:, :, 2].mean(axis=0)  # the thrust's direction, body -z in NED, averaged
+    lean = math.degrees(math.acos(np.clip(-thrust[2] / np.linalg.norm(thrust), -1, 1)))
+    yaw = float(np.arctan2(np.mean(np.sin(np.arctan2(R[:, 1, 0], R[:, 0, 0]))),
+                           np.mean(np.cos(np.arctan2(R[:, 1, 0], R[:, 0, 0])))))
+    predicted = math.degrees(lean_prediction(af, north, east, yaw))
+    against = -np.array([north, east]) / math.hypot(north, east)
+    horiz = thrust[:2] / np.linalg.norm(thrust[:2])
+    direction = math.degrees(math.acos(np.clip(float(horiz @ against), -1, 1)))
+    ws = (dv["timestamp"] >= a0) & (dv["timestamp"] <= t_gusts)
+    logged = np.array([dv["x"][ws].mean(), dv["y"][ws].mean(), dv["z"][ws].mean()])
+    logged_err = float(np.max(np.abs(logged - [north, east, 0.0])))
+    wg = (dv["timestamp"] >= t_gusts + 2_000_000) & (dv["timestamp"] <= t_end)
+    t = dv["timestamp"][wg] * 1e-6
+    air = np.column_stack([dv["x"][wg], dv["y"][wg], dv["z"][wg]])
+    ratios = gust_spectrum_ratios(t, air, north, east, w20, 3.0) if t.size > 1000 else (math.nan,) * 3
+    return {"lean_deg": lean, "lean_predicted_deg": predicted, "direction_err_deg": direction,
+            "logged_err": logged_err, "spectrum": ratios, "gust_s": float(t[-1] - t[0]) if t.size else 0.0}
+
+
+def judge_wind(fig: dict) -> list[str]:
+    """The wind check's verdict on `wind_figures`: empty when SIH's wind is what its parameters say."""
+    out = []
+    lean, pred = fig["lean_deg"], fig["lean_predicted_deg"]
+    if not abs(lean - pred) <= LEAN_TOL * pred:
+        out.append(f"SIH wind: the stock Hold leans {lean:.2f} deg in the steady wind, the drag predicts {pred:.2f} "
+                   f"(more than {100 * LEAN_TOL:.0f} % apart)")
+    if not fig["direction_err_deg"] <= LEAN_DIRECTION_TOL_DEG:
+        out.append(f"SIH wind: the lean points {fig['direction_err_deg']:.1f} deg from into the wind "
+                   f"(> {LEAN_DIRECTION_TOL_DEG:g})")
+    if not fig["logged_err"] <= LOGGED_TOL:
+        out.append(f"SIH wind: the logged steady wind is {fig['logged_err']:.4f} m/s off the parameters'")
+    lo, hi = SPECTRUM_RANGE
+    for name, r in zip("uvw", fig["spectrum"], strict=True):
+        if not lo <= r <= hi:
+            out.append(f"SIH wind: the logged gusts' {name} spectrum is {r:.2f} x the Dryden model's "
+                       f"(0.1-5 Hz; allowed {lo}-{hi})")
+    if not fig["gust_s"] >= GUSTS_S - 3.0:
+        out.append(f"SIH wind: {fig['gust_s']:.0f} s of logged gusts (want {GUSTS_S - 2:.0f})")
+    return out
+
+
+def format_wind(fig: dict) -> str:
+    u, v, w = fig["spectrum"]
+    return (f"SIH wind, {WIND_N:g} m/s toward north: stock Hold leans {fig['lean_deg']:.2f} deg (drag predicts "
+            f"{fig['lean_predicted_deg']:.2f}), {fig['direction_err_deg']:.1f} deg from into the wind; logged wind "
+            f"{fig['logged_err']:.1e} m/s off; gusts (W20 {GUST_W20:g}) PSD over the model's u {u:.2f}, v {v:.2f}, "
+            f"w {w:.2f} over {fig['gust_s']:.0f} s")
