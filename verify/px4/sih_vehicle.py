@@ -160,6 +160,10 @@ def check(tree: Path) -> None:
         if text is None or not any(a in text for a in anchors):
             what = "does not exist" if text is None else f"has no {anchors[0].strip()[:60]!r}"
             raise SIHPatchError(f"{path}: {what}: not the PX4 version hexagen was written for")
+    try:  # a tree an earlier hexagen patched: refused before anything is written
+        sih_wind.patch((tree / SIH_CPP).read_text(), "")
+    except ValueError as e:
+        raise SIHPatchError(f"{tree / SIH_CPP}: {e}") from None
 
 
 def patch_sih(tree: Path) -> list[str]:
@@ -177,7 +181,10 @@ def patch_sih(tree: Path) -> list[str]:
         ptext = ptext.rstrip("\n") + "\n" + PARAM_DEFINE
     from hexagen.verify.px4 import sih_wind
 
-    wtext, ptext = sih_wind.patch(text, ptext)  # the wind (sih_wind.py)
+    try:
+        wtext, ptext = sih_wind.patch(text, ptext)  # the wind (sih_wind.py)
+    except ValueError as e:
+        raise SIHPatchError(f"{cpp}: {e}") from None
     if wtext != cpp.read_text():
         cpp.write_text(wtext)
     if ptext != params.read_text():

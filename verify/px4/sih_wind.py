@@ -100,7 +100,12 @@ struct HexagenGusts {
 
 		double s = 0.0;
 
-		for (int k = n; t > 1e-18 * s || s == 0.0; k++) { s += t; t *= y / (k + 1); }
+		for (int k = n; k < n + 400; k++) { // (t > 0: y > 0)
+			s += t;
+			t *= y / (k + 1);
+
+			if (t < 1e-18 * s) { break; }
+		}
 
 		return exp(-y) * s;
 	}
@@ -121,7 +126,7 @@ struct HexagenGusts {
 		for (int j = 0; j < 3; j++) {
 			const double b = v / length[j];
 			const double k = sigma[j] * sqrt((j == 0 ? 2.0 : 1.0) * length[j] / (3.141592653589793 * v));
-			changed = changed || b != beta[j] || k != gain[j];
+			changed = changed || fabs(b - beta[j]) > 0.0 || fabs(k - gain[j]) > 0.0;
 			beta[j] = b;
 			gain[j] = k;
 		}
@@ -189,10 +194,10 @@ static uORB::Publication<debug_vect_s> hexagen_wind_pub{{ORB_ID(debug_vect)}};
 static matrix::Vector3f hexagen_air(float dt, const matrix::Vector3f &v_E, const matrix::Quatf &q_E,
 					const matrix::Dcmf &R_N2E, float kdv)
 {{
-	const double wn = hexagen_wind[0], we = hexagen_wind[1], speed = sqrt(wn * wn + we * we);
-	hexagen_gusts.configure(hexagen_gust_w20, hexagen_gust_alt, speed, hexagen_gust_seed);
+	const double wn = double(hexagen_wind[0]), we = double(hexagen_wind[1]), speed = sqrt(wn * wn + we * we);
+	hexagen_gusts.configure(double(hexagen_gust_w20), double(hexagen_gust_alt), speed, hexagen_gust_seed);
 	double g[3];
-	hexagen_gusts.step(dt, g);
+	hexagen_gusts.step(double(dt), g);
 	const double cn = speed > 0.0 ? wn / speed : 1.0, ce = speed > 0.0 ? we / speed : 0.0; // along the mean
 	const matrix::Vector3f air_N(float(wn + g[0] * cn - g[1] * ce), float(we + g[0] * ce + g[1] * cn), float(-g[2]));
 	const matrix::Vector3f u_E = v_E - R_N2E * air_N;
@@ -270,7 +275,11 @@ def anchors() -> list[tuple[str, tuple[str, ...]]]:
 
 
 def patch(cpp_text: str, params_text: str) -> tuple[str, str]:
-    """SIH's sources with the wind (idempotent): (sih.cpp, sih_params.c)."""
+    """SIH's sources with the wind (idempotent): (sih.cpp, sih_params.c). ValueError where they hold
+    another version of it (a tree patched by an earlier hexagen: restore SIH's sources first)."""
+    if MARK in cpp_text and (HELPER not in cpp_text or PARAMS_LINES not in cpp_text):
+        raise ValueError("SIH holds another version of hexagen's wind patch: restore its sources "
+                         "(git checkout src/modules/simulation/simulator_sih) and install again")
     if MARK not in cpp_text:
         cpp_text = cpp_text.replace(DRAG, DRAG_PATCHED, 1).replace(FORCES_ANCHOR, HELPER + FORCES_ANCHOR, 1)
         cpp_text = cpp_text.replace(PARAMS_ANCHOR, PARAMS_ANCHOR + PARAMS_LINES, 1)
@@ -355,6 +364,14 @@ def gust_spectrum_ratios(t_s: np.ndarray, air_ned: np.ndarray, north: float, eas
     return tuple(out)
 
 
+PX4_WARNINGS = ("-Wall", "-Wextra", "-Werror", "-Warray-bounds", "-Wcast-align", "-Wdisabled-optimization",
+                "-Wdouble-promotion", "-Wfloat-equal", "-Wformat-security", "-Winit-self", "-Wlogical-op",
+                "-Wpointer-arith", "-Wshadow", "-Wuninitialized", "-Wunknown-pragmas", "-Wunused-variable",
+                "-Wno-unused-parameter")
+"""The warnings PX4's SITL build makes errors (its compile line at 02e73e3b): the host build of the
+gusts must meet them, or SITL's does not build."""
+
+
 def compile_gusts(folder: Path) -> Path:
     """The patch's gust generator compiled on the host (g++) as a program: `prog w20 alt V seed h n`
     prints n steps of (u, v, w). For tests: the C++ SIH flies, not a copy of it."""
@@ -377,7 +394,7 @@ int main(int argc, char **argv)
 }
 """)
     exe = folder / "gusts"
-    subprocess.run(["g++", "-O2", "-std=c++17", "-Wall", "-Werror", str(src), "-o", str(exe)], check=True)
+    subprocess.run(["g++", "-O2", "-std=gnu++17", *PX4_WARNINGS, str(src), "-o", str(exe)], check=True)
     return exe
 
 
