@@ -469,9 +469,13 @@ def test_install_into_a_px4_tree_is_idempotent_and_incremental(tmp_path):
     assert 'param_get(param_find("SIH_T_FAC"), &hexagen_thrust_factor);' in sih
     params = (tree / "src/modules/simulation/simulator_sih/sih_params.c").read_text()
     assert "PARAM_DEFINE_FLOAT(SIH_T_FAC, 0.0f);" in params
-    wind = ("SIH_WIND_N", "SIH_WIND_E", "SIH_KDV2_X", "SIH_GUST_W20")
-    assert all(f"PARAM_DEFINE_FLOAT({n}, " in params for n in wind)
-    assert "PARAM_DEFINE_INT32(SIH_GUST_SEED, 1);" in params
+    # the wind's parameters: the SITL-only test relay's (a NuttX board building SIH keeps its own)
+    relay = (tree / "src/modules/hexa_sitl_relay/sih_wind_params.c").read_text()
+    wind = ("SIH_WIND_N", "SIH_WIND_E", "SIH_KDV2_X", "SIH_KDV2_Y", "SIH_KDV2_Z", "SIH_GUST_W20", "SIH_GUST_ALT")
+    assert all(f"PARAM_DEFINE_FLOAT({n}, " in relay and n not in params for n in wind)
+    assert "PARAM_DEFINE_INT32(SIH_GUST_SEED, 1);" in relay
+    used = set(__import__("re").findall(r'param_find\("(SIH_(?:WIND|KDV2|GUST)_\w+)"\)', sih))
+    assert used == {*wind, "SIH_GUST_SEED"}, used
     posix = tree / "ROMFS/px4fmu_common/init.d-posix/airframes"
     assert "\t10044_sihsim_hex\n\t7900_hexagen_s550  # hexagen\n" in (posix / "CMakeLists.txt").read_text()
     wrapper = (posix / "7900_hexagen_s550").read_text()

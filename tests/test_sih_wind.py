@@ -169,8 +169,8 @@ def test_patch_is_idempotent_and_refuses_another_version_of_itself():
     from hexagen.verify.px4.sih_wind import DRAG, FORCES_ANCHOR, PARAMS_ANCHOR, patch
 
     cpp = f"{FORCES_ANCHOR}{{\n{PARAMS_ANCHOR}}}\n\nvoid f()\n{{\n\tif (hexa) {{\n{DRAG}\t}}\n}}\n"
-    once = patch(cpp, "PARAM_DEFINE_FLOAT(SIH_MASS, 1.0f);\n")
-    assert patch(*once) == once and once[0].count("hexagen_air(dt, _v_E") == 1
-    stale = once[0].replace("SIH_GUST_SEED\"), &hexagen_gust_seed", "SIH_GUST_SEED\"), &other")
+    once = patch(cpp)
+    assert patch(once) == once and once.count("hexagen_air(dt, _v_E") == 1
+    stale = once.replace("SIH_GUST_SEED\"), &hexagen_gust_seed", "SIH_GUST_SEED\"), &other")
     with pytest.raises(ValueError, match="another version"):
-        patch(stale, once[1])
+        patch(stale)

@@ -29,7 +29,8 @@ this, SIH's linear props were flown with THR_MDL_FAC forced to 0, a vehicle othe
 the airframe describes.
 
 - **wind**: drag on the velocity relative to the air, a steady wind and seeded Dryden gusts
-  (`sih_wind`, its parameters SIH_WIND_N/E, SIH_KDV2_X/Y/Z, SIH_GUST_*; all zero: SIH as before).
+  (`sih_wind`; its parameters SIH_WIND_N/E, SIH_KDV2_X/Y/Z, SIH_GUST_* are defined by the SITL-only
+  test relay; all zero: SIH as before).
 """
 
 from __future__ import annotations
@@ -161,7 +162,7 @@ def check(tree: Path) -> None:
             what = "does not exist" if text is None else f"has no {anchors[0].strip()[:60]!r}"
             raise SIHPatchError(f"{path}: {what}: not the PX4 version hexagen was written for")
     try:  # a tree an earlier hexagen patched: refused before anything is written
-        sih_wind.patch((tree / SIH_CPP).read_text(), "")
+        sih_wind.patch((tree / SIH_CPP).read_text())
     except ValueError as e:
         raise SIHPatchError(f"{tree / SIH_CPP}: {e}") from None
 
@@ -182,7 +183,7 @@ def patch_sih(tree: Path) -> list[str]:
     from hexagen.verify.px4 import sih_wind
 
     try:
-        wtext, ptext = sih_wind.patch(text, ptext)  # the wind (sih_wind.py)
+        wtext = sih_wind.patch(text)  # the wind (sih_wind.py; its parameters are the test relay's)
     except ValueError as e:
         raise SIHPatchError(f"{cpp}: {e}") from None
     if wtext != cpp.read_text():

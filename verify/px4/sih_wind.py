@@ -232,36 +232,10 @@ PARAMS_LINES = ("#if defined(__PX4_POSIX) // hexagen (test builds): the wind (si
                 "\tparam_get(param_find(\"SIH_GUST_SEED\"), &hexagen_gust_seed);\n#endif\n")
 
 
-def _param(name: str, title: str, text: str, unit: str, default: str, kind: str = "FLOAT",
-           lo: str | None = None) -> str:
-    lines = [f" * {title} (hexagen, test builds)", " *", *(f" * {t}" for t in text.split("\n")), " *"]
-    if unit:
-        lines.append(f" * @unit {unit}")
-    if lo is not None:
-        lines.append(f" * @min {lo}")
-    if kind == "FLOAT":
-        lines.append(" * @decimal 3")
-    lines.append(" * @group Simulation In Hardware")
-    return "\n/**\n" + "\n".join(lines) + f"\n */\nPARAM_DEFINE_{kind}({name}, {default});\n"
-
-
-PARAM_DEFINES = "".join([
-    _param("SIH_WIND_N", "Wind toward north", "The air's velocity north (the direction it blows toward).\n"
-           "Drag acts on the vehicle's velocity relative to the air. Installed by hexagen's test modules.",
-           "m/s", "0.0f"),
-    _param("SIH_WIND_E", "Wind toward east", "The air's velocity east (the direction it blows toward).", "m/s",
-           "0.0f"),
-    _param("SIH_KDV2_X", "Quadratic drag along body x", "1/2 rho CdA along the body x axis: the force on that axis\n"
-           "is -SIH_KDV2_X |u| u for the air-relative velocity u along it.", "", "0.0f", lo="0.0"),
-    _param("SIH_KDV2_Y", "Quadratic drag along body y", "1/2 rho CdA along the body y axis.", "", "0.0f", lo="0.0"),
-    _param("SIH_KDV2_Z", "Quadratic drag along body z", "1/2 rho CdA along the body z axis.", "", "0.0f", lo="0.0"),
-    _param("SIH_GUST_W20", "Dryden gust intensity", "The wind speed at 20 ft of MIL-F-8785C's low-altitude\n"
-           "Dryden turbulence (sigma_w = 0.1 W20); 0: no gusts.", "m/s", "0.0f", lo="0.0"),
-    _param("SIH_GUST_ALT", "Altitude of the gusts' scales", "The altitude MIL-F-8785C's intensities and\n"
-           "scale lengths are taken at (clamped to 10-1000 ft).", "m", "3.0f", lo="0.0"),
-    _param("SIH_GUST_SEED", "Seed of the gusts", "The seed of the gusts' white noise: the same gusts for the\n"
-           "same seed.", "", "1", kind="INT32"),
-])
+PARAMS_FILE = "sih_wind_params.c"
+"""The wind's parameters (SIH_WIND_N/E, SIH_KDV2_X/Y/Z, SIH_GUST_W20/ALT/SEED), defined in the test
+relay's folder (verify/px4/hexa_sitl_relay), which only SITL builds: a NuttX board that builds SIH
+(fmu-v6x multicopter) keeps its parameter table and flash as they were."""
 
 PARAMS_ANCHOR = "\t_T_TAU = _sih_thrust_tau.get();\n"
 FORCES_ANCHOR = "void Sih::parameters_updated()\n"
@@ -274,18 +248,16 @@ def anchors() -> list[tuple[str, tuple[str, ...]]]:
     return [(SIH_CPP, (DRAG, MARK))]
 
 
-def patch(cpp_text: str, params_text: str) -> tuple[str, str]:
-    """SIH's sources with the wind (idempotent): (sih.cpp, sih_params.c). ValueError where they hold
-    another version of it (a tree patched by an earlier hexagen: restore SIH's sources first)."""
+def patch(cpp_text: str) -> str:
+    """SIH's sih.cpp with the wind (idempotent). ValueError where it holds another version of it (a
+    tree patched by an earlier hexagen: restore SIH's sources first)."""
     if MARK in cpp_text and (HELPER not in cpp_text or PARAMS_LINES not in cpp_text):
         raise ValueError("SIH holds another version of hexagen's wind patch: restore its sources "
                          "(git checkout src/modules/simulation/simulator_sih) and install again")
     if MARK not in cpp_text:
         cpp_text = cpp_text.replace(DRAG, DRAG_PATCHED, 1).replace(FORCES_ANCHOR, HELPER + FORCES_ANCHOR, 1)
         cpp_text = cpp_text.replace(PARAMS_ANCHOR, PARAMS_ANCHOR + PARAMS_LINES, 1)
-    if "SIH_WIND_N" not in params_text:
-        params_text = params_text.rstrip("\n") + "\n" + PARAM_DEFINES
-    return cpp_text, params_text
+    return cpp_text
 
 
 # -- what the drag predicts, and the wind the log says blew ------------------------------------------
