@@ -18,9 +18,10 @@ from conftest import ROOT, px4_tree
 
 def test_module_flies_in_px4_sih(tmp_path):
     """The SITL comparison (hexagen on ground truth, the stock cascade and hexagen on EKF2, in one
-    boot), judged; then, in the same boot, the test tree's SIH wind checked (verify/px4/sih_wind.py):
-    PX4's stock Hold leans into a steady 5.9 m/s wind by the angle the drag predicts, and the gusts
-    the ULog records have the Dryden model's spectrum."""
+    boot), judged; then, in the same boot, the test tree's SIH wind (verify/px4/sih_wind.py): PX4's
+    stock Hold leans into a steady 5.9 m/s wind by the angle the drag predicts; then the paper's
+    circle in that wind with Dryden gusts, the stock cascade and hexagen on EKF2, judged; the gusts
+    the ULog records have the model's spectrum."""
     from hexagen.model.airframe import load_airframe
     from hexagen.verify.flight.fly import generated_for
     from hexagen.verify.px4 import sih_wind
@@ -29,15 +30,19 @@ def test_module_flies_in_px4_sih(tmp_path):
     # the airframe the README says to fly (the paper's law, s550, and s550-integral are recorded beside it)
     af = load_airframe(FLY_AIRFRAME)
     gen = generated_for(af)
+    north, east = sih_wind.toward()
     results = sitl_campaign(px4_tree(), gen, af, build_log=tmp_path / "build.log",
                             boot_params={"SDLOG_PROFILE": sih_wind.SDLOG_DEBUG},
-                            postflight=lambda px4: sih_wind.fly_wind_check(px4, af))
+                            postflight=lambda px4: sih_wind.fly_wind(px4, af, north, east))
     print("\n" + format_results(results))
     design = json.loads((gen / "design.json").read_text())
+    ulog = Path(results[0].ulog)
+    fig = sih_wind.wind_figures(ulog, af, north, east)
+    windy = sih_wind.wind_results(ulog, design)
+    print(sih_wind.format_wind(fig) + "\nin the wind:\n" + format_results(windy))
     assert not judge(results) + judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
-    fig = sih_wind.wind_figures(Path(results[0].ulog), af)
-    print(sih_wind.format_wind(fig))
     assert not sih_wind.judge_wind(fig)
+    assert not sih_wind.judge_wind_flights(windy)
 
 
 def test_direct_route_flies_in_px4_sih(tmp_path):

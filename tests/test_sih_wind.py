@@ -77,12 +77,12 @@ def test_sih_gusts_are_seeded_and_start_stationary(gusts):
 
 
 def test_spectrum_range_is_four_spreads_of_the_check_window(gusts):
-    """SPECTRUM_RANGE as its docstring argues it: over 40 seeds of the check's 60 judged seconds, the
+    """SPECTRUM_RANGE as its docstring argues it: over 40 seeds of the shortest window judged (60 s), the
     log-spectrum ratio averages 0.93-1.0 with a spread under 8 %, and the range lies at least 3.5
     spreads beyond the mean on each side (an honest boot fails one axis with well under 0.1 %)."""
-    from hexagen.verify.px4.sih_wind import GUSTS_S, SPECTRUM_RANGE, gust_spectrum_ratios
+    from hexagen.verify.px4.sih_wind import MIN_GUST_S, SPECTRUM_RANGE, gust_spectrum_ratios
 
-    n = int((GUSTS_S - 2) / H)
+    n = int(MIN_GUST_S / H)
     t = np.arange(n) * H
     r = []
     for seed in range(1, 41):
@@ -141,10 +141,10 @@ def _figures(**over):
 
 def test_the_wind_judge_refuses_each_rule_just_past_its_limit():
     from hexagen.verify.px4.sih_wind import (
-        GUSTS_S,
         LEAN_DIRECTION_TOL_DEG,
         LEAN_TOL,
         LOGGED_TOL,
+        MIN_GUST_S,
         SPECTRUM_RANGE,
         judge_wind,
     )
@@ -152,11 +152,11 @@ def test_the_wind_judge_refuses_each_rule_just_past_its_limit():
     lo, hi = SPECTRUM_RANGE
     inside = [_figures(lean_deg=2.0 * (1 + 0.99 * LEAN_TOL)), _figures(lean_deg=2.0 * (1 - 0.99 * LEAN_TOL)),
               _figures(direction_err_deg=0.99 * LEAN_DIRECTION_TOL_DEG), _figures(logged_err=0.99 * LOGGED_TOL),
-              _figures(spectrum=(lo * 1.01, hi * 0.99, 1.0)), _figures(gust_s=GUSTS_S - 2.9)]
+              _figures(spectrum=(lo * 1.01, hi * 0.99, 1.0)), _figures(gust_s=MIN_GUST_S + 0.1)]
     past = [_figures(lean_deg=2.0 * (1 + 1.01 * LEAN_TOL)), _figures(lean_deg=2.0 * (1 - 1.01 * LEAN_TOL)),
             _figures(direction_err_deg=1.01 * LEAN_DIRECTION_TOL_DEG), _figures(logged_err=1.01 * LOGGED_TOL),
             _figures(spectrum=(1.0, lo * 0.99, 1.0)), _figures(spectrum=(1.0, 1.0, hi * 1.01)),
-            _figures(spectrum=(math.nan, 1.0, 1.0)), _figures(lean_deg=math.nan), _figures(gust_s=GUSTS_S - 3.1)]
+            _figures(spectrum=(math.nan, 1.0, 1.0)), _figures(lean_deg=math.nan), _figures(gust_s=MIN_GUST_S - 0.1)]
     for fig in inside:
         assert not judge_wind(fig), fig
     for fig in past:
@@ -174,3 +174,29 @@ def test_patch_is_idempotent_and_refuses_another_version_of_itself():
     stale = once.replace("SIH_GUST_SEED\"), &hexagen_gust_seed", "SIH_GUST_SEED\"), &other")
     with pytest.raises(ValueError, match="another version"):
         patch(stale)
+
+
+def _flight(controller, circle_xy, circle_z, estimate, failsafe=False):
+    from hexagen.verify.px4.sitl import SIHResult
+
+    return SIHResult(controller, False, 0.1, 0.1, circle_xy, circle_z, estimate, [0.0, 0.0, 0.0], 0.5,
+                     [0.04, 0.02, 0.007], failsafe, 0.01, "x.ulg")
+
+
+def test_the_wind_flights_judge_refuses_each_rule_just_past_its_limit():
+    """The paper's case in SIH: hexagen's circle on the estimate just under / over ESTIMATE_RATIO x the
+    stock's, on ground truth (root-sum-square of xy and z) just under / over TRUTH_RATIO x, a failsafe
+    in either flight, a flight missing."""
+    from hexagen.verify.px4.sih_wind import ESTIMATE_RATIO, TRUTH_RATIO, judge_wind_flights
+
+    stock = _flight("stock", 0.3, 0.4, 0.2)  # ground truth: 0.5 m root-sum-square
+    gt = 0.5 * TRUTH_RATIO
+
+    def hexa(scale_gt=0.99, scale_est=0.99, failsafe=False):
+        return _flight("hexagen", 0.6 * gt * scale_gt, 0.8 * gt * scale_gt, ESTIMATE_RATIO * 0.2 * scale_est, failsafe)
+
+    assert not judge_wind_flights([stock, hexa()])
+    for bad in ([stock, hexa(scale_gt=1.01)], [stock, hexa(scale_est=1.01)], [stock, hexa(failsafe=True)],
+                [_flight("stock", 0.3, 0.4, 0.2, failsafe=True), hexa()]):
+        assert len(judge_wind_flights(bad)) == 1, bad
+    assert judge_wind_flights([stock])

@@ -370,48 +370,63 @@ int main(int argc, char **argv)
     return exe
 
 
-# -- the check in SIH: PX4's stock Hold leans into a steady wind as the drag predicts; the gusts the
-# log records have the model's spectrum ---------------------------------------------------------------
+# -- in SIH: PX4's stock Hold leans into a steady wind as the drag predicts; then the paper's circle
+# in that wind with gusts, PX4's stock cascade and hexagen on EKF2; the gusts the log records have the
+# model's spectrum ------------------------------------------------------------------------------------
 
-WIND_N, WIND_E = 5.9, 0.0
-"""The check's wind (m/s, the air's velocity north and east): the paper's 5.9 m/s."""
+WIND_SPEED, WIND_TOWARD_DEG = 5.9, 30.0
+"""The paper's 5.9 m/s, blowing toward 30 deg counter-clockwise from east (the project's wind
+scenarios' direction, verify/flight/scenarios.toml)."""
 GUST_W20 = 5.9
-"""The check's gust intensity (the wind speed at 20 ft), as the project's wind scenarios."""
-STEADY_S, SETTLE_S, GUSTS_S = 25.0, 15.0, 62.0
-"""s: the steady wind's hold, of which the first SETTLE_S let PX4's position and velocity integrators
-settle (the lean is measured over the rest); then the gusts, of which the first 2 s are not judged."""
+"""The gust intensity (the wind speed at 20 ft), as the project's wind scenarios."""
+STEADY_S, SETTLE_S = 25.0, 15.0
+"""s: the steady wind's hold in PX4's Hold, of which the first SETTLE_S let PX4's position and
+velocity integrators settle (the lean is measured over the rest)."""
+WIND_SEGMENTS = (("stock", False), ("hexagen", False))
+"""The flights in the wind, after the still-air comparison's in the same boot (EKF2's bias drawn once
+for all): PX4's stock cascade in Offboard, then hexagen's mode, each the hover and the circle."""
+MIN_GUST_S = 60.0
+"""s of logged gusts at least, for their spectrum (SPECTRUM_RANGE is argued over 60 s)."""
 LEAN_TOL = 0.10
 """The measured lean within 10 % of the drag's prediction (issue 27)."""
 LEAN_DIRECTION_TOL_DEG = 10.0
 """The lean's direction (the thrust's horizontal part) within 10 deg of the wind's opposite."""
 SPECTRUM_RANGE = (0.75, 1.33)
-"""Per gust axis the geometric mean of the log's PSD over the model's, 0.1-5 Hz, over the 60 s judged:
-over 40 seeds of the generator on the host the ratio is 0.96-0.97 on average with a spread of 6 %
-(`tests/test_sih_wind.py`), so this range is about four of its spreads either side."""
+"""Per gust axis the geometric mean of the log's PSD over the model's, 0.1-5 Hz: over 40 seeds of 60 s
+of the generator on the host the ratio is 0.96-0.97 on average with a spread of 6 %
+(`tests/test_sih_wind.py`), so this range is about four of its spreads either side (a longer window
+only narrows the spread)."""
 LOGGED_TOL = 1e-3
 """m/s: the logged air velocity's mean in the steady window against the wind the parameters set."""
 SDLOG_DEBUG = 1 | 32
 """SDLOG_PROFILE at boot: PX4's default set and its debug topics (debug_vect: the wind SIH flew)."""
 
 
+def toward(speed: float = WIND_SPEED, deg: float = WIND_TOWARD_DEG) -> tuple[float, float]:
+    """(north, east) m/s of a wind of `speed` blowing toward `deg` counter-clockwise from east."""
+    return speed * math.sin(math.radians(deg)), speed * math.cos(math.radians(deg))
+
+
 def mark(what: str) -> str:
     return f"wind-{what}"
 
 
-def fly_wind_check(px4, af, north: float = WIND_N, east: float = WIND_E, w20: float = GUST_W20) -> None:
-    """In Hold (PX4's stock position controller, in the air): the steady wind for STEADY_S, then the
-    gusts on top for GUSTS_S, each step marked in the log (`hexa_sitl_relay mark`)."""
+def fly_wind(px4, af, north: float, east: float, w20: float = GUST_W20, seed: int = 1, **circle) -> None:
+    """In Hold (in the air, after the still-air segments): the steady wind for STEADY_S, then the gusts
+    on top and the WIND_SEGMENTS flown in them (`sitl.fly_segments`, `circle` its reference's
+    arguments), each step marked in the log (`hexa_sitl_relay mark`); the air still again at the end."""
+    from hexagen.verify.px4.sitl import fly_segments
+
     px4.cmd("hexa_sitl_relay", "mark", mark("steady"))
-    for k, v in wind_params(af, north, east).items():
+    for k, v in wind_params(af, north, east, seed=seed).items():
         px4.cmd("param", "set", k, v)
     px4.sleep(STEADY_S)
     px4.cmd("hexa_sitl_relay", "mark", mark("gusts"))
     px4.cmd("param", "set", "SIH_GUST_W20", w20)
-    px4.sleep(GUSTS_S)
+    fly_segments(px4, WIND_SEGMENTS, **circle)
     px4.cmd("hexa_sitl_relay", "mark", mark("end"))
-    px4.cmd("param", "set", "SIH_GUST_W20", 0.0)
-    px4.cmd("param", "set", "SIH_WIND_N", 0.0)
-    px4.cmd("param", "set", "SIH_WIND_E", 0.0)
+    for k in ("SIH_GUST_W20", "SIH_WIND_N", "SIH_WIND_E"):
+        px4.cmd("param", "set", k, 0.0)
 
 
 def _quat_to_dcm(q: np.ndarray) -> np.ndarray:
@@ -421,7 +436,7 @@ def _quat_to_dcm(q: np.ndarray) -> np.ndarray:
     return Rotation.from_quat(np.column_stack([q[:, 1], q[:, 2], q[:, 3], q[:, 0]])).as_matrix()
 
 
-def wind_figures(ulog: Path, af, north: float = WIND_N, east: float = WIND_E, w20: float = GUST_W20) -> dict:
+def wind_figures(ulog: Path, af, north: float, east: float, w20: float = GUST_W20) -> dict:
     """What the check measures in a ULog: the lean (deg) measured and predicted, its direction's
     error (deg), the logged steady wind's error (m/s), the gusts' spectrum ratios (u, v, w)."""
     from pyulog import ULog
@@ -463,7 +478,8 @@ def wind_figures(ulog: Path, af, north: float = WIND_N, east: float = WIND_E, w2
     t = dv["timestamp"][wg] * 1e-6
     air = np.column_stack([dv["x"][wg], dv["y"][wg], dv["z"][wg]])
     ratios = gust_spectrum_ratios(t, air, north, east, w20, 3.0) if t.size > 1000 else (math.nan,) * 3
-    return {"lean_deg": lean, "lean_predicted_deg": predicted, "direction_err_deg": direction,
+    return {"speed": math.hypot(north, east), "toward_deg": math.degrees(math.atan2(north, east)),
+            "lean_deg": lean, "lean_predicted_deg": predicted, "direction_err_deg": direction,
             "logged_err": logged_err, "spectrum": ratios, "gust_s": float(t[-1] - t[0]) if t.size else 0.0}
 
 
@@ -484,14 +500,53 @@ def judge_wind(fig: dict) -> list[str]:
         if not lo <= r <= hi:
             out.append(f"SIH wind: the logged gusts' {name} spectrum is {r:.2f} x the Dryden model's "
                        f"(0.1-5 Hz; allowed {lo}-{hi})")
-    if not fig["gust_s"] >= GUSTS_S - 3.0:
-        out.append(f"SIH wind: {fig['gust_s']:.0f} s of logged gusts (want {GUSTS_S - 2:.0f})")
+    if not fig["gust_s"] >= MIN_GUST_S:
+        out.append(f"SIH wind: {fig['gust_s']:.0f} s of logged gusts (want {MIN_GUST_S:.0f})")
     return out
 
 
 def format_wind(fig: dict) -> str:
     u, v, w = fig["spectrum"]
-    return (f"SIH wind, {WIND_N:g} m/s toward north: stock Hold leans {fig['lean_deg']:.2f} deg (drag predicts "
+    return (f"SIH wind, {fig['speed']:g} m/s toward {fig['toward_deg']:g} deg: stock Hold leans "
+            f"{fig['lean_deg']:.2f} deg (drag predicts "
             f"{fig['lean_predicted_deg']:.2f}), {fig['direction_err_deg']:.1f} deg from into the wind; logged wind "
             f"{fig['logged_err']:.1e} m/s off; gusts (W20 {GUST_W20:g}) PSD over the model's u {u:.2f}, v {v:.2f}, "
             f"w {w:.2f} over {fig['gust_s']:.0f} s")
+
+
+# -- the paper's case: the circle in the wind, hexagen against PX4's stock cascade on EKF2 -----------------
+
+ESTIMATE_RATIO = 0.7
+"""In the wind, hexagen's circle error on the estimate at most 0.7 x the stock cascade's (issue 27)."""
+TRUTH_RATIO = 1.0
+"""In the wind, hexagen's circle error on ground truth (xy and z, root-sum-square) at most the stock's."""
+
+
+def wind_results(ulog: Path, design: dict, **circle) -> list:
+    """The WIND_SEGMENTS of a boot's ULog (`sitl.analyse` from the switch after the still-air
+    comparison's), with the design's scales for the effort."""
+    from hexagen.verify.px4.sitl import SEGMENTS, analyse
+
+    return analyse(Path(ulog), WIND_SEGMENTS, design["px4_torque_scale"], design["px4_thrust_scale"],
+                   first=len(SEGMENTS), **circle)
+
+
+def judge_wind_flights(results) -> list[str]:
+    """The paper's case in SIH: no failsafe or mode lost in either flight; hexagen's circle error on the
+    estimate at most ESTIMATE_RATIO x the stock's and on ground truth at most TRUTH_RATIO x."""
+    import math as m
+
+    by = {r.controller: r for r in results}
+    hexa, stock = by.get("hexagen"), by.get("stock")
+    if hexa is None or stock is None:
+        return ["SIH wind: no hexagen and stock flights in the wind"]
+    out = [f"SIH wind: {r.controller}: a failsafe or the mode lost in the wind" for r in results if r.failsafe]
+    a, b = hexa.circle_rms_xy_estimate, stock.circle_rms_xy_estimate
+    if not a <= ESTIMATE_RATIO * b:
+        out.append(f"SIH wind: hexagen's circle on the estimate {100 * a:.1f} cm > {ESTIMATE_RATIO} x the stock's "
+                   f"{100 * b:.1f} cm")
+    ga, gb = m.hypot(hexa.circle_rms_xy, hexa.circle_rms_z), m.hypot(stock.circle_rms_xy, stock.circle_rms_z)
+    if not ga <= TRUTH_RATIO * gb:
+        out.append(f"SIH wind: hexagen's circle on ground truth {100 * ga:.1f} cm > {TRUTH_RATIO} x the stock's "
+                   f"{100 * gb:.1f} cm")
+    return out

@@ -568,23 +568,30 @@ def fly_sih(tree: Path, setup: SIHSetup, segments=SEGMENTS, hover_s: float = 30.
         px4.sleep(1)
         px4.cmd("commander", "takeoff")
         px4.sleep(12)
-        for controller, ground_truth in segments:
-            # from Hold: restarting the reference in Offboard starves it for about COM_OF_LOSS_T (1 s), and
-            # the commander's failsafe then leaves Offboard and comes back to it on its own (seen in CI),
-            # which is a switch the test did not make
-            px4.cmd("commander", "mode", "auto:loiter")
-            px4.sleep(1)
-            px4.cmd("hexa_sitl_reference", "stop")
-            px4.cmd("param", "set", "HEXA_SIM_IN", 1 if ground_truth else 0)
-            px4.cmd("hexa_sitl_reference", "start", hover_s, radius, rate, altitude, 0, 0)  # same for every segment
-            px4.sleep(1)
-            px4.cmd("commander", "mode", "ext1" if controller == "hexagen" else "offboard")
-            px4.sleep(hover_s + laps * 2 * math.pi / rate + 1)
-        px4.cmd("commander", "mode", "auto:loiter")
-        px4.sleep(1)
+        fly_segments(px4, segments, hover_s, radius, rate, altitude, laps)
         if postflight is not None:
             postflight(px4)
     return px4
+
+
+def fly_segments(px4: SIHSession, segments=SEGMENTS, hover_s: float = 30.0, radius: float = 4.0,
+                 rate: float = 0.09, altitude: float = 3.0, laps: float = 1.0) -> None:
+    """Per segment, from Hold: the reference restarted (hover, then the circle) and the segment's
+    controller switched in; back in Hold at the end (in the air)."""
+    for controller, ground_truth in segments:
+        # from Hold: restarting the reference in Offboard starves it for about COM_OF_LOSS_T (1 s), and
+        # the commander's failsafe then leaves Offboard and comes back to it on its own (seen in CI),
+        # which is a switch the test did not make
+        px4.cmd("commander", "mode", "auto:loiter")
+        px4.sleep(1)
+        px4.cmd("hexa_sitl_reference", "stop")
+        px4.cmd("param", "set", "HEXA_SIM_IN", 1 if ground_truth else 0)
+        px4.cmd("hexa_sitl_reference", "start", hover_s, radius, rate, altitude, 0, 0)  # same for every segment
+        px4.sleep(1)
+        px4.cmd("commander", "mode", "ext1" if controller == "hexagen" else "offboard")
+        px4.sleep(hover_s + laps * 2 * math.pi / rate + 1)
+    px4.cmd("commander", "mode", "auto:loiter")
+    px4.sleep(1)
 
 
 @dataclass
@@ -631,11 +638,13 @@ def ulog_topic(u, name: str, path: Path, missing: str = "in the log"):
 
 
 def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), thrust_scale: float = 1.0,
-            settle_s: float = 20.0, hover_skip_s: float = 10.0) -> list[SIHResult]:
+            settle_s: float = 20.0, hover_skip_s: float = 10.0, first: int = 0) -> list[SIHResult]:
     """Per segment: the ground-truth position against the logged trajectory_setpoint, hover from
     `hover_skip_s` after the switch to the last logged setpoint before the circle's first moving one
     (the logger keeps trajectory_setpoint at 5 Hz), circle from `settle_s` after that first moving
-    one to the end of the segment; control effort (std of the setpoints in N, N m) over the hover."""
+    one to the end of the segment; control effort (std of the setpoints in N, N m) over the hover.
+    `first`: the segments begin at that switch to the test's modes (the earlier ones are another
+    flight's: the wind's segments after the still-air comparison)."""
     from pyulog import ULog
 
     u = ULog(str(ulog_path))
@@ -651,7 +660,7 @@ def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), th
         raise PX4Error(f"{ulog_path}: missing ground truth, trajectory_setpoint, vehicle_status or local position")
     t_st, nav = st["timestamp"], st["nav_state"].astype(int)
     change = np.flatnonzero(np.diff(nav) != 0) + 1
-    starts = [(t_st[k], nav[k]) for k in change if nav[k] in (NAV_EXTERNAL1, NAV_OFFBOARD)]
+    starts = [(t_st[k], nav[k]) for k in change if nav[k] in (NAV_EXTERNAL1, NAV_OFFBOARD)][first:]
     if len(starts) < len(segments):
         raise PX4Error(f"{ulog_path}: {len(starts)} switches to the test's modes, {len(segments)} expected")
     tg = gt["timestamp"]
