@@ -275,6 +275,8 @@ PX4_VERBS = {
     "noise": "measure the estimate's error from SIH ULogs as an airframe's [noise] table",
     "boots": "the table of recorded boots (--record, repeated) with the design's predicted noise and each "
              "criterion's spread, judged",
+    "winds": "the table of recorded wind boots (`sitl --wind DEG --wind-record`, repeated): SIH's wind checked, "
+             "the paper's circle in it, hexagen against PX4's stock cascade, judged",
 }
 
 
@@ -287,7 +289,7 @@ def _add_px4_commands(sub) -> None:
     for verb, text in PX4_VERBS.items():
         v = verbs.add_parser(verb, help=text, description=text[0].upper() + text[1:] + ".")
         v.set_defaults(run=_px4, tree=None, board=None, laps=1.0, ulog=None, record=None, speed=None,
-                       test_modules=False, airframe="s550", generated=None)
+                       test_modules=False, airframe="s550", generated=None, wind=None, wind_seed=1, wind_record=None)
         if verb in ("install", "build", "size", "sitl", "failsafe"):
             v.add_argument("--tree", default=os.environ.get("HEXAGEN_PX4_DIR"),
                            help="PX4-Autopilot tree (default: $HEXAGEN_PX4_DIR)")
@@ -306,6 +308,12 @@ def _add_px4_commands(sub) -> None:
                                 "needs no re-configure (a whole rebuild) when they run (CI's)")
         if verb == "sitl":
             v.add_argument("--laps", type=float, default=1.0, help="circle laps per flight (default 1)")
+            v.add_argument("--wind", type=float, metavar="DEG",
+                           help="after the still-air flights, the paper's 5.9 m/s wind blowing toward DEG "
+                                "(counter-clockwise from east): the stock Hold's lean, then the circle flown by "
+                                "PX4's stock cascade and hexagen in it with Dryden gusts (verify/px4/sih_wind.py)")
+            v.add_argument("--wind-seed", type=int, default=1, help="the gusts' seed (SIH_GUST_SEED; default 1)")
+            v.add_argument("--wind-record", metavar="JSON", help="write the wind's figures to this file")
         if verb in ("sitl", "failsafe"):
             v.add_argument("--speed", type=float,
                            help="SIH's speed factor (PX4_SIM_SPEED_FACTOR; default $HEXAGEN_SIH_SPEED or 1): SIH "
@@ -323,6 +331,9 @@ def _add_px4_commands(sub) -> None:
         if verb == "boots":
             v.add_argument("--record", metavar="JSON", action="append", required=True,
                            help="a record of `hexagen px4 sitl --record` (repeat, one per boot)")
+        if verb == "winds":
+            v.add_argument("--record", metavar="JSON", action="append", required=True,
+                           help="a record of `hexagen px4 sitl --wind DEG --wind-record` (repeat, one per boot)")
 
 
 def _px4(args) -> int:
@@ -353,6 +364,10 @@ def _px4(args) -> int:
         return 0
     if args.action == "boots":
         return _px4_boots(args)
+    if args.action == "winds":
+        return _px4_winds(args)
+    if args.wind_record and args.wind is None:
+        return _error("--wind-record: needs --wind DEG (the wind to fly)")
     if not args.tree and args.action not in ("analyse", "noise"):
         return _error("--tree: name a PX4-Autopilot tree (or set HEXAGEN_PX4_DIR)")
     try:
@@ -386,8 +401,15 @@ def _px4(args) -> int:
         if args.action == "analyse":
             results = analyse(Path(args.ulog[0]), SEGMENTS, design["px4_torque_scale"], design["px4_thrust_scale"])
         else:
+            from hexagen.verify.px4 import sih_wind
+
+            north, east = sih_wind.toward(deg=args.wind) if args.wind is not None else (0.0, 0.0)
+            windy = {} if args.wind is None else {
+                "boot_params": {"SDLOG_PROFILE": sih_wind.SDLOG_DEBUG},
+                "postflight": lambda px4: sih_wind.fly_wind(px4, af, north, east, seed=args.wind_seed)}
             results = sitl_campaign(Path(args.tree), gen, af, laps=args.laps,
-                                    build_log=Path(args.tree) / "build" / "hexagen-px4-build.log", speed=args.speed)
+                                    build_log=Path(args.tree) / "build" / "hexagen-px4-build.log", speed=args.speed,
+                                    **windy)
     except (AirframeError, ValueError, PX4Error) as exc:
         return _error(str(exc))
     print(format_results(results))
@@ -397,6 +419,15 @@ def _px4(args) -> int:
     failures = judge(results)
     if design.get("noise_prediction") is not None:  # a law with a predicted noise: its effort judged too
         failures += judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
+    if args.action == "sitl" and args.wind is not None:
+        try:
+            record = sih_wind.wind_record(Path(results[0].ulog), af, design, args.wind, args.wind_seed)
+        except PX4Error as exc:
+            return _error(str(exc))
+        print(sih_wind.format_winds([record]))
+        if args.wind_record:
+            Path(args.wind_record).write_text(json.dumps(record, indent=2) + "\n")
+        failures += sih_wind.judge_record(record)
     for f in failures:
         print(f"FAIL: {f}")
     return 1 if failures else 0
@@ -424,6 +455,23 @@ def _px4_boots(args) -> int:
     wrench, limit = design["noise_prediction"]["wrench"], design["torque_limit_nm"]
     failures = [f"{r}: {f}" for r, rec in zip(args.record, records, strict=True)
                 for f in judge(rec) + judge_effort(rec, wrench, limit)] + pooled_effort(records, limit)
+    for f in failures:
+        print(f"FAIL: {f}")
+    return 1 if failures else 0
+
+
+def _px4_winds(args) -> int:
+    """`hexagen px4 winds --record W1 --record W2 ...`: docs/px4.md's table of the wind boots, each
+    judged, with the project's plant in the same wind beside them."""
+    from hexagen.verify.px4 import sih_wind
+
+    try:
+        records = [json.loads(Path(r).read_text()) for r in args.record]
+        af = load_airframe(args.airframe)
+        print(sih_wind.format_winds(records, plant=sih_wind.plant_figures(af)))
+    except (AirframeError, ValueError, OSError, KeyError) as exc:
+        return _error(str(exc))
+    failures = [f"{r}: {f}" for r, rec in zip(args.record, records, strict=True) for f in sih_wind.judge_record(rec)]
     for f in failures:
         print(f"FAIL: {f}")
     return 1 if failures else 0

@@ -36,13 +36,10 @@ def test_module_flies_in_px4_sih(tmp_path):
                             postflight=lambda px4: sih_wind.fly_wind(px4, af, north, east))
     print("\n" + format_results(results))
     design = json.loads((gen / "design.json").read_text())
-    ulog = Path(results[0].ulog)
-    fig = sih_wind.wind_figures(ulog, af, north, east)
-    windy = sih_wind.wind_results(ulog, design)
-    print(sih_wind.format_wind(fig) + "\nin the wind:\n" + format_results(windy))
+    record = sih_wind.wind_record(Path(results[0].ulog), af, design, sih_wind.WIND_TOWARD_DEG, 1)
+    print(sih_wind.format_wind(record["figures"]) + "\n" + sih_wind.format_winds([record]))
     assert not judge(results) + judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
-    assert not sih_wind.judge_wind(fig)
-    assert not sih_wind.judge_wind_flights(windy)
+    assert not sih_wind.judge_record(record)
 
 
 def test_direct_route_flies_in_px4_sih(tmp_path):

@@ -550,3 +550,62 @@ def judge_wind_flights(results) -> list[str]:
         out.append(f"SIH wind: hexagen's circle on ground truth {100 * ga:.1f} cm > {TRUTH_RATIO} x the stock's "
                    f"{100 * gb:.1f} cm")
     return out
+
+
+def wind_record(ulog: Path, af, design: dict, toward_deg: float, seed: int) -> dict:
+    """One wind boot's record (`hexagen px4 sitl --wind DEG --wind-record`): the wind, SIH's check
+    figures and the two flights in it."""
+    from dataclasses import asdict
+
+    north, east = toward(deg=toward_deg)
+    flights = wind_results(ulog, design)
+    return {"toward_deg": toward_deg, "seed": seed, "ulog": Path(ulog).name,
+            "figures": wind_figures(ulog, af, north, east),
+            "flights": [asdict(r) | {"ulog": Path(r.ulog).name} for r in flights]}
+
+
+def _flights(record: dict) -> list:
+    from hexagen.verify.px4.sitl import SIHResult
+
+    return [SIHResult(**f) for f in record["flights"]]
+
+
+def judge_record(record: dict) -> list[str]:
+    """A wind record's verdict: SIH's wind as its parameters say, and the flights in it."""
+    return judge_wind(record["figures"]) + judge_wind_flights(_flights(record))
+
+
+def plant_figures(af) -> dict:
+    """The project's plant in the same weather: the `wind-gusts` scenario (the circle, 5.9 m/s toward
+    30 deg, Dryden W20 5.9, five gust seeds, rotor drag on) flown on `af`; its circle RMS xy and z."""
+    from hexagen.verify.flight.fly import run_scenario
+
+    sm = run_scenario("wind-gusts", af).summary()
+    return {"rms_xy_mean": sm["rms_xy_mean"], "rms_xy_worst": sm["rms_xy_worst"], "rms_z_mean": sm["rms_z_mean"]}
+
+
+WINDS_HEADER = ("| boot (ULog) | wind toward, gust seed | stock Hold's lean, deg: measured / predicted | gusts' PSD / "
+                "model's: u, v, w | circle on the estimate, cm: hexagen / stock | circle on ground truth (xy, z), cm: "
+                "hexagen / stock | thrust σ in the hover, N: hexagen / stock |\n|---|---|---|---|---|---|---|")
+
+
+def format_winds(records: list[dict], plant: dict | None = None) -> str:
+    """docs/px4.md's table of the wind boots (`hexagen px4 winds`), then the project's plant beside them."""
+    import math as m
+
+    lines = [WINDS_HEADER]
+    for rec in records:
+        fig, by = rec["figures"], {r.controller: r for r in _flights(rec)}
+        h, s = by["hexagen"], by["stock"]
+        u, v, w = fig["spectrum"]
+        lines.append(
+            f"| {rec['ulog']} | {rec['toward_deg']:g} deg, {rec['seed']} | {fig['lean_deg']:.2f} / "
+            f"{fig['lean_predicted_deg']:.2f} | {u:.2f}, {v:.2f}, {w:.2f} | {100 * h.circle_rms_xy_estimate:.1f} / "
+            f"{100 * s.circle_rms_xy_estimate:.1f} | {100 * m.hypot(h.circle_rms_xy, h.circle_rms_z):.1f} / "
+            f"{100 * m.hypot(s.circle_rms_xy, s.circle_rms_z):.1f} | {h.thrust_std_n:.3f} / {s.thrust_std_n:.3f} |")
+    if plant is not None:
+        lines.append(f"\nThe project's plant in the same weather (`hexagen scenarios`' wind-gusts on this airframe: "
+                     f"the circle in 5.9 m/s toward 30 deg, W20 5.9, five gust seeds, rotor drag on, no estimator): "
+                     f"circle RMS xy {100 * plant['rms_xy_mean']:.2f} cm mean, {100 * plant['rms_xy_worst']:.2f} cm "
+                     f"worst; z {100 * plant['rms_z_mean']:.2f} cm.")
+    return "\n".join(lines)
