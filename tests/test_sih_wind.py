@@ -200,3 +200,30 @@ def test_the_wind_flights_judge_refuses_each_rule_just_past_its_limit():
                 [_flight("stock", 0.3, 0.4, 0.2, failsafe=True), hexa()]):
         assert len(judge_wind_flights(bad)) == 1, bad
     assert judge_wind_flights([stock])
+
+
+def test_sih_drag_acts_on_the_velocity_relative_to_the_air(gusts, tmp_path):
+    """The drag SIH applies (the patch's hexagen_drag, compiled here) against numpy and scipy's
+    rotations for random velocities, winds, attitudes and coefficients: the linear term on v - air
+    and the quadratic body drag of Rᵀ (v - air), rotated back. A vehicle moving with the air feels none."""
+    from scipy.spatial.transform import Rotation
+
+    from hexagen.verify.px4.sih_wind import compile_gusts
+
+    exe = compile_gusts(tmp_path)
+    rng = np.random.default_rng(3)
+    rows, want = [], []
+    for _ in range(200):
+        v, air = rng.normal(0, 4, 3), rng.normal(0, 4, 3)
+        R = Rotation.random(random_state=rng).as_matrix()
+        kdv, k2 = rng.uniform(0, 1), rng.uniform(0, 0.1, 3)
+        u = v - air
+        ub = R.T @ u
+        want.append(-kdv * u + R @ (-k2 * np.abs(ub) * ub))
+        rows.append(" ".join(f"{x:.17g}" for x in [*v, *air, *R.ravel(), kdv, *k2]))
+    rows.append(" ".join(f"{x:.17g}" for x in [1.0, 2.0, 3.0, 1.0, 2.0, 3.0, *np.eye(3).ravel(), 0.5, 0.1, 0.1, 0.1]))
+    want.append(np.zeros(3))
+    out = subprocess.run([str(exe), "drag"], input="\n".join(rows) + "\n", capture_output=True, text=True,
+                         check=True).stdout
+    got = np.array(out.split(), dtype=float).reshape(-1, 3)
+    assert np.allclose(got, np.array(want), rtol=1e-12, atol=1e-12)

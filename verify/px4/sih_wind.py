@@ -176,6 +176,23 @@ struct HexagenGusts {
 		}
 	}
 };
+
+// drag on the velocity relative to the air: u = v - air (one frame), u_b = R^T u for R body -> that
+// frame (row-major); f = -kdv u + R f_b, f_b,j = -k2_j |u_b,j| u_b,j
+static void hexagen_drag(const double v[3], const double air[3], const double R[9], double kdv, const double k2[3],
+			double f[3])
+{
+	double u[3], fb[3];
+
+	for (int i = 0; i < 3; i++) { u[i] = v[i] - air[i]; }
+
+	for (int j = 0; j < 3; j++) {
+		const double ub = R[j] * u[0] + R[3 + j] * u[1] + R[6 + j] * u[2];
+		fb[j] = -k2[j] * fabs(ub) * ub;
+	}
+
+	for (int i = 0; i < 3; i++) { f[i] = -kdv * u[i] + R[3 * i] * fb[0] + R[3 * i + 1] * fb[1] + R[3 * i + 2] * fb[2]; }
+}
 """ + GUSTS_END
 
 HELPER = f"""#if defined(__PX4_POSIX) // SITL only
@@ -200,13 +217,19 @@ static matrix::Vector3f hexagen_air(float dt, const matrix::Vector3f &v_E, const
 	hexagen_gusts.step(double(dt), g);
 	const double cn = speed > 0.0 ? wn / speed : 1.0, ce = speed > 0.0 ? we / speed : 0.0; // along the mean
 	const matrix::Vector3f air_N(float(wn + g[0] * cn - g[1] * ce), float(we + g[0] * ce + g[1] * cn), float(-g[2]));
-	const matrix::Vector3f u_E = v_E - R_N2E * air_N;
-	const matrix::Vector3f u_B = q_E.rotateVectorInverse(u_E);
-	matrix::Vector3f f_B;
+	const matrix::Vector3f air_E = R_N2E * air_N;
+	const matrix::Dcmf R(q_E); // body -> ECEF
+	double v[3], a[3], r[9], k2[3], f[3];
 
-	for (int j = 0; j < 3; j++) {{
-		f_B(j) = -hexagen_kdv2[j] * fabsf(u_B(j)) * u_B(j);
+	for (int i = 0; i < 3; i++) {{
+		v[i] = double(v_E(i));
+		a[i] = double(air_E(i));
+		k2[i] = double(hexagen_kdv2[i]);
+
+		for (int j = 0; j < 3; j++) {{ r[3 * i + j] = double(R(i, j)); }}
 	}}
+
+	hexagen_drag(v, a, r, double(kdv), k2, f);
 
 	debug_vect_s dv{{}};
 	dv.timestamp = hrt_absolute_time();
@@ -215,7 +238,7 @@ static matrix::Vector3f hexagen_air(float dt, const matrix::Vector3f &v_E, const
 	dv.y = air_N(1);
 	dv.z = air_N(2);
 	hexagen_wind_pub.publish(dv);
-	return -kdv * u_E + q_E.rotateVector(f_B);
+	return matrix::Vector3f(float(f[0]), float(f[1]), float(f[2]));
 }}
 #endif
 
@@ -345,8 +368,9 @@ gusts must meet them, or SITL's does not build."""
 
 
 def compile_gusts(folder: Path) -> Path:
-    """The patch's gust generator compiled on the host (g++) as a program: `prog w20 alt V seed h n`
-    prints n steps of (u, v, w). For tests: the C++ SIH flies, not a copy of it."""
+    """The patch's gust generator and drag compiled on the host (g++) as a program: `prog w20 alt V seed
+    h n` prints n steps of (u, v, w); `prog drag` reads lines of v[3] air[3] R[9] kdv k2[3] and prints
+    the drag force. For tests: the C++ SIH flies, not a copy of it."""
     import subprocess
 
     folder = Path(folder)
@@ -356,6 +380,16 @@ def compile_gusts(folder: Path) -> Path:
 #include <stdlib.h>
 int main(int argc, char **argv)
 {
+	if (argc == 2) { // drag: reads v[3] air[3] R[9] kdv k2[3] lines from stdin, prints f[3]
+		double v[3], air[3], R[9], kdv, k2[3], f[3];
+		while (scanf("%lf %lf %lf %lf %lf %lf", &v[0], &v[1], &v[2], &air[0], &air[1], &air[2]) == 6) {
+			for (int i = 0; i < 9; i++) { if (scanf("%lf", &R[i]) != 1) { return 1; } }
+			if (scanf("%lf %lf %lf %lf", &kdv, &k2[0], &k2[1], &k2[2]) != 4) { return 1; }
+			hexagen_drag(v, air, R, kdv, k2, f);
+			printf("%.17g %.17g %.17g\n", f[0], f[1], f[2]);
+		}
+		return 0;
+	}
 	HexagenGusts g;
 	g.configure(atof(argv[1]), atof(argv[2]), atof(argv[3]), atoi(argv[4]));
 	const double h = atof(argv[5]);
