@@ -14,7 +14,7 @@ SEED     ?= 1
 # make test's workers (pytest-xdist): every core; the PX4 tests share one (tests/conftest.py)
 JOBS     ?= auto
 
-.PHONY: all generate design test verify fly bench mutation campaign study px4-sitl px4-failsafe clean
+.PHONY: all generate design test verify fly bench mutation campaign study px4-sitl px4-wind px4-failsafe clean
 
 all: generate
 
@@ -47,6 +47,14 @@ bench: $(VENV)/.installed
 BOOT ?= 1
 px4-sitl: $(VENV)/.installed
 	$(HEXAGEN) px4 sitl --tree "$(HEXAGEN_PX4_DIR)" --airframe s550-tuned --record docs/px4-sitl-s550-tuned-boot-$(BOOT).json
+
+# The paper's case in SIH: after px4-sitl's flights, its 5.9 m/s wind toward WIND deg (counter-clockwise
+# from east) with gusts of seed SEED, hexagen and PX4's stock cascade on its circle; one boot recorded as
+# docs/px4-sitl-s550-tuned-wind-$(BOOT).json (docs/px4.md's table: `hexagen px4 winds`)
+WIND ?= 30
+px4-wind: $(VENV)/.installed
+	$(HEXAGEN) px4 sitl --tree "$(HEXAGEN_PX4_DIR)" --airframe s550-tuned --wind $(WIND) --wind-seed $(SEED) \
+		--wind-record docs/px4-sitl-s550-tuned-wind-$(BOOT).json
 
 # The module's failure paths flown in SIH (stale attitude, lost position, arming, stop, hand-overs, MAVSDK)
 px4-failsafe: $(VENV)/.installed

@@ -151,6 +151,29 @@ def test_recorded_boots_of_the_airframe_to_fly_each_meet_the_criteria():
     assert format_boots(records, design["noise_prediction"]) in (ROOT / "docs" / "px4.md").read_text()
 
 
+WIND_BOOTS = 3
+"""Wind boots recorded of the airframe to fly (docs/px4-sitl-<airframe>-wind-N.json, `hexagen px4 sitl
+--wind DEG --wind-seed N --wind-record`): three wind directions or gust seeds at least (issue 27)."""
+
+
+def test_recorded_wind_boots_each_meet_the_criteria_and_the_table_is_current():
+    """At least WIND_BOOTS wind boots of FLY_AIRFRAME are recorded, over at least three wind
+    directions or seeds; each meets SIH's wind check and the paper's-case criteria (judge_record);
+    docs/px4.md's table is `hexagen px4 winds` of them, the project's plant in the same weather beside."""
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.px4 import sih_wind
+    from hexagen.verify.px4.sitl import FLY_AIRFRAME
+
+    paths = sorted((ROOT / "docs").glob(f"px4-sitl-{FLY_AIRFRAME}-wind-*.json"),
+                   key=lambda p: int(p.stem.rsplit("-", 1)[1]))
+    records = [json.loads(p.read_text()) for p in paths]
+    assert len(records) >= WIND_BOOTS and len({(r["toward_deg"], r["seed"]) for r in records}) >= WIND_BOOTS
+    for p, rec in zip(paths, records, strict=True):
+        assert not sih_wind.judge_record(rec), p.name
+    table = sih_wind.format_winds(records, plant=sih_wind.plant_figures(load_airframe(FLY_AIRFRAME)))
+    assert table in (ROOT / "docs" / "px4.md").read_text(), table
+
+
 def test_an_honest_boot_passes_with_the_stated_probability():
     """From the spread of each criterion over the recorded boots, an honest boot fails none with
     probability at least CI_PASS_TARGET; docs/px4.md's spread table is `hexagen px4 boots`'s."""
