@@ -275,7 +275,7 @@ PX4_VERBS = {
     "noise": "measure the estimate's error from SIH ULogs as an airframe's [noise] table",
     "boots": "the table of recorded boots (--record, repeated) with the design's predicted noise and each "
              "criterion's spread, judged",
-    "winds": "the table of recorded wind boots (`sitl --wind DEG --wind-record`, repeated): SIH's wind checked, "
+    "winds": "the table of recorded wind boots (each sitl's wind record, repeated): SIH's wind checked, "
              "the paper's circle in it, hexagen against PX4's stock cascade, judged",
 }
 
@@ -308,6 +308,7 @@ def _add_px4_commands(sub) -> None:
                                 "needs no re-configure (a whole rebuild) when they run (CI's)")
         if verb == "sitl":
             v.add_argument("--laps", type=float, default=1.0, help="circle laps per flight (default 1)")
+        if verb in ("sitl", "analyse"):
             v.add_argument("--wind", type=float, metavar="DEG",
                            help="after the still-air flights, the paper's 5.9 m/s wind blowing toward DEG "
                                 "(counter-clockwise from east): the stock Hold's lean, then the circle flown by "
@@ -333,7 +334,7 @@ def _add_px4_commands(sub) -> None:
                            help="a record of `hexagen px4 sitl --record` (repeat, one per boot)")
         if verb == "winds":
             v.add_argument("--record", metavar="JSON", action="append", required=True,
-                           help="a record of `hexagen px4 sitl --wind DEG --wind-record` (repeat, one per boot)")
+                           help="a wind record of `hexagen px4 sitl` (repeat, one per boot)")
 
 
 def _px4(args) -> int:
@@ -398,10 +399,11 @@ def _px4(args) -> int:
                 print(f"FAIL: {f}")
             return 1 if failures else 0
         design = json.loads((gen / "design.json").read_text())
+        from hexagen.verify.px4 import sih_wind
+
         if args.action == "analyse":
             results = analyse(Path(args.ulog[0]), SEGMENTS, design["px4_torque_scale"], design["px4_thrust_scale"])
         else:
-            from hexagen.verify.px4 import sih_wind
 
             north, east = sih_wind.toward(deg=args.wind) if args.wind is not None else (0.0, 0.0)
             windy = {} if args.wind is None else {
@@ -419,7 +421,7 @@ def _px4(args) -> int:
     failures = judge(results)
     if design.get("noise_prediction") is not None:  # a law with a predicted noise: its effort judged too
         failures += judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
-    if args.action == "sitl" and args.wind is not None:
+    if args.action in ("sitl", "analyse") and args.wind is not None:
         try:
             record = sih_wind.wind_record(Path(results[0].ulog), af, design, args.wind, args.wind_seed)
         except PX4Error as exc:

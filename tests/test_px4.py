@@ -593,8 +593,9 @@ def test_each_px4_verb_has_its_own_help():
     from hexagen.__main__ import PX4_VERBS
 
     own = {"install": ["--board", "--test-modules"], "build": ["--board"], "size": ["--board"],
-           "sitl": ["--laps", "--speed", "--record"], "failsafe": ["--speed"], "analyse": ["--ulog", "--record"],
-           "noise": ["--ulog"], "boots": ["--record"]}
+           "sitl": ["--laps", "--speed", "--record", "--wind"], "failsafe": ["--speed"],
+           "analyse": ["--ulog", "--record", "--wind"], "noise": ["--ulog"], "boots": ["--record"],
+           "winds": ["--record"]}
     assert set(own) == set(PX4_VERBS)
     every = {o for opts in own.values() for o in opts}
     for verb, opts in own.items():

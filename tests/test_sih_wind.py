@@ -227,3 +227,15 @@ def test_sih_drag_acts_on_the_velocity_relative_to_the_air(gusts, tmp_path):
                          check=True).stdout
     got = np.array(out.split(), dtype=float).reshape(-1, 3)
     assert np.allclose(got, np.array(want), rtol=1e-12, atol=1e-12)
+
+
+def test_lean_solution_carries_the_acceleration():
+    """In still air a vehicle accelerating at a (horizontal) tilts by atan(a / g) toward a: the balance
+    `wind_figures` judges the lean against includes the vehicle's own mean acceleration."""
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.px4.sih_wind import lean_solution
+
+    af = load_airframe("s550-tuned")
+    tilt, d = lean_solution(af, 0.0, 0.0, 0.4, accel=(0.05, -0.02, 0.0))
+    assert tilt == pytest.approx(math.atan(math.hypot(0.05, 0.02) / af.gravity), rel=1e-9)
+    assert d[:2] / np.linalg.norm(d[:2]) == pytest.approx(np.array([0.05, -0.02]) / math.hypot(0.05, 0.02))

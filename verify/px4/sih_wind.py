@@ -299,28 +299,38 @@ def wind_params(af, north: float, east: float, w20: float = 0.0, altitude: float
             "SIH_WIND_E": east, "SIH_GUST_W20": w20, "SIH_GUST_ALT": altitude, "SIH_GUST_SEED": seed}
 
 
-def lean_prediction(af, north: float, east: float, yaw: float) -> float:
-    """The tilt (rad) at which a vehicle of airframe `af` at rest, heading `yaw` (rad, NED), holds in
-    a steady wind (north, east): thrust along body -z, the quadratic body drag of the air-relative
-    velocity and the weight in balance, solved for roll, pitch and thrust (scipy's fsolve) from
-    the force balance alone."""
+def lean_solution(af, north: float, east: float, yaw: float, accel=(0.0, 0.0, 0.0),
+                  vel=(0.0, 0.0, 0.0)) -> tuple[float, np.ndarray]:
+    """(tilt in rad, the thrust's direction in NED) at which a vehicle of airframe `af` heading `yaw`
+    (rad, NED), moving at `vel` and accelerating at `accel` (m/s, m/s², NED), is in balance in a
+    steady wind (north, east): thrust along body -z, the quadratic body drag of the air-relative
+    velocity and the weight give m accel; solved for roll, pitch and thrust (scipy's fsolve) from the
+    force balance alone. At rest (the defaults) the lean the wind alone asks."""
     from scipy.optimize import fsolve
     from scipy.spatial.transform import Rotation
 
     k = np.array(quadratic_drag(af))
     m, g = af.mass, af.gravity
-    air = np.array([north, east, 0.0])
+    air, a, v = np.array([north, east, 0.0]), np.asarray(accel, dtype=float), np.asarray(vel, dtype=float)
+
+    def attitude(roll, pitch):
+        return Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()  # body FRD -> NED
 
     def residual(p):
         roll, pitch, thrust = p
-        R = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()  # body FRD -> NED
-        u_b = R.T @ (-air)
-        f = R @ (np.array([0.0, 0.0, -thrust]) - k * np.abs(u_b) * u_b) + np.array([0.0, 0.0, m * g])
-        return f
+        R = attitude(roll, pitch)
+        u_b = R.T @ (v - air)
+        return R @ (np.array([0.0, 0.0, -thrust]) - k * np.abs(u_b) * u_b) + np.array([0.0, 0.0, m * g]) - m * a
 
     roll, pitch, _ = fsolve(residual, [0.0, 0.0, m * g], xtol=1e-12)
-    R = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
-    return float(math.acos(np.clip(R[2, 2], -1.0, 1.0)))
+    R = attitude(roll, pitch)
+    return float(math.acos(np.clip(R[2, 2], -1.0, 1.0))), -R[:, 2]
+
+
+def lean_prediction(af, north: float, east: float, yaw: float) -> float:
+    """The tilt (rad) at which a vehicle of airframe `af` at rest, heading `yaw` (rad, NED), holds in a
+    steady wind (north, east): `lean_solution` at rest."""
+    return lean_solution(af, north, east, yaw)[0]
 
 
 def dryden_psd(axis, V: float, f_hz: np.ndarray) -> np.ndarray:
@@ -413,10 +423,11 @@ WIND_SPEED, WIND_TOWARD_DEG = 5.9, 30.0
 scenarios' direction, verify/flight/scenarios.toml)."""
 GUST_W20 = 5.9
 """The gust intensity (the wind speed at 20 ft), as the project's wind scenarios."""
-STILL_S, STEADY_S, SETTLE_S = 10.0, 25.0, 15.0
-"""s: PX4's Hold in still air (the last STILL_S - 3 s of it: the attitude the vehicle holds without
-wind, the baseline the lean is measured from), then in the steady wind, of which the first
-SETTLE_S let PX4's position and velocity integrators settle (the lean is measured over the rest)."""
+STEADY_S, SETTLE_S = 25.0, 15.0
+"""s: the steady wind's hold in PX4's Hold, of which the first SETTLE_S let PX4's position and
+velocity integrators settle (the lean is measured over the rest, against the balance at the
+vehicle's mean velocity and acceleration there: Hold is still settling, at a few hundredths of a
+m/s², which tilts it by a few tenths of a degree, as much as 20 % of the wind's lean)."""
 WIND_SEGMENTS = (("stock", False), ("hexagen", False))
 """The flights in the wind, after the still-air comparison's in the same boot (EKF2's bias drawn once
 for all): PX4's stock cascade in Offboard, then hexagen's mode, each the hover and the circle."""
@@ -425,7 +436,8 @@ MIN_GUST_S = 60.0
 LEAN_TOL = 0.10
 """The measured lean within 10 % of the drag's prediction (issue 27)."""
 LEAN_DIRECTION_TOL_DEG = 10.0
-"""The lean's direction (the thrust's horizontal part) within 10 deg of the wind's opposite."""
+"""The lean's direction (the thrust's horizontal part) within 10 deg of the predicted (at rest: the
+wind's opposite)."""
 SPECTRUM_RANGE = (0.75, 1.33)
 """Per gust axis the geometric mean of the log's PSD over the model's, 0.1-5 Hz: over 40 seeds of 60 s
 of the generator on the host the ratio is 0.96-0.97 on average with a spread of 6 %
@@ -447,14 +459,11 @@ def mark(what: str) -> str:
 
 
 def fly_wind(px4, af, north: float, east: float, w20: float = GUST_W20, seed: int = 1, **circle) -> None:
-    """In Hold (in the air, after the still-air segments): STILL_S in still air, the steady wind for
-    STEADY_S, then the gusts
+    """In Hold (in the air, after the still-air segments): the steady wind for STEADY_S, then the gusts
     on top and the WIND_SEGMENTS flown in them (`sitl.fly_segments`, `circle` its reference's
     arguments), each step marked in the log (`hexa_sitl_relay mark`); the air still again at the end."""
     from hexagen.verify.px4.sitl import fly_segments
 
-    px4.cmd("hexa_sitl_relay", "mark", mark("still"))
-    px4.sleep(STILL_S)
     px4.cmd("hexa_sitl_relay", "mark", mark("steady"))
     for k, v in wind_params(af, north, east, seed=seed).items():
         px4.cmd("param", "set", k, v)
@@ -475,9 +484,10 @@ def _quat_to_dcm(q: np.ndarray) -> np.ndarray:
 
 
 def wind_figures(ulog: Path, af, north: float, east: float, w20: float = GUST_W20) -> dict:
-    """What the check measures in a ULog: the lean (deg) the steady wind added to the still-air
-    attitude, measured and predicted, its direction's error (deg), the still-air tilt itself, the
-    logged steady wind's error (m/s), the gusts' spectrum ratios (u, v, w) over the flights in them."""
+    """What the check measures in a ULog: the lean (deg) in the steady wind, measured (ground truth) and
+    predicted (`lean_solution` at the vehicle's mean velocity and acceleration over the window), the
+    angle (deg) between the measured and predicted lean's directions, the logged steady wind's error
+    (m/s), the gusts' spectrum ratios (u, v, w) over the flights in them."""
     from pyulog import ULog
 
     from hexagen.verify.px4.sitl import PX4Error, ulog_topic
@@ -491,33 +501,32 @@ def wind_figures(ulog: Path, af, north: float, east: float, w20: float = GUST_W2
             raise PX4Error(f"{ulog}: no console line {mark(what)!r}: the wind check did not run")
         return times[0]
 
-    t_still, t_steady, t_gusts, t_end = at("still"), at("steady"), at("gusts"), at("end")
+    t_steady, t_gusts, t_end = at("steady"), at("gusts"), at("end")
     att = ulog_topic(u, "vehicle_attitude_groundtruth", ulog)
     try:
         dv = ulog_topic(u, "debug_vect", ulog)
     except PX4Error:
         raise PX4Error(f"{ulog}: no debug_vect: SIH's wind not logged (SDLOG_PROFILE {SDLOG_DEBUG} at boot, "
                        "the test tree's SIH)") from None
-    def thrust_direction(t0: int, t1: int):
-        """The thrust's mean direction (body -z in NED) over [t0, t1], and the attitudes."""
-        w = (att["timestamp"] >= t0) & (att["timestamp"] <= t1)
-        R = _quat_to_dcm(np.column_stack([att[f"q[{i}]"][w] for i in range(4)]))
-        d = -R[:, :, 2].mean(axis=0)
-        return d / np.linalg.norm(d), R
-
     a0 = t_steady + int(SETTLE_S * 1e6)
-    still, _ = thrust_direction(t_still + 3_000_000, t_steady)
-    thrust, R = thrust_direction(a0, t_gusts)
-    # the lean the wind added to the attitude held in still air (a trim tilt of the vehicle's own, from
-    # its layout or EKF2's drift, is no lean into the wind): the horizontal part of the change
-    added = thrust[:2] - still[:2]
-    lean = math.degrees(math.asin(min(float(np.linalg.norm(added)), 1.0)))
+    w = (att["timestamp"] >= a0) & (att["timestamp"] <= t_gusts)
+    R = _quat_to_dcm(np.column_stack([att[f"q[{i}]"][w] for i in range(4)]))
+    thrust = -R[:, :, 2].mean(axis=0)  # the thrust's direction, body -z in NED, averaged
+    thrust /= np.linalg.norm(thrust)
+    lean = math.degrees(math.acos(np.clip(thrust[2] * -1.0, -1, 1)))
     yaw = float(np.arctan2(np.mean(np.sin(np.arctan2(R[:, 1, 0], R[:, 0, 0]))),
                            np.mean(np.cos(np.arctan2(R[:, 1, 0], R[:, 0, 0])))))
-    predicted = math.degrees(lean_prediction(af, north, east, yaw))
-    against = -np.array([north, east]) / math.hypot(north, east)
-    horiz = added / np.linalg.norm(added)
-    direction = math.degrees(math.acos(np.clip(float(horiz @ against), -1, 1)))
+    # the vehicle's mean velocity and acceleration over the window (ground truth: the mean of a(t) is
+    # the change of v over the window), which the balance must carry too
+    gt = ulog_topic(u, "vehicle_local_position_groundtruth", ulog)
+    wl = (gt["timestamp"] >= a0) & (gt["timestamp"] <= t_gusts)
+    vel = np.array([gt[k][wl] for k in ("vx", "vy", "vz")])
+    span = (gt["timestamp"][wl][-1] - gt["timestamp"][wl][0]) * 1e-6
+    accel = (vel[:, -1] - vel[:, 0]) / span
+    tilt, want = lean_solution(af, north, east, yaw, accel, vel.mean(axis=1))
+    predicted = math.degrees(tilt)
+    h, hw = thrust[:2] / np.linalg.norm(thrust[:2]), want[:2] / np.linalg.norm(want[:2])
+    direction = math.degrees(math.acos(np.clip(float(h @ hw), -1, 1)))
     ws = (dv["timestamp"] >= a0) & (dv["timestamp"] <= t_gusts)
     logged = np.array([dv["x"][ws].mean(), dv["y"][ws].mean(), dv["z"][ws].mean()])
     logged_err = float(np.max(np.abs(logged - [north, east, 0.0])))
@@ -525,9 +534,8 @@ def wind_figures(ulog: Path, af, north: float, east: float, w20: float = GUST_W2
     t = dv["timestamp"][wg] * 1e-6
     air = np.column_stack([dv["x"][wg], dv["y"][wg], dv["z"][wg]])
     ratios = gust_spectrum_ratios(t, air, north, east, w20, 3.0) if t.size > 1000 else (math.nan,) * 3
-    still_tilt = math.degrees(math.asin(min(float(np.linalg.norm(still[:2])), 1.0)))
     return {"speed": math.hypot(north, east), "toward_deg": math.degrees(math.atan2(north, east)),
-            "still_tilt_deg": still_tilt,
+            "accel": accel.tolist(),
             "lean_deg": lean, "lean_predicted_deg": predicted, "direction_err_deg": direction,
             "logged_err": logged_err, "spectrum": ratios, "gust_s": float(t[-1] - t[0]) if t.size else 0.0}
 
@@ -540,7 +548,7 @@ def judge_wind(fig: dict) -> list[str]:
         out.append(f"SIH wind: the stock Hold leans {lean:.2f} deg in the steady wind, the drag predicts {pred:.2f} "
                    f"(more than {100 * LEAN_TOL:.0f} % apart)")
     if not fig["direction_err_deg"] <= LEAN_DIRECTION_TOL_DEG:
-        out.append(f"SIH wind: the lean points {fig['direction_err_deg']:.1f} deg from into the wind "
+        out.append(f"SIH wind: the lean points {fig['direction_err_deg']:.1f} deg from the predicted direction "
                    f"(> {LEAN_DIRECTION_TOL_DEG:g})")
     if not fig["logged_err"] <= LOGGED_TOL:
         out.append(f"SIH wind: the logged steady wind is {fig['logged_err']:.4f} m/s off the parameters'")
@@ -557,9 +565,10 @@ def judge_wind(fig: dict) -> list[str]:
 def format_wind(fig: dict) -> str:
     u, v, w = fig["spectrum"]
     return (f"SIH wind, {fig['speed']:g} m/s toward {fig['toward_deg']:g} deg: stock Hold leans "
-            f"{fig['lean_deg']:.2f} deg more than in still air ({fig.get('still_tilt_deg', math.nan):.2f} deg; "
-            f"the drag predicts "
-            f"{fig['lean_predicted_deg']:.2f}), {fig['direction_err_deg']:.1f} deg from into the wind; logged wind "
+            f"{fig['lean_deg']:.2f} deg (the drag and its mean acceleration "
+            f"{np.linalg.norm(fig.get('accel', [0.0] * 3)[:2]):.3f} m/s² predict "
+            f"{fig['lean_predicted_deg']:.2f}), {fig['direction_err_deg']:.1f} deg from the predicted direction; "
+            f"logged wind "
             f"{fig['logged_err']:.1e} m/s off; gusts (W20 {GUST_W20:g}) PSD over the model's u {u:.2f}, v {v:.2f}, "
             f"w {w:.2f} over {fig['gust_s']:.0f} s")
 
