@@ -604,3 +604,26 @@ def test_each_px4_verb_has_its_own_help():
         assert r.stdout.startswith(f"usage: hexagen px4 {verb} "), r.stdout[:80]
         for o in every:
             assert (o in r.stdout) == (o in opts), (verb, o)
+
+
+def test_install_refuses_a_sih_another_hexagen_patched(tmp_path):
+    """A tree whose SIH holds another version of hexagen's rotor or wind patch (an earlier hexagen's)
+    is refused with what to do, one line naming the file, and nothing in the tree is written."""
+    from conftest import ROOT
+    from hexagen.verify.px4.sitl import PX4Error, install
+
+    for old, new in (("hexagen_rotors(_u, _T_MAX, _Q_MAX, _L_ROLL, _L_PITCH, _T_B, _Mt_B);",
+                      "hexagen_rotors(_u, _T_MAX, _Q_MAX, _L_ROLL, _L_ROLL, _T_B, _Mt_B);"),
+                     ("&hexagen_gust_seed);", "&hexagen_seed);")):
+        tree = tmp_path / old[:12].strip("_(&")
+        _stand_in_px4_tree(tree)
+        install(ROOT / "generated", tree, test_reference=True)
+        sih = tree / "src/modules/simulation/simulator_sih/sih.cpp"
+        assert sih.read_text().count(old) == 1
+        sih.write_text(sih.read_text().replace(old, new))
+        lib = tree / "src/lib/hexa_control"
+        for p in lib.rglob("*.h"):
+            p.unlink()
+        with pytest.raises(PX4Error, match=r"sih\.cpp: SIH holds another version of hexagen's .* patch"):
+            install(ROOT / "generated", tree, test_reference=True)
+        assert not any(lib.rglob("*.h")), "written before the refusal"

@@ -161,8 +161,12 @@ def check(tree: Path) -> None:
         if text is None or not any(a in text for a in anchors):
             what = "does not exist" if text is None else f"has no {anchors[0].strip()[:60]!r}"
             raise SIHPatchError(f"{path}: {what}: not the PX4 version hexagen was written for")
+    text = (tree / SIH_CPP).read_text()
+    if MARK in text and (HELPER not in text or TERMS_PATCHED not in text or PARAMS_LINE not in text):
+        raise SIHPatchError(f"{tree / SIH_CPP}: SIH holds another version of hexagen's rotor patch: restore its "
+                            "sources (git checkout src/modules/simulation/simulator_sih) and install again")
     try:  # a tree an earlier hexagen patched: refused before anything is written
-        sih_wind.patch((tree / SIH_CPP).read_text())
+        sih_wind.patch(text)
     except ValueError as e:
         raise SIHPatchError(f"{tree / SIH_CPP}: {e}") from None
 
