@@ -404,11 +404,11 @@ def _px4(args) -> int:
         if args.action == "analyse":
             results = analyse(Path(args.ulog[0]), SEGMENTS, design["px4_torque_scale"], design["px4_thrust_scale"])
         else:
-
-            north, east = sih_wind.toward(deg=args.wind) if args.wind is not None else (0.0, 0.0)
-            windy = {} if args.wind is None else {
-                "boot_params": {"SDLOG_PROFILE": sih_wind.SDLOG_DEBUG},
-                "postflight": lambda px4: sih_wind.fly_wind(px4, af, north, east, seed=args.wind_seed)}
+            windy = {}
+            if args.wind is not None:
+                north, east = sih_wind.toward(deg=args.wind)
+                windy = {"boot_params": {"SDLOG_PROFILE": sih_wind.SDLOG_DEBUG},
+                         "postflight": lambda px4: sih_wind.fly_wind(px4, af, north, east, seed=args.wind_seed)}
             results = sitl_campaign(Path(args.tree), gen, af, laps=args.laps,
                                     build_log=Path(args.tree) / "build" / "hexagen-px4-build.log", speed=args.speed,
                                     **windy)
@@ -421,7 +421,7 @@ def _px4(args) -> int:
     failures = judge(results)
     if design.get("noise_prediction") is not None:  # a law with a predicted noise: its effort judged too
         failures += judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
-    if args.action in ("sitl", "analyse") and args.wind is not None:
+    if args.wind is not None:  # (sitl and analyse: the other verbs returned above)
         try:
             record = sih_wind.wind_record(Path(results[0].ulog), af, design, args.wind, args.wind_seed)
         except PX4Error as exc:

@@ -16,12 +16,16 @@ H = 0.004  # s: SIH's step (250 Hz)
 
 
 @pytest.fixture(scope="module")
-def gusts(tmp_path_factory):
+def exe(tmp_path_factory):
+    """The patch's gusts and drag compiled on the host, once (`compile_gusts`)."""
     require_tool("g++", "apt-get install g++")
     from hexagen.verify.px4.sih_wind import compile_gusts
 
-    exe = compile_gusts(tmp_path_factory.mktemp("gusts"))
+    return compile_gusts(tmp_path_factory.mktemp("gusts"))
 
+
+@pytest.fixture(scope="module")
+def gusts(exe):
     def run(w20: float, alt: float, v: float, seed: int, n: int) -> np.ndarray:
         out = subprocess.run([str(exe), str(w20), str(alt), str(v), str(seed), str(H), str(n)],
                              capture_output=True, text=True, check=True).stdout
@@ -202,15 +206,12 @@ def test_the_wind_flights_judge_refuses_each_rule_just_past_its_limit():
     assert judge_wind_flights([stock])
 
 
-def test_sih_drag_acts_on_the_velocity_relative_to_the_air(gusts, tmp_path):
+def test_sih_drag_acts_on_the_velocity_relative_to_the_air(exe):
     """The drag SIH applies (the patch's hexagen_drag, compiled here) against numpy and scipy's
     rotations for random velocities, winds, attitudes and coefficients: the linear term on v - air
     and the quadratic body drag of Rᵀ (v - air), rotated back. A vehicle moving with the air feels none."""
     from scipy.spatial.transform import Rotation
 
-    from hexagen.verify.px4.sih_wind import compile_gusts
-
-    exe = compile_gusts(tmp_path)
     rng = np.random.default_rng(3)
     rows, want = [], []
     for _ in range(200):

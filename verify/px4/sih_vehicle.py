@@ -174,26 +174,22 @@ def check(tree: Path) -> None:
 def patch_sih(tree: Path) -> list[str]:
     """SIH's hexacopter generalised to the airframe's rotors and thrust curve (idempotent)."""
     tree = Path(tree)
-    cpp = tree / SIH_CPP
-    text = cpp.read_text()
+    from hexagen.verify.px4 import sih_wind
+
+    cpp, params = tree / SIH_CPP, tree / SIH_PARAMS
+    before, pbefore = cpp.read_text(), params.read_text()
+    text = before
     if MARK not in text:
         text = text.replace(TERMS, TERMS_PATCHED, 1).replace(FORCES_ANCHOR, HELPER + FORCES_ANCHOR, 1)
         text = text.replace(PARAMS_ANCHOR, PARAMS_ANCHOR + PARAMS_LINE, 1)
-        cpp.write_text(text)
-    params = tree / SIH_PARAMS
-    ptext = params.read_text()
-    if "SIH_T_FAC" not in ptext:
-        ptext = ptext.rstrip("\n") + "\n" + PARAM_DEFINE
-    from hexagen.verify.px4 import sih_wind
-
     try:
-        wtext = sih_wind.patch(text)  # the wind (sih_wind.py; its parameters are the test relay's)
+        text = sih_wind.patch(text)  # the wind (sih_wind.py; its parameters are the test relay's)
     except ValueError as e:
         raise SIHPatchError(f"{cpp}: {e}") from None
-    if wtext != cpp.read_text():
-        cpp.write_text(wtext)
-    if ptext != params.read_text():
-        params.write_text(ptext)
+    if text != before:  # each file written once, where it changed
+        cpp.write_text(text)
+    if "SIH_T_FAC" not in pbefore:
+        params.write_text(pbefore.rstrip("\n") + "\n" + PARAM_DEFINE)
     return [SIH_CPP, SIH_PARAMS]
 
 

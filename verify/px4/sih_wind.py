@@ -37,6 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hexagen.verify.px4.sih_vehicle import FORCES_ANCHOR, PARAMS_ANCHOR, SIH_CPP
+
 MARK = "// hexagen (test builds): wind, gusts and drag on the air-relative velocity"
 
 DRAG = ("\t\t_Fa_E = -_KDV * _v_E; // first order drag to slow down the aircraft\n"
@@ -254,20 +256,14 @@ PARAMS_LINES = ("#if defined(__PX4_POSIX) // hexagen (test builds): the wind (si
                 "\tparam_get(param_find(\"SIH_GUST_ALT\"), &hexagen_gust_alt);\n"
                 "\tparam_get(param_find(\"SIH_GUST_SEED\"), &hexagen_gust_seed);\n#endif\n")
 
-
-PARAMS_FILE = "sih_wind_params.c"
-"""The wind's parameters (SIH_WIND_N/E, SIH_KDV2_X/Y/Z, SIH_GUST_W20/ALT/SEED), defined in the test
-relay's folder (verify/px4/hexa_sitl_relay), which only SITL builds: a NuttX board that builds SIH
-(fmu-v6x multicopter) keeps its parameter table and flash as they were."""
-
-PARAMS_ANCHOR = "\t_T_TAU = _sih_thrust_tau.get();\n"
-FORCES_ANCHOR = "void Sih::parameters_updated()\n"
+# The wind's parameters (SIH_WIND_N/E, SIH_KDV2_X/Y/Z, SIH_GUST_W20/ALT/SEED) are defined in the test
+# relay's folder (verify/px4/hexa_sitl_relay/sih_wind_params.c), which only SITL builds: a NuttX board
+# that builds SIH (fmu-v6x multicopter) keeps its parameter table and flash as they were. The helper
+# goes before SIH's parameter update and its reads after SIH's own (sih_vehicle's anchors).
 
 
 def anchors() -> list[tuple[str, tuple[str, ...]]]:
     """(file in the tree, the texts one of which it must hold) for `sih_vehicle.check`."""
-    from hexagen.verify.px4.sih_vehicle import SIH_CPP
-
     return [(SIH_CPP, (DRAG, MARK))]
 
 
@@ -291,7 +287,11 @@ def quadratic_drag(af) -> tuple[float, float, float]:
     return tuple(0.5 * af.air_density * c for c in af.drag_area)
 
 
-def wind_params(af, north: float, east: float, w20: float = 0.0, altitude: float = 3.0, seed: int = 1) -> dict:
+GUST_ALT = 3.0
+"""m: the altitude the gusts' scales are taken at (SIH_GUST_ALT), the paper's circle's."""
+
+
+def wind_params(af, north: float, east: float, w20: float = 0.0, altitude: float = GUST_ALT, seed: int = 1) -> dict:
     """SIH's parameters for a wind (the air's velocity north and east, m/s) with gusts of intensity
     `w20` at `altitude`: SIH's linear drag off, the airframe's quadratic body drag on."""
     kx, ky, kz = quadratic_drag(af)
@@ -513,9 +513,9 @@ def wind_figures(ulog: Path, af, north: float, east: float, w20: float = GUST_W2
     R = _quat_to_dcm(np.column_stack([att[f"q[{i}]"][w] for i in range(4)]))
     thrust = -R[:, :, 2].mean(axis=0)  # the thrust's direction, body -z in NED, averaged
     thrust /= np.linalg.norm(thrust)
-    lean = math.degrees(math.acos(np.clip(thrust[2] * -1.0, -1, 1)))
-    yaw = float(np.arctan2(np.mean(np.sin(np.arctan2(R[:, 1, 0], R[:, 0, 0]))),
-                           np.mean(np.cos(np.arctan2(R[:, 1, 0], R[:, 0, 0])))))
+    lean = math.degrees(math.acos(np.clip(-thrust[2], -1, 1)))
+    yaws = np.arctan2(R[:, 1, 0], R[:, 0, 0])
+    yaw = float(np.arctan2(np.mean(np.sin(yaws)), np.mean(np.cos(yaws))))  # the circular mean
     # the vehicle's mean velocity and acceleration over the window (ground truth: the mean of a(t) is
     # the change of v over the window), which the balance must carry too
     gt = ulog_topic(u, "vehicle_local_position_groundtruth", ulog)
@@ -533,7 +533,7 @@ def wind_figures(ulog: Path, af, north: float, east: float, w20: float = GUST_W2
     wg = (dv["timestamp"] >= t_gusts + 2_000_000) & (dv["timestamp"] <= t_end)
     t = dv["timestamp"][wg] * 1e-6
     air = np.column_stack([dv["x"][wg], dv["y"][wg], dv["z"][wg]])
-    ratios = gust_spectrum_ratios(t, air, north, east, w20, 3.0) if t.size > 1000 else (math.nan,) * 3
+    ratios = gust_spectrum_ratios(t, air, north, east, w20, GUST_ALT) if t.size > 1000 else (math.nan,) * 3
     return {"speed": math.hypot(north, east), "toward_deg": math.degrees(math.atan2(north, east)),
             "accel": accel.tolist(),
             "lean_deg": lean, "lean_predicted_deg": predicted, "direction_err_deg": direction,
@@ -586,20 +586,18 @@ the laws' own difference. The first wind boot measured 1.04 x (51.3 against 49.5
 estimate hexagen's error was 0.44 x the stock's (10.2 against 23.1 cm); docs/px4.md records each."""
 
 
-def wind_results(ulog: Path, design: dict, **circle) -> list:
+def wind_results(ulog: Path, design: dict) -> list:
     """The WIND_SEGMENTS of a boot's ULog (`sitl.analyse` from the switch after the still-air
     comparison's), with the design's scales for the effort."""
     from hexagen.verify.px4.sitl import SEGMENTS, analyse
 
     return analyse(Path(ulog), WIND_SEGMENTS, design["px4_torque_scale"], design["px4_thrust_scale"],
-                   first=len(SEGMENTS), **circle)
+                   first=len(SEGMENTS))
 
 
 def judge_wind_flights(results) -> list[str]:
     """The paper's case in SIH: no failsafe or mode lost in either flight; hexagen's circle error on the
     estimate at most ESTIMATE_RATIO x the stock's and on ground truth at most TRUTH_RATIO x."""
-    import math as m
-
     by = {r.controller: r for r in results}
     hexa, stock = by.get("hexagen"), by.get("stock")
     if hexa is None or stock is None:
@@ -609,7 +607,7 @@ def judge_wind_flights(results) -> list[str]:
     if not a <= ESTIMATE_RATIO * b:
         out.append(f"SIH wind: hexagen's circle on the estimate {100 * a:.1f} cm > {ESTIMATE_RATIO} x the stock's "
                    f"{100 * b:.1f} cm")
-    ga, gb = m.hypot(hexa.circle_rms_xy, hexa.circle_rms_z), m.hypot(stock.circle_rms_xy, stock.circle_rms_z)
+    ga, gb = math.hypot(hexa.circle_rms_xy, hexa.circle_rms_z), math.hypot(stock.circle_rms_xy, stock.circle_rms_z)
     if not ga <= TRUTH_RATIO * gb:
         out.append(f"SIH wind: hexagen's circle on ground truth {100 * ga:.1f} cm > {TRUTH_RATIO} x the stock's "
                    f"{100 * gb:.1f} cm")
@@ -655,8 +653,6 @@ WINDS_HEADER = ("| boot (ULog) | wind toward, gust seed | stock Hold's lean, deg
 
 def format_winds(records: list[dict], plant: dict | None = None) -> str:
     """docs/px4.md's table of the wind boots (`hexagen px4 winds`), then the project's plant beside them."""
-    import math as m
-
     lines = [WINDS_HEADER]
     for rec in records:
         fig, by = rec["figures"], {r.controller: r for r in _flights(rec)}
@@ -665,8 +661,8 @@ def format_winds(records: list[dict], plant: dict | None = None) -> str:
         lines.append(
             f"| {rec['ulog']} | {rec['toward_deg']:g} deg, {rec['seed']} | {fig['lean_deg']:.2f} / "
             f"{fig['lean_predicted_deg']:.2f} | {u:.2f}, {v:.2f}, {w:.2f} | {100 * h.circle_rms_xy_estimate:.1f} / "
-            f"{100 * s.circle_rms_xy_estimate:.1f} | {100 * m.hypot(h.circle_rms_xy, h.circle_rms_z):.1f} / "
-            f"{100 * m.hypot(s.circle_rms_xy, s.circle_rms_z):.1f} | {h.thrust_std_n:.3f} / {s.thrust_std_n:.3f} |")
+            f"{100 * s.circle_rms_xy_estimate:.1f} | {100 * math.hypot(h.circle_rms_xy, h.circle_rms_z):.1f} / "
+            f"{100 * math.hypot(s.circle_rms_xy, s.circle_rms_z):.1f} | {h.thrust_std_n:.3f} / {s.thrust_std_n:.3f} |")
     if plant is not None:
         lines.append(f"\nThe project's plant in the same weather (`hexagen scenarios`' wind-gusts on this airframe: "
                      f"the circle in 5.9 m/s toward 30 deg, W20 5.9, five gust seeds, rotor drag on, no estimator): "
