@@ -31,6 +31,7 @@ STEP_OF = {  # the failure boot's step each test judges (fly_failure_paths flies
     "test_estimator_reset_moves_the_held_point": "reset",
     "test_nan_position_keeps_the_attitude_and_tells_the_commander": "nan",
     "test_lost_rotor_hands_over_to_px4_which_lands": "rotor",
+    "test_rotors_lost_are_flown_on_five_in_the_allocator_route_as_well_as_the_stock_flies_them": "rotors",
     "test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe": "attitude",
     "test_stale_position_the_module_flies_on_and_tells_the_commander": "position",
     "test_position_lost_in_flight_the_commanders_failsafe_lands": "gps",
@@ -98,6 +99,20 @@ def test_lost_rotor_hands_over_to_px4_which_lands(flight):
     print(f"lost rotor: left the mode after {leave:.2f} s; over the hand-over {far:.2f} m, {tilt:.0f} deg; "
           f"after it {home_tilt:.0f} deg")
     assert judge_rotor_lost(log) == []
+
+
+def test_rotors_lost_are_flown_on_five_in_the_allocator_route_as_well_as_the_stock_flies_them(flight):
+    """Issue 26 item 6 in the allocator route: three rotors (both spins) lost one at a time in a hover,
+    one on the paper's circle, each flown by hexagen's mode on its five-rotor mixer (the motors taken
+    from PX4's allocator) with no hand-back, pushed off its reference no farther than PX4's stock
+    cascade losing a rotor on the same path in the same boot, below 30 deg, landed in the mode
+    (verify/px4/rotor_loss.py judge)."""
+    from hexagen.verify.px4 import rotor_loss
+    from hexagen.verify.px4.failsafe import ROTOR_LOSSES
+
+    why, lines = rotor_loss.judge(flight[0], ROTOR_LOSSES)
+    print("rotors lost in the allocator route:\n" + "\n".join(lines))
+    assert why == []
 
 
 def test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe(flight):

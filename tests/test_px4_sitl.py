@@ -366,7 +366,7 @@ def _flown_log(left=False, far_m=1.0, tilt_deg=20.0, event_s=0.01, motor=1, mixe
     Hold, 4) at 12 s."""
     import numpy as np
 
-    from hexagen.verify.px4 import direct
+    from hexagen.verify.px4 import rotor_loss
     from hexagen.verify.px4.failsafe import NAV_EXTERNAL1, Log
 
     us = 1_000_000
@@ -382,28 +382,93 @@ def _flown_log(left=False, far_m=1.0, tilt_deg=20.0, event_s=0.01, motor=1, mixe
     att = {"timestamp": t, "q[0]": np.cos(half), "q[1]": np.sin(half), "q[2]": zero, "q[3]": zero}
     land = {"timestamp": t, "landed": ((t >= 35 * us) & lands).astype(int)}
     hexa = {"timestamp": t, "lost_channel": np.where(t >= 10 * us + mixer_s * us, 1, 0)}
-    events = [{"name": direct.FLOWN_EVENT, "id": 1, "time_boot_ms": int(10_000 + 1000 * event_s),
+    events = [{"name": rotor_loss.FLOWN_EVENT, "id": 1, "time_boot_ms": int(10_000 + 1000 * event_s),
                "arguments": f"{motor:02x}"}]
-    marks = [(10 * us, f"INFO [hexa_sitl_relay] {direct.mark_off('hexagen', 1)}"),
-             (20 * us, f"INFO [hexa_sitl_relay] {direct.mark_land('hexagen', 1)}")]
+    loss = rotor_loss.Loss("hexagen", 1)
+    marks = [(10 * us, f"INFO [hexa_sitl_relay] {rotor_loss.mark_off(loss)}"),
+             (20 * us, f"INFO [hexa_sitl_relay] {rotor_loss.mark_land(loss)}")]
     return Log(status, hexa, None, None, None, att, land, marks, local_gt=gt, events=events)
 
 
 def test_the_rotor_flown_judge_refuses_each_rule_just_past_its_limit():
-    """judge_rotor_flown passes a log just inside each rule and refuses one just past it: the event
-    late or naming another motor, the mode left (a hand-back), the five-rotor mixer not logged within
-    0.5 s, more than 1.4 m from where the rotor stopped (or than the boot's stock loss), a tilt past
-    30 deg, no landing."""
-    from hexagen.verify.px4 import direct
+    """rotor_loss.judge_flown passes a log just inside each rule and refuses one just past it: the
+    event late or naming another motor, the mode left (a hand-back), the five-rotor mixer not logged
+    within 0.5 s, pushed more than 1.4 m off the reference (or farther than the boot's stock loss), a
+    tilt past 30 deg, no landing."""
+    from hexagen.verify.px4 import rotor_loss
 
-    assert direct.judge_rotor_flown(_flown_log(far_m=1.39, tilt_deg=29.5, event_s=0.45, mixer_s=0.45)) == []
+    loss = rotor_loss.Loss("hexagen", 1)
+    assert rotor_loss.judge_flown(_flown_log(far_m=1.39, tilt_deg=29.5, event_s=0.45, mixer_s=0.45), loss) == []
     for bad, words in ((dict(event_s=0.6), "no hexa_robust_control_rotor_flown"),
                        (dict(motor=2), "did not name Motor 1"), (dict(left=True), "left hexagen's mode"),
-                       (dict(mixer_s=0.6), "did not run within 0.5 s"), (dict(far_m=1.45), "1.45 m from"),
+                       (dict(mixer_s=0.6), "did not run within 0.5 s"), (dict(far_m=1.45), "pushed 1.45 m"),
                        (dict(tilt_deg=31.0), "tilt 31 deg"), (dict(lands=False), "not down")):
-        why = direct.judge_rotor_flown(_flown_log(**bad))
+        why = rotor_loss.judge_flown(_flown_log(**bad), loss)
         assert len(why) == 1 and words in why[0], (bad, why)
     # against the boot's stock loss: no farther than the stock went
-    assert direct.judge_rotor_flown(_flown_log(far_m=0.49), stock_far=0.5) == []
-    why = direct.judge_rotor_flown(_flown_log(far_m=0.51), stock_far=0.5)
+    assert rotor_loss.judge_flown(_flown_log(far_m=0.49), loss, stock_far=0.5) == []
+    why = rotor_loss.judge_flown(_flown_log(far_m=0.51), loss, stock_far=0.5)
     assert len(why) == 1 and "this boot's stock" in why[0], why
+
+
+def test_pushed_off_the_reference_is_measured_against_a_moving_reference():
+    """rotor_loss.pushed_off on the circle: a vehicle that follows its moving reference with a constant
+    offset (EKF2's bias: the setpoint is in the estimate's frame) was pushed nowhere; one that falls
+    behind by d, or is pushed d sideways, was pushed d; with no setpoint logged, the distance from
+    where it was (a hover). Expected values from the geometry, not from the function."""
+    import numpy as np
+
+    from hexagen.verify.px4 import rotor_loss
+    from hexagen.verify.px4.failsafe import Log
+
+    t = np.arange(0, 10_000_000, 10_000)
+    w, r = 0.09, 4.0
+    ref = {"timestamp": t, "position[0]": r * np.sin(w * t * 1e-6), "position[1]": r * np.cos(w * t * 1e-6) - r}
+    bump = np.sin(np.pi * t / t[-1])  # 0 at both ends, 1 midway
+
+    def log(dx, dy, setpoints=True):
+        gt = {"timestamp": t, "x": ref["position[0]"] + 0.6 + dx, "y": ref["position[1]"] - 0.3 + dy}
+        return Log({}, {}, None, None, None, {}, {}, [], local_gt=gt, setpoints=ref if setpoints else None)
+
+    assert rotor_loss.pushed_off(log(0 * t, 0 * t), 0, t[-1]) < 1e-9
+    assert abs(rotor_loss.pushed_off(log(0.8 * bump, 0 * t), 0, t[-1]) - 0.8) < 1e-3
+    assert abs(rotor_loss.pushed_off(log(0.3 * bump, 0.4 * bump), 0, t[-1]) - 0.5) < 1e-3
+    # NaN setpoints (a landing's altitude-only setpoint) are passed over, the last held one stands
+    nan_ref = dict(ref, **{"position[0]": np.where(t > 5_000_000, np.nan, ref["position[0]"])})
+    still = {"timestamp": t, **{k: np.full(t.size, ref[f"position[{i}]"][500]) for i, k in enumerate("xy")}}
+    held = Log({}, {}, None, None, None, {}, {}, [], local_gt=still, setpoints=nan_ref)
+    assert rotor_loss.pushed_off(held, 5_000_000, t[-1]) < 1e-9
+    # no setpoints: a hover's distance from where the rotor stopped (a quarter circle's chord)
+    assert abs(rotor_loss.pushed_off(log(0 * t, 0 * t, setpoints=False), 0, t[-1])
+               - float(np.max(np.hypot(ref["position[0]"] - ref["position[0]"][0],
+                                       ref["position[1]"] - ref["position[1]"][0])))) < 1e-9
+
+
+def test_hexagen_is_judged_against_the_least_the_stock_was_pushed_on_the_same_path():
+    """rotor_loss.judge: hexagen's hover loss against the stock's hover losses (the least of them), not
+    against the circle's; the stock's losses are not judged on deviation, only on landing."""
+    import dataclasses
+    import unittest.mock as mock
+
+    from hexagen.verify.px4 import rotor_loss
+    from hexagen.verify.px4.rotor_loss import Loss
+
+    base = _flown_log(far_m=0.6)
+    marks = list(base.messages)
+    for loss in (Loss("stock", 2), Loss("stock", 3), Loss("stock", 2, "circle")):
+        marks += [(10_000_000, f"INFO {rotor_loss.mark_off(loss)}"), (20_000_000, f"INFO {rotor_loss.mark_land(loss)}")]
+    log = dataclasses.replace(base, messages=marks)
+    got = {}
+
+    def figures(_log, loss):
+        return got[loss]
+
+    losses = (Loss("hexagen", 1), Loss("stock", 2), Loss("stock", 3), Loss("stock", 2, "circle"))
+    with mock.patch.object(rotor_loss, "figures", figures):
+        got.update({losses[0]: (0.6, 10.0, 5.0), losses[1]: (0.65, 14.0, 40.0), losses[2]: (2.0, 15.0, 40.0),
+                    losses[3]: (0.1, 9.0, 30.0)})
+        assert rotor_loss.judge(log, losses)[0] == []
+        got[losses[1]] = (0.55, 14.0, 40.0)
+        why, lines = rotor_loss.judge(log, losses)
+        assert len(why) == 1 and "max 0.55 m, this boot's stock" in why[0], why
+        assert len(lines) == 4

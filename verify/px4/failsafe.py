@@ -22,6 +22,14 @@ it leaves (`logged_messages`):
    the module takes it as invalid (``hexa_px4_guard_estimate``), flies on the attitude (no safe
    output), tells the commander, whose failsafe leaves the mode within 0.5 s; the relay then passes
    the estimate on again and the mode is selected once more.
+4d. **a rotor the module cannot fly without**: a spare output (PWM_MAIN_FUNC7) set to drive Motor 1
+   too, so the outputs are not the design's and the allocator route may not take the motors; PX4's
+   failure injection stops Motor 1 at 10 m: the module asks for Hold at once, where PX4's controllers
+   fly the five rotors, and refuses the mode until disarmed; the test lands in Hold's place.
+4e. **rotors lost and flown** (ROTOR_LOSSES, verify/px4/rotor_loss.py): with the outputs put back,
+   one rotor at a time, in a hover and on the paper's circle, by hexagen's mode (its five-rotor
+   mixer, the motors taken from the allocator) and by PX4's stock cascade (Offboard) in the same
+   conditions, each landed and the next taken off again.
 5. **stale attitude**: the module reads the estimate through a test relay (``HEXA_SIM_IN 2``,
    ``hexa_sitl_relay``) that stops relaying ``vehicle_attitude``: PX4's own estimate stays healthy,
    the commander does not see the loss, only the module can. Within one period it must stop
@@ -46,6 +54,8 @@ from pathlib import Path
 
 import numpy as np
 
+from hexagen.verify.px4 import rotor_loss
+from hexagen.verify.px4.rotor_loss import Loss
 from hexagen.verify.px4.sitl import (
     EVENTS_SUFFIX,
     NAV_EXTERNAL1,
@@ -77,11 +87,20 @@ NONFINITE_FLAG = 0x1000
 """HEXA_PX4_EST_NONFINITE (hexa_px4.h): the module's status says a position was not usable."""
 
 
-STEPS = ("arming", "handovers", "stop", "lost", "reset", "nan", "rotor", "attitude", "position", "gps")
-"""The failure boot's steps, in flying order (the module docstring's 1-7; 4a-4d between 4 and 5)."""
+STEPS = ("arming", "handovers", "stop", "lost", "reset", "nan", "rotor", "rotors", "attitude", "position", "gps")
+"""The failure boot's steps, in flying order (the module docstring's 1-7; 4a-4e between 4 and 5)."""
 ROTOR_LOST = 1
 """The motor (PX4's Motor n, CA_ROTOR n - 1) the rotor step stops by PX4's failure injection."""
 ROTOR_EVENT = "hexa_robust_control_rotor_lost"
+SPARE_OUTPUT = "PWM_MAIN_FUNC7"
+"""An output SIH's hexacopter does not use, set to Motor 1 (101) for the hand-over step: Motor 1 on two
+outputs fails the module's output check, so the allocator route may not take the motors after a loss
+(check_geometry) and hands over."""
+ROTOR_LOSSES = (Loss("hexagen", 1), Loss("stock", 1), Loss("hexagen", 2), Loss("stock", 2), Loss("hexagen", 3),
+                Loss("hexagen", 2, "circle"), Loss("stock", 2, "circle"))
+"""The allocator route's rotors lost and flown (step 4e), in flying order: Motors 1 and 3 are clockwise
+rotors of the generated airframe, Motor 2 counter-clockwise; PX4's stock cascade loses a rotor of each
+spin in the hover and on the circle, the same as hexagen, in the same boot."""
 ROTOR_ALTITUDE_M = 10.0
 """m: the height of the rotor step, as issue 26's trial (PX4's stock Hold lost a rotor there)."""
 ROTOR_CLIMB_S = 8.0
@@ -173,9 +192,11 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
         landed = False
         if "rotor" in steps:
             # 4d. a rotor lost in the mode (PX4's failure injection; the allocator stops the motor), at
-            # ROTOR_ALTITUDE_M (3 m leaves no room to catch the first half second, for any controller):
-            # no degraded law yet, so the module refuses the mode and asks for Hold, where PX4's
-            # controllers fly the five rotors; then the test lands in Hold's place
+            # ROTOR_ALTITUDE_M (3 m leaves no room to catch the first half second, for any controller),
+            # with Motor 1 on a spare output too: the module may not take the motors, so it refuses
+            # the mode and asks for Hold, where PX4's controllers fly the five rotors; then the test
+            # lands in Hold's place
+            px4.cmd("param", "set", SPARE_OUTPUT, 101)
             px4.cmd("param", "set", "SYS_FAILURE_EN", 1)
             px4.cmd("param", "set", "CA_FAILURE_MODE", 1)
             px4.cmd("hexa_sitl_reference", "stop")
@@ -190,7 +211,11 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
             _wait_landed(px4, 60)
             px4.cmd("failure", "motor", "ok", "-i", ROTOR_LOST)
             px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
+            px4.cmd("param", "set", SPARE_OUTPUT, 0)
             px4.sleep(2)
+            landed = True
+        if "rotors" in steps:  # 4e. rotors lost and flown, by hexagen and by the stock cascade
+            rotor_loss.fly(px4, ROTOR_LOSSES, airborne=not landed)
             landed = True
         if "attitude" in steps:  # 5. stale attitude
             if landed:

@@ -114,13 +114,19 @@ bool HexaRobustControl::check_geometry()
 	uint32_t output = 0;
 	_geometry_fault = GEOMETRY_OK;
 
-	if (hexa_px4_check_geometry(n, px, py, km, ct, _shape) != HEXA_OK) {
+	/* the rotor-by-rotor and output checks in both routes: the allocator route hands the motors to
+	 * the module's own five-rotor mixer after a loss (update_rotors) only where they pass */
+	const bool shape_ok = hexa_px4_check_geometry(n, px, py, km, ct, _shape) == HEXA_OK;
+	const bool rotors_ok = shape_ok && hexa_px4_check_rotors(n, px, py, km, ct, &rotor) == HEXA_OK;
+	_own_mixer_ok = rotors_ok && check_outputs(&output);
+
+	if (!shape_ok) {
 		_geometry_fault = GEOMETRY_SHAPE;
 
-	} else if (_output_mode == 1 && hexa_px4_check_rotors(n, px, py, km, ct, &rotor) != HEXA_OK) {
+	} else if (_output_mode == 1 && !rotors_ok) {
 		_geometry_fault = GEOMETRY_ROTOR;
 
-	} else if (_output_mode == 1 && !check_outputs(&output)) {
+	} else if (_output_mode == 1 && !_own_mixer_ok) {
 		_geometry_fault = GEOMETRY_OUTPUTS;
 	}
 
@@ -177,12 +183,17 @@ void HexaRobustControl::update_rotors()
 {
 	/* PX4's failure reports (failure_detector_status): a motor its ESC telemetry reports failed, or one
 	 * stopped by failure injection (SYS_FAILURE_EN, `failure motor off`); latched while armed, so a
-	 * rotor lost is not flown again in that flight. In the direct route one lost rotor with a
-	 * five-rotor mixer in the design is flown on the five from the next step (hexa_mixer_step_lost:
-	 * thrust, roll and pitch kept, yaw given up first); anything else (the allocator route, whose
-	 * desaturation does not keep tilt before yaw for this law, two rotors, a loss without a mixer)
-	 * refuses the mode (INHIBIT_ROTOR_LOST) and, if it is active, asks for Hold at once (hand_over):
-	 * PX4's own controllers fly the five. */
+	 * rotor lost is not flown again in that flight. One lost rotor with a five-rotor mixer in the
+	 * design is flown on the five from the next step (hexa_mixer_step_lost: thrust, roll and pitch
+	 * kept, yaw given up first). The direct route mixes already. The allocator route takes the motors
+	 * from PX4's allocator for the rest of the flight (allocation released in the mode's control
+	 * config, the module's actuator_motors in its place), where the rotor and output checks pass: PX4's
+	 * allocator removes a failed motor from its effectiveness only once ESC telemetry reports it
+	 * (CA_FAILURE_MODE, never for a motor only stopped, nor without telemetry, as in SIH) and until
+	 * then mixes six rotors with one stopped, and its desaturation is not this law's priority.
+	 * Anything else (two rotors, a loss without a mixer, the allocator route where the outputs are
+	 * not the design's) refuses the mode (INHIBIT_ROTOR_LOST) and, if it is active, asks for Hold at
+	 * once (hand_over): PX4's own controllers fly the five. */
 	failure_detector_status_s fds;
 
 	if (_failure_detector_sub.update(&fds)) {
@@ -193,8 +204,16 @@ void HexaRobustControl::update_rotors()
 
 	const uint16_t lost = _armed ? (uint16_t)(_rotors_lost | _rotors_reported) : _rotors_reported;
 	const uint32_t channel = hexa_mixer_lost_channel(lost);
-	_lost_channel = (_output_mode == 1 && channel != HEXA_MIXER_NO_LOST_MIXER) ? channel : 0u;
+	/* a loss the module flies stays its own until disarmed, whatever the checks say later */
+	const bool own = _output_mode == 1 || _own_mixer_ok || _allocation_released;
+	_lost_channel = (own && channel != HEXA_MIXER_NO_LOST_MIXER) ? channel : 0u;
 	_rotors_unflown = lost != 0 && _lost_channel == 0u;
+
+	if ((_output_mode == 0 && _lost_channel != 0u) != _allocation_released) {
+		/* the allocator route's motors taken from PX4's allocator, or (disarmed) given back */
+		_allocation_released = !_allocation_released;
+		publish_control_config();
+	}
 
 	if (lost & ~_rotors_lost) {
 		tell_rotor_lost(lost & ~_rotors_lost);
@@ -590,7 +609,8 @@ int HexaRobustControl::print_status()
 	/* PRIu32: on NuttX ARM uint32_t is unsigned long, and PX4 builds with -Werror -Wformat */
 	PX4_INFO("airframe %s, period %" PRIu32 " us, mode id %d (%s), %s", HEXA_AIRFRAME_NAME, PERIOD_US, _mode_id,
 		 _mode_active ? "active" : "inactive", _engaged ? "engaged" : "not engaged");
-	PX4_INFO("output %s%s; inhibit 0x%02" PRIx32 "%s", _output_mode == 0 ? "to the allocator" : "to actuator_motors",
+	PX4_INFO("output %s%s; inhibit 0x%02" PRIx32 "%s", _output_mode == 0 ? (_allocation_released ?
+		 "to actuator_motors (a lost rotor: taken from the allocator)" : "to the allocator") : "to actuator_motors",
 		 _replace_offboard ? ", replacing Offboard" : "", _inhibit, _inhibit == 0 ? " (can run)" : " (cannot run)");
 	PX4_INFO("gamma z %.3f psi %.3f theta %.3f phi %.3f", (double)_config.gamma[0], (double)_config.gamma[1],
 		 (double)_config.gamma[2], (double)_config.gamma[3]);

@@ -102,6 +102,7 @@ private:
 	void Run() override;
 
 	void register_mode();
+	void publish_control_config();
 	void check_registration();
 	void reply_arming_check(int8_t request_id);
 	void update_gammas();
@@ -200,9 +201,11 @@ private:
 	bool _armed{false};
 	uint16_t _rotors_reported{0};        /* the failure detector's last motor failure | stop mask (Motor n: bit n - 1) */
 	uint16_t _rotors_lost{0};            /* latched while armed: a lost rotor is not flown again in flight */
-	uint32_t _lost_channel{0};           /* direct route: the lost rotor's channel the five-rotor mixer flies without; 0: none */
+	uint32_t _lost_channel{0};           /* the lost rotor's channel the five-rotor mixer flies without; 0: none */
+	bool _own_mixer_ok{false};           /* CA_ROTOR* and the outputs are the design's, rotor by rotor (check_geometry) */
+	bool _allocation_released{false};    /* allocator route: the motors taken from PX4's allocator after a loss */
 	bool _rotors_unflown{false};         /* a rotor is lost that this module does not fly without (INHIBIT_ROTOR_LOST) */
-	uint16_t _rotors_stopped{0};         /* stopped by PX4's failure injection: the direct route stops them too */
+	uint16_t _rotors_stopped{0};         /* stopped by PX4's failure injection: the module's own mixer stops them too */
 	uint32_t _inhibit_reported{0};       /* the bits last reported to the log and the ground station */
 	hrt_abstime _engaged_at{0};          /* setpoints published before this are ignored */
 	hrt_abstime _last_step{0};

@@ -169,7 +169,7 @@ void HexaRobustControl::publish_output(const hexa_wrench_t &wrench_in, hrt_absti
 	thrust_sp.timestamp = hrt_absolute_time();
 	_thrust_setpoint_pub.publish(thrust_sp);
 
-	if (_output_mode == 0) {
+	if (_output_mode == 0 && _lost_channel == 0u) {
 		s.status_output = static_cast<int8_t>(st_sp);
 		vehicle_torque_setpoint_s torque_sp{};
 

@@ -59,36 +59,46 @@ void HexaRobustControl::check_registration()
 
 			_mode_id = reply.mode_id;
 			_arming_check_id = reply.arming_check_id;
-			/* What the commander enables while this mode is active: no PX4 position, attitude or
-			 * rate controller; the allocator only when it receives our setpoints. Standing in for
-			 * Offboard, the offboard flag is set: the RC override of Offboard (COM_RC_OVERRIDE)
-			 * applies, and MAVLink's receiver forwards offboard setpoints (see the installer). */
-			vehicle_control_mode_s config{};
-			config.timestamp = hrt_absolute_time();
-			config.source_id = _mode_id;
-			config.flag_multicopter_position_control_enabled = false;
-			config.flag_control_manual_enabled = false;
-			config.flag_control_offboard_enabled = _replace_offboard;
-			config.flag_control_position_enabled = false;
-			config.flag_control_velocity_enabled = false;
-			config.flag_control_altitude_enabled = false;
-			/* the mode controls the climb rate: the land detector then judges ground contact and
-			 * "maybe landed" on the thrust relative to MPC_THR_MIN and hover (MulticopterLandDetector.cpp),
-			 * as for PX4's own position modes and mc_nn_control; without it, on the manual-throttle
-			 * threshold (MPC_MANTHR_MIN + 0.01), below MPC_THR_MIN, and a landing in the mode never
-			 * ends in a disarm */
-			config.flag_control_climb_rate_enabled = true;
-			config.flag_control_attitude_enabled = false;
-			config.flag_control_rates_enabled = false;
-			config.flag_control_allocation_enabled = (_output_mode == 0);
-			config.flag_control_termination_enabled = true;
-			_config_control_setpoints_pub.publish(config);
+			publish_control_config();
 			PX4_INFO("mode \"%s\" registered: mode id %d, output %s%s", MODE_NAME, _mode_id,
 				 _output_mode == 0 ? "to the allocator" : "to actuator_motors",
 				 _replace_offboard ? ", replacing Offboard" : "");
 			return;
 		}
 	}
+}
+
+void HexaRobustControl::publish_control_config()
+{
+	/* What the commander enables while this mode is active: no PX4 position, attitude or
+	 * rate controller; the allocator only when it receives our setpoints. Standing in for
+	 * Offboard, the offboard flag is set: the RC override of Offboard (COM_RC_OVERRIDE)
+	 * applies, and MAVLink's receiver forwards offboard setpoints (see the installer). */
+	if (_mode_id < 0) {
+		return; /* sent at the registration */
+	}
+
+	vehicle_control_mode_s config{};
+	config.timestamp = hrt_absolute_time();
+	config.source_id = _mode_id;
+	config.flag_multicopter_position_control_enabled = false;
+	config.flag_control_manual_enabled = false;
+	config.flag_control_offboard_enabled = _replace_offboard;
+	config.flag_control_position_enabled = false;
+	config.flag_control_velocity_enabled = false;
+	config.flag_control_altitude_enabled = false;
+	/* the mode controls the climb rate: the land detector then judges ground contact and
+	 * "maybe landed" on the thrust relative to MPC_THR_MIN and hover (MulticopterLandDetector.cpp),
+	 * as for PX4's own position modes and mc_nn_control; without it, on the manual-throttle
+	 * threshold (MPC_MANTHR_MIN + 0.01), below MPC_THR_MIN, and a landing in the mode never
+	 * ends in a disarm */
+	config.flag_control_climb_rate_enabled = true;
+	config.flag_control_attitude_enabled = false;
+	config.flag_control_rates_enabled = false;
+	/* the allocator route's motors are the module's own after a lost rotor it flies (update_rotors) */
+	config.flag_control_allocation_enabled = (_output_mode == 0) && !_allocation_released;
+	config.flag_control_termination_enabled = true;
+	_config_control_setpoints_pub.publish(config);
 }
 
 void HexaRobustControl::reply_arming_check(int8_t request_id)

@@ -130,10 +130,11 @@ void HexaRobustControl::tell_rotor_lost(uint16_t newly)
 		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: motor %" PRIu32 " lost, flying on five\t", motor);
 		/* EVENT
 		 * @description
-		 * PX4 reported motor {1} failed (ESC telemetry) or stopped (failure injection). The direct route
-		 * flies on the other five from the next step with the design's five-rotor mixer: thrust, roll
-		 * and pitch are kept and yaw is given up where five rotors cannot hold it, so the vehicle may
-		 * turn. Land as soon as you can; the mode stays on five rotors until disarmed.
+		 * PX4 reported motor {1} failed (ESC telemetry) or stopped (failure injection). The mode flies on
+		 * the other five from the next step with the design's five-rotor mixer, in the allocator route
+		 * too (the module drives the motors itself from then on): thrust, roll and pitch are kept and yaw
+		 * is given up where five rotors cannot hold it, so the vehicle may turn. Land as soon as you can;
+		 * the mode stays on five rotors until disarmed.
 		 */
 		events::send<uint8_t>(events::ID("hexa_robust_control_rotor_flown"), events::Log::Critical,
 				      "hexagen robust: motor {1} lost, flying on five rotors", (uint8_t)motor);
