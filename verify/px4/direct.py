@@ -36,15 +36,13 @@ from hexagen.verify.px4.rotor_loss import Loss
 ROTOR_EVENT = "hexa_robust_control_rotor_order"
 OUTPUTS_EVENT = "hexa_robust_control_motor_outputs"
 SHAPE_EVENT = "hexa_robust_control_geometry"
-LOSSES = (Loss("hexagen", 1),)
-"""The direct route's losses (rotor_loss.fly): one, hexagen's, in a hover, landed in its mode (Motor 1
-is a clockwise rotor of the generated airframe). The stock cascade's losses, other rotors and the
-circle are flown in the allocator route's failure boot (failsafe.ROTOR_LOSSES), which takes off again
-after its landings: in this direct-route boot a PX4 Takeoff after a landing did not leave the ground
-(tried after a landing in hexagen's mode, after an Offboard landing and after PX4's Land, four boots:
-the position controller's thrust held at zero for 30 s, the takeoff state at "flight" and the land
-detector at landed; not understood). A loss needs the vehicle in the air on six rotors: the module
-keeps a lost rotor lost until disarmed, so two losses in one flight are two rotors."""
+LOSSES = (Loss("hexagen", 1), Loss("stock", 1))
+"""The direct route's losses (rotor_loss.fly), in a hover: hexagen's, landed in its mode, then PX4's
+stock cascade's in the same boot (Offboard, the allocator's six-rotor mix with the motor stopped),
+taken off again in Offboard (Motor 1 is a clockwise rotor of the generated airframe). Other rotors
+and the circle are flown in the allocator route's failure boot (failsafe.ROTOR_LOSSES). A loss needs
+the vehicle in the air on six rotors: the module keeps a lost rotor lost until disarmed, so two
+losses in one flight are two rotors."""
 
 
 HOLD_S = 2.5

@@ -7,8 +7,8 @@ six rotors: the test reference (hexa_sitl_reference) at ROTOR_ALTITUDE_M, flown 
 (External 1) or by PX4's stock cascade (Offboard); PX4's failure injection (`failure motor off`,
 SYS_FAILURE_EN) stops the motor; ROTOR_HOLD_S on five rotors; then a landing until the land detector
 disarms (hexagen: a sink-rate setpoint in its mode, edges.py's rate; the stock: PX4's Land); the motor
-is put back and the next loss takes off again. A loss on the circle lets the circle run CIRCLE_LEAD_S
-before the rotor stops.
+is put back and the next loss takes off again (`fly`). A loss on the circle lets the circle run
+CIRCLE_LEAD_S before the rotor stops.
 
 What is measured, on ground truth, over the hold: how far the loss pushed the vehicle off its
 reference, the largest horizontal distance between its offset from the reference and that offset when
@@ -32,10 +32,12 @@ FLOWN_EVENT = "hexa_robust_control_rotor_flown"
 ROTOR_ALTITUDE_M = 10.0
 """m: the losses' height, issue 26's trial's (where PX4's stock Hold lost a rotor)."""
 ROTOR_CLIMB_S = 8.0
+ROTOR_SETTLE_S = 4.0
 ROTOR_HOLD_S = 10.0
-"""s: the climb to ROTOR_ALTITUDE_M on the reference, and the flight on five rotors before the landing."""
+"""s: the climb to ROTOR_ALTITUDE_M on the reference (from the land detector's takeoff), the hold in
+the loss's mode after it, and the flight on five rotors before the landing."""
 CIRCLE_LEAD_S = 6.0
-"""s on the circle (r 4 m, 0.09 rad/s, the paper's) before the rotor stops, after the climb."""
+"""s on the circle (r 4 m, 0.09 rad/s, the paper's) before the rotor stops, after the settling hold."""
 CIRCLE = (4.0, 0.09)
 ROTOR_DEVIATION_MAX = 1.4
 """m: how far off its reference hexagen may be pushed over the hold when the boot flies no stock loss
@@ -50,9 +52,7 @@ LAND_WITHIN_S = 60.0
 LAND_SPEED_MPS = 0.7
 """m/s: the landing's sink rate (verify/px4/edges.py's, NED down)."""
 TAKEOFF_WITHIN_S = 30.0
-"""s: a takeoff after a landing in the boot spools up slower than the first (PX4's hover-thrust
-estimate starts again from nothing: 13.4 s from the command to the land detector's takeoff, measured
-in the direct route's boot), so a loss waits for the land detector rather than a fixed time."""
+"""s a loss waits for the land detector's takeoff in Offboard before its climb starts."""
 
 
 @dataclass(frozen=True)
@@ -78,39 +78,45 @@ def mark_land(loss: Loss) -> str:
     return f"mark: rotor-land-{loss.name}"
 
 
-def take_off(px4) -> None:
-    """PX4's Takeoff from the ground, waited for until the land detector has the vehicle in the air,
-    then 3 s up."""
-    px4.cmd("commander", "mode", "auto:loiter")
-    px4.sleep(1)
-    px4.cmd("commander", "arm")
-    px4.sleep(1)
-    px4.cmd("commander", "takeoff")
-    t = px4.clock()
-
-    def flying() -> bool:
-        return bool(re.search(r"\blanded: (False|0)\b", px4.cmd("listener", "vehicle_land_detected", "-n", 1)))
-
-    while px4.clock() - t < TAKEOFF_WITHIN_S and not flying():
-        px4.sleep(1)
-    px4.sleep(3)
+def _flying(px4) -> bool:
+    return bool(re.search(r"\blanded: (False|0)\b", px4.cmd("listener", "vehicle_land_detected", "-n", 1)))
 
 
 def fly(px4, losses, airborne: bool = True) -> None:
     """On the running SIH session, each of `losses` in turn as the module docstring says; the first
-    starts from the air (`airborne`: in Hold after a flight), each other from the ground."""
+    starts from the air (`airborne`: in Hold after a flight), each other from the ground. Each climbs
+    to ROTOR_ALTITUDE_M in Offboard on the reference (PX4's stock cascade; from the ground: armed in
+    Hold, then Offboard, which takes off: PX4's Takeoff mode after a landing in these boots ramps up
+    again and again without leaving the ground, the land detector still landed at each ramp's end),
+    then hexagen's losses switch to its mode; ROTOR_SETTLE_S later, on the circle CIRCLE_LEAD_S
+    after the circle's start, the rotor stops."""
     px4.cmd("param", "set", "CA_FAILURE_MODE", 1)
     radius, rate = CIRCLE
     for k, loss in enumerate(losses):
-        if k > 0 or not airborne:
-            take_off(px4)
         px4.cmd("param", "set", "SYS_FAILURE_EN", 1)
         px4.cmd("hexa_sitl_reference", "stop")
-        hover = 10000 if loss.path == "hover" else 1 + ROTOR_CLIMB_S
-        px4.cmd("hexa_sitl_reference", "start", hover, radius, rate, ROTOR_ALTITUDE_M)
+        px4.cmd("hexa_sitl_reference", "start", 10000, radius, rate, ROTOR_ALTITUDE_M)
         px4.sleep(1)
-        px4.cmd("commander", "mode", "ext1" if loss.who == "hexagen" else "offboard")
-        px4.sleep(ROTOR_CLIMB_S + (CIRCLE_LEAD_S if loss.path == "circle" else 0.0))
+        if k > 0 or not airborne:
+            px4.cmd("commander", "mode", "auto:loiter")
+            px4.sleep(1)
+            px4.cmd("commander", "arm")
+            px4.sleep(1)
+        px4.cmd("commander", "mode", "offboard")
+        t = px4.clock()
+        while px4.clock() - t < TAKEOFF_WITHIN_S and not _flying(px4):
+            px4.sleep(1)
+        px4.sleep(ROTOR_CLIMB_S)
+        if loss.who == "hexagen":
+            px4.cmd("commander", "mode", "ext1")
+        if loss.path == "circle":
+            # the circle from where the vehicle holds (the reference restarted, its hover skipped)
+            px4.sleep(ROTOR_SETTLE_S)
+            px4.cmd("hexa_sitl_reference", "stop")
+            px4.cmd("hexa_sitl_reference", "start", 0, radius, rate, ROTOR_ALTITUDE_M)
+            px4.sleep(CIRCLE_LEAD_S)
+        else:
+            px4.sleep(ROTOR_SETTLE_S)
         px4.cmd("hexa_sitl_relay", "mark", mark_off(loss).removeprefix("mark: "))
         px4.cmd("failure", "motor", "off", "-i", loss.motor)
         px4.sleep(ROTOR_HOLD_S)
