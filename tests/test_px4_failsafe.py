@@ -23,7 +23,7 @@ def px4_built(tmp_path_factory):
     return tree, af
 
 
-STEP_OF = {  # the failure boot's step each test judges (fly_failure_paths flies only those selected)
+STEP_OF = {  # the failure boot's steps each test judges (fly_failure_paths flies only those selected)
     "test_arming_in_the_mode_is_refused": "arming",
     "test_ten_handovers_one_writer_and_no_thrust_step": "handovers",
     "test_stop_while_active_is_refused_and_the_vehicle_flies_on": "stop",
@@ -31,7 +31,9 @@ STEP_OF = {  # the failure boot's step each test judges (fly_failure_paths flies
     "test_estimator_reset_moves_the_held_point": "reset",
     "test_nan_position_keeps_the_attitude_and_tells_the_commander": "nan",
     "test_lost_rotor_hands_over_to_px4_which_lands": "rotor",
-    "test_rotors_lost_are_flown_on_five_in_the_allocator_route_as_well_as_the_stock_flies_them": "rotors",
+    "test_a_rotor_lost_in_the_allocator_route_is_flown_on_five": "rotor-flown",
+    "test_rotors_lost_are_flown_on_five_in_the_allocator_route_as_well_as_the_stock_flies_them": ("rotor-flown",
+                                                                                                  "rotors"),
     "test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe": "attitude",
     "test_stale_position_the_module_flies_on_and_tells_the_commander": "position",
     "test_position_lost_in_flight_the_commanders_failsafe_lands": "gps",
@@ -47,7 +49,8 @@ def flight(px4_built, request):
 
     tree, af = px4_built
     selected = {item.originalname for item in request.session.items}
-    steps = [s for s in failsafe.STEPS if any(STEP_OF.get(t) == s for t in selected)]
+    wanted = {s for t in selected for s in ((STEP_OF[t],) if isinstance(STEP_OF.get(t), str) else STEP_OF.get(t, ()))}
+    steps = [s for s in failsafe.STEPS if s in wanted]
     ulog = failsafe.fly_failure_paths(tree, SIHSetup.for_airframe(af, 0.36), steps=steps)
     log = failsafe.Log.read(ulog)
     print("\n" + failsafe.summary(log, af.mass * af.gravity / (6 * af.thrust_max)))
@@ -99,6 +102,19 @@ def test_lost_rotor_hands_over_to_px4_which_lands(flight):
     print(f"lost rotor: left the mode after {leave:.2f} s; over the hand-over {far:.2f} m, {tilt:.0f} deg; "
           f"after it {home_tilt:.0f} deg")
     assert judge_rotor_lost(log) == []
+
+
+def test_a_rotor_lost_in_the_allocator_route_is_flown_on_five(flight):
+    """The failure boot's first rotor loss alone (hexagen's Motor 1 in a hover, allocator route): flown
+    on five with no hand-back, told, landed in the mode, within issue 26's stock figure (1.4 m) and
+    30 deg (rotor_loss.judge_flown; the comparison with the boot's stock is the next test's)."""
+    from hexagen.verify.px4 import rotor_loss
+    from hexagen.verify.px4.failsafe import ROTOR_LOSSES
+
+    loss = ROTOR_LOSSES[0]
+    far, tilt, turn = rotor_loss.figures(flight[0], loss)
+    print(f"{loss.name}: pushed {far:.2f} m off its reference, tilt {tilt:.1f} deg, heading turned {turn:.0f} deg")
+    assert rotor_loss.judge_flown(flight[0], loss) == []
 
 
 def test_rotors_lost_are_flown_on_five_in_the_allocator_route_as_well_as_the_stock_flies_them(flight):

@@ -87,7 +87,8 @@ NONFINITE_FLAG = 0x1000
 """HEXA_PX4_EST_NONFINITE (hexa_px4.h): the module's status says a position was not usable."""
 
 
-STEPS = ("arming", "handovers", "stop", "lost", "reset", "nan", "rotor", "rotors", "attitude", "position", "gps")
+STEPS = ("arming", "handovers", "stop", "lost", "reset", "nan", "rotor", "rotor-flown", "rotors", "attitude",
+         "position", "gps")
 """The failure boot's steps, in flying order (the module docstring's 1-7; 4a-4e between 4 and 5)."""
 ROTOR_LOST = 1
 """The motor (PX4's Motor n, CA_ROTOR n - 1) the rotor step stops by PX4's failure injection."""
@@ -100,7 +101,8 @@ ROTOR_LOSSES = (Loss("hexagen", 1), Loss("stock", 1), Loss("hexagen", 2), Loss("
                 Loss("hexagen", 2, "circle"), Loss("stock", 2, "circle"))
 """The allocator route's rotors lost and flown (step 4e), in flying order: Motors 1 and 3 are clockwise
 rotors of the generated airframe, Motor 2 counter-clockwise; PX4's stock cascade loses a rotor of each
-spin in the hover and on the circle, the same as hexagen, in the same boot."""
+spin in the hover and Motor 2 on the circle, the same as hexagen, in the same boot. The first, hexagen's
+Motor 1, is the step "rotor-flown", the rest "rotors"."""
 ROTOR_ALTITUDE_M = 10.0
 """m: the height of the rotor step, as issue 26's trial (PX4's stock Hold lost a rotor there)."""
 ROTOR_CLIMB_S = 8.0
@@ -214,9 +216,12 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
             px4.cmd("param", "set", SPARE_OUTPUT, 0)
             px4.sleep(2)
             landed = True
-        if "rotors" in steps:  # 4e. rotors lost and flown, by hexagen and by the stock cascade
-            rotor_loss.fly(px4, ROTOR_LOSSES, airborne=not landed)
-            landed = True
+        # 4e. rotors lost and flown, by hexagen and by the stock cascade: the first loss a step of its own
+        # (the mutation gate's module faults fly it alone), the others the next
+        for step, losses in (("rotor-flown", ROTOR_LOSSES[:1]), ("rotors", ROTOR_LOSSES[1:])):
+            if step in steps:
+                rotor_loss.fly(px4, losses, airborne=not landed)
+                landed = True
         if "attitude" in steps:  # 5. stale attitude
             if landed:
                 _again_in_the_mode(px4, altitude)
