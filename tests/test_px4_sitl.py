@@ -9,6 +9,7 @@ records.
 """
 
 import json
+from fractions import Fraction
 from pathlib import Path
 
 import pytest
@@ -291,7 +292,7 @@ def test_effort_criteria_refuse_each_excess():
     assert "estimate" in " ".join(altered(circle_rms_xy_estimate=lambda s: 0.71 * s["circle_rms_xy_estimate"]))
 
 
-def _fake_px4(tmp_path, rate: float):
+def _fake_px4(tmp_path, rate: Fraction):
     """A PX4 tree whose `px4` is a stand-in: it gets ready at once, and its clock (the test relay's
     `clock` verb) runs at `rate` x wall time, as a loaded machine's SIH may; `param` calls are kept."""
     import stat
@@ -305,12 +306,15 @@ def _fake_px4(tmp_path, rate: float):
     (root.parent / "etc/init.d-posix/airframes/7900_hexagen_fake").write_text("")
     scripts = {
         # its clock's origin written (whole, by a rename) before it says it is ready
-        "px4": "#!/bin/sh\npython3 -c 'import time; print(time.time())' > clock0.tmp && mv clock0.tmp clock0\n"
+        "px4": "#!/bin/sh\ndate +%s%N > clock0.tmp && mv clock0.tmp clock0\n"
                "echo $$ > px4.pid\necho \"factor=${PX4_SIM_SPEED_FACTOR:-none}\"\n"
                "echo \"model=$PX4_SIM_MODEL out=${PX4_PARAM_HEXA_OUT_MODE:-none}\"\necho 'Ready for takeoff'\n"
                "echo 'INFO [logger] Opened full log file: ./log/2026-12-21/fake.ulg'\nexec sleep 60\n",
-        "px4-hexa_sitl_relay": "#!/usr/bin/env python3\nimport time\n"
-                               f"print('clock: %d' % ((time.time() - float(open('clock0').read())) * {rate} * 1e6))\n",
+        # a shell's clock, not a Python's: a few ms per read even on a loaded machine, where a Python
+        # start can take longer than the waits the test tells apart
+        "px4-hexa_sitl_relay": "#!/bin/sh\nnow=$(date +%s%N)\n"
+                               f"echo \"clock: $(( (now - $(cat clock0)) * {rate.numerator} / {rate.denominator}"
+                               " / 1000 ))\"\n",
         "px4-param": "#!/bin/sh\necho \"$@\" >> params.log\n",
         "px4-logger": "#!/bin/sh\n",
         "px4-shutdown": "#!/bin/sh\nkill $(cat px4.pid)\n",
@@ -331,11 +335,12 @@ def test_session_waits_in_simulated_time(tmp_path):
 
     from hexagen.verify.px4.sitl import LOSS_TIMEOUTS, SIHSession, SIHSetup
 
-    tree, root = _fake_px4(tmp_path, rate=0.5)
+    tree, root = _fake_px4(tmp_path, rate=Fraction(1, 2))
     console = tmp_path / "console.log"
     setup = SIHSetup({"SIH_MASS": 1.5}, boot_params={"HEXA_OUT_MODE": 1})
     with SIHSession(tree, setup, console=console, speed=2) as px4:
-        t0, c0 = time.monotonic(), px4.clock()
+        c0 = px4.clock()
+        t0 = time.monotonic()  # after the clock's read and ended before the next: the reads' time is not the wait's
         px4.sleep(0.6)
         waited, advanced = time.monotonic() - t0, px4.clock() - c0
     assert advanced >= 0.6 and waited >= 1.1, (advanced, waited)
