@@ -277,6 +277,9 @@ PX4_VERBS = {
              "criterion's spread, judged",
     "winds": "the table of recorded wind boots (each sitl's wind record, repeated): SIH's wind checked, "
              "the paper's circle in it, hexagen against PX4's stock cascade, judged",
+    "rotors": "the table of rotor losses in SIH boots (the failure boot's, the direct route's), hexagen against "
+              "PX4's stock cascade, judged: measured from ULogs (--ulog, repeated; --write keeps the records) "
+              "or read from records (--record)",
 }
 
 
@@ -289,11 +292,12 @@ def _add_px4_commands(sub) -> None:
     for verb, text in PX4_VERBS.items():
         v = verbs.add_parser(verb, help=text, description=text[0].upper() + text[1:] + ".")
         v.set_defaults(run=_px4, tree=None, board=None, laps=1.0, ulog=None, record=None, speed=None,
-                       test_modules=False, airframe="s550", generated=None, wind=None, wind_seed=1, wind_record=None)
+                       test_modules=False, airframe="s550", generated=None, wind=None, wind_seed=1, wind_record=None,
+                       write=None)
         if verb in ("install", "build", "size", "sitl", "failsafe"):
             v.add_argument("--tree", default=os.environ.get("HEXAGEN_PX4_DIR"),
                            help="PX4-Autopilot tree (default: $HEXAGEN_PX4_DIR)")
-        if verb != "noise":
+        if verb not in ("noise", "rotors"):
             v.add_argument("--airframe", default="s550", help="airframe file or shipped name (default: s550)")
             v.add_argument("--generated", help="generated folder for that airframe (default: a fresh generation)")
         if verb in ("install", "build", "size"):
@@ -335,6 +339,12 @@ def _add_px4_commands(sub) -> None:
         if verb == "winds":
             v.add_argument("--record", metavar="JSON", action="append", required=True,
                            help="a wind record of `hexagen px4 sitl` (repeat, one per boot)")
+        if verb == "rotors":
+            given = v.add_mutually_exclusive_group(required=True)
+            given.add_argument("--ulog", action="append", help="a SIH ULog with rotor losses (repeat, one per boot)")
+            given.add_argument("--record", metavar="JSON", action="append",
+                               help="a file of `rotors --write` records (repeat)")
+            v.add_argument("--write", metavar="JSON", help="with --ulog: write the boots' records to this file")
 
 
 def _px4(args) -> int:
@@ -367,6 +377,8 @@ def _px4(args) -> int:
         return _px4_boots(args)
     if args.action == "winds":
         return _px4_winds(args)
+    if args.action == "rotors":
+        return _px4_rotors(args)
     if args.wind_record and args.wind is None:
         return _error("--wind-record: needs --wind DEG (the wind to fly)")
     if not args.tree and args.action not in ("analyse", "noise"):
@@ -474,6 +486,28 @@ def _px4_winds(args) -> int:
     except (AirframeError, ValueError, OSError, KeyError) as exc:
         return _error(str(exc))
     failures = [f"{r}: {f}" for r, rec in zip(args.record, records, strict=True) for f in sih_wind.judge_record(rec)]
+    for f in failures:
+        print(f"FAIL: {f}")
+    return 1 if failures else 0
+
+
+def _px4_rotors(args) -> int:
+    """`hexagen px4 rotors --ulog U1 --ulog U2 [--write JSON]` or `--record JSON ...`: docs/px4.md's table
+    of the rotor losses flown in SIH, each boot judged (exit 1 if one fails)."""
+    from hexagen.verify.px4 import rotor_loss
+    from hexagen.verify.px4.sitl import PX4Error
+
+    try:
+        if args.ulog:
+            records = [rotor_loss.record(Path(u)) for u in args.ulog]
+            if args.write:
+                Path(args.write).write_text(json.dumps(records, indent=1) + "\n")
+        else:
+            records = [r for path in args.record for r in json.loads(Path(path).read_text())]
+        print(rotor_loss.format_records(records))
+    except (OSError, ValueError, KeyError, PX4Error) as exc:
+        return _error(str(exc))
+    failures = [f for rec in records for f in rotor_loss.judge_record(rec)]
     for f in failures:
         print(f"FAIL: {f}")
     return 1 if failures else 0

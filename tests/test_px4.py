@@ -595,7 +595,7 @@ def test_each_px4_verb_has_its_own_help():
     own = {"install": ["--board", "--test-modules"], "build": ["--board"], "size": ["--board"],
            "sitl": ["--laps", "--speed", "--record", "--wind"], "failsafe": ["--speed"],
            "analyse": ["--ulog", "--record", "--wind"], "noise": ["--ulog"], "boots": ["--record"],
-           "winds": ["--record"]}
+           "winds": ["--record"], "rotors": ["--ulog", "--record"]}
     assert set(own) == set(PX4_VERBS)
     every = {o for opts in own.values() for o in opts}
     for verb, opts in own.items():

@@ -175,6 +175,59 @@ def test_recorded_wind_boots_each_meet_the_criteria_and_the_table_is_current():
     assert table in (ROOT / "docs" / "px4.md").read_text(), table
 
 
+def test_recorded_rotor_losses_each_pass_and_the_table_and_readme_are_current():
+    """docs/px4-sih-rotor-losses.json's boots (two failure boots in the allocator route, one direct):
+    at least three rotors of both spins in a hover and one on the circle, each boot judged as CI judges
+    it (rotor_loss.judge_record), every hexagen loss beside a stock loss on its path; docs/px4.md's
+    table is `hexagen px4 rotors` of them; the README's two ranges are the records' extremes."""
+    from hexagen.verify.px4 import rotor_loss
+
+    records = json.loads((ROOT / "docs" / "px4-sih-rotor-losses.json").read_text())
+    assert {r["route"] for r in records} == {"allocator", "direct"}
+    for rec in records:
+        assert not rotor_loss.judge_record(rec), rec["ulog"]
+    hexa = [x for r in records for x in r["losses"] if x["who"] == "hexagen"]
+    stock = [x for r in records for x in r["losses"] if x["who"] == "stock"]
+    spin = {1: "cw", 2: "ccw", 3: "cw"}  # the generated s550-tuned airframe's Motors 1-3 (CA_ROTORn_KM signs)
+    hover = {x["motor"] for x in hexa if x["path"] == "hover"}
+    assert len(hover) >= 3 and {spin[m] for m in hover} == {"cw", "ccw"}
+    assert any(x["path"] == "circle" for x in hexa)
+    assert all(any(y["path"] == x["path"] for y in stock) for x in hexa)
+    table = rotor_loss.format_records(records)
+    assert table in (ROOT / "docs" / "px4.md").read_text(), table
+    readme = (ROOT / "README.md").read_text()
+    for who in (hexa, stock):
+        lo, hi = min(x["pushed_m"] for x in who), max(x["pushed_m"] for x in who)
+        assert f"{lo:.2f}-{hi:.2f} m" in " ".join(readme.split()), (lo, hi)
+
+
+def test_a_rotor_record_is_refused_just_past_each_rule():
+    """rotor_loss.judge_record passes a record just inside each rule and refuses one just past it:
+    hexagen pushed farther than the least of the stock's losses on its path (another path's does not
+    count), a tilt past 30 deg, a rule the ULog judged broken."""
+    from hexagen.verify.px4 import rotor_loss
+
+    def rec(pushed=0.5, tilt=29.9, why=(), circle_stock=0.1):
+        losses = [{"who": "hexagen", "motor": 1, "path": "hover", "pushed_m": pushed, "tilt_deg": tilt, "turn_deg": 3},
+                  {"who": "stock", "motor": 1, "path": "hover", "pushed_m": 2.0, "tilt_deg": 15, "turn_deg": 50},
+                  {"who": "stock", "motor": 2, "path": "hover", "pushed_m": 1.0, "tilt_deg": 15, "turn_deg": 50},
+                  {"who": "stock", "motor": 2, "path": "circle", "pushed_m": circle_stock, "tilt_deg": 15,
+                   "turn_deg": 50}]
+        return {"ulog": "x.ulg", "route": "allocator", "why": list(why), "losses": losses}
+
+    assert rotor_loss.judge_record(rec(pushed=0.99)) == []
+    for bad, words in ((dict(pushed=1.01), "pushed 1.01 m > 1.00 m"), (dict(tilt=30.1), "tilt 30.1"),
+                       (dict(why=["the mode was left"]), "the mode was left")):
+        why = rotor_loss.judge_record(rec(**bad))
+        assert len(why) == 1 and words in why[0], (bad, why)
+    # without a stock loss on its path: issue 26's figure
+    r = rec(pushed=1.39)
+    r["losses"] = r["losses"][:1]
+    assert rotor_loss.judge_record(r) == []
+    r["losses"][0]["pushed_m"] = 1.41
+    assert rotor_loss.judge_record(r)
+
+
 def test_an_honest_boot_passes_with_the_stated_probability():
     """From the spread of each criterion over the recorded boots, an honest boot fails none with
     probability at least CI_PASS_TARGET; docs/px4.md's spread table is `hexagen px4 boots`'s."""

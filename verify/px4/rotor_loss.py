@@ -237,3 +237,63 @@ def judge(log, losses) -> tuple[list[str], list[str]]:
     lines = [f"{loss.who:<8} Motor {loss.motor} {loss.path:<6}: pushed {far:.2f} m off its reference, tilt "
              f"{tilt:.1f} deg, heading turned {turn:.0f} deg over the hold" for loss, (far, tilt, turn) in got.items()]
     return why, lines
+
+
+_MARK_RE = re.compile(r"mark: rotor-off-(hexagen|stock)-(\d+)-(hover|circle)\b")
+
+
+def losses_in(log) -> list[Loss]:
+    """The losses a boot's ULog holds, in flying order (its rotor-off marks)."""
+    return [Loss(m.group(1), int(m.group(2)), m.group(3)) for _, text in log.messages
+            if (m := _MARK_RE.search(text))]
+
+
+def record(ulog) -> dict:
+    """One boot's record (`hexagen px4 rotors --ulog U --write JSON`): the route hexagen flew, each loss's
+    figures, and why the boot fails (`judge`; empty: it passes)."""
+    from pathlib import Path
+
+    from hexagen.verify.px4.failsafe import Log
+
+    log = Log.read(Path(ulog))
+    losses = losses_in(log)
+    why, _ = judge(log, losses)
+    direct = bool(log.hexa["output_mode"].size and np.any(log.hexa["output_mode"] == 1))
+    return {"ulog": Path(ulog).name, "route": "direct" if direct else "allocator", "why": why,
+            "losses": [{"who": s.who, "motor": s.motor, "path": s.path,
+                        **dict(zip(("pushed_m", "tilt_deg", "turn_deg"), figures(log, s), strict=True))}
+                       for s in losses]}
+
+
+def judge_record(rec: dict) -> list[str]:
+    """A record's verdict: the boot's own (`why`, which has the event, mixer and mode rules the ULog
+    alone can judge) and, from its figures, each hexagen loss pushed no farther than the least of the
+    stock's on its path and below ROTOR_TILT_MAX_DEG."""
+    out = [f"{rec['ulog']}: {w}" for w in rec["why"]]
+    for h in (x for x in rec["losses"] if x["who"] == "hexagen"):
+        stock = [x["pushed_m"] for x in rec["losses"] if x["who"] == "stock" and x["path"] == h["path"]]
+        limit = min(stock, default=ROTOR_DEVIATION_MAX)
+        if not h["pushed_m"] <= limit:
+            out.append(f"{rec['ulog']}: Motor {h['motor']} ({h['path']}) pushed {h['pushed_m']:.2f} m > {limit:.2f} m")
+        if not h["tilt_deg"] <= ROTOR_TILT_MAX_DEG:
+            out.append(f"{rec['ulog']}: Motor {h['motor']} ({h['path']}) tilt {h['tilt_deg']:.1f} deg")
+    return out
+
+
+def format_records(records) -> str:
+    """docs/px4.md's table of rotor losses in SIH: per boot and loss (motor, path), hexagen's and the
+    stock's figures side by side, and each boot's verdict."""
+    lines = ["| boot (ULog) | route | Motor, path | hexagen: pushed off, tilt, heading turned "
+             "| PX4 stock: pushed off, tilt, heading turned | verdict |", "|---|---|---|---|---|---|"]
+
+    def cell(x) -> str:
+        return "—" if x is None else f"{x['pushed_m']:.2f} m, {x['tilt_deg']:.1f}°, {x['turn_deg']:.0f}°"
+
+    for rec in records:
+        verdict = "fails" if judge_record(rec) else "passes"
+        keys = list(dict.fromkeys((x["motor"], x["path"]) for x in rec["losses"]))
+        for k, (motor, path) in enumerate(keys):
+            by = {x["who"]: x for x in rec["losses"] if (x["motor"], x["path"]) == (motor, path)}
+            lines.append(f"| {rec['ulog'] if k == 0 else ''} | {rec['route'] if k == 0 else ''} | {motor}, {path} | "
+                         f"{cell(by.get('hexagen'))} | {cell(by.get('stock'))} | {verdict if k == 0 else ''} |")
+    return "\n".join(lines)
