@@ -32,7 +32,7 @@ import math
 import numpy as np
 
 from hexagen.codegen import exact
-from hexagen.model.airframe import NOISE_SLOTS, Airframe
+from hexagen.model.airframe import NOISE_SLOTS, Airframe, AirframeError
 
 TORQUE_OF = {"phi": 0, "theta": 1, "psi": 2}
 """The torque axis (x, y, z) each attitude subsystem's virtual input drives."""
@@ -164,7 +164,13 @@ def predict(af: Airframe, subsystems, Ac, Bc) -> dict:
     thrust = 0.0
     for sub in subsystems:
         n = len(sub.states)
-        u_std, err = subsystem_sigma(af, sub, Ac, Bc)
+        try:
+            u_std, err = subsystem_sigma(af, sub, Ac, Bc)
+        except ValueError:  # the lagged loop has no stationary covariance (exact.stationary_covariance)
+            raise AirframeError(af.path, f"controller.{sub.name}.gamma",
+                                f"the loop flown with the motor lag (motor.time_constant = {af.time_constant:g} s) is "
+                                f"not stable at gamma = {sub.gamma:g}, so [noise] has no prediction: lower gamma "
+                                f"(gamma_max = {sub.gamma_max:g} is the design model's, without the lag)") from None
         out["subsystems"][sub.name] = {"u_std": u_std, "error_std": err, "state_names": sub.state_names[:n]}
         if sub.name == "z":
             thrust = effort(af, "z", u_std)

@@ -289,7 +289,7 @@ def test_c_envelope_check_refuses_just_outside(s550, s550_c, c_field):
 def test_gamma_max_is_open(tmp_path, s550, sub, line):
     """γ < γ_max: γ = γ_max (1 - 1e-9) designs, γ = γ_max is refused naming the field. On s550 without its
     [noise] table: the noise prediction's loop (the vehicle with the motors' lag) is not Schur that close
-    to the design model's γ_max, and build_design then raises a bare ValueError."""
+    to the design model's γ_max (the next test)."""
     from hexagen.codegen.design import build_design
 
     text = BASE[:BASE.index("[noise]")]
@@ -300,6 +300,22 @@ def test_gamma_max_is_open(tmp_path, s550, sub, line):
         build_design(load_airframe(write(tmp_path, [(line, f"gamma = {gmax!r}")], text)))
     assert info.value.field == f"controller.{sub}.gamma" and info.value.rule.startswith(
         f"must be < gamma_max = {gmax:.6g}"), str(info.value)
+
+
+def test_a_gamma_the_lagged_loop_cannot_fly_is_refused_in_one_line(tmp_path, s550):
+    """With [noise], a γ just below the design model's γ_max whose loop with the motors' lag is unstable
+    (no stationary noise to predict): `hexagen design` says so in one line naming controller.theta.gamma,
+    exit 2, no traceback (it raised a bare ValueError from the covariance's doubling)."""
+    import subprocess
+    import sys
+
+    gmax = next(s.gamma_max for s in s550[1].subsystems if s.name == "theta")
+    path = write(tmp_path, [("gamma = 2.79", f"gamma = {gmax * (1 - 1e-6)!r}")])
+    r = subprocess.run([sys.executable, "-m", "hexagen", "design", "--airframe", str(path)], capture_output=True,
+                       text=True)
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and "controller.theta.gamma: the loop flown with the motor lag" in lines[0], lines
 
 
 # ----------------------------------------------------------------- the oracle's tolerance factor
