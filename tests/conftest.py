@@ -178,3 +178,24 @@ def pytest_collection_modifyitems(config, items):
             item.add_marker(pytest.mark.xdist_group(GROUPED_FILES[name]))
     if getattr(config.option, "numprocesses", None):
         items.sort(key=lambda it: it.path.name not in PX4_FILES)  # (a stable sort: each file's order kept)
+
+
+BESIDE_SIH_NICE = 10
+"""The niceness of a worker's process once it runs a test beside the SIH boots (`make test` with a
+PX4 tree): PX4's SITL keeps its lockstep with SIH only for the modules in it, so a PX4 starved of the
+CPU by the host work beside it runs on in simulated time with stale inputs. In CI a direct-route boot
+lost its sensors, its arming-check replies and its Takeoff ("No valid data from Baro 0", "Failsafe:
+blind land") while the other worker compiled and ran host tests (CI at f49d7c8); the host work now
+yields. Raising one's own niceness needs no privilege; PX4's worker is not niced before its group has
+run (under loadgroup the PX4 group, sorted first, is the first unit of the worker that takes it)."""
+_niced = False
+
+
+@pytest.fixture(autouse=True)
+def _yield_the_cpu_to_sih(request):
+    global _niced
+    if (not _niced and os.environ.get("HEXAGEN_PX4_DIR") and os.environ.get("PYTEST_XDIST_WORKER")
+            and request.node.path.name not in PX4_FILES):
+        os.nice(BESIDE_SIH_NICE)
+        _niced = True
+    yield

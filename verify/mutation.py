@@ -78,7 +78,12 @@ def _copy(tmp: Path) -> Path:
     return src
 
 
-def _run(tests: tuple[str, ...], fault: Fault | None) -> tuple[int, str, float]:
+BESIDE_SIH_NICE = 10
+"""The niceness of the parallel lane's test runs while the serial lane flies SIH (tests/conftest.py's
+BESIDE_SIH_NICE, and why): a PX4 starved of the CPU runs on in simulated time with stale inputs."""
+
+
+def _run(tests: tuple[str, ...], fault: Fault | None, nice: int = 0) -> tuple[int, str, float]:
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="hexagen-mutant-") as tmp:
         src = _copy(Path(tmp))
@@ -88,7 +93,8 @@ def _run(tests: tuple[str, ...], fault: Fault | None) -> tuple[int, str, float]:
         env = dict(os.environ, PYTHONPATH=str(Path(tmp)) + os.pathsep + os.environ.get("PYTHONPATH", ""))
         env.setdefault("HEXAGEN_BUILD_DIR", str(Path(tempfile.gettempdir()) / "hexagen-mutation-cache"))
         r = subprocess.run([sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", *tests],
-                           cwd=src, env=env, capture_output=True, text=True)
+                           cwd=src, env=env, capture_output=True, text=True,
+                           preexec_fn=(lambda: os.nice(nice)) if nice else None)
         # what killed it: the first failing test id
         failed = re.findall(r"^(?:FAILED|ERROR) (\S+)", r.stdout, flags=re.M)
         why = failed[0] if failed else (r.stdout.strip().splitlines() or ["(no output)"])[-1]
@@ -258,8 +264,9 @@ def main(jobs: int | None = None, only: str | None = None, suite_junit: Path | N
         lane = lanes.submit(serial_lane) if serial else None
         if local:  # (with --only, there may be none: an empty selection would be the whole suite)
             todo = baseline_of(_selections(local))
-            base = pool.submit(_run, todo, None) if todo else None
-            futures = {pool.submit(_run, f.tests, f): f for f in local}
+            nice = BESIDE_SIH_NICE if any(f.px4 for f in serial) else 0  # the SIH flights first to the CPU
+            base = pool.submit(_run, todo, None, nice) if todo else None
+            futures = {pool.submit(_run, f.tests, f, nice): f for f in local}
             for fut in as_completed(futures):
                 report(futures[fut], *fut.result())
             base_rc, base_why, base_t = base.result() if base else (0, "", 0.0)
