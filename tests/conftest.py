@@ -182,12 +182,13 @@ def pytest_collection_modifyitems(config, items):
 
 BESIDE_SIH_NICE = 10
 """The niceness of a worker's process once it runs a test beside the SIH boots (`make test` with a
-PX4 tree): PX4's SITL keeps its lockstep with SIH only for the modules in it, so a PX4 starved of the
-CPU by the host work beside it runs on in simulated time with stale inputs. In CI a direct-route boot
-lost its sensors, its arming-check replies and its Takeoff ("No valid data from Baro 0", "Failsafe:
-blind land") while the other worker compiled and ran host tests (CI at f49d7c8); the host work now
-yields. Raising one's own niceness needs no privilege; PX4's worker is not niced before its group has
-run (under loadgroup the PX4 group, sorted first, is the first unit of the worker that takes it)."""
+PX4 tree). In CI at f49d7c8 a direct-route boot lost its sensors, its arming-check replies and its
+Takeoff ("No valid data from Baro 0", "No response from 0", "Failsafe: blind land") with SIH at 1.95x
+while the other worker ran host tests; the same boot passes on an idle machine. The likely cause (not
+proven): PX4's lockstep holds SIH's clock, not every module's work, so a PX4 starved of the CPU runs on
+in simulated time with stale inputs. The host work now yields. Raising one's own niceness needs no
+privilege; PX4's worker is not niced before its group has run (under loadgroup the PX4 group, sorted
+first, is the first unit of the worker that takes it)."""
 _niced = False
 
 
