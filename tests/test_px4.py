@@ -627,3 +627,31 @@ def test_install_refuses_a_sih_another_hexagen_patched(tmp_path):
         with pytest.raises(PX4Error, match=r"sih\.cpp: SIH holds another version of hexagen's .* patch"):
             install(ROOT / "generated", tree, test_reference=True)
         assert not any(lib.rglob("*.h")), "written before the refusal"
+
+
+def test_px4_rotors_prints_the_table_and_judges_the_records(tmp_path):
+    """`hexagen px4 rotors --record FILE`, as a user types it: the docs' table of the recorded rotor
+    losses, exit 0; a record whose hexagen loss went farther than the stock's: a FAIL line, exit 1; a
+    missing file: one error line, exit 2."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    records = ROOT / "docs" / "px4-sih-rotor-losses.json"
+
+    def rotors(path):
+        return subprocess.run([sys.executable, "-m", "hexagen", "px4", "rotors", "--record", str(path)],
+                              capture_output=True, text=True)
+
+    r = rotors(records)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() in (ROOT / "docs" / "px4.md").read_text()
+    bad = json.loads(records.read_text())
+    hexa = next(x for x in bad[0]["losses"] if x["who"] == "hexagen" and x["path"] == "hover")
+    hexa["pushed_m"] = 5.0
+    (tmp_path / "bad.json").write_text(json.dumps(bad))
+    r = rotors(tmp_path / "bad.json")
+    assert r.returncode == 1 and "FAIL:" in r.stdout and "pushed 5.00 m" in r.stdout, r.stdout[-400:]
+    r = rotors(tmp_path / "none.json")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stderr.startswith("error: "), r.stderr
