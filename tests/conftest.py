@@ -180,15 +180,10 @@ def pytest_collection_modifyitems(config, items):
         items.sort(key=lambda it: it.path.name not in PX4_FILES)  # (a stable sort: each file's order kept)
 
 
-BESIDE_SIH_NICE = 10
-"""The niceness of a worker's process once it runs a test beside the SIH boots (`make test` with a
-PX4 tree). In CI at f49d7c8 a direct-route boot lost its sensors, its arming-check replies and its
-Takeoff ("No valid data from Baro 0", "No response from 0", "Failsafe: blind land") with SIH at 1.95x
-while the other worker ran host tests; the same boot passes on an idle machine. The likely cause (not
-proven): PX4's lockstep holds SIH's clock, not every module's work, so a PX4 starved of the CPU runs on
-in simulated time with stale inputs. The host work now yields. Raising one's own niceness needs no
-privilege; PX4's worker is not niced before its group has run (under loadgroup the PX4 group, sorted
-first, is the first unit of the worker that takes it)."""
+# BESIDE_SIH_NICE (verify/mutation.py, which says why): the niceness of a worker's process once it runs
+# a test beside the SIH boots (`make test` with a PX4 tree). Raising one's own niceness needs no
+# privilege; PX4's worker is not niced before its group has run (under loadgroup the PX4 group, sorted
+# first, is the first unit of the worker that takes it).
 _niced = False
 
 
@@ -197,6 +192,8 @@ def _yield_the_cpu_to_sih(request):
     global _niced
     if (not _niced and os.environ.get("HEXAGEN_PX4_DIR") and os.environ.get("PYTEST_XDIST_WORKER")
             and request.node.path.name not in PX4_FILES):
+        from hexagen.verify.mutation import BESIDE_SIH_NICE
+
         os.nice(BESIDE_SIH_NICE)
         _niced = True
     yield

@@ -24,19 +24,19 @@ def px4_built(tmp_path_factory):
 
 
 STEP_OF = {  # the failure boot's steps each test judges (fly_failure_paths flies only those selected)
-    "test_arming_in_the_mode_is_refused": "arming",
-    "test_ten_handovers_one_writer_and_no_thrust_step": "handovers",
-    "test_stop_while_active_is_refused_and_the_vehicle_flies_on": "stop",
-    "test_setpoint_stream_lost_in_external_mode_the_commanders_loss_action": "lost",
-    "test_estimator_reset_moves_the_held_point": "reset",
-    "test_nan_position_keeps_the_attitude_and_tells_the_commander": "nan",
-    "test_lost_rotor_hands_over_to_px4_which_lands": "rotor",
-    "test_a_rotor_lost_in_the_allocator_route_is_flown_on_five": "rotor-flown",
+    "test_arming_in_the_mode_is_refused": ("arming",),
+    "test_ten_handovers_one_writer_and_no_thrust_step": ("handovers",),
+    "test_stop_while_active_is_refused_and_the_vehicle_flies_on": ("stop",),
+    "test_setpoint_stream_lost_in_external_mode_the_commanders_loss_action": ("lost",),
+    "test_estimator_reset_moves_the_held_point": ("reset",),
+    "test_nan_position_keeps_the_attitude_and_tells_the_commander": ("nan",),
+    "test_lost_rotor_hands_over_to_px4_which_lands": ("rotor",),
+    "test_a_rotor_lost_in_the_allocator_route_is_flown_on_five": ("rotor-flown",),
     "test_rotors_lost_are_flown_on_five_in_the_allocator_route_as_well_as_the_stock_flies_them": ("rotor-flown",
                                                                                                   "rotors"),
-    "test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe": "attitude",
-    "test_stale_position_the_module_flies_on_and_tells_the_commander": "position",
-    "test_position_lost_in_flight_the_commanders_failsafe_lands": "gps",
+    "test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe": ("attitude",),
+    "test_stale_position_the_module_flies_on_and_tells_the_commander": ("position",),
+    "test_position_lost_in_flight_the_commanders_failsafe_lands": ("gps",),
 }
 
 
@@ -49,7 +49,7 @@ def flight(px4_built, request):
 
     tree, af = px4_built
     selected = {item.originalname for item in request.session.items}
-    wanted = {s for t in selected for s in ((STEP_OF[t],) if isinstance(STEP_OF.get(t), str) else STEP_OF.get(t, ()))}
+    wanted = {s for t in selected for s in STEP_OF.get(t, ())}
     steps = [s for s in failsafe.STEPS if s in wanted]
     ulog = failsafe.fly_failure_paths(tree, SIHSetup.for_airframe(af, 0.36), steps=steps)
     log = failsafe.Log.read(ulog)

@@ -79,8 +79,13 @@ def _copy(tmp: Path) -> Path:
 
 
 BESIDE_SIH_NICE = 10
-"""The niceness of the parallel lane's test runs while the serial lane flies SIH (tests/conftest.py's
-BESIDE_SIH_NICE, and why): a PX4 starved of the CPU runs on in simulated time with stale inputs."""
+"""The niceness of the host work beside the SIH boots: the parallel lane's test runs while the serial
+lane flies SIH, and `make test`'s workers once they run a non-PX4 test (tests/conftest.py). In CI at
+f49d7c8 a direct-route boot lost its sensors, its arming-check replies and its Takeoff ("No valid data
+from Baro 0", "No response from 0", "Failsafe: blind land") with SIH at 1.95x while the other worker
+ran host tests; the same boot passes on an idle machine. The likely cause (not proven): PX4's lockstep
+holds SIH's clock, not every module's work, so a PX4 starved of the CPU runs on in simulated time with
+stale inputs."""
 
 
 def _run(tests: tuple[str, ...], fault: Fault | None, nice: int = 0) -> tuple[int, str, float]:

@@ -103,12 +103,6 @@ ROTOR_LOSSES = (Loss("hexagen", 1), Loss("stock", 1), Loss("hexagen", 2), Loss("
 rotors of the generated airframe, Motor 2 counter-clockwise; PX4's stock cascade loses a rotor of each
 spin in the hover and Motor 2 on the circle, the same as hexagen, in the same boot. The first, hexagen's
 Motor 1, is the step "rotor-flown", the rest "rotors"."""
-ROTOR_ALTITUDE_M = 10.0
-"""m: the height of the rotor step, as issue 26's trial (PX4's stock Hold lost a rotor there)."""
-ROTOR_CLIMB_S = 8.0
-ROTOR_HOLD_S = 10.0
-"""s in the climb to ROTOR_ALTITUDE_M in hexagen's mode, and in Hold after the lost rotor before the
-test lands."""
 ROTOR_DEVIATION_MAX = 3.0
 """m: the largest horizontal distance from where the rotor stopped, over the hand-over (until 2 s after
 the mode was left), that the rotor step accepts. Over that window it is PX4's Hold that flies (the mode
@@ -194,7 +188,7 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
         landed = False
         if "rotor" in steps:
             # 4d. a rotor lost in the mode (PX4's failure injection; the allocator stops the motor), at
-            # ROTOR_ALTITUDE_M (3 m leaves no room to catch the first half second, for any controller),
+            # rotor_loss.ROTOR_ALTITUDE_M (3 m leaves no room to catch the first half second, for any controller),
             # with Motor 1 on a spare output too: the module may not take the motors, so it refuses
             # the mode and asks for Hold, where PX4's controllers fly the five rotors; then the test
             # lands in Hold's place
@@ -202,13 +196,13 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
             px4.cmd("param", "set", "SYS_FAILURE_EN", 1)
             px4.cmd("param", "set", "CA_FAILURE_MODE", 1)
             px4.cmd("hexa_sitl_reference", "stop")
-            px4.cmd("hexa_sitl_reference", "start", 10000, 4.0, 0.09, ROTOR_ALTITUDE_M)
-            px4.sleep(ROTOR_CLIMB_S)
+            px4.cmd("hexa_sitl_reference", "start", 10000, *rotor_loss.CIRCLE, rotor_loss.ROTOR_ALTITUDE_M)
+            px4.sleep(rotor_loss.ROTOR_CLIMB_S)
             px4.cmd("hexa_sitl_relay", "mark", "rotor-off")
             px4.cmd("failure", "motor", "off", "-i", ROTOR_LOST)
-            px4.sleep(ROTOR_HOLD_S / 2)
+            px4.sleep(rotor_loss.ROTOR_HOLD_S / 2)
             px4.cmd("commander", "mode", "ext1")  # asked for again: refused while the rotor is lost
-            px4.sleep(ROTOR_HOLD_S / 2)
+            px4.sleep(rotor_loss.ROTOR_HOLD_S / 2)
             px4.cmd("commander", "land")
             _wait_landed(px4, 60)
             px4.cmd("failure", "motor", "ok", "-i", ROTOR_LOST)

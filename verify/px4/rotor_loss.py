@@ -90,6 +90,8 @@ def fly(px4, losses, airborne: bool = True) -> None:
     again and again without leaving the ground, the land detector still landed at each ramp's end),
     then hexagen's losses switch to its mode; ROTOR_SETTLE_S later, on the circle CIRCLE_LEAD_S
     after the circle's start, the rotor stops."""
+    from hexagen.verify.px4.failsafe import _wait_status  # (failsafe imports this module)
+
     px4.cmd("param", "set", "CA_FAILURE_MODE", 1)
     radius, rate = CIRCLE
     for k, loss in enumerate(losses):
@@ -128,10 +130,7 @@ def fly(px4, losses, airborne: bool = True) -> None:
             px4.cmd("hexa_sitl_reference", "start", 10000, radius, rate, "nan", "nan", "nan", LAND_SPEED_MPS)
         else:
             px4.cmd("commander", "land")
-        t = px4.clock()
-        while px4.clock() - t < LAND_WITHIN_S and "arming_state: 1" not in px4.cmd("listener", "vehicle_status",
-                                                                                    "-n", 1):
-            px4.sleep(1)
+        _wait_status(px4, r"arming_state: 1\b", LAND_WITHIN_S)  # disarmed by the land detector
         px4.cmd("failure", "motor", "ok", "-i", loss.motor)
         px4.cmd("hexa_sitl_reference", "stop")
         px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
@@ -171,13 +170,12 @@ def figures(log, loss: Loss) -> tuple[float, float, float]:
     hold and the landing, deg; the heading's largest turn over the hold, deg), from ground truth."""
     t_off, t_land, t_down = windows(log, loss)
     far = pushed_off(log, t_off, t_land)
-    tilt = log.tilt(t_off, t_down)
     a = log.attitude_gt
     wa = (a["timestamp"] >= t_off) & (a["timestamp"] <= t_land)
     q0, q1, q2, q3 = (a[f"q[{i}]"][wa] for i in range(4))
     yaw = np.unwrap(np.arctan2(2 * (q0 * q3 + q1 * q2), 1 - 2 * (q2 ** 2 + q3 ** 2)))
     turn = float(np.degrees(np.max(np.abs(yaw - yaw[0])))) if yaw.size else math.nan
-    return far, float(np.max(tilt)) if tilt.size else math.nan, turn
+    return far, log.tilt_max(t_off, t_down), turn
 
 
 def judge_flown(log, loss: Loss, stock_far: float | None = None) -> list[str]:
