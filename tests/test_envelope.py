@@ -552,6 +552,58 @@ def test_envelope_judge_refuses_just_past_each_threshold(manoeuvre):
         assert any(x.startswith("overshoot") for x in E.judge(_synthetic(m, env, af.h, overshoot=0.21), env, af))
 
 
+@pytest.mark.parametrize("manoeuvre", [m.name for m in E.MANOEUVRES])
+def test_an_estimates_allowance_moves_each_speed_threshold_by_itself_on_its_axis(manoeuvre):
+    """Flown on an estimate (SIH), each speed limit is widened and the cruise needed lowered by the
+    estimate's error on that criterion's axis, and by nothing else: a flight just past a threshold
+    passes with an allowance a little larger than its excess and fails with one a little smaller,
+    and an allowance on the other axis leaves the verdict as without one."""
+    import dataclasses
+
+    af = load_airframe("s550-tuned")
+    env = E.px4_envelope(af)
+    m = next(m for m in E.MANOEUVRES if m.name == manoeuvre)
+    limit = {"xy": env["speed_xy_mps"], "up": env["speed_up_mps"], "down": env["speed_down_mps"]}[m.binding]
+    need = limit
+    if m.kind == "position":
+        acc = E.shaper_limits(af, env)
+        start, stop = {"xy": ("xy", "xy"), "up": ("up", "down"), "down": ("down", "up")}[m.binding]
+        need = min(limit, E.reachable_speed(float(np.linalg.norm(m.vector)), acc[start], acc[stop], acc["jerk"]))
+    own, other = ("xy", "z") if m.binding == "xy" else ("z", "xy")
+
+    def verdict(f, allow_own, allow_other=0.0):
+        return E.judge(dataclasses.replace(f, allowance={own: allow_own, other: allow_other}), env, af)
+
+    fast = _synthetic(m, env, af.h, speed=limit * 1.2)  # 0.1 x limit past the fastest allowed
+    slow = _synthetic(m, env, af.h, speed=need * 0.7)  # 0.1 x need short of the cruise needed
+    for f, excess, word in ((fast, 0.1 * limit, ("speed", "rate")), (slow, 0.1 * need, ("cruise",))):
+        assert not verdict(f, excess * 1.05), (f.manoeuvre.name, word)
+        assert any(w in x for x in verdict(f, excess * 0.95) for w in word)
+        assert any(w in x for x in verdict(f, 0.0, excess * 2.0) for w in word)
+
+
+def test_the_estimates_error_is_its_largest_speed_difference_from_the_truth_per_axis():
+    """edges.estimate_error against a log made up for it: the estimate 0.1 m/s fast horizontally
+    with one 0.25 m/s sample, 0.05 m/s slow vertically, the truth at other instants (interpolated)."""
+    from types import SimpleNamespace
+
+    from hexagen.verify.px4.edges import estimate_error
+
+    t = np.arange(0, 2_000_000, 8_000)
+    tg = np.arange(0, 2_000_000, 3_000) + 1_000
+    vx_g = 2.0 + 0.5 * np.sin(tg * 1e-6)
+    vx = 2.0 + 0.5 * np.sin(t * 1e-6) + 0.1
+    vx[100] += 0.15
+    vz_g = -1.0 + 0.0 * tg
+    local = {"timestamp": t, "vx": vx, "vy": 0.0 * t, "vz": -0.95 + 0.0 * t}
+    gt = {"timestamp": tg, "vx": vx_g, "vy": 0.0 * tg, "vz": vz_g}
+    e = estimate_error(SimpleNamespace(local=local, local_gt=gt), 0, 2_000_000)
+    assert e["xy"] == pytest.approx(0.25, abs=2e-3) and e["z"] == pytest.approx(0.05, abs=1e-9)
+    e = estimate_error(SimpleNamespace(local=local, local_gt=gt), 0, 700_000)  # the window only
+    assert e["xy"] == pytest.approx(0.1, abs=2e-3)
+    assert estimate_error(SimpleNamespace(local=local, local_gt=None), 0, 2_000_000) == {"xy": 0.0, "z": 0.0}
+
+
 @pytest.mark.parametrize("a, j", [(3.0, 4.0), (4.0, 4.0), (1.5, 20.0), (5.0, 1.0)])
 def test_s_curve_distance_matches_a_simulated_jerk_profile(a, j):
     """The closed form against integrating the time-optimal profile itself: jerk +j until the

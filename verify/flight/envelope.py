@@ -108,6 +108,7 @@ class EnvelopeFlight:
     status: np.ndarray  # controller status per step
     completed: bool
     target: np.ndarray | None = None  # m, ENU: the setpoint of a position step (None: start + the step)
+    allowance: dict | None = None  # m/s per axis ("xy", "z"): how far the speeds flown may be from the truth
 
 
 def fly(af: Airframe, m: Manoeuvre, envelope: dict | None, generated=None) -> EnvelopeFlight:
@@ -195,16 +196,21 @@ def reachable_speed(distance: float, a_start: float, a_stop: float, jerk: float)
 
 def criteria(f: EnvelopeFlight, limits: dict, h: float, af: Airframe | None = None) -> list[Criterion]:
     """The issue's criteria for one flight against the envelope `limits` (the flown envelope; a flight
-    without the shaper is judged against the envelope it should have kept)."""
+    without the shaper is judged against the envelope it should have kept). A flight with an
+    `allowance` (flown on an estimate: PX4's SIH) has each speed limit widened and the cruise needed
+    lowered by it, per axis; the project's plant flies the truth and has none."""
     m = f.manoeuvre
     v = f.velocity
     speed_xy = np.hypot(v[:, 0], v[:, 1])
+    allow = {"xy": 0.0, "z": 0.0} if f.allowance is None else f.allowance
     out = [
         Criterion("tilt", float(f.tilt_deg.max()), math.degrees(limits["tilt_max_rad"]) + TILT_MARGIN_DEG, "deg"),
-        Criterion("horizontal speed", float(speed_xy.max()), limits["speed_xy_mps"] * (1 + SPEED_MARGIN), "m/s"),
-        Criterion("climb rate", float(max(v[:, 2].max(), 0.0)), limits["speed_up_mps"] * (1 + SPEED_MARGIN), "m/s"),
-        Criterion("descent rate", float(max(-v[:, 2].min(), 0.0)), limits["speed_down_mps"] * (1 + SPEED_MARGIN),
-                  "m/s"),
+        Criterion("horizontal speed", float(speed_xy.max()),
+                  limits["speed_xy_mps"] * (1 + SPEED_MARGIN) + allow["xy"], "m/s"),
+        Criterion("climb rate", float(max(v[:, 2].max(), 0.0)),
+                  limits["speed_up_mps"] * (1 + SPEED_MARGIN) + allow["z"], "m/s"),
+        Criterion("descent rate", float(max(-v[:, 2].min(), 0.0)),
+                  limits["speed_down_mps"] * (1 + SPEED_MARGIN) + allow["z"], "m/s"),
     ]
     along = {"xy": speed_xy, "up": np.maximum(v[:, 2], 0.0), "down": np.maximum(-v[:, 2], 0.0)}[m.binding]
     limit = {"xy": limits["speed_xy_mps"], "up": limits["speed_up_mps"], "down": limits["speed_down_mps"]}[m.binding]
@@ -212,7 +218,8 @@ def criteria(f: EnvelopeFlight, limits: dict, h: float, af: Airframe | None = No
         acc = shaper_limits(af, limits)
         start, stop = {"xy": ("xy", "xy"), "up": ("up", "down"), "down": ("down", "up")}[m.binding]
         limit = min(limit, reachable_speed(float(np.linalg.norm(m.vector)), acc[start], acc[stop], acc["jerk"]))
-    out.append(Criterion(f"cruise ({m.binding})", _cruise(along, h), CRUISE_FRACTION * limit, "m/s", at_most=False))
+    needed = CRUISE_FRACTION * limit - allow["xy" if m.binding == "xy" else "z"]
+    out.append(Criterion(f"cruise ({m.binding})", _cruise(along, h), needed, "m/s", at_most=False))
     if m.kind == "position":
         start = f.position[0]
         target = start + np.array(m.vector) if f.target is None else np.asarray(f.target, dtype=float)

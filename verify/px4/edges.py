@@ -202,8 +202,27 @@ def envelope_flights(log, af) -> dict[str, E.EnvelopeFlight]:
             k = np.flatnonzero(ws)[-1]
             target = np.array([sp["position[1]"][k], sp["position[0]"][k], -sp["position[2]"][k]])
         out[m.name] = E.EnvelopeFlight(m, None, (lp["timestamp"][w] - t0) * 1e-6, pos, vel, tilt,
-                                       np.full(max(int(left), 1), -1 if left else 0), True, target)
+                                       np.full(max(int(left), 1), -1 if left else 0), True, target,
+                                       estimate_error(log, t0, t1))
     return out
+
+
+def estimate_error(log, t0: int, t1: int) -> dict[str, float]:
+    """m/s: the largest difference between EKF2's speed and the ground truth's over [t0, t1], horizontally
+    (of the speed, |v_xy|) and vertically: the allowance of the speed criteria on the estimate
+    (`E.criteria`). In these manoeuvres it is 0.2-0.3 m/s on either axis (three SIH boots of a00fd31's
+    module, docs/envelope.md), as large as the criteria's 10 % margins on PX4's 1.5 m/s descent limit: judged
+    without it, the estimator's error of that boot and not the law decided the speed criteria (CI
+    failed at a00fd31 on a 3 m descent's cruise of 1.14 m/s on the estimate against 1.20 needed; the
+    truth descended at 1.41-1.45 m/s in the boots measured)."""
+    lp, gt = log.local, log.local_gt
+    w = _in(lp, t0, t1)
+    if gt is None or not np.any(w) or not np.any(_in(gt, t0, t1)):
+        return {"xy": 0.0, "z": 0.0}
+    t = lp["timestamp"][w]
+    g = {k: np.interp(t, gt["timestamp"], gt[k]) for k in ("vx", "vy", "vz")}
+    xy = np.hypot(lp["vx"][w], lp["vy"][w]) - np.hypot(g["vx"], g["vy"])
+    return {"xy": float(np.abs(xy).max()), "z": float(np.abs(lp["vz"][w] - g["vz"]).max())}
 
 
 def _velocity_period(log) -> float:
@@ -280,13 +299,15 @@ def envelope_table(log, af) -> str:
     """Part 2 as a table (docs/px4.md): the figures of each manoeuvre."""
     env = px4_envelope(af)
     h = _velocity_period(log)
-    rows = ["| manoeuvre | max tilt (deg) | max speed xy / up / down (m/s) | cruise (m/s) / needed | overshoot |",
-            "|---|---|---|---|---|"]
+    rows = ["| manoeuvre | max tilt (deg) | max speed xy / up / down (m/s) | cruise (m/s) / needed | overshoot "
+            "| estimate's error xy / z (m/s) |",
+            "|---|---|---|---|---|---|"]
     for name, f in envelope_flights(log, af).items():
         cs = {c.name.split(" (")[0]: c for c in E.criteria(f, env, h, af)}
         over = cs.get("overshoot")
         rows.append(f"| {name} | {cs['tilt'].value:.1f} | {cs['horizontal speed'].value:.2f} / "
                     f"{cs['climb rate'].value:.2f} / {cs['descent rate'].value:.2f} | {cs['cruise'].value:.2f} / "
-                    f"{cs['cruise'].limit:.2f} | {'-' if over is None else f'{100 * over.value:.0f} %'} |")
+                    f"{cs['cruise'].limit:.2f} | {'-' if over is None else f'{100 * over.value:.0f} %'} | "
+                    f"{f.allowance['xy']:.2f} / {f.allowance['z']:.2f} |")
     return "\n".join(rows)
 
