@@ -178,13 +178,14 @@ def figures(log, loss: Loss) -> tuple[float, float, float]:
     return far, log.tilt_max(t_off, t_down), turn
 
 
-def judge_flown(log, loss: Loss, stock_far: float | None = None) -> list[str]:
+def judge_flown(log, loss: Loss, stock_far: float | None = None, figs: tuple | None = None) -> list[str]:
     """From the rotor's stop (hexagen's loss): the ground station told (FLOWN_EVENT naming the motor)
     and the five-rotor mixer logged running (hexa_control_status.lost_channel), each within
     FLOWN_WITHIN_S; the mode kept (External 1, no hand-back) until the vehicle is down; pushed off its
     reference over the hold no farther than the stock cascade's losses on the same path in the boot
     (`stock_far`, m; ROTOR_DEVIATION_MAX without one); below ROTOR_TILT_MAX_DEG over the hold and the
-    landing; down within LAND_WITHIN_S of the landing's start."""
+    landing; down within LAND_WITHIN_S of the landing's start. `figs`: the loss's `figures`, where the
+    caller has them already."""
     from hexagen.verify.px4.failsafe import NAV_EXTERNAL1
 
     t_off, t_land, t_down = windows(log, loss)
@@ -207,7 +208,7 @@ def judge_flown(log, loss: Loss, stock_far: float | None = None) -> list[str]:
     if not run.size or run[0] - t_off > within:
         out.append(f"the five-rotor mixer of channel {loss.motor} did not run within {FLOWN_WITHIN_S:g} s "
                    "(hexa_control_status)")
-    far, tilt, _ = figures(log, loss)
+    far, tilt, _ = figures(log, loss) if figs is None else figs
     limit, whose = (ROTOR_DEVIATION_MAX, "issue 26's stock") if stock_far is None else (stock_far, "this boot's stock")
     if not far <= limit:
         out.append(f"pushed {far:.2f} m off its reference over the hold (max {limit:.2f} m, {whose})")
@@ -218,16 +219,18 @@ def judge_flown(log, loss: Loss, stock_far: float | None = None) -> list[str]:
     return out
 
 
-def judge(log, losses) -> tuple[list[str], list[str]]:
+def judge(log, losses, got: dict | None = None) -> tuple[list[str], list[str]]:
     """Every loss of `losses` judged: hexagen's by judge_flown against the least the stock's losses on
     the same path were pushed off (issue 26: hexagen's deviation no more than the stock's), the
-    stock's on landing; and a line of figures per loss: (why not, figures)."""
-    got = {loss: figures(log, loss) for loss in losses}
+    stock's on landing; and a line of figures per loss: (why not, figures). `got`: each loss's
+    `figures`, where the caller has them already."""
+    got = {loss: figures(log, loss) for loss in losses} if got is None else got
     why = []
     for loss in losses:
         if loss.who == "hexagen":
             stock = [f[0] for s, f in got.items() if s.who == "stock" and s.path == loss.path]
-            why += [f"Motor {loss.motor} ({loss.path}): {w}" for w in judge_flown(log, loss, min(stock, default=None))]
+            why += [f"Motor {loss.motor} ({loss.path}): {w}"
+                    for w in judge_flown(log, loss, min(stock, default=None), got[loss])]
         else:
             _, t_land, t_down = windows(log, loss)
             if t_down >= t_land + LAND_WITHIN_S * 1e6:
@@ -255,11 +258,12 @@ def record(ulog) -> dict:
 
     log = Log.read(Path(ulog))
     losses = losses_in(log)
-    why, _ = judge(log, losses)
+    got = {loss: figures(log, loss) for loss in losses}
+    why, _ = judge(log, losses, got)
     direct = bool(log.hexa["output_mode"].size and np.any(log.hexa["output_mode"] == 1))
     return {"ulog": Path(ulog).name, "route": "direct" if direct else "allocator", "why": why,
             "losses": [{"who": s.who, "motor": s.motor, "path": s.path,
-                        **dict(zip(("pushed_m", "tilt_deg", "turn_deg"), figures(log, s), strict=True))}
+                        **dict(zip(("pushed_m", "tilt_deg", "turn_deg"), got[s], strict=True))}
                        for s in losses]}
 
 
