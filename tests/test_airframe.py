@@ -232,3 +232,11 @@ def test_integral_limit_beyond_the_c_input_range_is_rejected(tmp_path):
     text = (AIRFRAMES / "s550-integral.toml").read_text()
     path.write_text(edit("integral_limit = 0.6", "integral_limit = 0.7")(text))
     _check(path, "controller.theta.integral_limit", "beyond the C's input range for it, HEXA_LIMIT_ACCEL_MPS2 = 1000")
+
+
+def test_docs_count_the_broken_files():
+    """docs/verification.md's count of broken airframe files is BROKEN's."""
+    text = " ".join((ROOT / "docs" / "verification.md").read_text().split())
+    m = re.search(r"- (\d+) broken airframe files \(`BROKEN` in `tests/test_airframe.py`\)", text)
+    assert m, "docs/verification.md: the broken-files sentence is gone"
+    assert int(m.group(1)) == len(BROKEN)

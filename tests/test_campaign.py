@@ -400,3 +400,25 @@ def test_airframe_noise_campaign_judges_the_wind_share_and_the_noise_share(tmp_p
     small = dataclasses.replace(c, noise_error=(row["rms_xy_noise"] / 2, row["rms_z_noise"] / 2))
     bad, _ = fly_run(small, 0)
     assert not bad["success"] and "noise's share rms_xy" in bad["failure"] and "noise's share rms_z" in bad["failure"]
+
+
+def test_campaign_prose_is_the_campaign_files():
+    """docs/campaigns.md's success limits of circle-gusts, the noise prediction of circle-gusts-tuned (the
+    design's, from s550-tuned's [noise]) and the noise share's margin are the campaign files' and the
+    code's."""
+    from hexagen.verify.campaign.montecarlo import NOISE_SHARE_MARGIN
+
+    text = " ".join((ROOT / "docs" / "campaigns.md").read_text().split())
+    m = re.search(r"Success is horizontal RMS < (\d+) cm, vertical < (\d+) cm, tilt < (\d+)°, bounded", text)
+    assert m, "docs/campaigns.md: circle-gusts' success sentence is gone"
+    success = load_campaign("circle-gusts").success
+    assert [float(x) for x in m.groups()] == [100 * success["rms_xy"], 100 * success["rms_z"], success["tilt_deg"]]
+    m = re.search(r"for `s550-tuned` the design predicts (\d+) cm horizontally and ([\d.]+) cm vertically from the "
+                  r"noise alone", text)
+    assert m, "docs/campaigns.md: the noise prediction's sentence is gone"
+    xy, z = load_campaign("circle-gusts-tuned").noise_error
+    assert m.groups() == (f"{100 * xy:.0f}", f"{100 * z:.1f}")
+    m = re.search(r"must stay within ([\d.]+) times the design's prediction at the run's `noise_scale`", text)
+    assert m and float(m.group(1)) == NOISE_SHARE_MARGIN
+    m = re.search(r"A run fails on the noise's share only past ([\d.]+) times the prediction", text)
+    assert m and float(m.group(1)) == NOISE_SHARE_MARGIN

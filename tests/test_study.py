@@ -108,3 +108,61 @@ def test_cli_study_end_to_end(tmp_path):
     bad = hexagen("study", str(camp), "--gamma", "w", "--workers", "0", "--out", str(tmp_path / "bad"))
     assert bad.returncode == 2 and bad.stderr.strip().count("\n") == 0 and "--gamma" in bad.stderr
     assert not (tmp_path / "bad").exists()
+
+
+def test_study_prose_figures_are_the_table():
+    """The figures docs/campaigns.md's γ study quotes from its table (which test_readme_study_table_is_current
+    flies again), at the prose's precision: the design's γ_z and its fraction of γ_max, the median
+    vertical error at γ = 0, at the design's γ and the best, the thrust noise and its ratio, the
+    saturated share beyond 0.4 γ_max, the spectral radius's range."""
+    import re
+
+    rows = {r[0]: r for r in _table(README, "<!-- study gamma_z -->")[1:]}
+    design = next(r for k, r in rows.items() if k.endswith("(design)"))
+    lqr = rows["0"]
+    prose = " ".join(README.split("<!-- study gamma_z -->", 1)[1].split())
+
+    def find(pattern):
+        m = re.search(pattern, prose)
+        assert m, f"docs/campaigns.md: no match for {pattern!r}"
+        return m.groups()
+
+    gamma, frac = find(r"the paper's γ_z = ([\d.]+) is ([\d.]+) γ_max")
+    assert (gamma + " (design)", frac) == (design[0], design[1])
+    z0, zd, zbest, at = find(r"with γ = 0 \(the plain LQR\) the median vertical error is ([\d.]+) cm, with the "
+                             r"paper's γ ([\d.]+) cm, and the best, ([\d.]+) cm, is near ([\d.]+) γ_max")
+    best = min(rows.values(), key=lambda r: float(r[6]))
+    for x, r in ((z0, lqr), (zd, design), (zbest, best)):  # (the table's 3 digits, the prose's 2: within 2 %)
+        assert figures_close(x, f"{100 * float(r[6]):g}"), (x, r)
+    assert float(at) == float(best[1])
+    nd, n0, times = find(r"The price is the thrust noise: ([\d.]+) N at the paper's γ against ([\d.]+) N for the "
+                         r"LQR, ([\d.]+) times as much")
+    assert figures_close(nd, design[9]) and figures_close(n0, lqr[9])
+    assert figures_close(times, f"{float(design[9]) / float(lqr[9]):g}")
+    beyond, sat_lo, sat_hi = find(r"Beyond ([\d.]+) γ_max the noise drives the rotors into their limits "
+                                  r"\((\d+)-(\d+) % of the periods saturated\)")
+    sat = [float(r[8]) for r in rows.values() if float(r[1]) >= float(beyond)]
+    assert (int(sat_lo), int(sat_hi)) == (round(min(sat)), round(max(sat)))
+    rho_lo, rho_hi = find(r"The spectral radius barely moves \(([\d.]+)-([\d.]+)\)")
+    rho = [r[2] for r in rows.values()]
+    assert (rho_lo, rho_hi) == (min(rho), max(rho))
+    fast0, frac0, end = find(r"γ moves the fast mode, from ([\d.]+) at γ = 0 through 0 near ([\d.]+) γ_max "
+                             r"to (-?\d+) at γ_max")
+    import json
+
+    import numpy as np
+
+    from hexagen.codegen.design import build_design
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.px4.sitl import _by
+
+    z = build_design(load_airframe("s550")).subsystem("z")
+    A, B, K, L = (np.array(m, dtype=float).reshape(2, -1) for m in (z.A, z.B, z.K, z.L))
+
+    def fast(f):
+        return float(np.sort(np.linalg.eigvals(A + B @ (K.T - f * z.gamma_max * L.T)).real)[0])
+
+    assert fast0 == f"{fast(0.0):.2f}" and abs(fast(float(frac0))) < 0.05 and round(fast(1 - 1e-9)) == int(end)
+    (sih,) = find(r"flew about (\w+) times the thrust noise of PX4's stock controllers")
+    rec = _by(json.loads((ROOT / "docs" / "px4-sitl-s550-integral.json").read_text()))
+    assert {"four": 4}[sih] == round(rec[("hexagen", False)].thrust_std_n / rec[("stock", False)].thrust_std_n)
