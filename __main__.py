@@ -330,6 +330,13 @@ def _add_px4_commands(sub) -> None:
             v.add_argument("--ulog", action="append", required=True,
                            help="a SIH ULog (repeat to pool boots), whose estimate error is printed as an "
                                 "airframe's [noise] table")
+            v.add_argument("--predict", metavar="AIRFRAME",
+                           help="also the wrench's σ AIRFRAME's loops make from the estimate's noise: with its "
+                                "[noise] table (each state's error independent, as design.json predicts) and "
+                                "with the logs' errors as one vector autoregressive process per subsystem "
+                                "(their cross-correlations kept)")
+            v.add_argument("--order", type=int, default=None,
+                           help="lags of that autoregressive model (default 2)")
         if verb in ("sitl", "analyse"):
             v.add_argument("--record", metavar="JSON", action="append",
                            help="write the figures to this file (one boot's record)")
@@ -365,11 +372,23 @@ def _px4(args) -> int:
     )
 
     if args.action == "noise":
-        from hexagen.verify.px4.noise import format_table, measure
+        from hexagen.verify.px4.noise import VAR_ORDER, errors, format_prediction, format_table, measure, var_prediction
 
         paths = [Path(u) for u in args.ulog]
+        order = VAR_ORDER if args.order is None else args.order
+        if not 1 <= order <= 10:
+            return _error(f"--order {order}: the autoregressive model's lags must be 1 to 10")
         try:
             print(format_table(measure(paths), paths))
+            if args.predict:
+                from hexagen.codegen.design import build_design
+
+                af = load_airframe(args.predict)
+                design = build_design(af)
+                if design.noise_prediction is None:
+                    return _error(f"{af.path}: [noise]: --predict needs the airframe's [noise] table")
+                var = var_prediction(af, design, [errors(p) for p in paths], order)
+                print(format_prediction(design.noise_prediction["wrench"], var, order))
         except (OSError, PX4Error) as exc:
             return _error(str(exc))
         return 0

@@ -125,6 +125,48 @@ def closed_loop_with_noise(sub, A: np.ndarray, B: np.ndarray, noise: list[tuple[
     return F, W, c_u
 
 
+def closed_loop_with_var(sub, A: np.ndarray, B: np.ndarray, lags, drive, gain=None):
+    """(F, W, c_u) of one subsystem flown on plant (A, B) as `closed_loop_with_noise`, with the
+    estimate's noise one vector autoregressive process over the subsystem's states instead of one
+    Gauss-Markov process per state: ν⁺ = Σₗ lags[l] ν₋ₗ + w (l = 0 the latest), cov w = drive, so
+    that the errors' cross-correlations at every lag (EKF2's position error moving with its velocity
+    error, its tilt error with both) are carried. The state [p; ξ; ν; ν₋₁; ...] in companion form."""
+    n = len(sub.states)
+    lags = [np.asarray(L, dtype=float).reshape(n, n) for L in lags]
+    drive = np.asarray(drive, dtype=float).reshape(n, n)
+    F0, _, c0 = closed_loop_with_noise(sub, A, B, [(0.0, 0.0)] * n, 1.0, gain)
+    m = F0.shape[0] - n  # [p; ξ] ahead of the noise
+    order = len(lags)
+    N = m + n * order
+    F = np.zeros((N, N))
+    F[:m, :m + n] = F0[:m, :m + n]
+    for k, L in enumerate(lags):
+        F[m:m + n, m + k * n:m + (k + 1) * n] = L
+    for k in range(1, order):  # the older errors shift down
+        F[m + k * n:m + (k + 1) * n, m + (k - 1) * n:m + k * n] = np.eye(n)
+    W = np.zeros((N, N))
+    W[m:m + n, m:m + n] = drive
+    c_u = np.zeros(N)
+    c_u[:m + n] = c0[:m + n]
+    return F, W, c_u
+
+
+def var_sigma(af: Airframe, sub, Ac, Bc, lags, drive, gain=None) -> float:
+    """σ of the virtual input u in steady state, the estimate's noise the VAR process (lags, drive)
+    of `closed_loop_with_var` on the subsystem's states in their order; the plant as `subsystem_sigma`
+    flies it (the motors' lag, held inputs)."""
+    from hexagen.model.vocabulary import VIRTUAL_INPUTS
+
+    Ac, Bc = np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float)
+    idx = list(sub.states)
+    A, B, _ = flown_plant(Ac[np.ix_(idx, idx)], Bc[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])],
+                          af.h, af.time_constant)
+    F, W, c_u = closed_loop_with_var(sub, A, B, lags, drive, gain)
+    S = exact.stationary_covariance(F, W)
+    N = len(c_u)
+    return math.sqrt(max(math.fsum(c_u[i] * S[i, j] * c_u[j] for i in range(N) for j in range(N)), 0.0))
+
+
 def subsystem_sigma(af: Airframe, sub, Ac, Bc, gain=None, disturbance=None) -> tuple[float, list[float]]:
     """(σ of the virtual input u, σ of each of the subsystem's true errors) in steady state, the
     estimate's noise the airframe's [noise]. Ac, Bc: the design's continuous 12-state model;

@@ -192,3 +192,125 @@ def test_design_notes_quote_the_prediction_and_the_sih_record():
     rec = next(r for r in json.loads((ROOT / "docs" / "px4-sitl-s550-integral.json").read_text())
                if r["controller"] == "hexagen" and not r["ground_truth"])
     assert got[4:] == [float(f"{v:.4g}") for v in (rec["thrust_std_n"], *rec["torque_std_nm"])]
+
+
+def _stable_var(n, order, seed):
+    """A vector autoregressive process of `order` lags on n states, coupled across states and lags
+    (as EKF2's errors are), stable: its companion matrix' spectral radius below 0.99."""
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        lags = [np.diag(rng.uniform(0.5, 0.95, n)) + 0.08 * rng.standard_normal((n, n))]
+        lags += [0.15 * rng.standard_normal((n, n)) for _ in range(order - 1)]
+        comp = np.zeros((n * order, n * order))
+        comp[:n, :] = np.hstack(lags)
+        comp[n:, :-n] = np.eye(n * (order - 1))
+        if max(abs(np.linalg.eigvals(comp))) < 0.99:
+            g = rng.standard_normal((n, n))
+            return lags, 1e-4 * (g @ g.T + n * np.eye(n))
+    raise AssertionError("no stable process drawn")
+
+
+def _var_series(lags, drive, steps, chains, rng):
+    """`chains` realisations of the process side by side, (steps, chains, n), from rest (the caller
+    drops a burn-in)."""
+    n, order = drive.shape[0], len(lags)
+    chol = np.linalg.cholesky(drive)
+    hist = [np.zeros((chains, n)) for _ in range(order)]  # latest first
+    out = np.empty((steps, chains, n))
+    for k in range(steps):
+        nu = sum(h @ L.T for h, L in zip(hist, lags, strict=True)) + rng.standard_normal((chains, n)) @ chol.T
+        hist = [nu, *hist[:-1]]
+        out[k] = nu
+    return out
+
+
+def test_var_prediction_against_the_law_simulated_in_numpy():
+    """`noise.var_sigma` (the loop with a coupled two-lag noise in companion form, its stationary
+    covariance by doubling) against that law flown in numpy with the same process realised (400
+    chains of 40 s, after 6 s from rest), per subsystem of s550-tuned: within 4 %."""
+    from hexagen.codegen.noise import var_sigma
+
+    af, d = _noisy("s550-tuned")
+    rng = np.random.default_rng(11)
+    for k, sub in enumerate(d.subsystems):
+        idx = list(sub.states)
+        n = len(idx)
+        lags, drive = _stable_var(n, 2, 20 + k)
+        Ac = np.asarray(d.A_continuous)[np.ix_(idx, idx)]
+        Bc = np.asarray(d.B_continuous)[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])]
+        A, B = _flown_plant_scipy(Ac, Bc, af.h, af.time_constant)
+        G = np.asarray(sub.robust_gain)
+        chains, steps, burn = 400, 4000, 600
+        nus = _var_series(lags, drive, steps + burn, chains, rng)
+        p = np.zeros((chains, A.shape[0]))
+        action = np.zeros(chains)
+        us = []
+        for j in range(steps + burn):
+            meas = p[:, :n] + nus[j]
+            u = meas @ G[:n] + action
+            if sub.integral:
+                it = sub.integral
+                action = action + G[n] * (meas @ np.asarray(it["update_state"]) + it["update_input"] * u)
+            if j >= burn:
+                us.append(u)
+            p = p @ A.T + np.outer(u, B)
+        assert np.concatenate(us).std() == pytest.approx(var_sigma(af, sub, d.A_continuous, d.B_continuous,
+                                                                   lags, drive), rel=0.04), sub.name
+
+
+def test_var_of_one_diagonal_lag_is_the_gauss_markov_prediction():
+    """The autoregressive path with one lag, diagonal a = exp(-h/τ), and a diagonal drive
+    σ²(1 - a²): the independent Gauss-Markov noise of the [noise] table, so design.json's prediction
+    to 1e-9, per subsystem of each predicted airframe."""
+    from hexagen.codegen.noise import gauss_markov, state_noise, var_sigma
+
+    for name in PREDICTED:
+        af, d = _noisy(name)
+        for sub in d.subsystems:
+            ab = [gauss_markov(*state_noise(af, i), af.h) for i in sub.states]
+            lags = [np.diag([a for a, _ in ab])]
+            drive = np.diag([b * b for _, b in ab])
+            got = var_sigma(af, sub, d.A_continuous, d.B_continuous, lags, drive)
+            assert got == pytest.approx(d.noise_prediction["subsystems"][sub.name]["u_std"], rel=1e-9), (name, sub.name)
+
+
+def test_sih_var_fit_recovers_a_known_process():
+    """`var_fit` on two 'boots' of a known coupled two-lag process (each 100,000 samples, each with its
+    own bias, which is no noise): every coefficient within 0.02, the drive within 3 %."""
+    from hexagen.verify.px4.noise import var_fit
+
+    lags, drive = _stable_var(3, 2, 7)
+    rng = np.random.default_rng(3)
+    boots = [_var_series(lags, drive, 101_000, 1, rng)[1000:, 0, :] + bias for bias in (0.4, -2.0)]
+    got, got_drive = var_fit(boots, 2)
+    for L, G in zip(lags, got, strict=True):
+        np.testing.assert_allclose(G, L, atol=0.02)
+    np.testing.assert_allclose(got_drive, drive, rtol=0.03, atol=0.03 * np.abs(drive).max())
+
+
+def test_sih_var_prediction_of_independent_errors_is_the_tables():
+    """`var_prediction` on error series that are the [noise] table's own independent Gauss-Markov
+    processes (each state by its name, 300 s of three 'boots'): the VAR model recovers design.json's
+    prediction of the wrench, within 6 % on every axis: the states are taken by their names."""
+    from hexagen.codegen.noise import gauss_markov, state_noise
+    from hexagen.verify.px4.noise import state_name, var_prediction
+
+    af, d = _noisy("s550-tuned")
+    rng = np.random.default_rng(9)
+    sets = []
+    for _ in range(3):
+        e = {}
+        for i in range(12):
+            a, b = gauss_markov(*state_noise(af, i), af.h)
+            w = rng.standard_normal(30_000) * b
+            x = np.empty(30_000)
+            x[0] = w[0] / math.sqrt(max(1 - a * a, 1e-12))
+            for k in range(1, 30_000):
+                x[k] = a * x[k - 1] + w[k]
+            e[state_name(i)] = x
+        sets.append(e)
+    got = var_prediction(af, d, sets, 1)
+    want = d.noise_prediction["wrench"]
+    assert got["thrust_std_n"] == pytest.approx(want["thrust_std_n"], rel=0.06)
+    for i in range(3):
+        assert got["torque_std_nm"][i] == pytest.approx(want["torque_std_nm"][i], rel=0.06), i

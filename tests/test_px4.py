@@ -594,8 +594,8 @@ def test_each_px4_verb_has_its_own_help():
 
     own = {"install": ["--board", "--test-modules"], "build": ["--board"], "size": ["--board"],
            "sitl": ["--laps", "--speed", "--record", "--wind"], "failsafe": ["--speed"],
-           "analyse": ["--ulog", "--record", "--wind"], "noise": ["--ulog"], "boots": ["--record"],
-           "winds": ["--record"], "rotors": ["--ulog", "--record"]}
+           "analyse": ["--ulog", "--record", "--wind"], "noise": ["--ulog", "--predict", "--order"],
+           "boots": ["--record"], "winds": ["--record"], "rotors": ["--ulog", "--record"]}
     assert set(own) == set(PX4_VERBS)
     every = {o for opts in own.values() for o in opts}
     for verb, opts in own.items():
@@ -655,3 +655,17 @@ def test_px4_rotors_prints_the_table_and_judges_the_records(tmp_path):
     assert r.returncode == 1 and "FAIL:" in r.stdout and "pushed 5.00 m" in r.stdout, r.stdout[-400:]
     r = rotors(tmp_path / "none.json")
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stderr.startswith("error: "), r.stderr
+
+
+def test_cli_px4_noise_refuses_a_bad_order_and_a_missing_log(tmp_path):
+    """`hexagen px4 noise` as a user types it: --order outside 1-10 is one line naming the flag and
+    its range, a ULog that is not there one line naming it; both a non-zero exit."""
+    import subprocess
+    import sys
+
+    r = subprocess.run([sys.executable, "-m", "hexagen", "px4", "noise", "--ulog", str(tmp_path / "a.ulg"),
+                        "--order", "0", "--predict", "s550-tuned"], capture_output=True, text=True)
+    assert r.returncode != 0 and r.stderr.strip().count("\n") == 0 and "--order 0" in r.stderr, r.stderr
+    r = subprocess.run([sys.executable, "-m", "hexagen", "px4", "noise", "--ulog", str(tmp_path / "a.ulg"),
+                        "--predict", "s550-tuned"], capture_output=True, text=True)
+    assert r.returncode != 0 and r.stderr.strip().count("\n") == 0 and "a.ulg" in r.stderr, r.stderr

@@ -41,6 +41,39 @@ def test_module_flies_in_px4_sih(tmp_path):
     print(sih_wind.format_wind(record["figures"]) + "\n" + sih_wind.format_winds([record]))
     assert not judge(results) + judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
     assert not sih_wind.judge_record(record)
+    assert not correlated_noise_misses(af, results, design["noise_prediction"]["wrench"])
+
+
+def correlated_noise_misses(af, results, table: dict) -> list[str]:
+    """The effort hexagen's hover on EKF2 made, against the prediction of that hover's own estimate
+    errors as one autoregressive process per subsystem (verify/px4/noise.py, `effort_explained`)."""
+    from hexagen.codegen.design import build_design
+    from hexagen.verify.px4 import noise
+
+    ekf = next(r for r in results if r.controller == "hexagen" and not r.ground_truth)
+    var = noise.var_prediction(af, build_design(af), [noise.errors(Path(ekf.ulog), tuple(ekf.hover_window_us))])
+    print(noise.format_prediction(table, var) + f"\nmeasured: thrust {ekf.thrust_std_n:.4g} N, torque "
+          + ", ".join(f"{t:.4g}" for t in ekf.torque_std_nm) + " N m")
+    return noise.effort_explained(var, table, ekf.thrust_std_n, ekf.torque_std_nm)
+
+
+def test_effort_explained_refuses_each_miss():
+    """effort_explained on figures just inside and just past each rule: 25 % either way, and roll and
+    pitch nearer than the table's."""
+    from hexagen.verify.px4.noise import effort_explained
+
+    table = {"thrust_std_n": 0.56, "torque_std_nm": [0.06, 0.027, 0.0067]}
+
+    def var(f=1.0, x=1.0, y=1.0, z=1.0):
+        return {"thrust_std_n": 0.48 * f, "torque_std_nm": [0.04 * x, 0.017 * y, 0.0074 * z]}
+
+    meas = (0.48, [0.04, 0.017, 0.0074])
+    assert effort_explained(var(), table, *meas) == []
+    assert effort_explained(var(1.24, 0.76, 1.24, 0.76), table, *meas) == []
+    for k, bad in enumerate(({"f": 1.26}, {"f": 0.74}, {"x": 1.26}, {"y": 0.74}, {"z": 1.26})):
+        assert len(effort_explained(var(**bad), table, *meas)) == 1, k
+    near = {"thrust_std_n": 0.56, "torque_std_nm": [0.041, 0.027, 0.0067]}  # the table as near on x as the model
+    assert "no nearer" in " ".join(effort_explained(var(x=1.1), near, *meas))
 
 
 def test_direct_route_flies_in_px4_sih(tmp_path):

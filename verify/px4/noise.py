@@ -24,13 +24,20 @@ from hexagen.model.airframe import NOISE_KEYS
 from hexagen.verify.px4.sitl import PX4Error, ulog_topic
 
 DT = 0.01
+VAR_ORDER = 2
+"""Lags of the vector autoregressive model of the estimate's error (`var_fit`). One lag cannot hold
+an error whose position moves with its velocity and its tilt with both, which EKF2's errors do, and
+in the SIH logs tried it predicted the thrust σ lowest; three or five lags came no nearer the effort
+measured than two (docs/px4.md, "The estimate's noise, correlated")."""
+VAR_MIN_SAMPLES = 500
 AIRBORNE_M = 1.0
 SETTLE_S = 5.0
 STATES = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate")
 
 
-def errors(ulog: Path) -> dict[str, np.ndarray]:
-    """Per state the estimate's error series (100 Hz, in flight) of one SIH ULog."""
+def errors(ulog: Path, window: tuple[int, int] | None = None) -> dict[str, np.ndarray]:
+    """Per state the estimate's error series (100 Hz, in flight) of one SIH ULog; `window` (us, PX4's
+    clock): that part of the flight alone."""
     from pyulog import ULog
     from scipy.spatial.transform import Rotation
 
@@ -49,6 +56,10 @@ def errors(ulog: Path) -> dict[str, np.ndarray]:
     if not airborne.any():
         raise PX4Error(f"{ulog}: the vehicle never flew above {AIRBORNE_M} m")
     t = t[airborne & (t > t[airborne][0] + SETTLE_S * 1e6)]
+    if window is not None:
+        t = t[(t >= window[0]) & (t <= window[1])]
+        if t.size < 2 * VAR_MIN_SAMPLES:
+            raise PX4Error(f"{ulog}: {t.size} samples in flight in the window {window} us")
 
     def at_t(d, k):
         return np.interp(t, d["timestamp"], d[k])
@@ -117,3 +128,89 @@ def format_table(table: dict, sources: list[Path]) -> str:
         unit = units[kind] if what == "std" else "s"
         lines.append(f"{key:<13}= [{', '.join(_g(v) for v in table[key])}]  # {unit}, {axes}")
     return "\n".join(lines)
+
+
+KIND_NAMES = {"position": ("x", "y", "z"), "velocity": ("vx", "vy", "vz"), "angle": ("roll", "pitch", "yaw"),
+              "rate": ("roll_rate", "pitch_rate", "yaw_rate")}
+
+
+def state_name(state: int) -> str:
+    """The error series' name (STATES) of the paper's state `state` (0..11)."""
+    from hexagen.model.airframe import NOISE_SLOTS
+
+    kind, axis = NOISE_SLOTS[state]
+    return KIND_NAMES[kind][axis]
+
+
+def var_fit(series: list[np.ndarray], order: int = VAR_ORDER) -> tuple[list[np.ndarray], np.ndarray]:
+    """(lags, drive) of ν⁺ = Σₗ lags[l] ν₋ₗ + w, cov w = drive, least squares over every boot's
+    series (each (T, n), its mean removed: a bias is no noise), the lags within each boot only."""
+    X, Y = [], []
+    for M in series:
+        M = np.asarray(M, dtype=float)
+        M = M - M.mean(axis=0)
+        T = M.shape[0]
+        if T < VAR_MIN_SAMPLES:
+            raise PX4Error(f"var_fit: {T} samples in a series, at least {VAR_MIN_SAMPLES} needed")
+        X.append(np.hstack([M[order - 1 - k:T - 1 - k] for k in range(order)]))
+        Y.append(M[order:])
+    X, Y = np.vstack(X), np.vstack(Y)
+    coef = np.linalg.lstsq(X, Y, rcond=None)[0].T  # n x (n order)
+    resid = Y - X @ coef.T
+    n = Y.shape[1]
+    drive = resid.T @ resid / (resid.shape[0] - n * order)
+    return [coef[:, k * n:(k + 1) * n] for k in range(order)], 0.5 * (drive + drive.T)
+
+
+def var_prediction(af, design, error_sets: list[dict], order: int = VAR_ORDER) -> dict:
+    """The wrench's σ (design.json's noise_prediction["wrench"] layout) with the estimate's noise per
+    subsystem the VAR model `var_fit` of the error series `error_sets` (one `errors` dict per boot or
+    window), flown through each subsystem's loop as the design predicts it (`noise.var_sigma`)."""
+    from hexagen.codegen import noise as N
+
+    torque = [0.0, 0.0, 0.0]
+    thrust = 0.0
+    for sub in design.subsystems:
+        names = [state_name(i) for i in sub.states]
+        lags, drive = var_fit([np.column_stack([e[k] for k in names]) for e in error_sets], order)
+        sigma = N.effort(af, sub.name, N.var_sigma(af, sub, design.A_continuous, design.B_continuous, lags, drive))
+        if sub.name == "z":
+            thrust = sigma
+        else:
+            torque[N.TORQUE_OF[sub.name]] = sigma
+    return {"thrust_std_n": thrust, "torque_std_nm": torque}
+
+
+def format_prediction(independent: dict, var: dict, order: int = VAR_ORDER) -> str:
+    """The wrench's σ predicted from the airframe's [noise] table (each state's error independent) and
+    from the errors' VAR model, side by side."""
+    rows = [("thrust (N)", independent["thrust_std_n"], var["thrust_std_n"])]
+    rows += [(f"torque {a} (N m)", independent["torque_std_nm"][i], var["torque_std_nm"][i])
+             for i, a in enumerate("xyz")]
+    lines = [f"{'predicted σ':<16} {'[noise] table':>14} {f'VAR({order}) of the logs':>20}"]
+    lines += [f"{name:<16} {a:>14.4g} {b:>20.4g}" for name, a, b in rows]
+    return "\n".join(lines)
+
+
+VAR_WITHIN = 0.25
+"""How near the effort a hover's own estimate errors predict (`var_prediction` of that window) must be
+to what the law made of them, on every axis: measured in one SIH boot of s550-tuned at 0.92-0.94 x
+on all four (the [noise] table's independent prediction 1.17, 1.48, 1.58, 0.90 x), so 25 % leaves
+the boot-to-boot spread room; and on roll and pitch it must be nearer than the table's."""
+
+
+def effort_explained(var: dict, table: dict, thrust: float, torque: list[float]) -> list[str]:
+    """Why the correlated model `var` does not explain the measured effort (thrust, torque: σ in N and
+    N m over the window it was fitted on), against the [noise] table's prediction `table` (empty: it
+    does)."""
+    out = []
+    axes = [("thrust", var["thrust_std_n"], table["thrust_std_n"], thrust)]
+    axes += [(f"torque {a}", var["torque_std_nm"][i], table["torque_std_nm"][i], torque[i])
+             for i, a in enumerate("xyz")]
+    for name, v, t, m in axes:
+        if not abs(v / m - 1.0) <= VAR_WITHIN:
+            out.append(f"{name}: the correlated model predicts {v:.4g}, measured {m:.4g} (within {VAR_WITHIN:.0%})")
+        if name in ("torque x", "torque y") and not abs(v - m) < abs(t - m):
+            out.append(f"{name}: the correlated model ({v:.4g}) no nearer the measured {m:.4g} "
+                       f"than the table ({t:.4g})")
+    return out

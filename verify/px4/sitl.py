@@ -612,6 +612,7 @@ class SIHResult:
     sih_speed: float | None = None  # the speed factor asked of SIH (None: a record from before it was logged)
     sih_achieved: float | None = None  # simulated over wall time of the whole boot
     sih_model: str | None = None  # the SITL airframe SIH flew (None: PX4's sihsim_hex, before sih_vehicle.py)
+    hover_window_us: list[int] | None = None  # [t0, t1], PX4's clock: the hover the effort is measured over
 
     def row(self) -> str:
         src = "ground truth" if self.ground_truth else "EKF2"
@@ -718,7 +719,7 @@ def analyse(ulog_path: Path, segments=SEGMENTS, torque_scale=(1.0, 1.0, 1.0), th
             period = float((tw[-1] - tw[0]) / (tw.size - 1) * 1e-6) if tw.size > 1 else None
         results.append(SIHResult(controller, ground_truth, rms(hov, [0, 1]), rms(hov, [2]), rms(cir, [0, 1]),
                                  rms(cir, [2]), circle_est, bias, thrust_std, torque_std, failsafe, period,
-                                 str(ulog_path)))
+                                 str(ulog_path), hover_window_us=[int(t_on + hover_skip_s * 1e6), int(t_hover_end)]))
     return results
 
 
