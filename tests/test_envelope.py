@@ -655,3 +655,25 @@ def test_cli_envelope_end_to_end():
                          text=True, timeout=600)
     assert bad.returncode == 2 and bad.stdout == ""
     assert bad.stderr.strip().count("\n") == 0 and "--tilt: must be in [5, 35]" in bad.stderr, bad.stderr
+
+
+def test_sih_envelope_refuses_an_estimate_too_far_off_to_judge(monkeypatch):
+    """judge_envelope: a manoeuvre whose estimate was off the truth by more than ESTIMATE_ERROR_MAX_MPS
+    (on either axis) fails as not judged, however its speeds came out; just inside, it passes."""
+    import dataclasses
+    from types import SimpleNamespace
+
+    from hexagen.verify.px4 import edges
+
+    af = load_airframe("s550-tuned")
+    env = edges.px4_envelope(af)
+    m = E.MANOEUVRES[0]
+    good = _synthetic(m, env, af.h)
+    log = SimpleNamespace(local={"timestamp": np.arange(0, 10_000_000, 8_000)})
+    cap = edges.ESTIMATE_ERROR_MAX_MPS
+    for allow, fails in (({"xy": cap - 0.01, "z": 0.0}, False), ({"xy": cap + 0.01, "z": 0.0}, True),
+                         ({"xy": 0.0, "z": cap + 0.01}, True)):
+        flight = dataclasses.replace(good, allowance=allow)
+        monkeypatch.setattr(edges, "envelope_flights", lambda log, af, f=flight: {m.name: f})
+        why = edges.judge_envelope(log, af, env)
+        assert bool(why) == fails and (not fails or "cannot be judged" in why[0]), (allow, why)

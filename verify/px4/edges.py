@@ -230,12 +230,24 @@ def _velocity_period(log) -> float:
     return float(np.median(np.diff(log.local["timestamp"]))) * 1e-6
 
 
+ESTIMATE_ERROR_MAX_MPS = 0.45
+"""m/s: the largest allowance the speed criteria take from EKF2's error (`estimate_error`) before the
+manoeuvre counts as not judged: 0.17-0.32 m/s in the boots measured (docs/envelope.md), and past
+0.45 m/s (30 % of the 1.5 m/s descent limit) the allowance would let a shaper that ignores the limit
+pass."""
+
+
 def judge_envelope(log, af, env: dict) -> list[str]:
     """Part 2's verdict: each manoeuvre within the envelope as in the plant (the mode never left:
-    the plant's error path is the commander's failsafe here)."""
+    the plant's error path is the commander's failsafe here), its speeds allowed the estimate's
+    error, which must itself stay below ESTIMATE_ERROR_MAX_MPS."""
     out = []
     h = _velocity_period(log)
     for name, f in envelope_flights(log, af).items():
+        worst = max(f.allowance.values())
+        if not worst <= ESTIMATE_ERROR_MAX_MPS:
+            out.append(f"{name}: EKF2's speed {worst:.2f} m/s off the truth (max {ESTIMATE_ERROR_MAX_MPS:g}): "
+                       "the speeds cannot be judged on it")
         for c in E.criteria(f, env, h, af):
             if not c.passed:
                 out.append(f"{name}: {c.line()}")
