@@ -6,7 +6,7 @@ import subprocess
 
 import pytest
 
-from conftest import ROOT
+from conftest import ROOT, figures_close
 
 DESIGN = ROOT / "docs" / "design.md"
 TEXT_SUFFIXES = {".py", ".j2", ".toml", ".md", ".c", ".h", ".txt", ".cfg", ""}
@@ -273,3 +273,300 @@ def test_c_api_guide_tolerances_are_the_codes():
     rotor, units = _groups(text, r"`HEXA_PX4_ROTOR_TOLERANCE` \(([\d.]+)\) .*? within (\d+) % of 1", "c-api.md")
     assert float(shape) / 100 == px4.SHAPE_TOLERANCE
     assert float(rotor) == px4.ROTOR_TOLERANCE == float(units) / 100
+
+
+def _envelope_row(text: str, manoeuvre: str, flown: str | None = None) -> list[str]:
+    """The cells of a docs/envelope.md table row: the plant's (`flown` shaped or law alone; the table
+    test_docs_table_is_what_hexagen_envelope_prints flies again) or the SIH boots' (`flown` None)."""
+    for line in text.splitlines():
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if cells[0] == manoeuvre and (flown is None) == (len(cells) == 5) and (flown is None or cells[1] == flown):
+            return cells
+    raise AssertionError(f"docs/envelope.md: no row {manoeuvre} {flown}")
+
+
+def _range(cell: str) -> tuple[float, float]:
+    lo, _, hi = cell.partition("-")
+    return float(lo), float(hi or lo)
+
+
+def test_envelope_guide_constants_are_the_codes():
+    """docs/envelope.md's constants: the shaper's shares (tilt, speed, thrust, braking), its bandwidth
+    and PX4's defaults (the limits table: the airframe reader's defaults, which test_envelope checks
+    against PX4's sources), the check's ceilings, the judge's criteria and manoeuvres, the SIH judge's
+    hold, cap and ground limits, and the figures derived from them (the allowance's margins, the
+    SIH table's allowed speeds, what a landing speed or an unread MPC_XY_VEL_MAX would meet)."""
+    import math
+
+    from hexagen.codegen import design as D
+    from hexagen.model import airframe as A
+    from hexagen.verify.flight import envelope as E
+    from hexagen.verify.px4 import edges
+
+    text = _prose("envelope.md")
+    (speed_share,) = _groups(text, r"no more than ([\d.]+) of each speed limit \(`HEXA_SHAPER_SPEED_SHARE`\)",
+                             "envelope.md")
+    assert float(speed_share) == D.SHAPER_SPEED_SHARE
+    (braking,) = _groups(text, r"`HEXA_SHAPER_BRAKING` \(([\d.]+)\)", "envelope.md")
+    assert float(braking) == D.SHAPER_BRAKING
+    tilt, feedback, up, down = _groups(
+        text, r"the acceleration limit and `g tan\(([\d.]+) tilt_max\)` \(the other (\d+) % of the tilt is the "
+              r"feedback's.*?up, of the limit and `([\d.]+) \(thrust_max T_max cos\(tilt_max\) / m - g\)`; down, of "
+              r"the limit and `([\d.]+) \(g - thrust_min T_max / m\)`", "envelope.md")
+    assert float(tilt) == D.SHAPER_TILT_SHARE and int(feedback) == round(100 * (1 - D.SHAPER_TILT_SHARE))
+    assert float(up) == float(down) == D.SHAPER_THRUST_SHARE
+    (lead_share,) = _groups(text, r"`lead_xy` = ([\d.]+) `tilt_max` / `HEXA_SHAPER_TILT_PER_M`", "envelope.md")
+    assert float(lead_share) == pytest.approx(1 - D.SHAPER_TILT_SHARE)
+    (band,) = _groups(text, r"`HEXA_SHAPER_VELOCITY_BAND_M` \(([\d.]+) x the height error", "envelope.md")
+    assert float(band) == D.SHAPER_BAND_FACTOR
+
+    rows = {}
+    for line in (ROOT / "docs" / "envelope.md").read_text().split("## Where the limits come from", 1)[1].splitlines():
+        cells = [c.strip() for c in line.strip("|").split("|")]
+        if len(cells) == 4 and cells[2].startswith("`"):
+            rows[cells[2]] = cells[3]
+    keys = {"`tilt_max_deg`": ["tilt_max_deg"], "`speed_xy`": ["speed_xy"], "`speed_up` / `speed_down`":
+            ["speed_up", "speed_down"], "`accel_xy`": ["accel_xy"], "`accel_up` / `accel_down`":
+            ["accel_up", "accel_down"], "`jerk`": ["jerk"], "`thrust_min` / `thrust_max`": ["thrust_min", "thrust_max"],
+            "`bandwidth`": ["bandwidth"]}
+    assert set(rows) == set(keys), rows
+    for cell, names in keys.items():
+        shown = [float(x) for x in re.findall(r"[\d.]+", rows[cell].split(",")[0])]
+        assert shown == [A.ENVELOPE_DEFAULTS[n] for n in names], cell
+    speed, accel, share = _groups(
+        text, r"speeds up to (\d+) m/s and accelerations up to (\d+) m/s² as PX4's own maxima, `thrust_min` from every "
+              r"rotor at its minimum to ([\d.]+) of the hover", "envelope.md")
+    assert (float(speed), float(accel), float(share)) == (
+        A.ENVELOPE_SPEED_CEILING_MPS, A.ENVELOPE_ACCEL_CEILING_MPS2, A.ENVELOPE_THRUST_MIN_CEILING)
+    assert f"over {A.ENVELOPE_THRUST_MIN_CEILING:g} to 1" in text
+
+    tilt_px4, speed_px4 = (float(x) for x in _groups(
+        text, r"with `MPC_TILTMAX_AIR (\d+)` and `MPC_XY_VEL_MAX (\d+)` \(the issue's case\)", "envelope.md"))
+    assert {"MPC_TILTMAX_AIR": tilt_px4, "MPC_XY_VEL_MAX": speed_px4} == edges.ENVELOPE_PARAMS
+    env = E.px4_envelope(A.load_airframe("s550-tuned"))
+    assert (math.degrees(env["tilt_max_rad"]), env["speed_xy_mps"]) == pytest.approx((tilt_px4, speed_px4))
+    (ref,) = _groups(text, r"A user who sets `MPC_XY_VEL_MAX 3` gets ([\d.]+) m/s of reference", "envelope.md")
+    assert float(ref) == pytest.approx(D.SHAPER_SPEED_SHARE * speed_px4)
+    sizes = _groups(text, r"each of a (\d+) m horizontal step, a (\d+) m climb, a (\d+) m descent and a (\d+) m/s "
+                          r"velocity setpoint stays within the tilt limit \+ (\d+)° and the speed limits \+ (\d+) %, "
+                          r"travels at no less than (\d+) % of the binding speed \(the best ([\d.]+) s average\), "
+                          r"overshoots by no more than (\d+) % and arrives \(its mean position over the last second "
+                          r"within (\d+) % of the step, plus (\d+) cm, of the setpoint\)", "envelope.md")
+    assert [float(x) for x in sizes[:4]] == [max(abs(c) for c in m.vector) for m in E.MANOEUVRES]
+    assert [float(x) for x in sizes[4:]] == pytest.approx([
+        E.TILT_MARGIN_DEG, 100 * E.SPEED_MARGIN, 100 * E.CRUISE_FRACTION, E.CRUISE_WINDOW_S, 100 * E.OVERSHOOT_MAX,
+        100 * E.SETTLE_FRACTION, 5.0])
+    assert E.SETTLE_WINDOW_S == 1.0  # "over the last second"
+
+    (hold,) = _groups(text, r"each manoeuvre from a hover \((\d+) s of hold after the square\)", "envelope.md")
+    assert float(hold) == edges.SETTLE_S
+    assert f"Before the {edges.SETTLE_S:g} s hold" in text
+    margin, limit, small = _groups(text, r"(\d+) % of PX4's ([\d.]+) m/s descent limit is ([\d.]+) m/s", "envelope.md")
+    assert (float(margin), float(limit)) == (100 * E.SPEED_MARGIN, env["speed_down_mps"])
+    assert float(small) == pytest.approx(E.SPEED_MARGIN * env["speed_down_mps"])
+    cap, share = _groups(text, r"off by more than ([\d.]+) m/s \(`ESTIMATE_ERROR_MAX_MPS`, (\d+) % of the descent "
+                               r"limit\)", "envelope.md")
+    assert float(cap) == edges.ESTIMATE_ERROR_MAX_MPS == pytest.approx(float(share) / 100 * env["speed_down_mps"])
+    allowed = [float(x) for x in _groups(text, r"allowed ([\d.]+) / ([\d.]+) / ([\d.]+) \+ error", "envelope.md")]
+    assert allowed == pytest.approx([(1 + E.SPEED_MARGIN) * env[k] for k in ("speed_xy_mps", "speed_up_mps",
+                                                                             "speed_down_mps")])
+    default, allowed_xy = _groups(text, r"a (\d+) m/s `MPC_XY_VEL_MAX` default against ([\d.]+) \+", "envelope.md")
+    assert (float(default), float(allowed_xy)) == (A.ENVELOPE_DEFAULTS["speed_xy"], allowed[0])
+    (land,) = _groups(text, r"descending at `MPC_LAND_SPEED`'s ([\d.]+) m/s would fail the", "envelope.md")
+    assert float(land) == edges.LAND_SPEED_MPS
+    (tilt_ground,) = _groups(text, r"refused, tilt ≤ (\d+)°, no lift-off", "envelope.md")
+    assert float(tilt_ground) == edges.GROUND_TILT_MAX_DEG
+
+
+def test_envelope_guide_figures_are_the_tables_and_the_design():
+    """docs/envelope.md's figures: the law alone's speed and tilt, the shaped speed and the climb's
+    reachable speed from its plant table (test_docs_table_is_what_hexagen_envelope_prints flies it
+    again); the band and the lead of s550-tuned from its design; the plant's cruise without the lead
+    (flown again with a C whose lead is zero); the paper's laws flown through the shaper; the prose's
+    figures of the SIH boots' table (the boots themselves are not recorded: nothing here re-flies
+    them)."""
+    import math
+    from unittest import mock
+
+    from hexagen.codegen import design as D
+    from hexagen.codegen.render import generate
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.flight import envelope as E
+
+    raw = (ROOT / "docs" / "envelope.md").read_text()
+    text = _prose("envelope.md")
+    af = load_airframe("s550-tuned")
+    env = E.px4_envelope(af)
+    limit, speed = _groups(text, r"its position error limit alone \(([\d.]+) m in `s550-tuned`\), which set its "
+                                 r"speed \(([\d.]+) m/s,", "envelope.md")
+    assert float(limit) == af.position_error_limit
+    alone = _envelope_row(raw, "10 m step", "law alone")
+    assert figures_close(speed, alone[3].split(" / ")[0])
+    assert "a tilt that turned it over in the project's plant" in text
+    assert float(_envelope_row(raw, "15 m/s velocity", "law alone")[2]) > 90
+    (flown,) = _groups(text, r"in the project's plant ([\d.]+) m/s of flight \(the table below\)", "envelope.md")
+    assert flown == _envelope_row(raw, "10 m step", "shaped")[3].split(" / ")[0]
+    jerk, peak = _groups(text, r"with PX4's (\d+) m/s³ jerk limit even a time-optimal profile peaks at ([\d.]+) m/s",
+                         "envelope.md")
+    acc = E.shaper_limits(af, env)
+    assert float(jerk) == env["jerk_mps3"]
+    reach = E.reachable_speed(5.0, acc["up"], acc["down"], acc["jerk"])
+    assert peak == f"{reach:.1f}" and reach < env["speed_up_mps"]
+    climb_needed = _envelope_row(raw, "5 m climb", "shaped")[4].split(" / ")[1]
+    assert figures_close(climb_needed, f"{E.CRUISE_FRACTION * reach:.2f}")
+
+    d = D.build_design(af)
+    fields = D.envelope_fields(af, d.subsystems)
+    (band,) = _groups(text, r"`thrust_min` from hover; ([\d.]+) m for `s550-tuned`\)", "envelope.md")
+    assert band == f"{fields['shaper_velocity_band_m']:.2f}"
+    lead, tilt = _groups(text, r"the stiffer's; ([\d.]+) m for `s550-tuned` at `MPC_TILTMAX_AIR` (\d+)\)",
+                         "envelope.md")
+    assert lead == f"{(1 - D.SHAPER_TILT_SHARE) * math.radians(float(tilt)) / fields['shaper_tilt_per_m']:.2f}"
+    without, ref, with_lead = _groups(
+        text, r"a 15 m/s velocity setpoint cruised at ([\d.]+) m/s in the project's plant for a ([\d.]+) m/s "
+              r"reference, .*? with it ([\d.]+) m/s in the plant", "envelope.md")
+    velocity = E.MANOEUVRES[3]
+    assert float(ref) == pytest.approx(D.SHAPER_SPEED_SHARE * env["speed_xy_mps"])
+    assert figures_close(with_lead, _envelope_row(raw, velocity.name, "shaped")[4].split(" / ")[0])
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as tmp:
+        with mock.patch.object(D, "shaper_tilt_per_m", lambda subs: 1e9):  # lead_xy ~ 0: the estimate's position
+            generate(D.build_design(af), Path(tmp) / "out")
+        f = E.fly(af, velocity, env, generated=Path(tmp) / "out")
+        cruise = next(c for c in E.criteria(f, env, af.h, af) if c.name.startswith("cruise"))
+    assert figures_close(without, f"{cruise.value:.2f}") and cruise.passed, cruise.value
+
+    s550, paper, needed = [], [], []
+    for name in ("s550", "paper-sim", "typhoon-h480"):
+        paf = load_airframe(name)
+        penv = E.px4_envelope(paf)
+        for m in E.MANOEUVRES:
+            cs = E.criteria(E.fly(paf, m, penv), penv, paf.h, paf)
+            failed = [c.name for c in cs if not c.passed]
+            if name == "typhoon-h480":
+                assert failed in ([], ["cruise (xy)"]), (m.name, failed)
+                if m.name == "10 m step":
+                    needed = [c for c in cs if c.name == "cruise (xy)"]
+            else:
+                assert not failed, (name, m.name, failed)
+                (s550 if name == "s550" else paper).append(next(c for c in cs if c.name == "horizontal speed").value)
+    (over,) = _groups(text, r"`paper-sim` up to (\d+) % over its horizontal speed limit, within the 10 %",
+                      "envelope.md")
+    assert int(over) == round(100 * (max(paper) / env["speed_xy_mps"] - 1)) and max(s550) <= 1.1 * 3.0
+    got, need = _groups(text, r"falls short of 80 % of its limit \(([\d.]+) m/s against ([\d.]+) on the 10 m step\)",
+                        "envelope.md")
+    assert not needed[0].passed and (got, need) == (f"{needed[0].value:.2f}", f"{needed[0].limit:.2f}")
+
+    # the prose against the SIH boots' table (the table's figures have no record)
+    errors = [x for m in E.MANOEUVRES for x in _envelope_row(raw, m.name)[4].split(" / ")]
+    lo, hi = (float(x) for x in _groups(text, r"EKF2's speed differs from the ground truth's by ([\d.]+)-([\d.]+) m/s",
+                                        "envelope.md"))
+    assert (lo, hi) == (round(min(_range(e)[0] for e in errors), 1), round(max(_range(e)[1] for e in errors), 1))
+    descent = _envelope_row(raw, "3 m descent")
+    (est,) = _groups(text, r"while the estimate read ([\d.]+-[\d.]+), its position", "envelope.md")
+    assert est == descent[3].split(" / ")[0]
+    n_lo, n_hi = (float(x) for x in _groups(text, r"would fail the ([\d.]+)-([\d.]+) needed", "envelope.md"))
+    bound = E.CRUISE_FRACTION * env["speed_down_mps"]
+    assert (n_lo, n_hi) == pytest.approx((bound - hi, bound - lo))
+    shown = _range(descent[3].split(" / ")[1])
+    assert n_lo <= shown[0] <= shown[1] <= n_hi, shown
+
+
+def test_px4_guide_boot_figures_are_the_records():
+    """docs/px4.md's prose on the recorded SIH boots of s550-tuned (docs/px4-sitl-s550-tuned-boot-N.json;
+    tests/test_px4_sitl.py checks the table against them): the torque floors, the generated airframe's
+    boots and sihsim_hex's (thrust σ and its ratio to the prediction, tracking ratios, EKF2's bias, the
+    circle on the estimate), the pooled ratios, s550-integral's thrust σ; and the wind boots' prose
+    against docs/px4-sitl-s550-tuned-wind-N.json."""
+    import json
+    import math
+
+    import numpy as np
+
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.flight.fly import generated_for
+    from hexagen.verify.px4 import sih_wind, sitl
+
+    text = _prose("px4.md")
+    paths = sorted((ROOT / "docs").glob(f"px4-sitl-{sitl.FLY_AIRFRAME}-boot-*.json"),
+                   key=lambda p: int(p.stem.rsplit("-", 1)[1]))
+    records = [json.loads(p.read_text()) for p in paths]
+    design = json.loads((generated_for(load_airframe(sitl.FLY_AIRFRAME)) / "design.json").read_text())
+    pred = design["noise_prediction"]["wrench"]["thrust_std_n"]
+    floors = _groups(text, r"or (\d+) % of that axis's torque limit \(([\d.]+) / ([\d.]+) / ([\d.]+) N m\)", "px4.md")
+    assert float(floors[0]) == 100 * sitl.EFFORT_TORQUE_FLOOR
+    assert floors[1:] == [f"{sitl.EFFORT_TORQUE_FLOOR * x:.2g}" for x in design["torque_limit_nm"]]
+
+    def rng(values, fmt):
+        return f"{min(values):{fmt}}-{max(values):{fmt}}"
+
+    def figures(recs):
+        ekf = [sitl._by(r)[("hexagen", False)] for r in recs]
+        stock = [sitl._by(r)[("stock", False)] for r in recs]
+        track = [sitl.tracking(e, s) for e, s in zip(ekf, stock, strict=True)]
+        return {"thrust": rng([e.thrust_std_n for e in ekf], ".3f"),
+                "ratio": rng([e.thrust_std_n / pred for e in ekf], ".2f"),
+                "hover": rng([t["hover"][0] / t["hover"][1] for t in track], ".2f"),
+                "circle": rng([t["circle"][0] / t["circle"][1] for t in track], ".2f"),
+                "bias": rng([float(np.linalg.norm(e.estimate_bias)) for e in ekf], ".2f"),
+                "est": rng([100 * e.circle_rms_xy_estimate for e in ekf], ".1f"),
+                "stock": rng([100 * s.circle_rms_xy_estimate for s in stock], ".1f")}
+
+    current = sitl.current(records)
+    older = [r for r in records if r not in current]
+    g = _groups(text, r"On the generated airframe \((\d+)-(\d+)\): thrust σ ([\d.-]+) N \(([\d.-]+) x the predicted "
+                      r"([\d.]+) N\), tracking ([\d.-]+) x the stock's error in hover and ([\d.-]+) x on the circle "
+                      r"\(on ground truth, both through EKF2's ([\d.-]+) m bias\), on the estimate ([\d.-]+) cm "
+                      r"against the stock's ([\d.-]+) cm", "px4.md")
+    f = figures(current)
+    assert [int(x) for x in g[:2]] == [records.index(current[0]) + 1, len(records)]
+    assert g[2:] == [f["thrust"], f["ratio"], f"{pred:.3f}", f["hover"], f["circle"], f["bias"], f["est"], f["stock"]]
+    o = _groups(text, r"Over the fifteen on `sihsim_hex`: thrust σ ([\d.-]+) N \(([\d.-]+) x the predicted "
+                      r"([\d.]+) N\); tracking ([\d.-]+) x the stock's error in hover and ([\d.-]+) x on the circle; "
+                      r"on the estimate ([\d.-]+) cm against the stock's ([\d.-]+) cm", "px4.md")
+    f = figures(older)
+    assert len(older) == 15
+    assert o[0] == "-".join(f"{float(x):.2f}" for x in f["thrust"].split("-"))
+    assert o[1:] == [f["ratio"], f"{pred:.3f}", f["hover"], f["circle"], f["est"], f["stock"]]
+
+    ekf = [sitl._by(r)[("hexagen", False)] for r in records]
+    stock = [sitl._by(r)[("stock", False)] for r in records]
+    thrust, roll, pitch, yaw, yaw_stock = _groups(
+        text, r"hexagen's thrust σ is ([\d.]+) x the stock cascade's \(at most [\d.]+ x\) and its roll and pitch "
+              r"torque σ ([\d.]+) x and ([\d.]+) x \(at most [\d.]+ x\); its yaw torque, (\d+) x the stock's "
+              r"([\d.]+) N m",
+        "px4.md")
+    assert thrust == f"{np.mean([e.thrust_std_n for e in ekf]) / np.mean([s.thrust_std_n for s in stock]):.2f}"
+    torque = [np.mean([e.torque_std_nm[i] for e in ekf]) / np.mean([s.torque_std_nm[i] for s in stock])
+              for i in range(3)]
+    assert [roll, pitch, yaw] == [f"{torque[0]:.2f}", f"{torque[1]:.2f}", f"{torque[2]:.0f}"]
+    assert yaw_stock == f"{np.mean([s.torque_std_nm[2] for s in stock]):.4f}"
+    (parent,) = _groups(text, r"the thrust noise fell fourfold \(([\d.]+) N in its recorded boot\)", "px4.md")
+    p = sitl._by(json.loads((ROOT / "docs" / "px4-sitl-s550-integral.json").read_text()))[("hexagen", False)]
+    assert parent == f"{p.thrust_std_n:.2f}" and round(p.thrust_std_n / np.mean([e.thrust_std_n for e in ekf])) == 4
+
+    wind_paths = sorted((ROOT / "docs").glob(f"px4-sitl-{sitl.FLY_AIRFRAME}-wind-*.json"))
+    winds = [json.loads(p.read_text()) for p in wind_paths]
+    by = [{r.controller: r for r in sih_wind._flights(w)} for w in winds]
+    est, truth, a, b_, h_th, s_th, plant, sih = _groups(
+        text, r"circle error on the estimate is ([\d.-]+) x the stock cascade's \(criterion [\d.]+ x\); on ground "
+              r"truth ([\d.-]+) x \(one boot ([\d.]+) against ([\d.]+) cm.*? Its thrust σ in the gusty hover is "
+              r"([\d.-]+) N \(the stock's ([\d.-]+) N\).*? to ([\d.]+) cm \(xy, mean of five seeds\).*? "
+              r"SIH's ([\d.-]+) cm on the estimate", "px4.md")
+    on_est = [b["hexagen"].circle_rms_xy_estimate / b["stock"].circle_rms_xy_estimate for b in by]
+    on_truth = [math.hypot(b["hexagen"].circle_rms_xy, b["hexagen"].circle_rms_z)
+                / math.hypot(b["stock"].circle_rms_xy, b["stock"].circle_rms_z) for b in by]
+    assert (est, truth) == (rng(on_est, ".2f"), rng(on_truth, ".2f"))
+    worst = by[int(np.argmax(on_truth))]
+    assert (a, b_) == tuple(f"{100 * math.hypot(worst[c].circle_rms_xy, worst[c].circle_rms_z):.1f}"
+                            for c in ("hexagen", "stock"))
+    assert sum(r > 1.0 for r in on_truth) == 1 and "met in two of three" in text
+    assert sih == rng([100 * b["hexagen"].circle_rms_xy_estimate for b in by], ".1f")
+    table = (ROOT / "docs" / "px4.md").read_text().split("<!-- winds -->", 1)[1].split("<!-- end of winds -->", 1)[0]
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in table.splitlines() if ".ulg" in line]
+    hs = [float(r[6].split(" / ")[0]) for r in rows]
+    ss = [float(r[6].split(" / ")[1]) for r in rows]
+    assert (h_th, s_th) == (rng(hs, ".2f"), rng(ss, ".2f"))
+    assert plant == re.search(r"circle RMS xy ([\d.]+)\d cm mean", table).group(1)
