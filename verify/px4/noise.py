@@ -194,9 +194,9 @@ def format_prediction(independent: dict, var: dict, order: int = VAR_ORDER) -> s
 
 VAR_WITHIN = 0.25
 """How near the effort a hover's own estimate errors predict (`var_prediction` of that window) must be
-to what the law made of them, on every axis: measured in one SIH boot of s550-tuned at 0.92-0.94 x
-on all four (the [noise] table's independent prediction 1.17, 1.48, 1.58, 0.90 x), so 25 % leaves
-the boot-to-boot spread room; and on roll and pitch it must be nearer than the table's."""
+to what the law made of them, on every axis: measured in two SIH boots of s550-tuned at 0.90-0.96 x
+on all four (the [noise] table's independent prediction 0.89-1.58 x), so 25 % leaves the
+boot-to-boot spread room; and on roll and pitch it must be nearer than the table's."""
 
 
 def effort_explained(var: dict, table: dict, thrust: float, torque: list[float]) -> list[str]:
