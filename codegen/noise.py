@@ -155,16 +155,25 @@ def var_sigma(af: Airframe, sub, Ac, Bc, lags, drive, gain=None) -> float:
     """σ of the virtual input u in steady state, the estimate's noise the VAR process (lags, drive)
     of `closed_loop_with_var` on the subsystem's states in their order; the plant as `subsystem_sigma`
     flies it (the motors' lag, held inputs)."""
+    A, B, _ = subsystem_plant(af, sub, Ac, Bc)
+    F, W, c_u = closed_loop_with_var(sub, A, B, lags, drive, gain)
+    return _sigma_of(c_u, exact.stationary_covariance(F, W))
+
+
+def subsystem_plant(af: Airframe, sub, Ac, Bc, Ec=None):
+    """`flown_plant` of the subsystem's chain cut from the design's continuous 12-state model (Ac, Bc)."""
     from hexagen.model.vocabulary import VIRTUAL_INPUTS
 
     Ac, Bc = np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float)
     idx = list(sub.states)
-    A, B, _ = flown_plant(Ac[np.ix_(idx, idx)], Bc[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])],
-                          af.h, af.time_constant)
-    F, W, c_u = closed_loop_with_var(sub, A, B, lags, drive, gain)
-    S = exact.stationary_covariance(F, W)
-    N = len(c_u)
-    return math.sqrt(max(math.fsum(c_u[i] * S[i, j] * c_u[j] for i in range(N) for j in range(N)), 0.0))
+    return flown_plant(Ac[np.ix_(idx, idx)], Bc[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])],
+                       af.h, af.time_constant, Ec)
+
+
+def _sigma_of(c: np.ndarray, S: np.ndarray) -> float:
+    """√(cᵀ S c), products in a fixed order, summed exactly: the same on every machine."""
+    N = len(c)
+    return math.sqrt(max(math.fsum(c[i] * S[i, j] * c[j] for i in range(N) for j in range(N)), 0.0))
 
 
 def subsystem_sigma(af: Airframe, sub, Ac, Bc, gain=None, disturbance=None) -> tuple[float, list[float]]:
@@ -172,24 +181,17 @@ def subsystem_sigma(af: Airframe, sub, Ac, Bc, gain=None, disturbance=None) -> t
     estimate's noise the airframe's [noise]. Ac, Bc: the design's continuous 12-state model;
     gain: K - γL (default the design's); disturbance: (state index in the chain it accelerates,
     σ, τ) of a Gauss-Markov acceleration (a gust), or None."""
-    from hexagen.model.vocabulary import VIRTUAL_INPUTS
-
-    Ac, Bc = np.asarray(Ac, dtype=float), np.asarray(Bc, dtype=float)
     n = len(sub.states)
-    idx = list(sub.states)
     Ec = None
     if disturbance:
         Ec = np.zeros(n)
         Ec[disturbance[0]] = 1.0
-    A, B, E = flown_plant(Ac[np.ix_(idx, idx)], Bc[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])],
-                          af.h, af.time_constant, Ec)
+    A, B, E = subsystem_plant(af, sub, Ac, Bc, Ec)
     noise = [state_noise(af, i) for i in sub.states]
     F, W, c_u = closed_loop_with_noise(sub, A, B, noise, af.h, gain,
                                        (E, disturbance[1], disturbance[2]) if disturbance else None)
     S = exact.stationary_covariance(F, W)
-    N = len(c_u)  # c_uᵀ Σ c_u, products in a fixed order, summed exactly: the same on every machine
-    u_std = math.sqrt(max(math.fsum(c_u[i] * S[i, j] * c_u[j] for i in range(N) for j in range(N)), 0.0))
-    return u_std, [math.sqrt(max(S[i, i], 0.0)) for i in range(n)]
+    return _sigma_of(c_u, S), [math.sqrt(max(S[i, i], 0.0)) for i in range(n)]
 
 
 def effort(af: Airframe, name: str, u_std: float) -> float:

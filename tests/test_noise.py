@@ -45,15 +45,29 @@ def _simulate_law(af, d, sub, chains=400, steps=4000, burn=600, seed=0):
     Ac = np.asarray(d.A_continuous)[np.ix_(idx, idx)]
     Bc = np.asarray(d.B_continuous)[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])]
     A, B = _flown_plant_scipy(Ac, Bc, af.h, af.time_constant)
-    G = np.asarray(sub.robust_gain)
     sig = np.array([af.noise[f"{NOISE_SLOTS[i][0]}_std"][NOISE_SLOTS[i][1]] for i in idx])
     tau = np.array([af.noise[f"{NOISE_SLOTS[i][0]}_tau"][NOISE_SLOTS[i][1]] for i in idx])
     a = np.array([math.exp(-af.h / t) if t > 0 else 0.0 for t in tau])
+
+    def gauss_markov():
+        nu = rng.standard_normal((chains, n)) * sig
+        for _ in range(steps + burn):
+            yield nu
+            nu = a * nu + sig * np.sqrt(1 - a * a) * rng.standard_normal((chains, n))
+
+    return _fly_law(sub, A, B, gauss_markov(), chains, burn)
+
+
+def _fly_law(sub, A, B, noises, chains, burn):
+    """u and the true errors of one subsystem flown as the C runs its law, u = (K - γL)(x + ν) plus the
+    integral action (updated by K_ξ - γL_ξ times the integrator row of x + ν and u), on plant (A, B),
+    the estimate's error ν of each step from `noises`; the first `burn` steps dropped."""
+    n = len(sub.states)
+    G = np.asarray(sub.robust_gain)
     p = np.zeros((chains, A.shape[0]))
-    nu = rng.standard_normal((chains, n)) * sig
     action = np.zeros(chains)
     us, errs = [], []
-    for k in range(steps + burn):
+    for k, nu in enumerate(noises):
         meas = p[:, :n] + nu
         u = meas @ G[:n] + action
         if sub.integral:
@@ -63,7 +77,6 @@ def _simulate_law(af, d, sub, chains=400, steps=4000, burn=600, seed=0):
             us.append(u)
             errs.append(p[:, :n].copy())
         p = p @ A.T + np.outer(u, B)
-        nu = a * nu + sig * np.sqrt(1 - a * a) * rng.standard_normal((chains, n))
     return np.concatenate(us), np.concatenate(errs)
 
 
@@ -239,22 +252,9 @@ def test_var_prediction_against_the_law_simulated_in_numpy():
         Ac = np.asarray(d.A_continuous)[np.ix_(idx, idx)]
         Bc = np.asarray(d.B_continuous)[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])]
         A, B = _flown_plant_scipy(Ac, Bc, af.h, af.time_constant)
-        G = np.asarray(sub.robust_gain)
         chains, steps, burn = 400, 4000, 600
-        nus = _var_series(lags, drive, steps + burn, chains, rng)
-        p = np.zeros((chains, A.shape[0]))
-        action = np.zeros(chains)
-        us = []
-        for j in range(steps + burn):
-            meas = p[:, :n] + nus[j]
-            u = meas @ G[:n] + action
-            if sub.integral:
-                it = sub.integral
-                action = action + G[n] * (meas @ np.asarray(it["update_state"]) + it["update_input"] * u)
-            if j >= burn:
-                us.append(u)
-            p = p @ A.T + np.outer(u, B)
-        assert np.concatenate(us).std() == pytest.approx(var_sigma(af, sub, d.A_continuous, d.B_continuous,
+        us, _ = _fly_law(sub, A, B, _var_series(lags, drive, steps + burn, chains, rng), chains, burn)
+        assert us.std() == pytest.approx(var_sigma(af, sub, d.A_continuous, d.B_continuous,
                                                                    lags, drive), rel=0.04), sub.name
 
 

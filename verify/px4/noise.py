@@ -32,6 +32,9 @@ measured than two (docs/px4.md, "The estimate's noise, correlated")."""
 VAR_MIN_SAMPLES = 500
 AIRBORNE_M = 1.0
 SETTLE_S = 5.0
+KIND_NAMES = {"position": ("x", "y", "z"), "velocity": ("vx", "vy", "vz"), "angle": ("roll", "pitch", "yaw"),
+              "rate": ("roll_rate", "pitch_rate", "yaw_rate")}
+"""The error series' names (STATES) of each [noise] kind, per axis."""
 STATES = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate")
 
 
@@ -104,10 +107,8 @@ def measure(ulogs: list[Path]) -> dict[str, list[float]]:
             fits[s].append(gauss_markov_fit(e))
     pooled = {s: (math.sqrt(float(np.mean([f[0] ** 2 for f in v]))), float(np.median([f[1] for f in v])))
               for s, v in fits.items()}
-    kinds = {"position": ("x", "y", "z"), "velocity": ("vx", "vy", "vz"), "angle": ("roll", "pitch", "yaw"),
-             "rate": ("roll_rate", "pitch_rate", "yaw_rate")}
     table = {}
-    for kind, names in kinds.items():
+    for kind, names in KIND_NAMES.items():
         table[f"{kind}_std"] = [pooled[n][0] for n in names]
         table[f"{kind}_tau"] = [pooled[n][1] for n in names]
     assert set(table) == set(NOISE_KEYS)
@@ -128,10 +129,6 @@ def format_table(table: dict, sources: list[Path]) -> str:
         unit = units[kind] if what == "std" else "s"
         lines.append(f"{key:<13}= [{', '.join(_g(v) for v in table[key])}]  # {unit}, {axes}")
     return "\n".join(lines)
-
-
-KIND_NAMES = {"position": ("x", "y", "z"), "velocity": ("vx", "vy", "vz"), "angle": ("roll", "pitch", "yaw"),
-              "rate": ("roll_rate", "pitch_rate", "yaw_rate")}
 
 
 def state_name(state: int) -> str:
