@@ -24,6 +24,7 @@ compares failures of one airframe.
 
 from __future__ import annotations
 
+import copy
 from fractions import Fraction
 from itertools import combinations
 
@@ -150,7 +151,20 @@ def zonotope(M, thrust_min: float, thrust_max: float, dead: int | None, rows=(0,
 
 
 def analyse(M, thrust_min: float, thrust_max: float, weight_n: float, channels: list[int]) -> dict:
-    """design.json's `rotor_failures`: the nominal airframe and each single-rotor failure."""
+    """design.json's `rotor_failures`: the nominal airframe and each single-rotor failure. A pure
+    function of its arguments' values, in exact arithmetic: remembered per process (a fresh copy
+    each call), since every design of one airframe asks it again (`hexagen tune` builds a dozen)."""
+    key = (tuple(tuple(float(x) for x in row) for row in M), float(thrust_min), float(thrust_max),
+           float(weight_n), tuple(channels))
+    if key not in _ANALYSED:
+        _ANALYSED[key] = _analyse(M, thrust_min, thrust_max, weight_n, channels)
+    return copy.deepcopy(_ANALYSED[key])
+
+
+_ANALYSED: dict = {}
+
+
+def _analyse(M, thrust_min: float, thrust_max: float, weight_n: float, channels: list[int]) -> dict:
 
     def one(dead: int | None) -> dict:
         c4, g4 = zonotope(M, thrust_min, thrust_max, dead)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+from collections.abc import Mapping
 from pathlib import Path
 
 import pytest
@@ -61,11 +62,32 @@ def airframes():
     return {n: load_airframe(airframe_path(n)) for n in AIRFRAME_NAMES}
 
 
+class Lazy(Mapping):
+    """A read-only mapping over fixed keys whose values are made on first use and kept: a test of one
+    airframe (a mutant's killer, above all) builds that airframe's design, C and library alone."""
+
+    def __init__(self, keys, make):
+        self._keys, self._make, self._made = tuple(keys), make, {}
+
+    def __getitem__(self, key):
+        if key not in self._keys:
+            raise KeyError(key)
+        if key not in self._made:
+            self._made[key] = self._make(key)
+        return self._made[key]
+
+    def __iter__(self):
+        return iter(self._keys)
+
+    def __len__(self):
+        return len(self._keys)
+
+
 @pytest.fixture(scope="session")
 def designs(airframes):
     from hexagen.codegen.design import build_design
 
-    return {n: build_design(af) for n, af in airframes.items()}
+    return Lazy(airframes, lambda n: build_design(airframes[n]))
 
 
 def unavailable(what: str, install: str):
@@ -99,12 +121,12 @@ def generated_dirs(designs, tmp_path_factory):
     """Each shipped airframe rendered into its own folder (s550 is also golden-checked)."""
     from hexagen.codegen.render import generate
 
-    out = {}
-    for name, d in designs.items():
+    def make(name):
         folder = tmp_path_factory.mktemp(f"gen-{name}")
-        generate(d, folder / "out")
-        out[name] = folder / "out"
-    return out
+        generate(designs[name], folder / "out")
+        return folder / "out"
+
+    return Lazy(designs, make)
 
 
 EQUIV_NAMES = (*AIRFRAME_NAMES, "s550-permuted", "s550-zoh-integral")
@@ -119,13 +141,14 @@ def equiv(airframes, designs, generated_dirs, tmp_path_factory):
     from hexagen.codegen.render import generate
     from hexagen.model.airframe import load_airframe
 
-    afs, ds, dirs = dict(airframes), dict(designs), dict(generated_dirs)
-    for n in EQUIV_NAMES:
-        if n not in afs:
-            afs[n] = load_airframe(f"tests/airframes/{n}.toml")
-            ds[n] = build_design(afs[n])
-            dirs[n] = tmp_path_factory.mktemp(f"gen-{n}") / "out"
-            generate(ds[n], dirs[n])
+    def folder(n):
+        out = tmp_path_factory.mktemp(f"gen-{n}") / "out"
+        generate(ds[n], out)
+        return out
+
+    afs = Lazy(EQUIV_NAMES, lambda n: airframes[n] if n in airframes else load_airframe(f"tests/airframes/{n}.toml"))
+    ds = Lazy(EQUIV_NAMES, lambda n: designs[n] if n in designs else build_design(afs[n]))
+    dirs = Lazy(EQUIV_NAMES, lambda n: generated_dirs[n] if n in generated_dirs else folder(n))
     return afs, ds, dirs
 
 
@@ -134,7 +157,7 @@ def built(equiv):
     """The generated C of EQUIV_NAMES, compiled for the host and loaded (ctypes)."""
     from hexagen.verify.flight.cbind import Generated
 
-    return {n: Generated(folder) for n, folder in equiv[2].items()}
+    return Lazy(equiv[2], lambda n: Generated(equiv[2][n]))
 
 
 @pytest.fixture(scope="session")
@@ -145,7 +168,7 @@ def laws(equiv):
     from hexagen.verify.oracle import reference as R
 
     afs, ds, _ = equiv
-    return {n: R.law(afs[n], asdict(ds[n])) for n in EQUIV_NAMES}
+    return Lazy(EQUIV_NAMES, lambda n: R.law(afs[n], asdict(ds[n])))
 
 
 # -- running the suite on every core (pytest-xdist, `make test`) ---------------------------------

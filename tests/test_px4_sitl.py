@@ -76,36 +76,94 @@ def test_effort_explained_refuses_each_miss():
     assert "no nearer" in " ".join(effort_explained(var(x=1.1), near, *meas))
 
 
-def test_direct_route_flies_in_px4_sih(tmp_path):
+DIRECT_PART_OF = {"test_direct_route_refuses_wrong_layouts_on_the_ground": "ground",
+                  "test_direct_route_flies_in_px4_sih": "flight",
+                  "test_direct_route_flies_a_lost_rotor_on_five": "rotors"}
+"""The direct route's boot in three parts, each its test's: all three in one boot in a full run (on
+the ground the wrong layouts, then the flight, then the rotor losses), a mutant's one killer flies
+its own part alone (the mutation gate's direct-route faults then take one part's time, not three)."""
+
+
+class _GroundOnly(Exception):
+    """Ends a boot after its ground steps: no flying part was asked."""
+
+
+@pytest.fixture(scope="module")
+def direct_boot(request, tmp_path_factory):
     """The direct route (HEXA_OUT_MODE 1: hexagen's own mixer to actuator_motors) on the generated
-    airframe SIH flies: on the ground, each wrong rotor layout or motor output of verify/px4/direct.py
-    told to the ground station and cleared when put back; then the allocator route's flight and
-    criteria, the stock cascade in the same boot; then, in the same boot, a rotor lost in the mode
-    (verify/px4/direct.py fly_rotor_loss): flown on five rotors, no hand-back, landed in the mode."""
+    airframe's SIH, its parts those the session's tests ask (DIRECT_PART_OF): a dict of the ground
+    steps run and what the ground station was told ('ran', 'told', 'ground_why'), the flight's judged
+    results and the boot's ULog ('results', 'ulog')."""
     from hexagen.model.airframe import load_airframe
     from hexagen.verify.flight.fly import generated_for
     from hexagen.verify.px4 import direct
-    from hexagen.verify.px4.sitl import EVENTS_SUFFIX, FLY_AIRFRAME, format_results, judge, judge_effort, sitl_campaign
+    from hexagen.verify.px4.sitl import FLY_AIRFRAME, SEGMENTS, sitl_boot
 
+    selected = {item.originalname for item in request.session.items}
+    parts = {p for t, p in DIRECT_PART_OF.items() if t in selected}
     af = load_airframe(FLY_AIRFRAME)
     gen = generated_for(af)
-    ran = []
+    out = {"gen": gen, "ran": [], "told": [], "ground_why": [], "results": None, "ulog": None, "parts": parts}
 
-    def refusals(px4):  # judged at once: a step untold fails the test before the flight
-        ran.extend(direct.run(px4, gen))
+    def refusals(px4):  # judged at once: a step untold ends the boot before its flight
+        out["ran"].extend(direct.run(px4, gen))
         px4.sleep(0.5)  # (the last event's trip over UDP)
-        assert not direct.judge(ran, px4.told())
+        out["told"] = px4.told()
+        out["ground_why"] = direct.judge(out["ran"], out["told"])
+        if out["ground_why"] or parts == {"ground"}:
+            raise _GroundOnly()
 
-    results = sitl_campaign(px4_tree(), gen, af, build_log=tmp_path / "build.log", boot_params={"HEXA_OUT_MODE": 1},
-                            preflight=refusals, postflight=direct.fly_rotor_loss)
+    try:
+        boot, results = sitl_boot(px4_tree(), gen, af, build_log=tmp_path_factory.mktemp("direct") / "build.log",
+                                  boot_params={"HEXA_OUT_MODE": 1},
+                                  segments=SEGMENTS if "flight" in parts else (),
+                                  preflight=refusals if "ground" in parts else None,
+                                  postflight=direct.fly_rotor_loss if "rotors" in parts else None)
+    except _GroundOnly:
+        return out
+    out["results"], out["ulog"] = results, Path(boot.ulog)
+    return out
+
+
+def _flown(boot, part: str):
+    assert not boot["ground_why"], f"the boot ended on the ground, before its {part}: {boot['ground_why']}"
+    assert boot["ulog"] is not None, f"the direct route's boot flew no {part}"
+    return boot
+
+
+def test_direct_route_refuses_wrong_layouts_on_the_ground(direct_boot):
+    """On the ground, each wrong rotor layout or motor output of verify/px4/direct.py told to the
+    ground station and cleared when put back (judged on what the session heard and, after a flight,
+    on the boot's logged events as well)."""
+    from hexagen.verify.px4 import direct
+    from hexagen.verify.px4.sitl import EVENTS_SUFFIX
+
+    b = direct_boot
+    assert len(b["ran"]) == len(direct.steps(b["gen"])) and not b["ground_why"], b["ground_why"]
+    if b["ulog"] is not None:
+        assert not direct.judge(b["ran"], json.loads(b["ulog"].with_suffix(EVENTS_SUFFIX).read_text()))
+
+
+def test_direct_route_flies_in_px4_sih(direct_boot):
+    """The direct route's flight and criteria as the allocator route's, the stock cascade in the
+    same boot."""
+    from hexagen.verify.px4.sitl import format_results, judge, judge_effort
+
+    b = _flown(direct_boot, "flight")
+    results = b["results"]
+    assert results, "the direct route's boot flew no segment"
     print("\n" + format_results(results))
-    events = json.loads(Path(results[0].ulog).with_suffix(EVENTS_SUFFIX).read_text())
-    design = json.loads((gen / "design.json").read_text())
-    assert len(ran) == len(direct.steps(gen)) and not direct.judge(ran, events)
+    design = json.loads((b["gen"] / "design.json").read_text())
     assert not judge(results) + judge_effort(results, design["noise_prediction"]["wrench"], design["torque_limit_nm"])
+
+
+def test_direct_route_flies_a_lost_rotor_on_five(direct_boot):
+    """In the direct route's boot, after the flight, a rotor lost in the mode (verify/px4/direct.py
+    fly_rotor_loss): flown on five rotors, no hand-back, landed in the mode."""
+    from hexagen.verify.px4 import direct
     from hexagen.verify.px4.failsafe import Log
 
-    why, lines = direct.judge_rotor_losses(Log.read(Path(results[0].ulog)))
+    why, lines = direct.judge_rotor_losses(Log.read(_flown(direct_boot, "rotor losses")["ulog"]))
     print("rotors lost in the direct route's boot:\n" + "\n".join(lines))
     assert not why
 

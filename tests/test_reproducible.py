@@ -151,6 +151,43 @@ def test_schur_test_is_exact():
     assert poly == [6, -5, 1]  # (z - 2)(z - 3)
 
 
+def _exact_stationary_covariance(F, W) -> list[list[exact.Fraction]]:
+    """Σ = F Σ Fᵀ + W solved exactly: (I - F ⊗ F) vec Σ = vec W in rationals, by Gaussian elimination
+    (another algorithm than the doubling, in another arithmetic)."""
+    Fr = [[exact.Fraction(float(x)) for x in row] for row in F]
+    n = len(Fr)
+    N = n * n
+    M = [[exact.Fraction(int(r == c)) - Fr[r // n][c // n] * Fr[r % n][c % n] for c in range(N)]
+         + [exact.Fraction(float(W[r // n][r % n]))] for r in range(N)]
+    for col in range(N):
+        piv = next(r for r in range(col, N) if M[r][col] != 0)
+        M[col], M[piv] = M[piv], M[col]
+        for r in range(N):
+            if r != col and M[r][col] != 0:
+                f = M[r][col] / M[col][col]
+                M[r] = [a - f * b for a, b in zip(M[r], M[col], strict=True)]
+    return [[M[i * n + j][N] / M[i * n + j][i * n + j] for j in range(n)] for i in range(n)]
+
+
+def test_stationary_covariance_is_the_exact_solution_rounded_once():
+    """The noise covariance (exact.stationary_covariance, doubling in fixed point) is the float64
+    nearest to the exact rational solution, bit for bit, on random Schur loops, slow ones (spectral
+    radius 0.999, thousands of doublings' worth of terms) and badly scaled ones included; a loop
+    that is not Schur is refused."""
+    rng = np.random.default_rng(11)
+    for k in range(12):
+        n = int(rng.integers(1, 5))
+        F = rng.normal(size=(n, n))
+        F *= (0.999 if k % 3 == 0 else rng.uniform(0.3, 0.99)) / float(np.max(np.abs(np.linalg.eigvals(F))))
+        G = rng.normal(size=(n, n)) * 10.0 ** rng.uniform(-9, 2)
+        W = G @ G.T
+        want = np.array([[float(x) for x in row] for row in _exact_stationary_covariance(F, W)])
+        got = exact.stationary_covariance(F, W)
+        assert np.array_equal(got, want), (k, np.max(np.abs(got - want) / np.abs(want)))
+    with pytest.raises(ValueError, match="not Schur"):
+        exact.stationary_covariance(np.array([[1.0, 0.1], [0.0, 0.5]]), np.eye(2))
+
+
 KERNEL_FREE = ("codegen/design.py", "codegen/failure.py", "codegen/discretise.py", "codegen/px4.py",
                "verify/flight/wind.py", "verify/flight/metrics.py")
 """Modules whose results are committed (design.json) or flown into README figures (the gusts,

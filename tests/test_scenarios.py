@@ -8,10 +8,10 @@ import sys
 import numpy as np
 import pytest
 
-from conftest import ROOT, require_module
+from conftest import ROOT, Lazy, require_module
 from hexagen.model.airframe import load_airframe
-from hexagen.verify.flight.fly import all_results, fly, markdown_table
-from hexagen.verify.flight.scenarios import load_scenarios
+from hexagen.verify.flight.fly import fly, markdown_table, run_scenario
+from hexagen.verify.flight.scenarios import airframe, load_scenarios
 
 SCENARIOS = load_scenarios()
 REQUIRED = {"paper-circle", "flight-circle", "hover", "wind", "mass-plus-20", "mass-minus-20",
@@ -24,19 +24,27 @@ CASES = [(n, a) for n, sc in SCENARIOS.items() for a in sc.airframes()]
 
 @pytest.fixture(scope="module")
 def results():
-    """Every scenario on every airframe it names: what `hexagen scenarios` flies."""
-    return {(r.scenario.name, r.airframe.stem): r for r in all_results()}
+    """Every scenario on every airframe it names: what `hexagen scenarios` flies (`all_results`), each
+    flown when a test first asks for it (a mutant's killer flies its own scenario alone)."""
+    return Lazy([(n, a) for n, a in CASES], lambda case: run_scenario(SCENARIOS[case[0]], airframe(case[1])))
 
 
 @pytest.fixture(scope="module")
 def flights(results):
-    return {n: r.flights[0] for (n, a), r in results.items() if a == SCENARIOS[n].airframe}
+    """Each scenario's first flight on its own airframe."""
+    return Lazy([n for n, a in CASES if a == SCENARIOS[n].airframe],
+                lambda n: results[(n, SCENARIOS[n].airframe)].flights[0])
+
+
+_OTHERS: dict = {}
 
 
 def get(flights, name):
-    if name not in flights:
-        flights[name] = fly(name)
-    return flights[name]
+    if name in flights:
+        return flights[name]
+    if name not in _OTHERS:
+        _OTHERS[name] = fly(name)
+    return _OTHERS[name]
 
 
 def test_suite_has_the_required_scenarios():

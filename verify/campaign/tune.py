@@ -188,34 +188,41 @@ def far_step_tilt(af: Airframe, sub, Ac, Bc, gain) -> float:
     Acs, Bcs = Ac[np.ix_(idx, idx)], Bc[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])]
     G = np.asarray(gain, dtype=float)
     Gp, k = G[:n], (G[n] if sub.integral else 0.0)
-    a_xi = np.asarray(sub.integral["update_state"]) if sub.integral else np.zeros(n)
+    a_xi = np.asarray(sub.integral["update_state"], dtype=float) if sub.integral else np.zeros(n)
     b_xi = float(sub.integral["update_input"]) if sub.integral else 0.0
     hold = POSITION_HOLD_FRACTION * abs(Gp[0] / Gp[1])  # of the cruise speed per metre (design.cruise_speed)
-    worst = 0.0
+    # every corner and step flown at once, one row each; a row stops where its step settles
+    As, Bs, delayed, ratios = [], [], [], []
     for lag in ROBUST_LAGS:
         for scale in ROBUST_GAINS:
             A, B, _ = N.flown_plant(Acs, Bcs * scale, af.h, lag)
             for delay in (0, 1):
                 for ratio in POSITION_STEP_RATIOS:
-                    p = np.zeros(A.shape[0])
-                    p[0] = ratio
-                    prev, xi = p[:n].copy(), 0.0
-                    for _ in range(100_000):
-                        e = (prev if delay else p[:n]).copy()
-                        limited = abs(e[0]) > 1.0
-                        held = limited and -math.copysign(1.0, e[0]) * e[1] >= hold
-                        e[0] = min(max(e[0], -1.0), 1.0)
-                        u = float(Gp @ e) + k * xi
-                        if not held:
-                            xi += float(a_xi @ e) + b_xi * u
-                        prev = p[:n].copy()
-                        p = A @ p + B * u
-                        worst = max(worst, abs(p[ang]))
-                        if max(abs(p).max(), abs(xi)) < FAR_STEP_SETTLE:
-                            break
-                    else:
-                        return math.inf
-    return worst
+                    As.append(A)
+                    Bs.append(np.ravel(B))
+                    delayed.append(bool(delay))
+                    ratios.append(ratio)
+    A, B, delayed = np.array(As), np.array(Bs), np.array(delayed)
+    p = np.zeros(B.shape)
+    p[:, 0] = ratios
+    prev, xi, worst = p[:, :n].copy(), np.zeros(len(B)), np.zeros(len(B))
+    active = np.ones(len(B), dtype=bool)
+    for _ in range(100_000):
+        e = np.where(delayed[:, None], prev, p[:, :n])
+        limited = np.abs(e[:, 0]) > 1.0
+        held = limited & (-np.sign(e[:, 0]) * e[:, 1] >= hold)
+        e[:, 0] = np.clip(e[:, 0], -1.0, 1.0)
+        u = e @ Gp + k * xi
+        xi_next = np.where(held, xi, xi + e @ a_xi + b_xi * u)
+        p_next = np.einsum("cij,cj->ci", A, p) + B * u[:, None]
+        prev = np.where(active[:, None], p[:, :n], prev)
+        p = np.where(active[:, None], p_next, p)
+        xi = np.where(active, xi_next, xi)
+        worst = np.where(active, np.maximum(worst, np.abs(p[:, ang])), worst)
+        active &= ~(np.maximum(np.abs(p).max(axis=1), np.abs(xi)) < FAR_STEP_SETTLE)
+        if not active.any():
+            return float(worst.max())
+    return math.inf
 
 
 def wind_tilt_deg(af: Airframe, scenario: str = "wind-gusts") -> float:

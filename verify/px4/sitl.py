@@ -730,6 +730,14 @@ def sitl_campaign(tree: Path, generated: Path, airframe, hover_s=30.0, radius=4.
     """Install, build, fly the segments in one boot; returns the judged results. `boot_params` are
     set before the modules start (HEXA_OUT_MODE 1: the direct route); `preflight`, `postflight` as
     `fly_sih`."""
+    return sitl_boot(tree, generated, airframe, hover_s, radius, rate, altitude, laps, build_log, segments, speed,
+                     boot_params, preflight, postflight)[1]
+
+
+def sitl_boot(tree: Path, generated: Path, airframe, hover_s=30.0, radius=4.0, rate=0.09, altitude=3.0,
+              laps=1.0, build_log: Path | None = None, segments=SEGMENTS, speed: float | None = None,
+              boot_params: dict | None = None, preflight=None, postflight=None) -> tuple[SIHSession, list[SIHResult]]:
+    """`sitl_campaign`, and the ended session with it (its ULog also where no segment was flown)."""
     install(generated, tree, test_reference=True)
     build(tree, build_log)
     design = json.loads((Path(generated) / "design.json").read_text())
@@ -737,10 +745,10 @@ def sitl_campaign(tree: Path, generated: Path, airframe, hover_s=30.0, radius=4.
     setup.boot_params.update(boot_params or {})
     boot = fly_sih(tree, setup, segments, hover_s, radius, rate, altitude, laps, speed=speed, preflight=preflight,
                    postflight=postflight)
-    results = analyse(boot.ulog, segments, design["px4_torque_scale"], design["px4_thrust_scale"])
+    results = analyse(boot.ulog, segments, design["px4_torque_scale"], design["px4_thrust_scale"]) if segments else []
     for r in results:
         r.sih_speed, r.sih_achieved, r.sih_model = boot.speed, boot.achieved, boot.model
-    return results
+    return boot, results
 
 
 GT_HOVER_MAX = 0.01  # m RMS: `make verify` holds hover to well under 1 cm
