@@ -218,29 +218,34 @@ def _far_step_tilt(name, gain) -> float:
     A = np.asarray(d.A_continuous, float)[np.ix_(idx, idx)]
     G = np.asarray(gain, float)
     hold = 0.5 * abs(G[0] / G[1])
-    worst = 0.0
+    Ads, Bds, delayed, x = [], [], [], []  # one row per corner and step, all flown together
     for lag, scale, delay in CORNERS:
         B = np.asarray(d.B_continuous, float)[np.ix_(idx, [VIRTUAL_INPUTS.index(sub.input)])] * scale
         Al = np.block([[A, B], [np.zeros((1, 4)), np.array([[-1.0 / lag]])]])
         Bl = np.vstack([np.zeros((4, 1)), np.array([[1.0 / lag]])])
         Ad, Bd, *_ = cont2discrete((Al, Bl, np.eye(5), np.zeros((5, 1))), af.h, method="zoh")
         for r in STEP_RATIOS:
-            x, xi, seen = np.array([r, 0, 0, 0, 0.0]), 0.0, np.array([r, 0, 0, 0.0])
-            for _ in range(round(300 / af.h)):
-                if max(np.abs(x).max(), abs(xi)) < 1e-3:
-                    break
-                m = (seen if delay else x[:4]).copy()
-                clipped = abs(m[0]) > 1
-                held = clipped and -np.sign(m[0]) * m[1] >= hold
-                m[0] = np.clip(m[0], -1, 1)
-                u = G[:4] @ m + G[4] * xi
-                if not held:
-                    xi += af.h * m[0]
-                seen = x[:4].copy()
-                x = Ad @ x + Bd[:, 0] * u
-                worst = max(worst, abs(x[2]))
-            else:
-                raise AssertionError(f"{name}: a far step of {r:g} limits did not settle at {lag, scale, delay}")
+            Ads.append(Ad)
+            Bds.append(Bd[:, 0])
+            delayed.append(delay)
+            x.append([r, 0, 0, 0, 0.0])
+    Ad, Bd, delayed, x = np.array(Ads), np.array(Bds), np.array(delayed, bool), np.array(x)
+    xi, seen, peak = np.zeros(len(x)), x[:, :4].copy(), np.zeros(len(x))
+    for _ in range(round(300 / af.h)):
+        going = np.maximum(np.abs(x).max(axis=1), np.abs(xi)) >= 1e-3
+        if not going.any():
+            break
+        m = np.where(delayed[:, None], seen, x[:, :4])
+        held = (np.abs(m[:, 0]) > 1) & (-np.sign(m[:, 0]) * m[:, 1] >= hold)
+        m[:, 0] = np.clip(m[:, 0], -1, 1)
+        u = m @ G[:4] + G[4] * xi
+        xi = np.where(going & ~held, xi + af.h * m[:, 0], xi)
+        seen = np.where(going[:, None], x[:, :4], seen)
+        x = np.where(going[:, None], np.einsum("rij,rj->ri", Ad, x) + Bd * u[:, None], x)
+        peak = np.maximum(peak, np.where(going, np.abs(x[:, 2]), 0.0))
+    else:
+        raise AssertionError(f"{name}: a far step did not settle in 300 s at some corner")
+    worst = float(peak.max())
     _TILT_CACHE[key] = math.degrees(worst)
     return _TILT_CACHE[key]
 
