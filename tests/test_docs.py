@@ -570,3 +570,89 @@ def test_px4_guide_boot_figures_are_the_records():
     ss = [float(r[6].split(" / ")[1]) for r in rows]
     assert (h_th, s_th) == (rng(hs, ".2f"), rng(ss, ".2f"))
     assert plant == re.search(r"circle RMS xy ([\d.]+)\d cm mean", table).group(1)
+
+
+def test_px4_guide_spread_prose_is_the_records():
+    """docs/px4.md's prose on the spread of the SIH criteria (issue 25 item 5), recomputed from the
+    recorded boots of s550-tuned and its design: the nearest criteria to their limits, each EKF2
+    criterion's repeatability on this harness, the bound's largest share on either vehicle, the
+    fifteen sihsim_hex boots' pass probability, the ground truth's hover per harness, EKF2's bias
+    between sihsim_hex boots, the roll and pitch over-estimate, and the real-time against the faster
+    boots."""
+    import json
+
+    import numpy as np
+
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.flight.fly import generated_for
+    from hexagen.verify.px4 import sitl
+
+    text = _prose("px4.md")
+    paths = sorted((ROOT / "docs").glob(f"px4-sitl-{sitl.FLY_AIRFRAME}-boot-*.json"),
+                   key=lambda p: int(p.stem.rsplit("-", 1)[1]))
+    records = [json.loads(p.read_text()) for p in paths]
+    design = json.loads((generated_for(load_airframe(sitl.FLY_AIRFRAME)) / "design.json").read_text())
+    current = sitl.current(records)
+    older = [r for r in records if r not in current]
+    assert len(older) == 15 and len(current) == 10
+
+    def spread(recs):
+        per = [(sitl._speed(r) > 1.0, sitl.boot_criteria(r, design)) for r in recs]
+        return [sitl.Spread(c.name, tuple(b[i].margin for _, b in per), tuple(f for f, _ in per))
+                for i, c in enumerate(per[0][1])]
+
+    now, then = spread(current), spread(older)
+    nearest = sorted(now, key=lambda s: -max(s.margins))[:2]
+    g = _groups(text, r"the nearest a criterion comes to its limit is the yaw torque against its prediction at "
+                      r"([\d.]+), then the circle against the stock cascade at ([\d.]+) \(([\d.]+) x of ([\d.]+) x\)",
+                "px4.md")
+    assert [s.name for s in nearest] == ["EKF2: torque z σ vs predicted", "EKF2: circle vs stock"]
+    assert g == [f"{max(nearest[0].margins):.2f}", f"{max(nearest[1].margins):.2f}",
+                 f"{max(nearest[1].margins) * sitl.EKF_RATIO_MAX:.2f}", f"{sitl.EKF_RATIO_MAX:g}"]
+    ekf = [s for s in now if s.name.startswith("EKF2")]
+    moved = max((max(s.margins) - min(s.margins)) / np.mean(s.margins) for s in ekf)
+    assert _groups(text, r"each EKF2 criterion's margin within ([\d.]+) % over the ten boots", "px4.md") == [
+        f"{100 * moved:.1f}"]
+    assert max(then, key=lambda s: s.p_fail).name == "EKF2: hover vs stock"
+    top = max(now, key=lambda s: s.p_fail)
+    assert top.name == "ground truth: circle xy" and top.p_fail < 1e-6 and "That ratio was the largest share" in text
+    assert _groups(text, r"On `sihsim_hex` the fifteen boots gave ([\d.]+) %", "px4.md") == [
+        f"{100 * (1 - sum(s.p_fail for s in then)):.2f}"]
+
+    def rng(values, fmt):
+        return f"{min(values):{fmt}}-{max(values):{fmt}}"
+
+    hover = [100 * sitl._by(r)[("hexagen", True)].hover_rms_xy for r in records]
+    assert _groups(text, r"hover on ground truth \(([\d.-]+) cm, against ([\d.-]+) cm in boots 6-15 and ([\d.-]+) cm "
+                         r"on the generated airframe\)", "px4.md") == [
+        rng(hover[:5], ".1g"), rng(hover[5:15], ".1g"), rng(hover[15:], ".1g")]
+    bias = [float(np.linalg.norm(sitl._by(r)[("hexagen", False)].estimate_bias)) for r in older]
+    assert _groups(text, r"drawn at boot \(([\d.-]+) m between the `sihsim_hex` boots below\)", "px4.md") == [
+        rng(bias, ".1f")]
+    pred = design["noise_prediction"]["wrench"]["torque_std_nm"]
+    over = [100 * (pred[i] / sitl._by(r)[("hexagen", False)].torque_std_nm[i] - 1) for r in older for i in (0, 1)]
+    for k in ("The design's prediction of the effort over-estimates", "Over the fifteen boots the prediction "
+                                                                      "over-estimates"):
+        assert _groups(text, re.escape(k) + r" roll and pitch torque by ([\d-]+) %", "px4.md") == [rng(over, ".0f")]
+    fast = np.array([sitl._speed(r) > 1.0 for r in older])
+    g = _groups(text, r"over the fifteen `sihsim_hex` boots \((\d+) at real time, (\d+) faster\) .*? the largest "
+                      r"difference in margin, hover vs stock \(([\d.]+)\)", "px4.md")
+    assert [int(g[0]), int(g[1])] == [int((~fast).sum()), int(fast.sum())]
+    diff = {s.name: abs(np.mean(np.array(s.margins)[fast]) - np.mean(np.array(s.margins)[~fast])) for s in then}
+    sd = {s.name: float(np.std(s.margins, ddof=1)) for s in then}
+    most = sorted(diff, key=lambda n: -diff[n] / sd[n])
+    assert most[:2] == ["EKF2: torque y σ vs predicted", "ground truth: hover xy"]
+    assert _groups(text, r"mean margins differ by at most ([\d.]+) standard deviations", "px4.md") == [
+        f"{diff[most[0]] / sd[most[0]]:.1f}"]
+    assert max(diff, key=diff.get) == "EKF2: hover vs stock" and g[2] == f"{diff['EKF2: hover vs stock']:.2f}"
+
+
+def test_px4_guide_flash_prose_is_the_size_table():
+    """docs/px4.md's size table row (checked against a built board by test_px4_sitl.py) and the prose
+    beside it: the percentage of the board's flash, and what the multicopter variant leaves."""
+    text = _prose("px4.md")
+    used, total, pct = _groups(text, r"\| `px4_fmu-v6x_multicopter` \| FLASH ([\d,]+) B of ([\d,]+) KB \(([\d.]+) %\)",
+                               "px4.md")
+    used, total = int(used.replace(",", "")), 1024 * int(total.replace(",", ""))
+    assert pct == f"{100 * used / total:.2f}"
+    assert _groups(text, r"which leaves (\d+) KB \(the row above\)", "px4.md") == [f"{(total - used) / 1024:.0f}"]
