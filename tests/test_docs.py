@@ -656,3 +656,42 @@ def test_px4_guide_flash_prose_is_the_size_table():
     used, total = int(used.replace(",", "")), 1024 * int(total.replace(",", ""))
     assert pct == f"{100 * used / total:.2f}"
     assert _groups(text, r"which leaves (\d+) KB \(the row above\)", "px4.md") == [f"{(total - used) / 1024:.0f}"]
+
+
+def test_px4_guide_rotor_loss_figures_are_the_record():
+    """docs/px4.md's failsafe table on a lost rotor: each boot's figures in the prose (pushed off the
+    reference, tilt, the heading's turn) are docs/px4-sih-rotor-losses.json's, which
+    test_px4_sitl.py judges and prints as the rotor table."""
+    import json
+
+    text = _prose("px4.md")
+    rec = json.loads((ROOT / "docs" / "px4-sih-rotor-losses.json").read_text())
+    a, b = [r for r in rec if r["route"] == "allocator"]
+    (d,) = [r for r in rec if r["route"] == "direct"]
+
+    def pick(r, who, path, motors=(1, 2, 3)):
+        return [x for m in motors for x in r["losses"] if (x["who"], x["path"], x["motor"]) == (who, path, m)]
+
+    def m(xs):
+        return ", ".join(f"{x['pushed_m']:.2f}" for x in xs)
+
+    def span(xs, key, fmt):
+        v = [x[key] for x in xs]
+        return f"{min(v):{fmt}}-{max(v):{fmt}}"
+
+    hx = pick(a, "hexagen", "hover") + pick(b, "hexagen", "hover")
+    st = pick(a, "stock", "hover", (1, 2)) + pick(b, "stock", "hover", (1, 2))
+    ca, cb = pick(a, "hexagen", "circle", (2,))[0], pick(b, "hexagen", "circle", (2,))[0]
+    sa, sb = pick(a, "stock", "circle", (2,))[0], pick(b, "stock", "circle", (2,))[0]
+    dh, ds = pick(d, "hexagen", "hover", (1,))[0], pick(d, "stock", "hover", (1,))[0]
+    want = (f"over two boots, Motors 1, 2 and 3 (both spins) in a hover, hexagen {m(pick(a, 'hexagen', 'hover'))} "
+            f"and {m(pick(b, 'hexagen', 'hover'))} m, tilt {span(hx, 'tilt_deg', '.1f')}°, the heading turned "
+            f"{span(hx, 'turn_deg', '.0f')}°; the stock's Motors 1 and 2 {m(pick(a, 'stock', 'hover', (1, 2)))} and "
+            f"{m(pick(b, 'stock', 'hover', (1, 2)))} m, {span(st, 'tilt_deg', '.1f')}°, turned "
+            f"{span(st, 'turn_deg', '.0f')}°; Motor 2 on the paper's circle, hexagen {ca['pushed_m']:.2f} and "
+            f"{cb['pushed_m']:.2f} m, {ca['tilt_deg']:.1f}° (on the landing) and {cb['tilt_deg']:.1f}°, the stock "
+            f"{sa['pushed_m']:.2f} and {sb['pushed_m']:.2f} m, {sa['tilt_deg']:.1f} and {sb['tilt_deg']:.1f}°.")
+    assert want in text, want
+    want = (f"Motor 1, hexagen {dh['pushed_m']:.2f} m, {dh['tilt_deg']:.1f}°, the stock {ds['pushed_m']:.2f} m, "
+            f"{ds['tilt_deg']:.1f}°")
+    assert want in text, want
