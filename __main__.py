@@ -280,6 +280,8 @@ PX4_VERBS = {
     "rotors": "the table of rotor losses in SIH boots (the failure boot's, the direct route's), hexagen against "
               "PX4's stock cascade, judged: measured from ULogs (--ulog, repeated; --write keeps the records) "
               "or read from records (--record)",
+    "envelope": "the table of the flight envelope's manoeuvres in SIH boots (the MAVSDK boot's), judged: measured "
+                "from ULogs (--ulog, repeated; --write keeps the records) or read from records (--record)",
 }
 
 
@@ -297,7 +299,7 @@ def _add_px4_commands(sub) -> None:
         if verb in ("install", "build", "size", "sitl", "failsafe"):
             v.add_argument("--tree", default=os.environ.get("HEXAGEN_PX4_DIR"),
                            help="PX4-Autopilot tree (default: $HEXAGEN_PX4_DIR)")
-        if verb not in ("noise", "rotors"):
+        if verb not in ("noise", "rotors", "envelope"):
             v.add_argument("--airframe", default="s550", help="airframe file or shipped name (default: s550)")
             v.add_argument("--generated", help="generated folder for that airframe (default: a fresh generation)")
         if verb in ("install", "build", "size"):
@@ -346,11 +348,12 @@ def _add_px4_commands(sub) -> None:
         if verb == "winds":
             v.add_argument("--record", metavar="JSON", action="append", required=True,
                            help="a wind record of `hexagen px4 sitl` (repeat, one per boot)")
-        if verb == "rotors":
+        if verb in ("rotors", "envelope"):
             given = v.add_mutually_exclusive_group(required=True)
-            given.add_argument("--ulog", action="append", help="a SIH ULog with rotor losses (repeat, one per boot)")
+            what = "rotor losses" if verb == "rotors" else "the envelope's manoeuvres"
+            given.add_argument("--ulog", action="append", help=f"a SIH ULog with {what} (repeat, one per boot)")
             given.add_argument("--record", metavar="JSON", action="append",
-                               help="a file of `rotors --write` records (repeat)")
+                               help=f"a file of `{verb} --write` records (repeat)")
             v.add_argument("--write", metavar="JSON", help="with --ulog: write the boots' records to this file")
 
 
@@ -398,6 +401,8 @@ def _px4(args) -> int:
         return _px4_winds(args)
     if args.action == "rotors":
         return _px4_rotors(args)
+    if args.action == "envelope":
+        return _px4_envelope(args)
     if args.wind_record and args.wind is None:
         return _error("--wind-record: needs --wind DEG (the wind to fly)")
     if not args.tree and args.action not in ("analyse", "noise"):
@@ -527,6 +532,31 @@ def _px4_rotors(args) -> int:
     except (OSError, ValueError, KeyError, PX4Error) as exc:
         return _error(str(exc))
     failures = [f for rec in records for f in rotor_loss.judge_record(rec)]
+    for f in failures:
+        print(f"FAIL: {f}")
+    return 1 if failures else 0
+
+
+def _px4_envelope(args) -> int:
+    """`hexagen px4 envelope --ulog U1 ... [--write JSON]` or `--record JSON ...`: docs/envelope.md's table
+    of the envelope's manoeuvres flown in SIH (the airframe the SIH tests fly), each boot judged (exit 1
+    if one fails)."""
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.px4 import edges
+    from hexagen.verify.px4.sitl import FLY_AIRFRAME, PX4Error
+
+    try:
+        af = load_airframe(FLY_AIRFRAME)
+        if args.ulog:
+            records = [edges.envelope_record(Path(u), af) for u in args.ulog]
+            if args.write:
+                Path(args.write).write_text(json.dumps(records, indent=1) + "\n")
+        else:
+            records = [r for path in args.record for r in json.loads(Path(path).read_text())]
+        print(edges.format_envelope_records(records, af))
+    except (AirframeError, OSError, ValueError, KeyError, PX4Error) as exc:
+        return _error(str(exc))
+    failures = [f for rec in records for f in edges.judge_envelope_record(rec)]
     for f in failures:
         print(f"FAIL: {f}")
     return 1 if failures else 0

@@ -695,3 +695,30 @@ def test_px4_guide_rotor_loss_figures_are_the_record():
     want = (f"Motor 1, hexagen {dh['pushed_m']:.2f} m, {dh['tilt_deg']:.1f}°, the stock {ds['pushed_m']:.2f} m, "
             f"{ds['tilt_deg']:.1f}°")
     assert want in text, want
+
+
+def test_envelope_guide_sih_figures_are_the_record():
+    """docs/envelope.md's SIH table (between its markers) is `hexagen px4 envelope --record
+    docs/px4-sih-envelope.json`'s, each recorded boot passes, and the prose's estimator figures are the
+    record's: EKF2's speed error over the manoeuvres, the descent's cruise on the estimate."""
+    import json
+
+    from hexagen.model.airframe import load_airframe
+    from hexagen.verify.px4 import edges
+    from hexagen.verify.px4.sitl import FLY_AIRFRAME
+
+    records = json.loads((ROOT / "docs" / "px4-sih-envelope.json").read_text())
+    raw = (ROOT / "docs" / "envelope.md").read_text()
+    m = re.search(r"<!-- envelope-sih: hexagen px4 envelope --record docs/px4-sih-envelope.json -->\n(.*?)\n"
+                  r"<!-- /envelope-sih -->", raw, re.DOTALL)
+    assert m, "docs/envelope.md: no envelope-sih block"
+    assert m.group(1) == edges.format_envelope_records(records, load_airframe(FLY_AIRFRAME))
+    assert len(records) == 3 and not [f for r in records for f in edges.judge_envelope_record(r)]
+    text = _prose("envelope.md")
+    errors = [x[k] for r in records for x in r["manoeuvres"].values() for k in ("error_xy_mps", "error_z_mps")]
+    assert _groups(text, r"EKF2's speed differs from the ground truth's by ([\d.-]+) m/s in these manoeuvres",
+                   "envelope.md") == [f"{min(errors):.1f}-{max(errors):.1f}"]
+    down = [r["manoeuvres"]["3 m descent"]["cruise_mps"] for r in records]
+    assert _groups(text, r"while the estimate read ([\d.-]+),", "envelope.md") == [f"{min(down):.2f}-{max(down):.2f}"]
+    source = " ".join((ROOT / "verify" / "px4" / "edges.py").read_text().split())  # ESTIMATE_ERROR_MAX_MPS's note
+    assert f"{min(errors):.2f}-{max(errors):.2f} m/s in the boots measured" in source

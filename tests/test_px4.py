@@ -595,7 +595,8 @@ def test_each_px4_verb_has_its_own_help():
     own = {"install": ["--board", "--test-modules"], "build": ["--board"], "size": ["--board"],
            "sitl": ["--laps", "--speed", "--record", "--wind"], "failsafe": ["--speed"],
            "analyse": ["--ulog", "--record", "--wind"], "noise": ["--ulog", "--predict", "--order"],
-           "boots": ["--record"], "winds": ["--record"], "rotors": ["--ulog", "--record"]}
+           "boots": ["--record"], "winds": ["--record"], "rotors": ["--ulog", "--record"],
+           "envelope": ["--ulog", "--record"]}
     assert set(own) == set(PX4_VERBS)
     every = {o for opts in own.values() for o in opts}
     for verb, opts in own.items():
@@ -654,6 +655,34 @@ def test_px4_rotors_prints_the_table_and_judges_the_records(tmp_path):
     r = rotors(tmp_path / "bad.json")
     assert r.returncode == 1 and "FAIL:" in r.stdout and "pushed 5.00 m" in r.stdout, r.stdout[-400:]
     r = rotors(tmp_path / "none.json")
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stderr.startswith("error: "), r.stderr
+
+
+def test_px4_envelope_prints_the_table_and_judges_the_records(tmp_path):
+    """`hexagen px4 envelope --record FILE`, as a user types it: docs/envelope.md's SIH table of the
+    recorded boots, exit 0; a record whose cruise fell short of the cruise needed, or whose estimate
+    was off past ESTIMATE_ERROR_MAX_MPS: a FAIL line each, exit 1; a missing file: one error line, exit 2."""
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    records = ROOT / "docs" / "px4-sih-envelope.json"
+
+    def envelope(path):
+        return subprocess.run([sys.executable, "-m", "hexagen", "px4", "envelope", "--record", str(path)],
+                              capture_output=True, text=True)
+
+    r = envelope(records)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() in (ROOT / "docs" / "envelope.md").read_text()
+    for key, value, why in (("cruise_mps", 0.9, "cruise 0.90 m/s < 0.9"), ("error_z_mps", 0.46, "past 0.45 m/s")):
+        bad = json.loads(records.read_text())
+        bad[1]["manoeuvres"]["3 m descent"][key] = value
+        (tmp_path / "bad.json").write_text(json.dumps(bad))
+        r = envelope(tmp_path / "bad.json")
+        assert r.returncode == 1 and r.stdout.count("FAIL:") == 1 and why in r.stdout, r.stdout[-400:]
+    r = envelope(tmp_path / "none.json")
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and r.stderr.startswith("error: "), r.stderr
 
 

@@ -323,3 +323,61 @@ def envelope_table(log, af) -> str:
                     f"{f.allowance['xy']:.2f} / {f.allowance['z']:.2f} |")
     return "\n".join(rows)
 
+
+
+SPEED_OF = {"xy": "horizontal speed", "up": "climb rate", "down": "descent rate"}
+"""The speed criterion on a manoeuvre's binding axis (the envelope record's `speed_mps`)."""
+
+
+def envelope_record(ulog, af) -> dict:
+    """One boot's envelope figures (`hexagen px4 envelope --ulog U --write JSON`; docs/envelope.md's SIH
+    table): per manoeuvre its tilt, its largest speed on its binding axis, its cruise and the cruise
+    needed (the estimate's allowance taken off), the estimate's error; and why the boot fails
+    (`judge_envelope`; empty: it passes)."""
+    from pathlib import Path
+
+    from hexagen.verify.px4.failsafe import Log
+
+    log = Log.read(Path(ulog))
+    env = px4_envelope(af)
+    h = _velocity_period(log)
+    out = {"ulog": Path(ulog).name, "why": judge_envelope(log, af, env), "manoeuvres": {}}
+    for name, f in envelope_flights(log, af).items():
+        cs = {c.name.split(" (")[0]: c for c in E.criteria(f, env, h, af)}
+        out["manoeuvres"][name] = {
+            "binding": f.manoeuvre.binding, "tilt_deg": cs["tilt"].value,
+            "speed_mps": cs[SPEED_OF[f.manoeuvre.binding]].value, "cruise_mps": cs["cruise"].value,
+            "cruise_needed_mps": cs["cruise"].limit, "error_xy_mps": f.allowance["xy"], "error_z_mps": f.allowance["z"]}
+    return out
+
+
+def judge_envelope_record(rec: dict) -> list[str]:
+    """A record's verdict: the boot's own (`why`, judged on the whole ULog when it was recorded) and, from
+    its figures, each manoeuvre's cruise at least the cruise needed and the estimate's error at most
+    ESTIMATE_ERROR_MAX_MPS."""
+    out = [f"{rec['ulog']}: {w}" for w in rec["why"]]
+    for name, m in rec["manoeuvres"].items():
+        if not m["cruise_mps"] >= m["cruise_needed_mps"]:
+            out.append(f"{rec['ulog']}: {name}: cruise {m['cruise_mps']:.2f} m/s < {m['cruise_needed_mps']:.2f}")
+        if not max(m["error_xy_mps"], m["error_z_mps"]) <= ESTIMATE_ERROR_MAX_MPS:
+            out.append(f"{rec['ulog']}: {name}: the estimate's error past {ESTIMATE_ERROR_MAX_MPS:g} m/s")
+    return out
+
+
+def format_envelope_records(records, af) -> str:
+    """docs/envelope.md's SIH table: per manoeuvre each figure's range over the boots' records."""
+    env = px4_envelope(af)
+    allowed = " / ".join(f"{env[k] * (1 + E.SPEED_MARGIN):.3g}" for k in ("speed_xy_mps", "speed_up_mps",
+                                                                         "speed_down_mps"))
+    lines = [f"| manoeuvre | max tilt (deg) | max speed (m/s), allowed {allowed} + error | cruise (m/s) / needed "
+             "| estimate's error xy / z (m/s) |", "|---|---|---|---|---|"]
+
+    def span(name, key, fmt=".2f"):
+        v = [r["manoeuvres"][name][key] for r in records]
+        return f"{min(v):{fmt}}-{max(v):{fmt}}"
+
+    for m in E.MANOEUVRES:
+        n = m.name
+        lines.append(f"| {n} | {span(n, 'tilt_deg', '.1f')} | {span(n, 'speed_mps')} | {span(n, 'cruise_mps')} / "
+                     f"{span(n, 'cruise_needed_mps')} | {span(n, 'error_xy_mps')} / {span(n, 'error_z_mps')} |")
+    return "\n".join(lines)
