@@ -113,7 +113,8 @@ the covariance's entries of the shipped designs lie above 1e-20, which leaves th
 def stationary_covariance(F, W, max_doublings: int = 80) -> np.ndarray:
     """Σ = F Σ Fᵀ + W (the stationary covariance of z⁺ = F z + w, cov w = W, F Schur), correctly
     rounded: Σ = Σₖ Fᵏ W Fᵏᵀ summed by doubling (Σ ← Σ + A Σ Aᵀ, A ← A², after j steps the first 2ʲ
-    terms), until A is below 10^-DIGITS; a loop that is not Schur never gets there.
+    terms), until A is below 10^-DIGITS; a loop that is not Schur never gets there (refused once A
+    passes 10^DIGITS, which no Schur loop's powers of these sizes approach).
 
     In fixed point: each entry a Python integer in units of 2^-FIX_BITS, products exact and rounded
     to the nearest unit once per product (A Σ Aᵀ is formed exactly, so Σ stays exactly symmetric),
@@ -133,11 +134,15 @@ def stationary_covariance(F, W, max_doublings: int = 80) -> np.ndarray:
 
     A, S = fixed(F), fixed(W)
     tol2 = ((1 << P) // 10 ** DIGITS) ** 2  # ||A||_F below 10^-DIGITS, squared, in units
+    big2 = ((1 << P) * 10 ** DIGITS) ** 2  # ||A||_F above 10^DIGITS: F^(2^j) growing, F not Schur
     for _ in range(max_doublings):
         S = S + rounded(A @ S @ A.T, 2 * P)
         A = rounded(A @ A, P)
-        if sum(int(x) * int(x) for x in A.flat) < tol2:
+        norm2 = sum(int(x) * int(x) for x in A.flat)
+        if norm2 < tol2:
             return np.array([[int(x) / (1 << P) for x in row] for row in S.tolist()], dtype=float)
+        if norm2 > big2:  # (integers that double in length each step: refused before they do)
+            break
     raise ValueError("stationary_covariance: F is not Schur stable (the doubling did not converge)")
 
 

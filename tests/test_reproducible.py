@@ -173,7 +173,7 @@ def test_stationary_covariance_is_the_exact_solution_rounded_once():
     """The noise covariance (exact.stationary_covariance, doubling in fixed point) is the float64
     nearest to the exact rational solution, bit for bit, on random Schur loops, slow ones (spectral
     radius 0.999, thousands of doublings' worth of terms) and badly scaled ones included; a loop
-    that is not Schur is refused."""
+    that is not Schur is refused, and at once (its powers' integers would double in length each step)."""
     rng = np.random.default_rng(11)
     for k in range(12):
         n = int(rng.integers(1, 5))
@@ -184,8 +184,9 @@ def test_stationary_covariance_is_the_exact_solution_rounded_once():
         want = np.array([[float(x) for x in row] for row in _exact_stationary_covariance(F, W)])
         got = exact.stationary_covariance(F, W)
         assert np.array_equal(got, want), (k, np.max(np.abs(got - want) / np.abs(want)))
-    with pytest.raises(ValueError, match="not Schur"):
-        exact.stationary_covariance(np.array([[1.0, 0.1], [0.0, 0.5]]), np.eye(2))
+    for F in ([[1.0, 0.1], [0.0, 0.5]], [[1.5, 0.0], [0.3, 0.2]], [[0.0, 1.0], [-1.0, 2.1]]):  # rho 1, 1.5, 1.6
+        with pytest.raises(ValueError, match="not Schur"):
+            exact.stationary_covariance(np.array(F), np.eye(2))
 
 
 KERNEL_FREE = ("codegen/design.py", "codegen/failure.py", "codegen/discretise.py", "codegen/px4.py",
