@@ -84,6 +84,7 @@ def test_generated_c_does_not_follow_the_last_digits(designs, name):
 def test_design_does_not_follow_lapack(airframes, designs, monkeypatch, name):
     """scipy's DARE solution and the float64 ρ of the γ_max scan moved by 1e-9 and 1e-10 relative (500x
     what kernels give): the published design, design.json byte for byte, is unchanged."""
+    want = designs[name].to_json()  # built before the patch (the fixture builds on first use)
     real_dare, real_rho = riccati.solve_discrete_are, riccati.spectral_radius
 
     def dare(A, B, Q, R):
@@ -94,7 +95,7 @@ def test_design_does_not_follow_lapack(airframes, designs, monkeypatch, name):
 
     monkeypatch.setattr(riccati, "solve_discrete_are", dare)
     monkeypatch.setattr(riccati, "spectral_radius", lambda M: real_rho(M) * (1 - 1e-10))
-    assert build_design(airframes[name]).to_json() == designs[name].to_json()
+    assert build_design(airframes[name]).to_json() == want
 
 
 def test_exact_matches_float64_lapack(designs):
