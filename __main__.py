@@ -515,51 +515,46 @@ def _px4_winds(args) -> int:
     return 1 if failures else 0
 
 
-def _px4_rotors(args) -> int:
-    """`hexagen px4 rotors --ulog U1 --ulog U2 [--write JSON]` or `--record JSON ...`: docs/px4.md's table
-    of the rotor losses flown in SIH, each boot judged (exit 1 if one fails)."""
-    from hexagen.verify.px4 import rotor_loss
+def _px4_records(args, record, format_records, judge_record) -> int:
+    """A verb of SIH records (`rotors`, `envelope`): measured from `--ulog` ULogs (`record(path)`; `--write`
+    keeps them) or read from `--record` files, printed as their docs table, each judged (exit 1 if one
+    fails, 2 on a file that cannot be read)."""
     from hexagen.verify.px4.sitl import PX4Error
 
     try:
         if args.ulog:
-            records = [rotor_loss.record(Path(u)) for u in args.ulog]
+            records = [record(Path(u)) for u in args.ulog]
             if args.write:
                 Path(args.write).write_text(json.dumps(records, indent=1) + "\n")
         else:
             records = [r for path in args.record for r in json.loads(Path(path).read_text())]
-        print(rotor_loss.format_records(records))
-    except (OSError, ValueError, KeyError, PX4Error) as exc:
+        print(format_records(records))
+    except (AirframeError, OSError, ValueError, KeyError, PX4Error) as exc:
         return _error(str(exc))
-    failures = [f for rec in records for f in rotor_loss.judge_record(rec)]
+    failures = [f for rec in records for f in judge_record(rec)]
     for f in failures:
         print(f"FAIL: {f}")
     return 1 if failures else 0
+
+
+def _px4_rotors(args) -> int:
+    """`hexagen px4 rotors --ulog U1 --ulog U2 [--write JSON]` or `--record JSON ...`: docs/px4.md's table
+    of the rotor losses flown in SIH, each boot judged (exit 1 if one fails)."""
+    from hexagen.verify.px4 import rotor_loss
+
+    return _px4_records(args, rotor_loss.record, rotor_loss.format_records, rotor_loss.judge_record)
 
 
 def _px4_envelope(args) -> int:
     """`hexagen px4 envelope --ulog U1 ... [--write JSON]` or `--record JSON ...`: docs/envelope.md's table
     of the envelope's manoeuvres flown in SIH (the airframe the SIH tests fly), each boot judged (exit 1
     if one fails)."""
-    from hexagen.model.airframe import load_airframe
     from hexagen.verify.px4 import edges
-    from hexagen.verify.px4.sitl import FLY_AIRFRAME, PX4Error
+    from hexagen.verify.px4.sitl import FLY_AIRFRAME
 
-    try:
-        af = load_airframe(FLY_AIRFRAME)
-        if args.ulog:
-            records = [edges.envelope_record(Path(u), af) for u in args.ulog]
-            if args.write:
-                Path(args.write).write_text(json.dumps(records, indent=1) + "\n")
-        else:
-            records = [r for path in args.record for r in json.loads(Path(path).read_text())]
-        print(edges.format_envelope_records(records, af))
-    except (AirframeError, OSError, ValueError, KeyError, PX4Error) as exc:
-        return _error(str(exc))
-    failures = [f for rec in records for f in edges.judge_envelope_record(rec)]
-    for f in failures:
-        print(f"FAIL: {f}")
-    return 1 if failures else 0
+    af = load_airframe(FLY_AIRFRAME)
+    return _px4_records(args, lambda u: edges.envelope_record(u, af),
+                        lambda records: edges.format_envelope_records(records, af), edges.judge_envelope_record)
 
 
 def _mutation(args) -> int:

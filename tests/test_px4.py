@@ -630,20 +630,25 @@ def test_install_refuses_a_sih_another_hexagen_patched(tmp_path):
         assert not any(lib.rglob("*.h")), "written before the refusal"
 
 
+def _record_verb(verb: str, path):
+    """`hexagen px4 VERB --record PATH` as a user types it (a verb of SIH records: rotors, envelope)."""
+    import subprocess
+    import sys
+
+    return subprocess.run([sys.executable, "-m", "hexagen", "px4", verb, "--record", str(path)],
+                          capture_output=True, text=True)
+
+
 def test_px4_rotors_prints_the_table_and_judges_the_records(tmp_path):
     """`hexagen px4 rotors --record FILE`, as a user types it: the docs' table of the recorded rotor
     losses, exit 0; a record whose hexagen loss went farther than the stock's: a FAIL line, exit 1; a
     missing file: one error line, exit 2."""
-    import subprocess
-    import sys
-
     from conftest import ROOT
 
     records = ROOT / "docs" / "px4-sih-rotor-losses.json"
 
     def rotors(path):
-        return subprocess.run([sys.executable, "-m", "hexagen", "px4", "rotors", "--record", str(path)],
-                              capture_output=True, text=True)
+        return _record_verb("rotors", path)
 
     r = rotors(records)
     assert r.returncode == 0, r.stderr
@@ -662,16 +667,12 @@ def test_px4_envelope_prints_the_table_and_judges_the_records(tmp_path):
     """`hexagen px4 envelope --record FILE`, as a user types it: docs/envelope.md's SIH table of the
     recorded boots, exit 0; a record whose cruise fell short of the cruise needed, or whose estimate
     was off past ESTIMATE_ERROR_MAX_MPS: a FAIL line each, exit 1; a missing file: one error line, exit 2."""
-    import subprocess
-    import sys
-
     from conftest import ROOT
 
     records = ROOT / "docs" / "px4-sih-envelope.json"
 
     def envelope(path):
-        return subprocess.run([sys.executable, "-m", "hexagen", "px4", "envelope", "--record", str(path)],
-                              capture_output=True, text=True)
+        return _record_verb("envelope", path)
 
     r = envelope(records)
     assert r.returncode == 0, r.stderr

@@ -92,7 +92,7 @@ class _GroundOnly(Exception):
 def direct_boot(request, tmp_path_factory):
     """The direct route (HEXA_OUT_MODE 1: hexagen's own mixer to actuator_motors) on the generated
     airframe's SIH, its parts those the session's tests ask (DIRECT_PART_OF): a dict of the ground
-    steps run and what the ground station was told ('ran', 'told', 'ground_why'), the flight's judged
+    steps run and why they fail ('ran', 'ground_why'), the flight's judged
     results and the boot's ULog ('results', 'ulog')."""
     from hexagen.model.airframe import load_airframe
     from hexagen.verify.flight.fly import generated_for
@@ -103,13 +103,12 @@ def direct_boot(request, tmp_path_factory):
     parts = {p for t, p in DIRECT_PART_OF.items() if t in selected}
     af = load_airframe(FLY_AIRFRAME)
     gen = generated_for(af)
-    out = {"gen": gen, "ran": [], "told": [], "ground_why": [], "results": None, "ulog": None, "parts": parts}
+    out = {"gen": gen, "ran": [], "ground_why": [], "results": None, "ulog": None}
 
     def refusals(px4):  # judged at once: a step untold ends the boot before its flight
         out["ran"].extend(direct.run(px4, gen))
         px4.sleep(0.5)  # (the last event's trip over UDP)
-        out["told"] = px4.told()
-        out["ground_why"] = direct.judge(out["ran"], out["told"])
+        out["ground_why"] = direct.judge(out["ran"], px4.told())
         if out["ground_why"] or parts == {"ground"}:
             raise _GroundOnly()
 

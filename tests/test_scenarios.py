@@ -26,7 +26,7 @@ CASES = [(n, a) for n, sc in SCENARIOS.items() for a in sc.airframes()]
 def results():
     """Every scenario on every airframe it names: what `hexagen scenarios` flies (`all_results`), each
     flown when a test first asks for it (a mutant's killer flies its own scenario alone)."""
-    return Lazy([(n, a) for n, a in CASES], lambda case: run_scenario(SCENARIOS[case[0]], airframe(case[1])))
+    return Lazy(CASES, lambda case: run_scenario(SCENARIOS[case[0]], airframe(case[1])))
 
 
 @pytest.fixture(scope="module")

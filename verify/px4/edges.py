@@ -237,13 +237,14 @@ manoeuvre counts as not judged: 0.17-0.32 m/s in the boots measured (docs/envelo
 pass."""
 
 
-def judge_envelope(log, af, env: dict) -> list[str]:
+def judge_envelope(log, af, env: dict, flights: dict | None = None) -> list[str]:
     """Part 2's verdict: each manoeuvre within the envelope as in the plant (the mode never left:
     the plant's error path is the commander's failsafe here), its speeds allowed the estimate's
-    error, which must itself stay below ESTIMATE_ERROR_MAX_MPS."""
+    error, which must itself stay below ESTIMATE_ERROR_MAX_MPS. `flights`: `envelope_flights(log, af)`,
+    where the caller has them."""
     out = []
     h = _velocity_period(log)
-    for name, f in envelope_flights(log, af).items():
+    for name, f in (envelope_flights(log, af) if flights is None else flights).items():
         worst = max(f.allowance.values())
         if not worst <= ESTIMATE_ERROR_MAX_MPS:
             out.append(f"{name}: EKF2's speed {worst:.2f} m/s off the truth (max {ESTIMATE_ERROR_MAX_MPS:g}): "
@@ -341,8 +342,9 @@ def envelope_record(ulog, af) -> dict:
     log = Log.read(Path(ulog))
     env = px4_envelope(af)
     h = _velocity_period(log)
-    out = {"ulog": Path(ulog).name, "why": judge_envelope(log, af, env), "manoeuvres": {}}
-    for name, f in envelope_flights(log, af).items():
+    flights = envelope_flights(log, af)
+    out = {"ulog": Path(ulog).name, "why": judge_envelope(log, af, env, flights), "manoeuvres": {}}
+    for name, f in flights.items():
         cs = {c.name.split(" (")[0]: c for c in E.criteria(f, env, h, af)}
         out["manoeuvres"][name] = {
             "binding": f.manoeuvre.binding, "tilt_deg": cs["tilt"].value,
