@@ -168,6 +168,15 @@ class Design:
     allocation_yaw: list[float]  # M's yaw row: yaw torque per newton of each rotor's thrust
     lost_rotor_pinv: list[list[list[float]]]  # per lost rotor: 6 x 4 [P₃ | n] (codegen/failure.py lost_rotor_mixer)
     lost_rotor_mixable: list[int]  # per lost rotor: 1 where its five-rotor mixer's thrust column loads every live rotor
+    loss_direction: list[list[float]]  # per rotor: J⁻¹ [τx, τy, τz] of its thrust, rad/s² per N (failure.detector)
+    loss_coupling: list[float]  # the design model's rate coupling: φ̈ += [0] θ̇ψ̇, θ̈ += [1] φ̇ψ̇, ψ̈ += [2] φ̇θ̇
+    loss_lag_decay: float  # the motor lag over one period, exp(-h/τ)
+    loss_lag_mean: float  # the period's mean thrust = command + (lagged - command) * this
+    loss_filter_gain: float  # the detector residual's filter, 1 - exp(-h/τ_f)
+    loss_fraction_min: float  # the least share of a rotor's thrust the residual must say is missing
+    loss_cos_min: float  # the least cosine of the residual with the rotor's loss direction
+    loss_periods: int  # steps in a row one rotor must explain the residual
+    loss_thrust_floor_n: float  # the least modelled thrust of a rotor judged
     torque_limit_nm: list[float]  # max |τx|, |τy|, |τz| any rotor thrusts within the limits can give
     limit_position_m: float
     limit_velocity_mps: float
@@ -720,6 +729,7 @@ def build_design(af: Airframe) -> Design:
         allocation=M.tolist(), allocation_pinv=Mp.tolist(), allocation_yaw=M[3].tolist(),
         lost_rotor_pinv=[[[*p, n] for p, n in zip(m[0], m[1], strict=True)] for m in lost],
         lost_rotor_mixable=[int(m[2]) for m in lost],
+        **failure.detector(M, af.inertia, af.h, af.time_constant, af.mass * af.gravity),
         torque_limit_nm=torque_limit,
         **INPUT_LIMITS, pitch_singular_rad=PITCH_SINGULAR_RAD, bisection_steps=int(BISECTION_STEPS),
         quat_norm2_min=QUAT_NORM2_RANGE[0], quat_norm2_max=QUAT_NORM2_RANGE[1],

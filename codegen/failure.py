@@ -241,3 +241,53 @@ def lost_rotor_mixer(M, dead: int) -> tuple[list[list[float]], list[float], bool
     pinv[live] = P3
     yaw[live] = n
     return pinv.tolist(), yaw.tolist(), bool(np.all(P3[:, 0] > 1e-9))
+
+
+# The loss detector (hexa_loss_detector_step): the law's own finding of a lost rotor, for a vehicle
+# whose ESCs report nothing (PX4's failure_detector_status then says nothing: a motor failure is
+# known to PX4 only from ESC telemetry). A rotor that stops leaves the torque it was making
+# missing, M_i f_i in roll, pitch and yaw: the body's angular acceleration departs from what the
+# commanded thrusts (through the motor lag) predict, along that rotor's own direction J^-1 M_i,
+# which in a hexagon differs from every other rotor's by the arm angle (60 deg in roll and pitch).
+# The residual is filtered, and a rotor is found lost when it explains the residual: at least
+# DETECT_FRACTION_MIN of its modelled thrust missing, the residual within acos(DETECT_COS_MIN)
+# of its direction (neighbours are 60 deg apart: 26 deg leaves them apart), for DETECT_PERIODS
+# steps running, while it should be making at least DETECT_THRUST_FLOOR of its hover share (a
+# rotor asked for little is not missed yet, and a rotor at idle cannot be told from a dead one).
+DETECT_FILTER_S = 0.02
+"""Time constant of the residual's first-order filter (s): the motor lag's order, so a stopped
+rotor shows within two or three 10 ms steps while single-step noise of the differenced rates is
+averaged over about four."""
+DETECT_FRACTION_MIN = 0.5
+"""The least share of a rotor's modelled thrust the residual must say is missing."""
+DETECT_COS_MIN = 0.9
+"""The least cosine between the residual and the rotor's loss direction (26 deg)."""
+DETECT_PERIODS = 3
+"""Steps in a row the same rotor must explain the residual."""
+DETECT_THRUST_FLOOR = 0.25
+"""The least modelled thrust, as a share of the hover thrust per rotor (m g / 6), for a rotor
+to be judged."""
+
+
+def detector(M, inertia, h: float, time_constant: float, hover_n: float) -> dict:
+    """The detector's numbers for the Design: per rotor its loss direction J^-1 [τx, τy, τz]_i
+    (rad/s^2 per newton), the motor lag over one period (decay exp(-h/τ) and the period's mean
+    weight τ/h (1 - exp(-h/τ)): thrust averaged over the period = command + (state - command)
+    mean), the design model's rate coupling ((Iy - Iz)/Ix, (Iz - Ix)/Iy, (Ix - Iy)/Iz: φ̈ gets
+    the first times θ̇ ψ̇, and so on, model/design_model.py), the filter's gain 1 - exp(-h/τ_f), and the rule's thresholds. exp in mpmath, rounded
+    once: the same on every machine."""
+    M = np.asarray(M, dtype=float)
+    with mpmath.workdps(_DIGITS):
+        if time_constant > 0:
+            decay = mpmath.exp(-mpmath.mpf(h) / mpmath.mpf(time_constant))
+            mean = mpmath.mpf(time_constant) / mpmath.mpf(h) * (1 - decay)
+        else:
+            decay = mean = mpmath.mpf(0)
+        gain = 1 - mpmath.exp(-mpmath.mpf(h) / mpmath.mpf(DETECT_FILTER_S))
+        decay, mean, gain = float(decay), float(mean), float(gain)
+    direction = [[float(M[1 + a, i]) / float(inertia[a]) for a in range(3)] for i in range(M.shape[1])]
+    Ix, Iy, Iz = (float(v) for v in inertia)
+    coupling = [(Iy - Iz) / Ix, (Iz - Ix) / Iy, (Ix - Iy) / Iz]
+    return dict(loss_direction=direction, loss_coupling=coupling, loss_lag_decay=decay, loss_lag_mean=mean, loss_filter_gain=gain,
+                loss_fraction_min=DETECT_FRACTION_MIN, loss_cos_min=DETECT_COS_MIN, loss_periods=DETECT_PERIODS,
+                loss_thrust_floor_n=DETECT_THRUST_FLOOR * hover_n / M.shape[1])

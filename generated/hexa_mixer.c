@@ -94,6 +94,27 @@ static const uint8_t HEXA_LOST_ROTOR_MIXABLE[HEXA_NUM_ROTORS] = { 1u, 1u, 1u, 1u
 /* Yaw torque of each rotor per newton of its thrust (the allocation's yaw row), N m / N. */
 static const float HEXA_ALLOCATION_YAW[HEXA_NUM_ROTORS] = { 0.0147000002f, -0.0147000002f, 0.0147000002f, -0.0147000002f, -0.0147000002f, 0.0147000002f };
 
+/* The loss detector's numbers (codegen/failure.py detector). Loss direction of each rotor, rotor
+ * order: J^-1 [tau_x, tau_y, tau_z] per newton of its thrust, rad/s^2 per N. */
+static const float HEXA_LOSS_DIRECTION[HEXA_NUM_ROTORS][3] = {
+    { 12.5222588f, -7.22972965f, 0.417613626f }, /* rotor 1 */
+    { -12.5222588f, 7.22972965f, -0.417613626f }, /* rotor 2 */
+    { 0.0f, 14.4594593f, 0.417613626f }, /* rotor 3 */
+    { 0.0f, -14.4594593f, -0.417613626f }, /* rotor 4 */
+    { 12.5222588f, 7.22972965f, -0.417613626f }, /* rotor 5 */
+    { -12.5222588f, -7.22972965f, 0.417613626f }, /* rotor 6 */
+};
+/* The design model's rate coupling: phi'' += [0] theta' psi', theta'' += [1] phi' psi', psi'' += [2] phi' theta'. */
+static const float HEXA_LOSS_COUPLING[3] = { -0.902702689f, 0.902702689f, 0.0f };
+#define HEXA_LOSS_PERIOD_S 0.00999999978f
+#define HEXA_LOSS_LAG_DECAY 0.606530666f /* exp(-h / tau) of the motor lag */
+#define HEXA_LOSS_LAG_MEAN 0.786938667f /* tau / h (1 - exp(-h / tau)): the period's mean */
+#define HEXA_LOSS_FILTER_GAIN 0.393469334f /* 1 - exp(-h / tau_f) */
+#define HEXA_LOSS_FRACTION_MIN 0.5f
+#define HEXA_LOSS_COS_MIN 0.899999976f
+#define HEXA_LOSS_PERIODS 3u
+#define HEXA_LOSS_THRUST_FLOOR_N 0.699698269f
+
 /* Interval [lo, hi] of collective thrust t with t d_i + s rp_i inside the rotor limits (the rotor
  * `skip` left out: a lost rotor carries nothing; HEXA_NUM_ROTORS: none). */
 static void hexa_thrust_interval(const float P[HEXA_NUM_ROTORS][4], const float rp[HEXA_NUM_ROTORS], float s,
@@ -290,4 +311,116 @@ uint32_t hexa_mixer_lost_channel(uint32_t lost_mask)
         }
     }
     return HEXA_MIXER_NO_LOST_MIXER;
+}
+
+void hexa_loss_detector_reset(hexa_loss_detector_t *d)
+{
+    for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+        d->thrust[i] = 0.0f;
+        d->command[i] = 0.0f;
+    }
+    for (size_t a = 0u; a < 3u; ++a) {
+        d->rates[a] = 0.0f;
+        d->residual[a] = 0.0f;
+    }
+    d->fraction = 0.0f;
+    d->candidate = 0u;
+    d->count = 0u;
+    d->detected = 0u;
+    d->started = false;
+    d->commanded = false;
+    d->primed = false;
+}
+
+uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float rates[3], bool enabled)
+{
+    if (!(isfinite(rates[0]) && isfinite(rates[1]) && isfinite(rates[2]))) {
+        d->started = false;
+        d->commanded = false;
+        d->residual[0] = d->residual[1] = d->residual[2] = 0.0f;
+        d->candidate = 0u;
+        d->count = 0u;
+        return d->detected;
+    }
+    /* each rotor's thrust over the period just ended: the commands through the motor lag */
+    float mean[HEXA_NUM_ROTORS];
+    for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+        mean[i] = d->command[i] + (d->thrust[i] - d->command[i]) * HEXA_LOSS_LAG_MEAN;
+    }
+    const bool judged = d->started && d->commanded && d->primed;
+    if (judged) {
+        const float *w = d->rates; /* the design model at the period's start */
+        float predicted[3] = {HEXA_LOSS_COUPLING[0] * w[1] * w[2], HEXA_LOSS_COUPLING[1] * w[0] * w[2],
+                              HEXA_LOSS_COUPLING[2] * w[0] * w[1]};
+        for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+            for (size_t a = 0u; a < 3u; ++a) {
+                predicted[a] += HEXA_LOSS_DIRECTION[i][a] * mean[i];
+            }
+        }
+        for (size_t a = 0u; a < 3u; ++a) {
+            const float e = (rates[a] - w[a]) / HEXA_LOSS_PERIOD_S - predicted[a];
+            d->residual[a] += HEXA_LOSS_FILTER_GAIN * (e - d->residual[a]);
+        }
+    }
+    if (d->commanded) {
+        for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+            d->thrust[i] = d->command[i] + (d->thrust[i] - d->command[i]) * HEXA_LOSS_LAG_DECAY;
+        }
+    }
+    d->rates[0] = rates[0];
+    d->rates[1] = rates[1];
+    d->rates[2] = rates[2];
+    d->started = true;
+    d->commanded = false;
+    if (!enabled) {
+        d->residual[0] = d->residual[1] = d->residual[2] = 0.0f;
+    }
+    /* which rotor's loss explains the residual: nearest in direction, within the cosine */
+    uint32_t best = 0u;
+    float best_cos = HEXA_LOSS_COS_MIN;
+    float best_fraction = 0.0f;
+    const float *r = d->residual;
+    const float rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+    if (enabled && judged && rr > 0.0f) {
+        for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+            if (!(mean[i] >= HEXA_LOSS_THRUST_FLOOR_N)) {
+                continue;
+            }
+            const float *g = HEXA_LOSS_DIRECTION[i];
+            const float gg = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
+            const float rg = -(r[0] * g[0] + r[1] * g[1] + r[2] * g[2]);
+            const float c = rg / sqrtf(rr * gg);
+            const float fraction = rg / (gg * mean[i]);
+            if (c >= best_cos && fraction >= HEXA_LOSS_FRACTION_MIN) {
+                best = (uint32_t)HEXA_CHANNEL[i] + 1u;
+                best_cos = c;
+                best_fraction = fraction;
+            }
+        }
+    }
+    d->count = (best != 0u && best == d->candidate) ? d->count + 1u : (best != 0u ? 1u : 0u);
+    d->candidate = best;
+    d->fraction = best_fraction;
+    if (d->detected == 0u && best != 0u && d->count >= HEXA_LOSS_PERIODS) {
+        d->detected = best;
+    }
+    return d->detected;
+}
+
+void hexa_loss_detector_command(hexa_loss_detector_t *d, const float thrust[HEXA_NUM_ROTORS])
+{
+    for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+        if (!isfinite(thrust[i])) {
+            d->commanded = false;
+            return;
+        }
+    }
+    for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+        d->command[i] = thrust[i];
+        if (!d->primed) {
+            d->thrust[i] = thrust[i]; /* the first command: the rotors taken as settled on it */
+        }
+    }
+    d->primed = true;
+    d->commanded = true;
 }

@@ -102,6 +102,44 @@ hexa_status_t hexa_mixer_step_lost(const hexa_wrench_t *wrench, uint32_t lost_ch
  *  and are ignored. */
 uint32_t hexa_mixer_lost_channel(uint32_t lost_mask);
 
+/** The loss detector: the law's own finding of a lost rotor where nothing reports one (a vehicle
+ *  without ESC telemetry). Each step compares the body's angular acceleration (the differenced
+ *  Euler-angle rates) with what the thrusts commanded over the period just ended make through the
+ *  motor lag (the airframe's time constant) and the design model's rotational dynamics, and
+ *  filters the difference. A stopped rotor leaves its torque missing: the residual then points
+ *  along that rotor's loss direction, J^-1 times its torque column. The rotor is found lost when,
+ *  for 3 steps in a row, it is the rotor whose direction is nearest the residual,
+ *  within a cosine of 0.9, the residual says at least 0.5 of its modelled
+ *  thrust is missing, and that thrust is at least 0.699698 N (a quarter of its hover share):
+ *  latched until hexa_loss_detector_reset. Pass its channel to hexa_mixer_step_lost, as a report.
+ *  codegen/failure.py argues each number. */
+typedef struct {
+    float thrust[HEXA_NUM_ROTORS];  /**< N, rotor order: each rotor's thrust as the motor lag makes it */
+    float command[HEXA_NUM_ROTORS]; /**< N, rotor order: the thrusts commanded for the period running */
+    float rates[3];                 /**< the last step's roll, pitch, yaw Euler-angle rates, rad/s */
+    float residual[3];              /**< filtered measured minus predicted angular acceleration, rad/s^2 */
+    float fraction;                 /**< the candidate's share of its modelled thrust missing */
+    uint32_t candidate;             /**< the output channel whose loss explains the residual; 0: none */
+    uint32_t count;                 /**< steps in a row it has */
+    uint32_t detected;              /**< the output channel found lost, latched; 0: none */
+    bool started;                   /**< rates of a previous step held */
+    bool commanded;                 /**< thrusts commanded for the period running */
+    bool primed;                    /**< the lag state follows the commands */
+} hexa_loss_detector_t;
+
+/** Clear the detector (at boot, and when the vehicle is on the ground: PX4, disarmed). */
+void hexa_loss_detector_reset(hexa_loss_detector_t *d);
+
+/** Once per control step, before the mixer: rates (rad/s: roll phi_dot, pitch theta_dot, yaw
+ *  psi_dot, as hexa_state_t holds them) measured now. With enabled false (on the ground, the law
+ *  not flying) the residual is kept at zero and nothing is found. Non-finite rates restart the
+ *  residual. Returns d->detected. */
+uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float rates[3], bool enabled);
+
+/** After the mixer: the rotor thrusts (N, rotor order: hexa_mixer_output_t.thrust) commanded for
+ *  the period starting now. Non-finite thrusts: none commanded (the next step judges nothing). */
+void hexa_loss_detector_command(hexa_loss_detector_t *d, const float thrust[HEXA_NUM_ROTORS]);
+
 #ifdef __cplusplus
 }
 #endif

@@ -45,6 +45,7 @@ class Trajectory:
     thrust_min: float
     thrust_max: float
     setpoint: np.ndarray | None = None  # (n, 11) what was asked (the shaper's input); None: ref itself
+    detected: np.ndarray | None = None  # (n,) the output channel the loss detector had found by each period; 0: none
 
 
 def plant_source_dir(af: Airframe) -> Path:
@@ -74,7 +75,7 @@ class ClosedLoop:
         self.lib = C.CDLL(str(lib))
         d, f, i, u = C.POINTER(C.c_double), C.POINTER(C.c_float), C.POINTER(C.c_int), C.POINTER(C.c_uint32)
         self.lib.hexa_loop_run.argtypes = [C.c_int, C.c_int, d, d, d, f, d, f, C.c_int, f, i,
-                                           C.c_double, C.c_double, d, f, f, f, f, f, d, i, u, f, f, u, f, i]
+                                           C.c_double, C.c_double, d, f, f, f, f, f, d, i, u, f, f, u, f, i, u]
         self.lib.hexa_loop_run.restype = C.c_int
         self.lib.hexa_plant_step_once.argtypes = [d] * 7
         self.lib.hexa_plant_deriv_once.argtypes = [d] * 5
@@ -105,12 +106,15 @@ class ClosedLoop:
     # -- closed loop --------------------------------------------------------------------
     def fly(self, p: np.ndarray, s0: np.ndarray, w0: np.ndarray, ref: np.ndarray, wind: np.ndarray,
             noise: np.ndarray | None = None, delay: int = 0, gamma=None, envelope=None,
-            shape_mode: np.ndarray | None = None, rotor_failure: tuple[int, float, float] | None = None) -> Trajectory:
+            shape_mode: np.ndarray | None = None,
+            rotor_failure: tuple[int, float, float] | tuple[int, float, float, bool] | None = None) -> Trajectory:
         """`ref` as the setpoint; with `envelope` (the 10 values of hexa_envelope_t, in its order) through
         the generated shaper (per-period mode `shape_mode`) and the envelope's thrust bounds;
         Trajectory.ref is then the shaped reference the law flew, Trajectory.setpoint `ref`.
-        `rotor_failure` (channel, t_fail, t_report): the rotor on that output channel gives no thrust
-        from t_fail (s) on, and the mixer is told from t_report on (hexa_mixer_step_lost)."""
+        `rotor_failure` (channel, t_fail, t_report[, detect]): the rotor on that output channel gives no
+        thrust from t_fail (s) on, and the mixer is told from t_report on (hexa_mixer_step_lost); with
+        detect, also what the generated loss detector finds, once it finds it. The detector runs in every
+        flight: Trajectory.detected says what it found."""
         af = self.af
         n = ref.shape[0]
         sub = round(af.h / PLANT_DT)
@@ -126,17 +130,17 @@ class ClosedLoop:
         mode = None if shape_mode is None else np.ascontiguousarray(shape_mode, dtype=np.uint32)
         failure = None
         if rotor_failure is not None:
-            ch, t_fail, t_report = rotor_failure
+            ch, t_fail, t_report, *detect = rotor_failure
             at = [min(math.ceil(t / af.h - 1e-9), n) if math.isfinite(t) else n  # past the end: never
                   for t in (t_fail, t_report)]
-            failure = np.array([int(ch), *at], dtype=np.int32)
+            failure = np.array([int(ch), *at, int(bool(detect and detect[0]))], dtype=np.int32)
         shaped = np.zeros((n, 11), np.float32)
         out = dict(s=np.zeros((n + 1, 12)), x=np.zeros((n, 12), np.float32),
                    wrench=np.zeros((n, 4), np.float32), rotor_thrust=np.zeros((n, 6), np.float32),
                    command=np.zeros((n, 6), np.float32), virtual_input=np.zeros((n, 4), np.float32),
                    rotor_speed=np.zeros((n, 6)),
                    status=np.zeros((n, 2), np.int32), saturation=np.zeros(n, np.uint32),
-                   integral=np.zeros((n, 4), np.float32))
+                   integral=np.zeros((n, 4), np.float32), detected=np.zeros(n, np.uint32))
         channels = np.array([r.channel for r in af.rotors], dtype=np.int32)
         p = np.ascontiguousarray(p, dtype=float)
         # The ESC maps a command to a rotor speed; full command is the motor's top speed, a
@@ -155,7 +159,8 @@ class ClosedLoop:
             _ptr(out["rotor_speed"], C.c_double), _ptr(out["status"], C.c_int),
             _ptr(out["saturation"], C.c_uint32), _ptr(out["integral"], C.c_float),
             None if env32 is None else _ptr(env32, C.c_float), None if mode is None else _ptr(mode, C.c_uint32),
-            _ptr(shaped, C.c_float), None if failure is None else _ptr(failure, C.c_int))
+            _ptr(shaped, C.c_float), None if failure is None else _ptr(failure, C.c_int),
+            _ptr(out["detected"], C.c_uint32))
         if done < 0:
             raise RuntimeError("closed-loop driver failed to allocate its work arrays")
         cut = {k: (v[: done + 1] if k == "s" else v[:done]) for k, v in out.items()}

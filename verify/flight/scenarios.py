@@ -23,9 +23,11 @@ _KEYS = {"airframe", "description", "trajectory", "radius", "angular_rate", "alt
          "thresholds", "directions_deg", "seeds", "step", "step_time", "variants", "judge", "rotor_drag",
          "heading", "climb_amplitude", "climb_rate", "yaw_amplitude", "yaw_frequency", "noise_model",
          "rotor_failure", "descent_time", "descent_rate"}
-ROTOR_FAILURE_KEYS = {"channels", "time", "report_delay", "reported"}
+ROTOR_FAILURE_KEYS = {"channels", "time", "report_delay", "reported", "detect"}
 """rotor_failure: the output channels whose rotor is lost (one flight each), when (s), how long
-after it the mixer is told (s), and whether it is told at all (a vehicle without ESC telemetry)."""
+after it the mixer is told (s), whether it is told at all (a vehicle without ESC telemetry), and
+whether the mixer flies what the generated loss detector finds (detect, default false: the report
+alone)."""
 THRESHOLD_KEYS = {"rms_xy", "rms_z", "tilt_deg", "offset_z", "overshoot_ratio", "no_worse_than",
                   "rms_yaw_deg", "min_mean_tilt_deg", "wind_offset", "max_xy", "touchdown_speed"}
 """rms_xy, rms_z, tilt_deg always; wind_offset (a steady wind: the mean horizontal error after
@@ -83,15 +85,15 @@ class Scenario:
         """The lost rotor's output channel of each flight (None: no rotor lost)."""
         return list(self.rotor_failure.get("channels", [])) or [None]
 
-    def failure_of(self, channel: int | None) -> tuple[int, float, float] | None:
-        """ClosedLoop.fly's rotor_failure for the flight losing `channel`: (channel, t_fail, t_report);
-        a failure never reported is told after the flight's end."""
+    def failure_of(self, channel: int | None) -> tuple[int, float, float, bool] | None:
+        """ClosedLoop.fly's rotor_failure for the flight losing `channel`: (channel, t_fail, t_report,
+        detect); a failure never reported is told after the flight's end."""
         if channel is None:
             return None
         rf = self.rotor_failure
         t = float(rf["time"])
         told = t + float(rf.get("report_delay", 0.0)) if rf.get("reported", True) else math.inf
-        return channel, t, told
+        return channel, t, told, bool(rf.get("detect", False))
 
     def airframes(self) -> list[str]:
         """The airframes this scenario is flown on: its own, then its variants'."""
@@ -133,9 +135,10 @@ def load_scenarios(path: Path = SCENARIO_FILE) -> dict[str, Scenario]:
         rf = merged.get("rotor_failure", {})
         if rf and (set(rf) - ROTOR_FAILURE_KEYS or not {"channels", "time"} <= set(rf)
                    or not all(isinstance(c, int) and 1 <= c <= 6 for c in rf["channels"])
-                   or rf["time"] < 0 or rf.get("report_delay", 0.0) < 0):
+                   or rf["time"] < 0 or rf.get("report_delay", 0.0) < 0
+                   or not isinstance(rf.get("reported", True), bool) or not isinstance(rf.get("detect", False), bool)):
             raise ValueError(f"{path}: scenario.{name}.rotor_failure: needs channels (1..6) and time (s, >= 0); "
-                             f"may have report_delay (s, >= 0) and reported (bool)")
+                             f"may have report_delay (s, >= 0), reported (bool) and detect (bool)")
         if merged.get("noise_model", "white") not in NOISE_MODELS:
             raise ValueError(f"{path}: scenario.{name}.noise_model: must be one of {NOISE_MODELS}")
         out[name] = Scenario(name=name, **merged)

@@ -124,7 +124,10 @@ static int finite_state(const double *s)
  * controller's config, and out_ref (11 per period, may be NULL) gets the shaped reference.
  * rotor_failure (NULL: none): {output channel c (1..6), period k_fail, period k_report}: from period
  * k_fail on, the rotor on channel c gives no thrust (its speed held at zero: a lost propeller or a
- * stopped motor); from k_report on, the mixer is told (hexa_mixer_step_lost), latched.
+ * stopped motor); from k_report on, the mixer is told (hexa_mixer_step_lost), latched; with
+ * rotor_failure[3] = 1 the mixer is also told what the loss detector finds, as soon as it finds it.
+ * The loss detector (hexa_loss_detector_step) runs in every flight on what the controller sees;
+ * out_detected (may be NULL) gets the channel it has found by each period, 0: none.
  * Returns the number of periods flown (< n_ctrl when the state became non-finite), or -1.
  */
 int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, const double *w0,
@@ -133,7 +136,8 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
                   double *out_s, float *out_x, float *out_wrench, float *out_thrust,
                   float *out_cmd, float *out_virtual, double *out_rotor, int *out_status,
                   uint32_t *out_sat, float *out_integral, const float *envelope,
-                  const uint32_t *shape_mode, float *out_ref, const int *rotor_failure)
+                  const uint32_t *shape_mode, float *out_ref, const int *rotor_failure,
+                  uint32_t *out_detected)
 {
     fn_t step, meas;
     double s[12], w[6], sn[12], wn[6], xm[12], omega_cmd[6];
@@ -142,6 +146,7 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
     hexa_integrator_t integ;
     hexa_controller_output_t u;
     hexa_mixer_output_t m;
+    hexa_loss_detector_t det;
     int k = 0;
 
     if (fn_open(&step, hexa_plant_step, hexa_plant_step_work) != 0 ||
@@ -150,6 +155,7 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
     }
     hexa_controller_config_init(&cfg);
     hexa_integrator_init(&integ);
+    hexa_loss_detector_reset(&det);
     if (gamma != NULL) {
         for (int i = 0; i < HEXA_NUM_SUBSYSTEMS; ++i) {
             hexa_controller_set_gamma(&cfg, (hexa_subsystem_t)i, gamma[i]);
@@ -214,8 +220,16 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
 
         out_status[2 * k] = hexa_controller_step(&cfg, &integ, &st, &r, omega_sum,
                                                  mixer_sat | (shaped ? HEXA_SAT_SHAPED : 0u), &u);
+        const float rates[3] = {st.phi_dot, st.theta_dot, st.psi_dot};
+        const uint32_t found = hexa_loss_detector_step(&det, rates, true);
+        if (out_detected != NULL) {
+            out_detected[k] = found;
+        }
         const bool reported = rotor_failure != NULL && k >= rotor_failure[2];
-        out_status[2 * k + 1] = hexa_mixer_step_lost(&u.wrench, reported ? (uint32_t)rotor_failure[0] : 0u, &m);
+        const bool flown = rotor_failure != NULL && rotor_failure[3] != 0 && found != 0u;
+        out_status[2 * k + 1] = hexa_mixer_step_lost(
+            &u.wrench, reported ? (uint32_t)rotor_failure[0] : (flown ? found : 0u), &m);
+        hexa_loss_detector_command(&det, m.thrust);
         omega_sum = m.rotor_momentum;
         mixer_sat = m.saturation;
         memcpy(out_integral + 4 * k, integ.action, 4 * sizeof(float));
