@@ -267,6 +267,17 @@ DETECT_PERIODS = 3
 DETECT_THRUST_FLOOR = 0.25
 """The least modelled thrust, as a share of the hover thrust per rotor (m g / 6), for a rotor
 to be judged."""
+DETECT_TILT_MAX_DEG = 45.0
+"""The largest tilt (deg) at which the residual is judged. The prediction is the design model's
+rotational dynamics in Euler-angle rates, exact at hover and wrong by the Euler-rate map far from
+it: flown without the shaper, a 15 m/s velocity step tips the law over, and past 50 deg of tilt
+the residual pointed at a rotor that was turning (verify/flight/envelope.py's law-alone flights).
+A rotor lost in hover or cruise is found in 40 ms, long before any tilt of this size."""
+DETECT_RATE_MAX_DEG_S = 220.0
+"""The largest Euler-rate norm (deg/s) at which the residual is judged: PX4's own attitude
+controller's rate limit (MC_ROLLRATE_MAX and MC_PITCHRATE_MAX default to 220 deg/s,
+src/modules/mc_att_control/mc_att_control_params.c). Past it the vehicle is tumbling (the same
+law-alone flight came back through 34 deg of tilt at 800 deg/s, and the residual named a rotor)."""
 
 
 def detector(M, inertia, h: float, time_constant: float, hover_n: float) -> dict:
@@ -274,7 +285,8 @@ def detector(M, inertia, h: float, time_constant: float, hover_n: float) -> dict
     (rad/s^2 per newton), the motor lag over one period (decay exp(-h/τ) and the period's mean
     weight τ/h (1 - exp(-h/τ)): thrust averaged over the period = command + (state - command)
     mean), the design model's rate coupling ((Iy - Iz)/Ix, (Iz - Ix)/Iy, (Ix - Iy)/Iz: φ̈ gets
-    the first times θ̇ ψ̇, and so on, model/design_model.py), the filter's gain 1 - exp(-h/τ_f), and the rule's thresholds. exp in mpmath, rounded
+    the first times θ̇ ψ̇, and so on, model/design_model.py), the filter's gain 1 - exp(-h/τ_f), the
+    cosine of the largest tilt and the largest rate judged, and the rule's thresholds. exp in mpmath, rounded
     once: the same on every machine."""
     M = np.asarray(M, dtype=float)
     with mpmath.workdps(_DIGITS):
@@ -284,10 +296,13 @@ def detector(M, inertia, h: float, time_constant: float, hover_n: float) -> dict
         else:
             decay = mean = mpmath.mpf(0)
         gain = 1 - mpmath.exp(-mpmath.mpf(h) / mpmath.mpf(DETECT_FILTER_S))
-        decay, mean, gain = float(decay), float(mean), float(gain)
+        tilt_cos = mpmath.cos(mpmath.radians(mpmath.mpf(DETECT_TILT_MAX_DEG)))
+        rate_max = mpmath.radians(mpmath.mpf(DETECT_RATE_MAX_DEG_S))
+        decay, mean, gain, tilt_cos, rate_max = (float(v) for v in (decay, mean, gain, tilt_cos, rate_max))
     direction = [[float(M[1 + a, i]) / float(inertia[a]) for a in range(3)] for i in range(M.shape[1])]
     Ix, Iy, Iz = (float(v) for v in inertia)
     coupling = [(Iy - Iz) / Ix, (Iz - Ix) / Iy, (Ix - Iy) / Iz]
     return dict(loss_direction=direction, loss_coupling=coupling, loss_lag_decay=decay, loss_lag_mean=mean, loss_filter_gain=gain,
                 loss_fraction_min=DETECT_FRACTION_MIN, loss_cos_min=DETECT_COS_MIN, loss_periods=DETECT_PERIODS,
+                loss_tilt_cos_min=tilt_cos, loss_rate_max=rate_max,
                 loss_thrust_floor_n=DETECT_THRUST_FLOOR * hover_n / M.shape[1])

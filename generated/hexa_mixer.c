@@ -114,6 +114,8 @@ static const float HEXA_LOSS_COUPLING[3] = { -0.902702689f, 0.902702689f, 0.0f }
 #define HEXA_LOSS_COS_MIN 0.899999976f
 #define HEXA_LOSS_PERIODS 3u
 #define HEXA_LOSS_THRUST_FLOOR_N 0.699698269f
+#define HEXA_LOSS_TILT_COS_MIN 0.707106769f /* cos of the largest tilt judged */
+#define HEXA_LOSS_RATE_MAX 3.8397243f /* rad/s: the largest rate norm judged */
 
 /* Interval [lo, hi] of collective thrust t with t d_i + s rp_i inside the rotor limits (the rotor
  * `skip` left out: a lost rotor carries nothing; HEXA_NUM_ROTORS: none). */
@@ -332,9 +334,10 @@ void hexa_loss_detector_reset(hexa_loss_detector_t *d)
     d->primed = false;
 }
 
-uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float rates[3], bool enabled)
+uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2], const float rates[3], bool enabled)
 {
-    if (!(isfinite(rates[0]) && isfinite(rates[1]) && isfinite(rates[2]))) {
+    if (!(isfinite(rates[0]) && isfinite(rates[1]) && isfinite(rates[2]) && isfinite(attitude[0]) &&
+          isfinite(attitude[1]))) {
         d->started = false;
         d->commanded = false;
         d->residual[0] = d->residual[1] = d->residual[2] = 0.0f;
@@ -372,7 +375,11 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float rates[3], 
     d->rates[2] = rates[2];
     d->started = true;
     d->commanded = false;
-    if (!enabled) {
+    /* far from hover, or tumbling, the Euler-rate model is not the body's: nothing judged there */
+    const float ww = rates[0] * rates[0] + rates[1] * rates[1] + rates[2] * rates[2];
+    const bool judging = enabled && cosf(attitude[0]) * cosf(attitude[1]) >= HEXA_LOSS_TILT_COS_MIN &&
+                         ww <= HEXA_LOSS_RATE_MAX * HEXA_LOSS_RATE_MAX;
+    if (!judging) {
         d->residual[0] = d->residual[1] = d->residual[2] = 0.0f;
     }
     /* which rotor's loss explains the residual: nearest in direction, within the cosine */
@@ -381,7 +388,7 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float rates[3], 
     float best_fraction = 0.0f;
     const float *r = d->residual;
     const float rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
-    if (enabled && judged && rr > 0.0f) {
+    if (judging && judged && rr > 0.0f) {
         for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
             if (!(mean[i] >= HEXA_LOSS_THRUST_FLOOR_N)) {
                 continue;

@@ -130,11 +130,13 @@ typedef struct {
 /** Clear the detector (at boot, and when the vehicle is on the ground: PX4, disarmed). */
 void hexa_loss_detector_reset(hexa_loss_detector_t *d);
 
-/** Once per control step, before the mixer: rates (rad/s: roll phi_dot, pitch theta_dot, yaw
- *  psi_dot, as hexa_state_t holds them) measured now. With enabled false (on the ground, the law
- *  not flying) the residual is kept at zero and nothing is found. Non-finite rates restart the
- *  residual. Returns d->detected. */
-uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float rates[3], bool enabled);
+/** Once per control step, before the mixer: attitude (rad: roll phi, pitch theta) and rates
+ *  (rad/s: phi_dot, theta_dot, psi_dot), as hexa_state_t holds them, measured now. With enabled
+ *  false (on the ground, the law not flying), or tilted more than acos(0.707107), or turning faster than 3.83972 rad/s
+ *  (where the model's Euler-rate dynamics are not the body's), the residual is kept at zero and nothing
+ *  is found. Non-finite inputs restart the residual. Returns d->detected. */
+uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2], const float rates[3],
+                                 bool enabled);
 
 /** After the mixer: the rotor thrusts (N, rotor order: hexa_mixer_output_t.thrust) commanded for
  *  the period starting now. Non-finite thrusts: none commanded (the next step judges nothing). */

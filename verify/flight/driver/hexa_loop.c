@@ -220,8 +220,9 @@ int hexa_loop_run(int n_ctrl, int substeps, const double *p, const double *s0, c
 
         out_status[2 * k] = hexa_controller_step(&cfg, &integ, &st, &r, omega_sum,
                                                  mixer_sat | (shaped ? HEXA_SAT_SHAPED : 0u), &u);
+        const float attitude[2] = {st.phi, st.theta};
         const float rates[3] = {st.phi_dot, st.theta_dot, st.psi_dot};
-        const uint32_t found = hexa_loss_detector_step(&det, rates, true);
+        const uint32_t found = hexa_loss_detector_step(&det, attitude, rates, true);
         if (out_detected != NULL) {
             out_detected[k] = found;
         }
