@@ -178,6 +178,8 @@ class Design:
     loss_periods: int  # steps in a row one rotor must explain the residual
     loss_tilt_cos_min: float  # cos of the largest tilt at which the residual is judged
     loss_rate_max: float  # rad/s: the largest Euler-rate norm at which the residual is judged
+    loss_model_error: float  # share of the predicted angular acceleration the model may miss
+    loss_timing_periods: int  # periods the prediction's timing may be off by
     loss_thrust_floor_n: float  # the least modelled thrust of a rotor judged
     torque_limit_nm: list[float]  # max |τx|, |τy|, |τz| any rotor thrusts within the limits can give
     limit_position_m: float

@@ -116,6 +116,8 @@ static const float HEXA_LOSS_COUPLING[3] = { -0.902702689f, 0.902702689f, 0.0f }
 #define HEXA_LOSS_THRUST_FLOOR_N 0.699698269f
 #define HEXA_LOSS_TILT_COS_MIN 0.707106769f /* cos of the largest tilt judged */
 #define HEXA_LOSS_RATE_MAX 3.8397243f /* rad/s: the largest rate norm judged */
+#define HEXA_LOSS_MODEL_ERROR 0.349999994f /* share of the prediction the model may miss */
+#define HEXA_LOSS_TIMING_PERIODS 3u /* periods the prediction's timing may be off by */
 
 /* Interval [lo, hi] of collective thrust t with t d_i + s rp_i inside the rotor limits (the rotor
  * `skip` left out: a lost rotor carries nothing; HEXA_NUM_ROTORS: none). */
@@ -324,6 +326,10 @@ void hexa_loss_detector_reset(hexa_loss_detector_t *d)
     for (size_t a = 0u; a < 3u; ++a) {
         d->rates[a] = 0.0f;
         d->residual[a] = 0.0f;
+        d->predicted[a] = 0.0f;
+        for (size_t j = 0u; j < HEXA_LOSS_TIMING_PERIODS; ++j) {
+            d->history[j][a] = 0.0f;
+        }
     }
     d->fraction = 0.0f;
     d->candidate = 0u;
@@ -341,6 +347,7 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
         d->started = false;
         d->commanded = false;
         d->residual[0] = d->residual[1] = d->residual[2] = 0.0f;
+        d->predicted[0] = d->predicted[1] = d->predicted[2] = 0.0f;
         d->candidate = 0u;
         d->count = 0u;
         return d->detected;
@@ -351,6 +358,7 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
         mean[i] = d->command[i] + (d->thrust[i] - d->command[i]) * HEXA_LOSS_LAG_MEAN;
     }
     const bool judged = d->started && d->commanded && d->primed;
+    float shift = 0.0f;
     if (judged) {
         const float *w = d->rates; /* the design model at the period's start */
         float predicted[3] = {HEXA_LOSS_COUPLING[0] * w[1] * w[2], HEXA_LOSS_COUPLING[1] * w[0] * w[2],
@@ -363,7 +371,24 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
         for (size_t a = 0u; a < 3u; ++a) {
             const float e = (rates[a] - w[a]) / HEXA_LOSS_PERIOD_S - predicted[a];
             d->residual[a] += HEXA_LOSS_FILTER_GAIN * (e - d->residual[a]);
+            d->predicted[a] += HEXA_LOSS_FILTER_GAIN * (predicted[a] - d->predicted[a]);
         }
+        /* the timing the prediction may be off by (estimate delay, a slower motor): its largest
+         * change over the last HEXA_LOSS_TIMING_PERIODS */
+        shift = 0.0f;
+        for (size_t j = 0u; j < HEXA_LOSS_TIMING_PERIODS; ++j) {
+            const float *q = d->history[j];
+            const float dx = predicted[0] - q[0], dy = predicted[1] - q[1], dz = predicted[2] - q[2];
+            shift = fmaxf(shift, sqrtf(dx * dx + dy * dy + dz * dz));
+        }
+        for (size_t j = HEXA_LOSS_TIMING_PERIODS - 1u; j > 0u; --j) {
+            d->history[j][0] = d->history[j - 1u][0];
+            d->history[j][1] = d->history[j - 1u][1];
+            d->history[j][2] = d->history[j - 1u][2];
+        }
+        d->history[0][0] = predicted[0];
+        d->history[0][1] = predicted[1];
+        d->history[0][2] = predicted[2];
     }
     if (d->commanded) {
         for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
@@ -381,6 +406,7 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
                          ww <= HEXA_LOSS_RATE_MAX * HEXA_LOSS_RATE_MAX;
     if (!judging) {
         d->residual[0] = d->residual[1] = d->residual[2] = 0.0f;
+        d->predicted[0] = d->predicted[1] = d->predicted[2] = 0.0f;
     }
     /* which rotor's loss explains the residual: nearest in direction, within the cosine */
     uint32_t best = 0u;
@@ -388,6 +414,9 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
     float best_fraction = 0.0f;
     const float *r = d->residual;
     const float rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
+    const float *p = d->predicted;
+    /* what the model's own error can make of the prediction (inertia, motor constant) */
+    const float allowance = HEXA_LOSS_MODEL_ERROR * sqrtf(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) + shift;
     if (judging && judged && rr > 0.0f) {
         for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
             if (!(mean[i] >= HEXA_LOSS_THRUST_FLOOR_N)) {
@@ -397,7 +426,7 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
             const float gg = g[0] * g[0] + g[1] * g[1] + g[2] * g[2];
             const float rg = -(r[0] * g[0] + r[1] * g[1] + r[2] * g[2]);
             const float c = rg / sqrtf(rr * gg);
-            const float fraction = rg / (gg * mean[i]);
+            const float fraction = (rg - allowance * sqrtf(gg)) / (gg * mean[i]);
             if (c >= best_cos && fraction >= HEXA_LOSS_FRACTION_MIN) {
                 best = (uint32_t)HEXA_CHANNEL[i] + 1u;
                 best_cos = c;

@@ -110,7 +110,7 @@ uint32_t hexa_mixer_lost_channel(uint32_t lost_mask);
  *  along that rotor's loss direction, J^-1 times its torque column. The rotor is found lost when,
  *  for 3 steps in a row, it is the rotor whose direction is nearest the residual,
  *  within a cosine of 0.9, the residual says at least 0.5 of its modelled
- *  thrust is missing, and that thrust is at least 0.699698 N (a quarter of its hover share):
+ *  thrust is missing beyond what a model error of 0.35 of the predicted acceleration makes, and that thrust is at least 0.699698 N (a quarter of its hover share):
  *  latched until hexa_loss_detector_reset. Pass its channel to hexa_mixer_step_lost, as a report.
  *  codegen/failure.py argues each number. */
 typedef struct {
@@ -118,6 +118,8 @@ typedef struct {
     float command[HEXA_NUM_ROTORS]; /**< N, rotor order: the thrusts commanded for the period running */
     float rates[3];                 /**< the last step's roll, pitch, yaw Euler-angle rates, rad/s */
     float residual[3];              /**< filtered measured minus predicted angular acceleration, rad/s^2 */
+    float predicted[3];             /**< filtered predicted angular acceleration, rad/s^2 */
+    float history[3][3];          /**< the last predictions (unfiltered), newest first, rad/s^2 */
     float fraction;                 /**< the candidate's share of its modelled thrust missing */
     uint32_t candidate;             /**< the output channel whose loss explains the residual; 0: none */
     uint32_t count;                 /**< steps in a row it has */
