@@ -109,8 +109,10 @@ uint32_t hexa_mixer_lost_channel(uint32_t lost_mask);
  *  filters the difference. A stopped rotor leaves its torque missing: the residual then points
  *  along that rotor's loss direction, J^-1 times its torque column. The rotor is found lost when,
  *  for 3 steps in a row, it is the rotor whose direction is nearest the residual,
- *  within a cosine of 0.9, the residual says at least 0.5 of its modelled
- *  thrust is missing beyond what a model error of 0.35 of the predicted acceleration makes, and that thrust is at least 0.699698 N (a quarter of its hover share):
+ *  within a cosine of 0.9, and the residual says at least 0.5 of its modelled
+ *  thrust is missing beyond what the model may miss (0.35 of the predicted acceleration, and
+ *  the prediction's largest change over 3 periods: an estimate late or a motor slower than
+ *  modelled), while that thrust is at least 0.699698 N (a quarter of its hover share):
  *  latched until hexa_loss_detector_reset. Pass its channel to hexa_mixer_step_lost, as a report.
  *  codegen/failure.py argues each number. */
 typedef struct {

@@ -200,9 +200,24 @@ void HexaRobustControl::update_rotors()
 		const uint16_t ours = (uint16_t)((1u << HEXA_NUM_ROTORS) - 1u);
 		_rotors_reported = (uint16_t)(fds.motor_failure_mask | fds.motor_stop_mask) & ours;
 		_rotors_stopped = fds.motor_stop_mask & ours;
+#if defined(HEXA_SITL)
+
+		if (_sim_no_esc == 1) {
+			/* a vehicle without ESC telemetry: PX4 learns of no failure; the injected stop still stops
+			 * the motor (the outputs below), only the module's own loss detector can find it */
+			_rotors_reported = 0;
+		}
+
+#endif
 	}
 
-	const uint16_t lost = _armed ? (uint16_t)(_rotors_lost | _rotors_reported) : _rotors_reported;
+	/* PX4's reports and the module's own loss detector (step: a rotor whose torque went missing) */
+	if (!_armed) {
+		_rotors_detected = 0;
+	}
+
+	const uint16_t found = (uint16_t)(_rotors_reported | _rotors_detected);
+	const uint16_t lost = _armed ? (uint16_t)(_rotors_lost | found) : found;
 	const uint32_t channel = hexa_mixer_lost_channel(lost);
 	/* a loss the module flies stays its own until disarmed, whatever the checks say later */
 	const bool own = _output_mode == 1 || _own_mixer_ok || _allocation_released;
@@ -226,6 +241,24 @@ void HexaRobustControl::update_rotors()
 	_rotors_lost = lost;
 }
 
+void HexaRobustControl::detect_rotor_loss(const hexa_state_t &state)
+{
+	/* The module's own finding of a lost rotor (hexa_loss_detector_step: the body's angular
+	 * acceleration against what the thrusts commanded make), for a vehicle whose ESCs report nothing
+	 * (PX4's failure_detector_status then says nothing). Judged every step of the mode in the air; a
+	 * rotor it finds is flown as a report is (update_rotors), from this step's mixing on, and told. */
+	const float attitude[2] = {state.phi, state.theta};
+	const float rates[3] = {state.phi_dot, state.theta_dot, state.psi_dot};
+	const bool airborne = _engaged && !_landed && !_ground_contact;
+	const uint32_t channel = hexa_loss_detector_step(&_loss_detector, attitude, rates, airborne);
+	_loss_detector_fed = true;
+
+	if (channel != 0u && channel <= HEXA_NUM_ROTORS && !(_rotors_detected & (1u << (channel - 1u)))) {
+		_rotors_detected = (uint16_t)(_rotors_detected | (1u << (channel - 1u)));
+		update_rotors();
+	}
+}
+
 void HexaRobustControl::update_gammas()
 {
 	hexa_controller_set_gamma(&_config, HEXA_SUBSYSTEM_Z, _param_hexa_gamma_z.get());
@@ -243,6 +276,12 @@ void HexaRobustControl::update_gammas()
 
 	if (sim == PARAM_INVALID || param_get(sim, &_sim_input) != PX4_OK) {
 		_sim_input = 0;
+	}
+
+	const param_t no_esc = param_find("HEXA_SIM_NO_ESC");
+
+	if (no_esc == PARAM_INVALID || param_get(no_esc, &_sim_no_esc) != PX4_OK) {
+		_sim_no_esc = 0;
 	}
 
 #endif
@@ -309,6 +348,7 @@ void HexaRobustControl::step(hrt_abstime now)
 #endif
 	s.output_mode = _output_mode;
 	s.rotors_lost = _rotors_lost;
+	s.rotors_detected = _rotors_detected;
 	s.period = (_last_step > 0) ? 1e-6f * static_cast<float>(now - _last_step) : 0.0f;
 	_last_step = now;
 
@@ -351,6 +391,10 @@ void HexaRobustControl::step(hrt_abstime now)
 
 	if (!attitude_lost) {
 		st_state = hexa_state_from_px4_quat(position_ned, velocity_ned, q, rates_frd, &state);
+	}
+
+	if (st_state == HEXA_OK) {
+		detect_rotor_loss(state);
 	}
 
 	if (!_engaged && _landed) {
@@ -540,6 +584,7 @@ void HexaRobustControl::Run()
 	}
 
 	update_rotors();
+	_loss_detector_fed = false;
 
 	if (_mode_active) {
 		step(now);
@@ -566,6 +611,10 @@ void HexaRobustControl::Run()
 		trajectory_setpoint_s drained;
 		_trajectory_setpoint_sub.update(&drained); /* drain: what is published now is not for us */
 		publish_idle_status(now);
+	}
+
+	if (!_loss_detector_fed) { /* a step without it (not the mode, no state): it starts again */
+		hexa_loss_detector_reset(&_loss_detector);
 	}
 
 	arming_check_request_s acr;

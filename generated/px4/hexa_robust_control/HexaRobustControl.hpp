@@ -122,6 +122,7 @@ private:
 	bool check_outputs(uint32_t *output) const;
 	void tell_geometry(int32_t count, uint32_t rotor, uint32_t output);
 	void update_rotors();
+	void detect_rotor_loss(const hexa_state_t &state);
 	void tell_rotor_lost(uint16_t newly);
 	void hand_over();
 	void update_inhibit(uint32_t inhibit);
@@ -160,6 +161,7 @@ private:
 	uORB::Subscription _attitude_relay_sub{ORB_ID(vehicle_attitude), 1};
 	uORB::Subscription _angular_velocity_relay_sub{ORB_ID(vehicle_angular_velocity), 1};
 	int32_t _sim_input{0};               /* HEXA_SIM_IN: 0 estimator, 1 ground truth, 2 relay (instance 1) */
+	int32_t _sim_no_esc{0};              /* HEXA_SIM_NO_ESC: 1, PX4's failure reports withheld (SITL tests) */
 #endif
 
 	uORB::Publication<vehicle_command_s> _vehicle_command_pub{ORB_ID(vehicle_command)};
@@ -206,6 +208,9 @@ private:
 	bool _allocation_released{false};    /* allocator route: the motors taken from PX4's allocator after a loss */
 	bool _rotors_unflown{false};         /* a rotor is lost that this module does not fly without (INHIBIT_ROTOR_LOST) */
 	uint16_t _rotors_stopped{0};         /* stopped by PX4's failure injection: the module's own mixer stops them too */
+	uint16_t _rotors_detected{0};        /* found lost by the module's own loss detector, latched while armed */
+	hexa_loss_detector_t _loss_detector{}; /* the design's loss detector (hexa_mixer.h), fed each step of the mode */
+	bool _loss_detector_fed{false};      /* it ran last cycle (else it restarts: its differences need every step) */
 	uint32_t _inhibit_reported{0};       /* the bits last reported to the log and the ground station */
 	hrt_abstime _engaged_at{0};          /* setpoints published before this are ignored */
 	hrt_abstime _last_step{0};

@@ -121,6 +121,7 @@ void HexaRobustControl::publish_idle_status(hrt_abstime now)
 #endif
 	s.output_mode = _output_mode;
 	s.rotors_lost = _rotors_lost;
+	s.rotors_detected = _rotors_detected;
 	s.inhibit = _inhibit;
 	_status_pub.publish(s);
 }
@@ -190,6 +191,13 @@ void HexaRobustControl::publish_output(const hexa_wrench_t &wrench_in, hrt_absti
 		}
 
 		s.mixer_saturation = _mixer_saturation;
+		/* the loss detector's commanded thrusts: the design's mixer on the wrench, as the allocator mixes
+		 * it where nothing saturates (the same geometry's pseudo-inverse) */
+		hexa_mixer_output_t estimate;
+
+		if (hexa_mixer_step(&wrench_in, &estimate) >= 0) {
+			hexa_loss_detector_command(&_loss_detector, estimate.thrust);
+		}
 
 	} else {
 		hexa_mixer_output_t mix;
@@ -197,6 +205,13 @@ void HexaRobustControl::publish_output(const hexa_wrench_t &wrench_in, hrt_absti
 		s.mixer_saturation = mix.saturation;
 		s.lost_channel = static_cast<uint8_t>(mix.lost_channel);
 		_mixer_saturation = mix.saturation;
+		float commanded[HEXA_NUM_ROTORS];
+
+		for (size_t i = 0; i < HEXA_NUM_ROTORS; ++i) {
+			commanded[i] = mix.thrust[i] / scale; /* the thrust asked for, before the battery's scale */
+		}
+
+		hexa_loss_detector_command(&_loss_detector, commanded);
 		actuator_motors_s motors{};
 		motors.timestamp_sample = sample;
 

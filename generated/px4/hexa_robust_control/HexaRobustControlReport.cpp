@@ -125,12 +125,17 @@ void HexaRobustControl::tell_rotor_lost(uint16_t newly)
 		++motor;
 	}
 
+	if ((newly & _rotors_detected) && !(newly & _rotors_reported)) {
+		PX4_ERR("Motor %" PRIu32 " lost: found by the module's loss detector (no failure report)", motor);
+	}
+
 	if (!_rotors_unflown) {
 		PX4_ERR("Motor %" PRIu32 " lost: flying on the other five, heading released", motor);
 		mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: motor %" PRIu32 " lost, flying on five\t", motor);
 		/* EVENT
 		 * @description
-		 * PX4 reported motor {1} failed (ESC telemetry) or stopped (failure injection). The mode flies on
+		 * PX4 reported motor {1} failed (ESC telemetry) or stopped (failure injection), or the module's
+		 * loss detector found its torque missing (a vehicle without ESC telemetry). The mode flies on
 		 * the other five from the next step with the design's five-rotor mixer, in the allocator route
 		 * too (the module drives the motors itself from then on): thrust, roll and pitch are kept and yaw
 		 * is given up where five rotors cannot hold it, so the vehicle may turn. Land as soon as you can;
@@ -145,7 +150,8 @@ void HexaRobustControl::tell_rotor_lost(uint16_t newly)
 	mavlink_log_critical(&_mavlink_log_pub, "hexagen robust: motor %" PRIu32 " lost, handing over to PX4\t", motor);
 	/* EVENT
 	 * @description
-	 * PX4 reported motor {1} failed (ESC telemetry) or stopped (failure injection), and hexagen does not
+	 * PX4 reported motor {1} failed (ESC telemetry) or stopped (failure injection), or the module's loss
+	 * detector found it, and hexagen does not
 	 * fly this loss: the allocator route (PX4's allocator desaturates yaw and tilt together), or more
 	 * than one rotor lost. The mode cannot run, and it asks for Hold: PX4's own controllers fly on the
 	 * others. The mode stays refused until disarmed.

@@ -25,3 +25,12 @@ parameters:
                 1: Ground truth
                 2: Test relay (instance 1)
             default: 0
+        HEXA_SIM_NO_ESC:
+            description:
+                short: Withhold PX4's motor failure reports (simulation tests only)
+                long: |
+                    1: the module reads nothing from failure_detector_status, as on a vehicle without ESC
+                    telemetry; a motor stopped by failure injection is still stopped, and only the module's
+                    own loss detector can find it. 0: the reports are read. Takes effect at once. Exists only in SITL builds.
+            type: boolean
+            default: 0

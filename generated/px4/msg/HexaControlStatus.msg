@@ -19,7 +19,8 @@ int8 status_shaper            # hexa_status_t of the reference shaper (1: an env
 uint32 reference_flags        # HEXA_PX4_REF_* and HEXA_PX4_EST_* bits (hexa_px4.h)
 uint32 mixer_saturation       # HEXA_MIXER_SAT_* bits (output_mode 1)
 uint8 lost_channel            # the five-rotor mixer of the rotor on this output channel runs (output_mode 1); 0: six rotors
-uint16 rotors_lost            # PX4's failure reports (motor failure | stop masks), latched while armed
+uint16 rotors_lost            # PX4's failure reports (motor failure | stop masks) and the module's loss detector, latched while armed
+uint16 rotors_detected        # found lost by the module's own loss detector (Motor n: bit n - 1), latched while armed
 uint32 inhibit                # why the mode cannot run (HexaRobustControl::Inhibit bits), 0 when it can
 bool safe_output              # this step published the safe output (hover thrust, no torque), not the law's
 
