@@ -34,6 +34,7 @@ STEP_OF = {  # the failure boot's steps each test judges (fly_failure_paths flie
     "test_a_rotor_lost_in_the_allocator_route_is_flown_on_five": ("rotor-flown",),
     "test_rotors_lost_are_flown_on_five_in_the_allocator_route_as_well_as_the_stock_flies_them": ("rotor-flown",
                                                                                                   "rotors"),
+    "test_a_rotor_lost_unreported_is_found_by_the_module_and_flown_on_five": ("rotor-unreported",),
     "test_stale_attitude_gives_the_safe_output_and_the_commanders_failsafe": ("attitude",),
     "test_stale_position_the_module_flies_on_and_tells_the_commander": ("position",),
     "test_position_lost_in_flight_the_commanders_failsafe_lands": ("gps",),
@@ -128,6 +129,36 @@ def test_rotors_lost_are_flown_on_five_in_the_allocator_route_as_well_as_the_sto
 
     why, lines = rotor_loss.judge(flight[0], ROTOR_LOSSES)
     print("rotors lost in the allocator route:\n" + "\n".join(lines))
+    assert why == []
+
+
+def test_a_rotor_lost_unreported_is_found_by_the_module_and_flown_on_five(flight):
+    """Issue 26 item 6 with the failure report withheld (a vehicle without ESC telemetry: the module
+    reads nothing from failure_detector_status, HEXA_SIM_NO_ESC): PX4's injection stops Motor 4 in a
+    hover, the module's own loss detector must name it within 0.5 s, and the mode flies on five with no
+    hand-back and lands, pushed off no farther than 1.5 x the stock's hover losses of the same boot
+    (issue 26's 1.4 m where the boot flew none), below 30 deg (rotor_loss.judge). And nothing else: over
+    the whole boot (every other step, reported losses included) the detector names no rotor outside
+    this loss (from its stop to the disarm after its landing), and then only Motor 4."""
+    import numpy as np
+
+    from hexagen.verify.px4 import rotor_loss
+    from hexagen.verify.px4.failsafe import ROTOR_LOSSES, UNREPORTED_LOSS
+
+    log = flight[0]
+    hs = log.hexa
+    t_off, _, t_down = rotor_loss.windows(log, UNREPORTED_LOSS)
+    found = hs["rotors_detected"].astype(int)
+    st = log.status
+    disarmed = st["timestamp"][(st["timestamp"] > t_down) & (st["arming_state"] != 2)]
+    t_end = int(disarmed[0]) if disarmed.size else t_down + 60_000_000
+    inside = (hs["timestamp"] >= t_off) & (hs["timestamp"] <= t_end + 1_000_000)
+    assert not np.any(found[~inside]), f"the detector named rotors (mask {sorted(set(found[~inside]) - {0})}) elsewhere"
+    assert set(found[inside]) <= {0, 1 << (UNREPORTED_LOSS.motor - 1)}, "the detector named another rotor"
+    flown = set(rotor_loss.losses_in(log))
+    losses = [x for x in ROTOR_LOSSES if x in flown and x.who == "stock" and x.path == "hover"] + [UNREPORTED_LOSS]
+    why, lines = rotor_loss.judge(log, losses)
+    print("a rotor lost with the report withheld:\n" + "\n".join(lines))
     assert why == []
 
 

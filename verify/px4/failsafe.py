@@ -30,6 +30,10 @@ it leaves (`logged_messages`):
    one rotor at a time, in a hover and on the paper's circle, by hexagen's mode (its five-rotor
    mixer, the motors taken from the allocator) and by PX4's stock cascade (Offboard) in the same
    conditions, each landed and the next taken off again.
+4f. **a rotor lost unreported** (UNREPORTED_LOSS): a vehicle without ESC telemetry, PX4's failure
+   report withheld from the module (HEXA_SIM_NO_ESC 1; the injection still stops the motor): the
+   module's own loss detector must find the rotor and fly its five-rotor mixer, judged as 4e with
+   the stock's deviation times rotor_loss.UNREPORTED_FACTOR.
 5. **stale attitude**: the module reads the estimate through a test relay (``HEXA_SIM_IN 2``,
    ``hexa_sitl_relay``) that stops relaying ``vehicle_attitude``: PX4's own estimate stays healthy,
    the commander does not see the loss, only the module can. Within one period it must stop
@@ -87,9 +91,9 @@ NONFINITE_FLAG = 0x1000
 """HEXA_PX4_EST_NONFINITE (hexa_px4.h): the module's status says a position was not usable."""
 
 
-STEPS = ("arming", "handovers", "stop", "lost", "reset", "nan", "rotor", "rotor-flown", "rotors", "attitude",
-         "position", "gps")
-"""The failure boot's steps, in flying order (the module docstring's 1-7; 4a-4e between 4 and 5)."""
+STEPS = ("arming", "handovers", "stop", "lost", "reset", "nan", "rotor", "rotor-flown", "rotors", "rotor-unreported",
+         "attitude", "position", "gps")
+"""The failure boot's steps, in flying order (the module docstring's 1-7; 4a-4f between 4 and 5)."""
 ROTOR_LOST = 1
 """The motor (PX4's Motor n, CA_ROTOR n - 1) the rotor step stops by PX4's failure injection."""
 ROTOR_EVENT = "hexa_robust_control_rotor_lost"
@@ -103,6 +107,9 @@ ROTOR_LOSSES = (Loss("hexagen", 1), Loss("stock", 1), Loss("hexagen", 2), Loss("
 rotors of the generated airframe, Motor 2 counter-clockwise; PX4's stock cascade loses a rotor of each
 spin in the hover and Motor 2 on the circle, the same as hexagen, in the same boot. The first, hexagen's
 Motor 1, is the step "rotor-flown", the rest "rotors"."""
+UNREPORTED_LOSS = Loss("hexagen", 4, "hover", reported=False)
+"""Step 4f's loss (the step "rotor-unreported"): Motor 4, a rotor none of ROTOR_LOSSES stops, in a hover
+(judged against the stock's hover losses of 4e in the same boot)."""
 ROTOR_DEVIATION_MAX = 3.0
 """m: the largest horizontal distance from where the rotor stopped, over the hand-over (until 2 s after
 the mode was left), that the rotor step accepts. Over that window it is PX4's Hold that flies (the mode
@@ -212,7 +219,8 @@ def fly_failure_paths(tree: Path, setup: SIHSetup, altitude: float = 3.0, consol
             landed = True
         # 4e. rotors lost and flown, by hexagen and by the stock cascade: the first loss a step of its own
         # (the mutation gate's module faults fly it alone), the others the next
-        for step, losses in (("rotor-flown", ROTOR_LOSSES[:1]), ("rotors", ROTOR_LOSSES[1:])):
+        for step, losses in (("rotor-flown", ROTOR_LOSSES[:1]), ("rotors", ROTOR_LOSSES[1:]),
+                             ("rotor-unreported", (UNREPORTED_LOSS,))):
             if step in steps:
                 rotor_loss.fly(px4, losses, airborne=not landed)
                 landed = True

@@ -53,6 +53,11 @@ LAND_SPEED_MPS = 0.7
 """m/s: the landing's sink rate (verify/px4/edges.py's, NED down)."""
 TAKEOFF_WITHIN_S = 30.0
 """s a loss waits for the land detector's takeoff in Offboard before its climb starts."""
+UNREPORTED_FACTOR = 1.5
+"""A loss with PX4's failure report withheld (a vehicle without ESC telemetry, HEXA_SIM_NO_ESC) may
+push hexagen this many times as far as the stock's reported loss (issue 26 item 6)."""
+NO_ESC_PARAM = "HEXA_SIM_NO_ESC"
+"""The module's SITL-only parameter that withholds PX4's failure reports from it (module_sitl.yaml)."""
 
 
 @dataclass(frozen=True)
@@ -60,14 +65,16 @@ class Loss:
     who: str  # "hexagen" (its mode, External 1) or "stock" (PX4's cascade, Offboard)
     motor: int  # PX4's Motor n (CA_ROTOR n - 1)
     path: str = "hover"  # or "circle"
+    reported: bool = True  # False: PX4's failure report withheld from hexagen's module (its detector finds it)
 
     def __post_init__(self):
-        if self.who not in ("hexagen", "stock") or self.path not in ("hover", "circle") or self.motor < 1:
+        if self.who not in ("hexagen", "stock") or self.path not in ("hover", "circle") or self.motor < 1 or (
+                self.who == "stock" and not self.reported):
             raise ValueError(f"not a rotor loss: {self}")
 
     @property
     def name(self) -> str:
-        return f"{self.who}-{self.motor}-{self.path}"
+        return f"{self.who}-{self.motor}-{self.path}" + ("" if self.reported else "-unreported")
 
 
 def mark_off(loss: Loss) -> str:
@@ -119,6 +126,9 @@ def fly(px4, losses, airborne: bool = True) -> None:
             px4.sleep(CIRCLE_LEAD_S)
         else:
             px4.sleep(ROTOR_SETTLE_S)
+        if not loss.reported:  # a vehicle without ESC telemetry: the module learns nothing from PX4
+            px4.cmd("param", "set", NO_ESC_PARAM, 1)
+            px4.sleep(1)
         px4.cmd("hexa_sitl_relay", "mark", mark_off(loss).removeprefix("mark: "))
         px4.cmd("failure", "motor", "off", "-i", loss.motor)
         px4.sleep(ROTOR_HOLD_S)
@@ -132,6 +142,8 @@ def fly(px4, losses, airborne: bool = True) -> None:
             px4.cmd("commander", "land")
         _wait_status(px4, r"arming_state: 1\b", LAND_WITHIN_S)  # disarmed by the land detector
         px4.cmd("failure", "motor", "ok", "-i", loss.motor)
+        if not loss.reported:
+            px4.cmd("param", "set", NO_ESC_PARAM, 0)
         px4.cmd("hexa_sitl_reference", "stop")
         px4.cmd("param", "set", "SYS_FAILURE_EN", 0)
         px4.sleep(2)
@@ -184,8 +196,10 @@ def judge_flown(log, loss: Loss, stock_far: float | None = None, figs: tuple | N
     FLOWN_WITHIN_S; the mode kept (External 1, no hand-back) until the vehicle is down; pushed off its
     reference over the hold no farther than the stock cascade's losses on the same path in the boot
     (`stock_far`, m; ROTOR_DEVIATION_MAX without one); below ROTOR_TILT_MAX_DEG over the hold and the
-    landing; down within LAND_WITHIN_S of the landing's start. `figs`: the loss's `figures`, where the
-    caller has them already."""
+    landing; down within LAND_WITHIN_S of the landing's start. A loss with the report withheld: found by
+    the module's own detector (hexa_control_status.rotors_detected naming the motor) within
+    FLOWN_WITHIN_S, and pushed off no farther than UNREPORTED_FACTOR times the stock's. `figs`: the
+    loss's `figures`, where the caller has them already."""
     from hexagen.verify.px4.failsafe import NAV_EXTERNAL1
 
     t_off, t_land, t_down = windows(log, loss)
@@ -208,8 +222,16 @@ def judge_flown(log, loss: Loss, stock_far: float | None = None, figs: tuple | N
     if not run.size or run[0] - t_off > within:
         out.append(f"the five-rotor mixer of channel {loss.motor} did not run within {FLOWN_WITHIN_S:g} s "
                    "(hexa_control_status)")
+    if not loss.reported:
+        bit = 1 << (loss.motor - 1)
+        found = hs["timestamp"][(hs["timestamp"] >= t_off) & ((hs["rotors_detected"].astype(int) & bit) != 0)]
+        if not found.size or found[0] - t_off > within:
+            out.append(f"the module's loss detector did not find Motor {loss.motor} within {FLOWN_WITHIN_S:g} s "
+                       "(hexa_control_status.rotors_detected)")
     far, tilt, _ = figures(log, loss) if figs is None else figs
     limit, whose = (ROTOR_DEVIATION_MAX, "issue 26's stock") if stock_far is None else (stock_far, "this boot's stock")
+    if not loss.reported:
+        limit, whose = UNREPORTED_FACTOR * limit, f"{UNREPORTED_FACTOR:g} x {whose}, the report withheld"
     if not far <= limit:
         out.append(f"pushed {far:.2f} m off its reference over the hold (max {limit:.2f} m, {whose})")
     if not tilt <= ROTOR_TILT_MAX_DEG:
@@ -229,23 +251,24 @@ def judge(log, losses, got: dict | None = None) -> tuple[list[str], list[str]]:
     for loss in losses:
         if loss.who == "hexagen":
             stock = [f[0] for s, f in got.items() if s.who == "stock" and s.path == loss.path]
-            why += [f"Motor {loss.motor} ({loss.path}): {w}"
+            why += [f"Motor {loss.motor} ({loss.path}{'' if loss.reported else ', unreported'}): {w}"
                     for w in judge_flown(log, loss, min(stock, default=None), got[loss])]
         else:
             _, t_land, t_down = windows(log, loss)
             if t_down >= t_land + LAND_WITHIN_S * 1e6:
                 why.append(f"the stock cascade did not land after losing Motor {loss.motor} ({loss.path})")
-    lines = [f"{loss.who:<8} Motor {loss.motor} {loss.path:<6}: pushed {far:.2f} m off its reference, tilt "
+    lines = [f"{loss.who:<8} Motor {loss.motor} {loss.path:<6}{'' if loss.reported else ' (report withheld)'}"
+             f": pushed {far:.2f} m off its reference, tilt "
              f"{tilt:.1f} deg, heading turned {turn:.0f} deg over the hold" for loss, (far, tilt, turn) in got.items()]
     return why, lines
 
 
-_MARK_RE = re.compile(r"mark: rotor-off-(hexagen|stock)-(\d+)-(hover|circle)\b")
+_MARK_RE = re.compile(r"mark: rotor-off-(hexagen|stock)-(\d+)-(hover|circle)(-unreported)?\b")
 
 
 def losses_in(log) -> list[Loss]:
     """The losses a boot's ULog holds, in flying order (its rotor-off marks)."""
-    return [Loss(m.group(1), int(m.group(2)), m.group(3)) for _, text in log.messages
+    return [Loss(m.group(1), int(m.group(2)), m.group(3), m.group(4) is None) for _, text in log.messages
             if (m := _MARK_RE.search(text))]
 
 
@@ -262,7 +285,7 @@ def record(ulog) -> dict:
     why, _ = judge(log, losses, got)
     direct = bool(log.hexa["output_mode"].size and np.any(log.hexa["output_mode"] == 1))
     return {"ulog": Path(ulog).name, "route": "direct" if direct else "allocator", "why": why,
-            "losses": [{"who": s.who, "motor": s.motor, "path": s.path,
+            "losses": [{"who": s.who, "motor": s.motor, "path": s.path, **({} if s.reported else {"reported": False}),
                         **dict(zip(("pushed_m", "tilt_deg", "turn_deg"), got[s], strict=True))}
                        for s in losses]}
 
@@ -274,7 +297,7 @@ def judge_record(rec: dict) -> list[str]:
     out = [f"{rec['ulog']}: {w}" for w in rec["why"]]
     for h in (x for x in rec["losses"] if x["who"] == "hexagen"):
         stock = [x["pushed_m"] for x in rec["losses"] if x["who"] == "stock" and x["path"] == h["path"]]
-        limit = min(stock, default=ROTOR_DEVIATION_MAX)
+        limit = min(stock, default=ROTOR_DEVIATION_MAX) * (1.0 if h.get("reported", True) else UNREPORTED_FACTOR)
         if not h["pushed_m"] <= limit:
             out.append(f"{rec['ulog']}: Motor {h['motor']} ({h['path']}) pushed {h['pushed_m']:.2f} m > {limit:.2f} m")
         if not h["tilt_deg"] <= ROTOR_TILT_MAX_DEG:
@@ -293,9 +316,13 @@ def format_records(records) -> str:
 
     for rec in records:
         verdict = "fails" if judge_record(rec) else "passes"
-        keys = list(dict.fromkeys((x["motor"], x["path"]) for x in rec["losses"]))
-        for k, (motor, path) in enumerate(keys):
-            by = {x["who"]: x for x in rec["losses"] if (x["motor"], x["path"]) == (motor, path)}
-            lines.append(f"| {rec['ulog'] if k == 0 else ''} | {rec['route'] if k == 0 else ''} | {motor}, {path} | "
+        def key(x) -> tuple:
+            return x["motor"], x["path"], x.get("reported", True)
+
+        keys = list(dict.fromkeys(key(x) for x in rec["losses"]))
+        for k, (motor, path, told) in enumerate(keys):
+            by = {x["who"]: x for x in rec["losses"] if key(x) == (motor, path, told)}
+            lines.append(f"| {rec['ulog'] if k == 0 else ''} | {rec['route'] if k == 0 else ''} | {motor}, {path}"
+                         f"{'' if told else ', report withheld'} | "
                          f"{cell(by.get('hexagen'))} | {cell(by.get('stock'))} | {verdict if k == 0 else ''} |")
     return "\n".join(lines)
