@@ -359,6 +359,63 @@ def test_a_rotor_loss_never_reported_fails_the_scenario():
           f"never told: {silent.metrics.max_xy:.3f} m, {silent.metrics.max_tilt_deg:.1f} deg")
 
 
+DETECT_WITHIN_S = 0.1
+"""s from a rotor's loss to the generated loss detector naming it in the project's plant (the
+scenarios' report delay: found no later than PX4's failure detector would tell)."""
+
+
+def test_an_unreported_rotor_loss_is_found_by_the_generated_detector(results):
+    """A vehicle without ESC telemetry (rotor-loss-hover-unreported: never told): the generated loss
+    detector (hexa_loss_detector_step, run in every flight) names the lost rotor's own channel within
+    DETECT_WITHIN_S, nothing before the loss, and the five-rotor mixer it switches to holds the
+    scenario's rules (test_scenario judges the flights)."""
+    sc = SCENARIOS["rotor-loss-hover-unreported"]
+    assert not sc.rotor_failure.get("reported", True) and sc.rotor_failure["detect"]
+    assert sorted(sc.rotor_failure["channels"]) == [1, 2, 3, 4, 5, 6]
+    for a in sc.airframes():
+        for f in results[(sc.name, a)].flights:
+            d, t = f.trajectory.detected, f.trajectory.t
+            t_fail = sc.rotor_failure["time"]
+            assert not np.any(d[t < t_fail - 1e-9]), (a, f.lost_channel)
+            named = d[(t >= t_fail + DETECT_WITHIN_S - 1e-9)]
+            assert named.size and np.all(named == f.lost_channel), (a, f.lost_channel, set(named))
+            first = t[np.argmax(d != 0)] - t_fail
+            print(f"{a} channel {f.lost_channel}: found after {first * 1000:.0f} ms, "
+                  f"largest xy error {f.metrics.max_xy:.3f} m")
+
+
+def test_the_loss_detector_names_no_rotor_in_any_other_flight(results):
+    """The detector runs in every scenario flight: in those without a lost rotor (gusts, noise and
+    delay, steps, the mass, inertia, motor-constant and motor-lag errors) it names nothing; where a
+    rotor is lost and reported, it names nothing before the loss and never another rotor."""
+    for name, a in CASES:
+        sc = SCENARIOS[name]
+        for f in results[(name, a)].flights:
+            d, t = f.trajectory.detected, f.trajectory.t
+            if not sc.rotor_failure:
+                assert not np.any(d), (name, a, f.direction_deg, f.seed, set(d))
+            else:
+                assert not np.any(d[t < sc.rotor_failure["time"] - 1e-9]), (name, a, f.lost_channel)
+                assert set(d) <= {0, f.lost_channel}, (name, a, f.lost_channel, set(d))
+
+
+def test_the_loss_detector_names_no_rotor_over_uncertain_vehicles():
+    """Campaign runs of circle-gusts (the most testing of the shipped campaigns for the detector: an
+    uncertain vehicle, inertia +-20 %, motor constant -10..+5 %, motor lag 10-50 ms, a period of
+    delay half the time, gusts, sensor noise, a start tilted by a few degrees): none names a rotor.
+    Before the detector's model-error and timing allowances (codegen/failure.py), 23 of the first 100
+    runs named one in their first 0.25 s."""
+    from hexagen.verify.campaign import montecarlo as MC
+
+    c = MC.load_campaign("circle-gusts")
+    named = {}
+    for run in range(60):
+        _, traj = MC.fly_run(c, run)
+        if np.any(traj.detected):
+            named[run] = (float(traj.t[np.argmax(traj.detected != 0)]), int(traj.detected.max()))
+    assert not named, f"runs that named a rotor (time s, channel): {named}"
+
+
 def test_the_rotor_loss_rules_refuse_just_past_their_limits():
     """max_xy and touchdown_speed (metrics.judge): just past each limit refused, just inside passed; a
     vehicle that never came down refused."""
