@@ -60,6 +60,15 @@ class MixerOutput(C.Structure):
                 ("rotor_momentum", F), ("saturation", C.c_uint32), ("lost_channel", C.c_uint32)]
 
 
+class LossDetector(C.Structure):
+    """hexa_loss_detector_t, its fields in the header's order (hexa_mixer.h)."""
+
+    _fields_ = [("thrust", F * 6), ("command", F * 6), ("rates", F * 3), ("residual", F * 3),
+                ("predicted", F * 3), ("history", (F * 3) * 3), ("fraction", F), ("candidate", C.c_uint32),
+                ("count", C.c_uint32), ("detected", C.c_uint32), ("started", C.c_bool), ("commanded", C.c_bool),
+                ("primed", C.c_bool)]
+
+
 class PX4Setpoint(C.Structure):
     _fields_ = [("timestamp_us", C.c_uint64), ("position", F * 3), ("velocity", F * 3),
                 ("acceleration", F * 3), ("yaw", F), ("yawspeed", F)]
@@ -105,6 +114,12 @@ class Generated:
         self.lib.hexa_mixer_step_lost.restype = C.c_int
         self.lib.hexa_mixer_lost_channel.argtypes = [C.c_uint32]
         self.lib.hexa_mixer_lost_channel.restype = C.c_uint32
+        self.lib.hexa_loss_detector_reset.argtypes = [C.POINTER(LossDetector)]
+        self.lib.hexa_loss_detector_reset.restype = None
+        self.lib.hexa_loss_detector_step.argtypes = [C.POINTER(LossDetector), C.POINTER(F), C.POINTER(F), C.c_bool]
+        self.lib.hexa_loss_detector_step.restype = C.c_uint32
+        self.lib.hexa_loss_detector_command.argtypes = [C.POINTER(LossDetector), C.POINTER(F)]
+        self.lib.hexa_loss_detector_command.restype = None
         self.lib.hexa_state_from_px4.argtypes = [C.POINTER(F), C.POINTER(F), F, F, F, C.POINTER(F),
                                                  C.POINTER(State)]
         self.lib.hexa_state_from_px4.restype = C.c_int
@@ -193,6 +208,10 @@ class Generated:
             return self.lib.hexa_mixer_step(C.byref(w), C.byref(out)), out
         return self.lib.hexa_mixer_step_lost(C.byref(w), int(lost_channel), C.byref(out)), out
 
+    def loss_detector(self) -> CLossDetector:
+        """A fresh hexa_loss_detector_t (hexa_loss_detector_reset), driven through CLossDetector."""
+        return CLossDetector(self.lib)
+
     def mixer_lost_channel(self, mask: int) -> int:
         return int(self.lib.hexa_mixer_lost_channel(int(mask)))
 
@@ -236,3 +255,47 @@ class Generated:
         status = self.lib.hexa_state_from_px4(arr[0], arr[1], float(roll), float(pitch), float(yaw),
                                               arr[2], C.byref(st))
         return status, np.array([getattr(st, n) for n, _ in State._fields_])
+
+
+class CLossDetector:
+    """One generated loss detector (hexa_loss_detector_t) with the float64 reference's API
+    (hexagen.verify.oracle.loss_detector): step, command, reset; the struct itself is `state`."""
+
+    def __init__(self, lib):
+        self.lib = lib
+        self.state = LossDetector()
+        self.reset()
+
+    def reset(self) -> None:
+        self.lib.hexa_loss_detector_reset(C.byref(self.state))
+
+    def step(self, attitude, rates, enabled: bool = True) -> int:
+        """hexa_loss_detector_step: attitude (phi, theta) rad, rates (phi_dot, theta_dot, psi_dot) rad/s.
+        Returns the latched output channel found lost, 0: none."""
+        att = (F * 2)(*[float(v) for v in attitude])
+        rt = (F * 3)(*[float(v) for v in rates])
+        return int(self.lib.hexa_loss_detector_step(C.byref(self.state), att, rt, bool(enabled)))
+
+    def command(self, thrust) -> None:
+        """hexa_loss_detector_command: the rotor thrusts (N, rotor order) commanded for the period starting now."""
+        self.lib.hexa_loss_detector_command(C.byref(self.state), (F * 6)(*[float(v) for v in thrust]))
+
+    @property
+    def residual(self) -> np.ndarray:
+        return np.array(self.state.residual[:], dtype=float)
+
+    @property
+    def predicted(self) -> np.ndarray:
+        return np.array(self.state.predicted[:], dtype=float)
+
+    @property
+    def candidate(self) -> int:
+        return int(self.state.candidate)
+
+    @property
+    def count(self) -> int:
+        return int(self.state.count)
+
+    @property
+    def detected(self) -> int:
+        return int(self.state.detected)
