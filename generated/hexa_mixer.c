@@ -317,6 +317,34 @@ uint32_t hexa_mixer_lost_channel(uint32_t lost_mask)
     return HEXA_MIXER_NO_LOST_MIXER;
 }
 
+static float hexa_norm3(const float v[3])
+{
+    return sqrtf(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
+}
+
+/* Filter x into f and return the largest change of f over the last HEXA_LOSS_TIMING_PERIODS steps
+ * (history: its values, newest first, shifted on by one). */
+static float hexa_loss_track(float f[3], float history[HEXA_LOSS_TIMING_PERIODS][3], const float x[3])
+{
+    for (size_t a = 0u; a < 3u; ++a) {
+        f[a] += HEXA_LOSS_FILTER_GAIN * (x[a] - f[a]);
+    }
+    float shift = 0.0f;
+    for (size_t j = 0u; j < HEXA_LOSS_TIMING_PERIODS; ++j) {
+        const float dv[3] = {f[0] - history[j][0], f[1] - history[j][1], f[2] - history[j][2]};
+        shift = fmaxf(shift, hexa_norm3(dv));
+    }
+    for (size_t j = HEXA_LOSS_TIMING_PERIODS - 1u; j > 0u; --j) {
+        for (size_t a = 0u; a < 3u; ++a) {
+            history[j][a] = history[j - 1u][a];
+        }
+    }
+    for (size_t a = 0u; a < 3u; ++a) {
+        history[0][a] = f[a];
+    }
+    return shift;
+}
+
 void hexa_loss_detector_reset(hexa_loss_detector_t *d)
 {
     for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
@@ -327,11 +355,14 @@ void hexa_loss_detector_reset(hexa_loss_detector_t *d)
         d->rates[a] = 0.0f;
         d->residual[a] = 0.0f;
         d->predicted[a] = 0.0f;
+        d->measured[a] = 0.0f;
         for (size_t j = 0u; j < HEXA_LOSS_TIMING_PERIODS; ++j) {
-            d->history[j][a] = 0.0f;
+            d->history_predicted[j][a] = 0.0f;
+            d->history_measured[j][a] = 0.0f;
         }
     }
     d->fraction = 0.0f;
+    d->allowance = 0.0f;
     d->candidate = 0u;
     d->count = 0u;
     d->detected = 0u;
@@ -348,6 +379,7 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
         d->commanded = false;
         d->residual[0] = d->residual[1] = d->residual[2] = 0.0f;
         d->predicted[0] = d->predicted[1] = d->predicted[2] = 0.0f;
+        d->measured[0] = d->measured[1] = d->measured[2] = 0.0f;
         d->candidate = 0u;
         d->count = 0u;
         return d->detected;
@@ -358,7 +390,8 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
         mean[i] = d->command[i] + (d->thrust[i] - d->command[i]) * HEXA_LOSS_LAG_MEAN;
     }
     const bool judged = d->started && d->commanded && d->primed;
-    float shift = 0.0f;
+    float shift_p = 0.0f;
+    float shift_m = 0.0f;
     if (judged) {
         const float *w = d->rates; /* the design model at the period's start */
         float predicted[3] = {HEXA_LOSS_COUPLING[0] * w[1] * w[2], HEXA_LOSS_COUPLING[1] * w[0] * w[2],
@@ -368,27 +401,14 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
                 predicted[a] += HEXA_LOSS_DIRECTION[i][a] * mean[i];
             }
         }
+        float measured[3];
         for (size_t a = 0u; a < 3u; ++a) {
-            const float e = (rates[a] - w[a]) / HEXA_LOSS_PERIOD_S - predicted[a];
-            d->residual[a] += HEXA_LOSS_FILTER_GAIN * (e - d->residual[a]);
-            d->predicted[a] += HEXA_LOSS_FILTER_GAIN * (predicted[a] - d->predicted[a]);
+            measured[a] = (rates[a] - w[a]) / HEXA_LOSS_PERIOD_S;
+            d->residual[a] += HEXA_LOSS_FILTER_GAIN * ((measured[a] - predicted[a]) - d->residual[a]);
         }
-        /* the timing the prediction may be off by (estimate delay, a slower motor): its largest
-         * change over the last HEXA_LOSS_TIMING_PERIODS */
-        shift = 0.0f;
-        for (size_t j = 0u; j < HEXA_LOSS_TIMING_PERIODS; ++j) {
-            const float *q = d->history[j];
-            const float dx = predicted[0] - q[0], dy = predicted[1] - q[1], dz = predicted[2] - q[2];
-            shift = fmaxf(shift, sqrtf(dx * dx + dy * dy + dz * dz));
-        }
-        for (size_t j = HEXA_LOSS_TIMING_PERIODS - 1u; j > 0u; --j) {
-            d->history[j][0] = d->history[j - 1u][0];
-            d->history[j][1] = d->history[j - 1u][1];
-            d->history[j][2] = d->history[j - 1u][2];
-        }
-        d->history[0][0] = predicted[0];
-        d->history[0][1] = predicted[1];
-        d->history[0][2] = predicted[2];
+        /* the prediction's and the measurement's size and change, for what the model may miss */
+        shift_p = hexa_loss_track(d->predicted, d->history_predicted, predicted);
+        shift_m = hexa_loss_track(d->measured, d->history_measured, measured);
     }
     if (d->commanded) {
         for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
@@ -407,6 +427,7 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
     if (!judging) {
         d->residual[0] = d->residual[1] = d->residual[2] = 0.0f;
         d->predicted[0] = d->predicted[1] = d->predicted[2] = 0.0f;
+        d->measured[0] = d->measured[1] = d->measured[2] = 0.0f;
     }
     /* which rotor's loss explains the residual: nearest in direction, within the cosine */
     uint32_t best = 0u;
@@ -414,9 +435,13 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
     float best_fraction = 0.0f;
     const float *r = d->residual;
     const float rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
-    const float *p = d->predicted;
-    /* what the model's own error can make of the prediction (inertia, motor constant) */
-    const float allowance = HEXA_LOSS_MODEL_ERROR * sqrtf(p[0] * p[0] + p[1] * p[1] + p[2] * p[2]) + shift;
+    /* What the model may miss, taken off the residual. Its error (inertia, motor constant) makes a
+     * share of the acceleration; of the smaller of what was predicted and what was measured, since
+     * after a loss the one grows with what the law asks of the dead rotor and the other with the
+     * missing torque itself, while without a loss they agree. Its timing (an estimate late, a motor
+     * slower than modelled) makes up to the acceleration's change over HEXA_LOSS_TIMING_PERIODS. */
+    const float allowance = HEXA_LOSS_MODEL_ERROR * fminf(hexa_norm3(d->predicted), hexa_norm3(d->measured)) +
+                            fminf(shift_p, shift_m);
     if (judging && judged && rr > 0.0f) {
         for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
             if (!(mean[i] >= HEXA_LOSS_THRUST_FLOOR_N)) {
@@ -437,6 +462,7 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
     d->count = (best != 0u && best == d->candidate) ? d->count + 1u : (best != 0u ? 1u : 0u);
     d->candidate = best;
     d->fraction = best_fraction;
+    d->allowance = allowance;
     if (d->detected == 0u && best != 0u && d->count >= HEXA_LOSS_PERIODS) {
         d->detected = best;
     }

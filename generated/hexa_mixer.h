@@ -110,8 +110,8 @@ uint32_t hexa_mixer_lost_channel(uint32_t lost_mask);
  *  along that rotor's loss direction, J^-1 times its torque column. The rotor is found lost when,
  *  for 3 steps in a row, it is the rotor whose direction is nearest the residual,
  *  within a cosine of 0.9, and the residual says at least 0.5 of its modelled
- *  thrust is missing beyond what the model may miss (0.35 of the predicted acceleration, and
- *  the prediction's largest change over 3 periods: an estimate late or a motor slower than
+ *  thrust is missing beyond what the model may miss (0.35 of the smaller of the predicted and the
+ *  measured acceleration, and the smaller of their largest changes over 3 periods: an estimate late or a motor slower than
  *  modelled), while that thrust is at least 0.699698 N (a quarter of its hover share):
  *  latched until hexa_loss_detector_reset. Pass its channel to hexa_mixer_step_lost, as a report.
  *  codegen/failure.py argues each number. */
@@ -121,8 +121,11 @@ typedef struct {
     float rates[3];                 /**< the last step's roll, pitch, yaw Euler-angle rates, rad/s */
     float residual[3];              /**< filtered measured minus predicted angular acceleration, rad/s^2 */
     float predicted[3];             /**< filtered predicted angular acceleration, rad/s^2 */
-    float history[3][3];          /**< the last predictions (unfiltered), newest first, rad/s^2 */
+    float measured[3];              /**< filtered measured angular acceleration, rad/s^2 */
+    float history_predicted[3][3]; /**< predicted's last values, newest first */
+    float history_measured[3][3];  /**< measured's last values, newest first */
     float fraction;                 /**< the candidate's share of its modelled thrust missing */
+    float allowance;                /**< what the model may miss this step (model error and timing), rad/s^2 */
     uint32_t candidate;             /**< the output channel whose loss explains the residual; 0: none */
     uint32_t count;                 /**< steps in a row it has */
     uint32_t detected;              /**< the output channel found lost, latched; 0: none */

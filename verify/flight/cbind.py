@@ -64,9 +64,9 @@ class LossDetector(C.Structure):
     """hexa_loss_detector_t, its fields in the header's order (hexa_mixer.h)."""
 
     _fields_ = [("thrust", F * 6), ("command", F * 6), ("rates", F * 3), ("residual", F * 3),
-                ("predicted", F * 3), ("history", (F * 3) * 3), ("fraction", F), ("candidate", C.c_uint32),
-                ("count", C.c_uint32), ("detected", C.c_uint32), ("started", C.c_bool), ("commanded", C.c_bool),
-                ("primed", C.c_bool)]
+                ("measured", F * 3), ("history", (F * 3) * 3), ("fraction", F), ("allowance", F),
+                ("candidate", C.c_uint32), ("count", C.c_uint32), ("detected", C.c_uint32), ("started", C.c_bool),
+                ("commanded", C.c_bool), ("primed", C.c_bool)]
 
 
 class PX4Setpoint(C.Structure):
@@ -285,8 +285,12 @@ class CLossDetector:
         return np.array(self.state.residual[:], dtype=float)
 
     @property
-    def predicted(self) -> np.ndarray:
-        return np.array(self.state.predicted[:], dtype=float)
+    def measured(self) -> np.ndarray:
+        return np.array(self.state.measured[:], dtype=float)
+
+    @property
+    def allowance(self) -> float:
+        return float(self.state.allowance)
 
     @property
     def candidate(self) -> int:

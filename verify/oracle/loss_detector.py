@@ -46,8 +46,8 @@ class DetectorRule:
     periods: int  # steps in a row one rotor must explain the residual
     thrust_floor: float  # least modelled thrust judged, as a share of the hover thrust per rotor
     tilt_max_deg: float  # largest tilt judged
-    model_error: float  # share of the predicted angular acceleration the model may miss
-    timing_periods: int  # periods by which the prediction's timing may be off
+    model_error: float  # share of the angular acceleration the model may miss
+    timing_periods: int  # periods by which the timing may be off (the acceleration's largest change over them)
     rate_max_deg_s: float  # largest Euler-rate norm judged
 
     @classmethod
@@ -67,6 +67,8 @@ class LossDetectorReference:
         self.n = M.shape[1]
         self.inertia = np.array(af.inertia, dtype=float)
         self.direction = np.linalg.solve(np.diag(self.inertia), M[1:4]).T  # (n, 3), rad/s² per N
+        self.direction_norm = np.linalg.norm(self.direction, axis=1)
+        self.abs_direction = np.abs(self.direction)
         self.channel = np.array([r.channel for r in af.rotors], dtype=int)
         tau = float(af.time_constant)
         if tau > 0:
@@ -81,10 +83,11 @@ class LossDetectorReference:
         self.reset()
 
     # -- the model ---------------------------------------------------------------------------------
-    def coupling(self, w) -> np.ndarray:
+    def coupling(self, w: np.ndarray) -> np.ndarray:
         """The angular acceleration the rates alone make: -J⁻¹ (ω × J ω)."""
-        w = np.asarray(w, dtype=float)
-        return -np.cross(w, self.inertia * w) / self.inertia
+        Jw = self.inertia * w
+        return -np.array([w[1] * Jw[2] - w[2] * Jw[1], w[2] * Jw[0] - w[0] * Jw[2],
+                          w[0] * Jw[1] - w[1] * Jw[0]]) / self.inertia
 
     def period_mean(self) -> np.ndarray:
         """Each rotor's thrust averaged over the period just ended (the lag from its state at the
@@ -98,20 +101,23 @@ class LossDetectorReference:
         self.have_command = False  # a command came for the period running
         self.lag_known = False  # the lag state follows the commands (a first command seen)
         self.last_rates: np.ndarray | None = None  # the previous step's rates; None: none held
-        self.residual = np.zeros(3)
-        self.predicted = np.zeros(3)
-        self.recent: list[np.ndarray] = [np.zeros(3)] * self.rule.timing_periods  # newest first
+        self.residual = np.zeros(3)  # filtered measured minus predicted angular acceleration, rad/s²
+        self.measured = np.zeros(3)  # filtered measured angular acceleration, rad/s²
+        self.recent: list[np.ndarray] = [np.zeros(3)] * self.rule.timing_periods  # its last values, newest first
         self.candidate = 0
         self.count = 0
         self.detected = 0
         self.fraction = 0.0
+        self.allowance = 0.0  # rad/s²: what the model may miss (its error and its timing), the last step's
         self.scale = 0.0  # the largest magnitude the C's sums have met since the reset
         self.thrust_scale = 0.0  # the largest thrust met since the reset
         self.decided = True
+        self.gates: dict[str, bool | None] = {}  # the last step's gates: enabled, tilt, rate (None: too close)
+        self.floored = 0  # rotors the last step left unjudged for their modelled thrust
 
     @property
     def residual_tolerance(self) -> float:
-        """What float32 may have moved the residual, the filtered prediction or the timing
+        """What float32 may have moved the residual, the filtered measured acceleration or the timing
         allowance by (rad/s²): TOL_FACTOR ε times the largest magnitude of the terms summed."""
         return TOL_FACTOR * EPS * self.scale
 
@@ -133,13 +139,13 @@ class LossDetectorReference:
         """Attitude (φ, θ, rad) and Euler-angle rates (φ̇, θ̇, ψ̇, rad/s) measured now. Returns the
         latched output channel found lost (0: none); `decided` says whether float32 must agree."""
         rule = self.rule
-        att = np.asarray(attitude, dtype=float)
-        w_now = np.asarray(rates, dtype=float)
-        self.decided = True
-        if not (np.all(np.isfinite(att)) and np.all(np.isfinite(w_now))):
+        phi, theta = (float(v) for v in attitude)
+        w_now = np.array(rates, dtype=float)
+        self.decided, self.gates, self.floored = True, {}, 0
+        if not (math.isfinite(phi) and math.isfinite(theta) and np.all(np.isfinite(w_now))):
             # the residual restarts; the next step only records the rates
             self.last_rates, self.have_command = None, False
-            self.residual, self.predicted = np.zeros(3), np.zeros(3)
+            self.residual, self.measured = np.zeros(3), np.zeros(3)
             self.candidate, self.count = 0, 0
             return self.detected
         mean = self.period_mean()
@@ -147,75 +153,81 @@ class LossDetectorReference:
         shift = 0.0
         if judged:
             w0 = self.last_rates
-            pred = self.coupling(w0) + self.direction.T @ mean
+            pred = self.coupling(w0) + mean @ self.direction
             measured = (w_now - w0) / self.h
             self.residual = self.residual + self.filter_gain * (measured - pred - self.residual)
-            self.predicted = self.predicted + self.filter_gain * (pred - self.predicted)
-            shift = max(float(np.linalg.norm(pred - q)) for q in self.recent)
-            self.recent = [pred, *self.recent[:-1]]
-            terms = (np.abs(w_now) + np.abs(w0)) / self.h + np.abs(self.direction).T @ (
-                np.abs(self.cmd) + np.abs(self.lag)) + np.abs(self.coupling(np.abs(w0)))
-            self.scale = max(self.scale, float(np.max(terms)), float(np.max(np.abs(pred))))
+            self.measured = self.measured + self.filter_gain * (measured - self.measured)
+            shift = max(_norm(self.measured - q) for q in self.recent)
+            self.recent = [self.measured, *self.recent[:-1]]
+            terms = (np.abs(w_now) + np.abs(w0)) / self.h + (np.abs(self.cmd) + np.abs(self.lag)) @ self.abs_direction \
+                + np.abs(self.coupling(np.abs(w0)))
+            self.scale = max(self.scale, float(terms.max()), float(np.abs(pred).max()))
         if self.have_command:  # the lag over the period just ended
             self.lag = self.cmd + (self.lag - self.cmd) * self.lag_decay
-        self.last_rates, self.have_command = w_now.copy(), False
-        tilt_cos = math.cos(att[0]) * math.cos(att[1])
-        ww = float(w_now @ w_now)
+        self.last_rates, self.have_command = w_now, False
         tol = TOL_FACTOR * EPS
-        gate = [_compare(tilt_cos, self.tilt_cos_min, tol), _compare(self.rate_max**2, ww, tol * self.rate_max**2)]
-        judging = _all([bool(enabled), *gate])
+        self.gates = {"enabled": bool(enabled),
+                      "tilt": _compare(math.cos(phi) * math.cos(theta), self.tilt_cos_min, tol),
+                      "rate": _compare(self.rate_max**2, float(w_now @ w_now), tol * self.rate_max**2)}
+        judging = _all(self.gates.values())
         if judging is None:
             self.decided = False
         if judging is not True:
-            self.residual, self.predicted = np.zeros(3), np.zeros(3)
+            self.residual, self.measured = np.zeros(3), np.zeros(3)
+        self.allowance = rule.model_error * _norm(self.measured) + shift
         best, best_fraction = 0, 0.0
         if judging is True and judged and np.any(self.residual != 0):
-            best, best_fraction = self._explain(mean, shift)
+            best, best_fraction = self._explain(mean)
         self.count = self.count + 1 if best and best == self.candidate else (1 if best else 0)
         self.candidate, self.fraction = best, best_fraction
         if not self.detected and best and self.count >= rule.periods:
             self.detected = best
         return self.detected
 
-    def _explain(self, mean: np.ndarray, shift: float) -> tuple[int, float]:
+    def _explain(self, mean: np.ndarray) -> tuple[int, float]:
         """The rotor whose loss explains the residual, nearest in direction among those that pass
         every test: (its output channel, the share of its thrust missing); (0, 0.0) for none."""
-        rule, r, T = self.rule, self.residual, self.residual_tolerance
-        allowance = rule.model_error * float(np.linalg.norm(self.predicted)) + shift
-        passing = []
-        rn = float(np.linalg.norm(r))
+        rule, r, T, allowance = self.rule, self.residual, self.residual_tolerance, self.allowance
+        rn, gn = _norm(r), self.direction_norm
+        along = -(self.direction @ r) / gn  # the residual's length along each missing torque's direction
+        cos = along / rn
+        missing = (along - allowance) / gn  # N of its thrust the residual says each rotor is missing
+        with np.errstate(divide="ignore", invalid="ignore"):
+            fraction = missing / mean
+            frac_tol = ((3.35 * T + TOL_FACTOR * EPS * (np.abs(along) + allowance)) / gn
+                        + TOL_FACTOR * EPS * self.thrust_scale * np.abs(fraction)) / mean
         cos_tol = 2 * T / rn + TOL_FACTOR * EPS
-        for i in range(self.n):
-            floor = _compare(mean[i], self.thrust_floor_n, TOL_FACTOR * EPS * self.thrust_scale)
+        floor_tol = TOL_FACTOR * EPS * self.thrust_scale
+        passing = []
+        for i, (m, c, f, ft) in enumerate(zip(mean.tolist(), cos.tolist(), fraction.tolist(), frac_tol.tolist(),
+                                              strict=True)):
+            floor = _compare(m, self.thrust_floor_n, floor_tol)
             if floor is False:
+                self.floored += 1
                 continue
-            g = self.direction[i]
-            gn = float(np.linalg.norm(g))
-            along = -float(r @ g) / gn  # the residual's length along the missing torque's direction
-            c = along / rn
-            missing = (along - allowance) / gn  # N of its thrust the residual says is missing
-            fraction = missing / mean[i]
-            frac_tol = ((3.35 * T + TOL_FACTOR * EPS * (abs(along) + allowance)) / gn
-                        + TOL_FACTOR * EPS * self.thrust_scale * abs(fraction)) / mean[i]
-            ok = _all([floor, _compare(c, rule.cos_min, cos_tol), _compare(fraction, rule.fraction_min, frac_tol)])
+            ok = _all([floor, _compare(c, rule.cos_min, cos_tol), _compare(f, rule.fraction_min, ft)])
             if ok is None:
                 self.decided = False
             elif ok:
-                passing.append((c, i, fraction))
+                passing.append((c, i, f))
         if not passing:
             return 0, 0.0
         passing.sort()
-        c, i, fraction = passing[-1]
+        c, i, f = passing[-1]
         if len(passing) > 1 and c - passing[-2][0] <= 2 * cos_tol:
             self.decided = False  # two rotors explain it nearly as well: float32 may pick either
-        return int(self.channel[i]), fraction
+        return int(self.channel[i]), f
+
+
+def _norm(v: np.ndarray) -> float:
+    return math.sqrt(float(v @ v))
 
 
 def _compare(value: float, threshold: float, tol: float) -> bool | None:
     """value >= threshold: True, False, or None when within tol of it (float32 may decide either way)."""
     if abs(value - threshold) <= tol:
         return None
-    return value >= threshold
+    return bool(value >= threshold)
 
 
 def _all(values) -> bool | None:

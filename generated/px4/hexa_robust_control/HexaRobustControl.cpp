@@ -348,7 +348,6 @@ void HexaRobustControl::step(hrt_abstime now)
 #endif
 	s.output_mode = _output_mode;
 	s.rotors_lost = _rotors_lost;
-	s.rotors_detected = _rotors_detected;
 	s.period = (_last_step > 0) ? 1e-6f * static_cast<float>(now - _last_step) : 0.0f;
 	_last_step = now;
 
@@ -395,6 +394,15 @@ void HexaRobustControl::step(hrt_abstime now)
 
 	if (st_state == HEXA_OK) {
 		detect_rotor_loss(state);
+	}
+
+	s.rotors_lost = _rotors_lost; /* with what the detector found this step */
+	s.rotors_detected = _rotors_detected;
+	s.loss_candidate = static_cast<uint8_t>(_loss_detector.candidate);
+	s.loss_allowance = _loss_detector.allowance;
+
+	for (int i = 0; i < 3; ++i) {
+		s.loss_residual[i] = _loss_detector.residual[i];
 	}
 
 	if (!_engaged && _landed) {

@@ -21,6 +21,9 @@ uint32 mixer_saturation       # HEXA_MIXER_SAT_* bits (output_mode 1)
 uint8 lost_channel            # the five-rotor mixer of the rotor on this output channel runs (output_mode 1); 0: six rotors
 uint16 rotors_lost            # PX4's failure reports (motor failure | stop masks) and the module's loss detector, latched while armed
 uint16 rotors_detected        # found lost by the module's own loss detector (Motor n: bit n - 1), latched while armed
+uint8 loss_candidate          # the loss detector's candidate this step: the Motor whose loss explains the residual; 0: none
+float32[3] loss_residual      # rad/s^2: the detector's filtered residual, measured minus predicted Euler-angle acceleration
+float32 loss_allowance        # rad/s^2: what the model may miss this step (the detector's model-error and timing allowance)
 uint32 inhibit                # why the mode cannot run (HexaRobustControl::Inhibit bits), 0 when it can
 bool safe_output              # this step published the safe output (hover thrust, no torque), not the law's
 
