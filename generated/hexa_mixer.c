@@ -317,6 +317,17 @@ uint32_t hexa_mixer_lost_channel(uint32_t lost_mask)
     return HEXA_MIXER_NO_LOST_MIXER;
 }
 
+/* (not fminf / fmaxf: libm calls on the Cortex-M4F, and the C uses only the libm the contract lists) */
+static float hexa_loss_smaller(float a, float b)
+{
+    return (a < b) ? a : b;
+}
+
+static float hexa_loss_larger(float a, float b)
+{
+    return (a > b) ? a : b;
+}
+
 static float hexa_norm3(const float v[3])
 {
     return sqrtf(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]);
@@ -332,7 +343,7 @@ static float hexa_loss_track(float f[3], float history[HEXA_LOSS_TIMING_PERIODS]
     float shift = 0.0f;
     for (size_t j = 0u; j < HEXA_LOSS_TIMING_PERIODS; ++j) {
         const float dv[3] = {f[0] - history[j][0], f[1] - history[j][1], f[2] - history[j][2]};
-        shift = fmaxf(shift, hexa_norm3(dv));
+        shift = hexa_loss_larger(shift, hexa_norm3(dv));
     }
     for (size_t j = HEXA_LOSS_TIMING_PERIODS - 1u; j > 0u; --j) {
         for (size_t a = 0u; a < 3u; ++a) {
@@ -440,8 +451,8 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
      * after a loss the one grows with what the law asks of the dead rotor and the other with the
      * missing torque itself, while without a loss they agree. Its timing (an estimate late, a motor
      * slower than modelled) makes up to the acceleration's change over HEXA_LOSS_TIMING_PERIODS. */
-    const float allowance = HEXA_LOSS_MODEL_ERROR * fminf(hexa_norm3(d->predicted), hexa_norm3(d->measured)) +
-                            fminf(shift_p, shift_m);
+    const float smaller = hexa_loss_smaller(hexa_norm3(d->predicted), hexa_norm3(d->measured));
+    const float allowance = HEXA_LOSS_MODEL_ERROR * smaller + hexa_loss_smaller(shift_p, shift_m);
     if (judging && judged && rr > 0.0f) {
         for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
             if (!(mean[i] >= HEXA_LOSS_THRUST_FLOOR_N)) {

@@ -33,6 +33,7 @@ its gates opened would have named a rotor, the wrong one among them (why the gat
 
 import math
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -67,6 +68,10 @@ PX4's failure detector would tell)."""
 
 ATT = [STATE_NAMES.index(n) for n in ("phi", "theta")]
 RATES = [STATE_NAMES.index(n) for n in ("phi_dot", "theta_dot", "psi_dot")]
+
+
+COMPARED = (("residual", 1.0), ("predicted", 1.0), ("measured", 1.0), ("allowance", ALLOWANCE_TOL))
+"""The detector's internal values compared, each with its tolerance in units of the residual's."""
 
 
 def f32(x):
@@ -106,9 +111,9 @@ def sequence(rng, ref: LossDetectorReference, af, stratum: str) -> list[tuple]:
                                                    + rng.uniform(0, 2 * math.pi, n))
     lost = np.zeros((STEPS, n), bool)
     if stratum != "hover":
-        i, k = int(rng.integers(n)), int(rng.integers(3, STEPS // 2))
+        i, k = int(rng.integers(n)), int(rng.integers(3, STEPS // 3))
         lost[k:k + (STEPS if rng.random() < 0.6 else int(rng.integers(1, 6))), i] = True
-        if rng.random() < 0.3:  # another rotor later: the first finding stays latched
+        if rng.random() < 0.5:  # another rotor later: the first finding stays latched
             j, k2 = int(rng.integers(n)), int(rng.integers(k + 10, STEPS))
             lost[k2:, i], lost[k2:, j] = False, True
     low = {int(rng.integers(n)): rng.uniform(0.3, 1.2) for _ in range(2)} if stratum == "floor" else {}
@@ -197,7 +202,7 @@ def test_c_detector_matches_the_reference(libraries, name):
                 where = f"{name} {stratum} sequence {s} step {k}"
                 assert state(c) == state(ref), f"{where}: C (found, candidate, count) {state(c)} != {state(ref)}"
                 tol = ref.residual_tolerance
-                for key, factor in (("residual", 1.0), ("measured", 1.0), ("allowance", ALLOWANCE_TOL)):
+                for key, factor in COMPARED:
                     got, want = getattr(c, key), getattr(ref, key)
                     err = float(np.max(np.abs(got - want)))
                     assert err <= factor * tol, f"{where}: {key} C {got} reference {want} (tol {factor * tol:.3g})"
@@ -245,3 +250,147 @@ def test_binding_is_the_header_struct():
             n, t = n * t._length_, t._type_
         got.append((name, t.__name__, n))
     assert got == want
+
+
+# -- in the truth plant ----------------------------------------------------------------------------
+
+GENERATED = ROOT / "generated"
+"""The committed generated C (s550): what the physics flights fly."""
+
+T_FAIL = 2.0
+"""s: when the rotor is lost in the hover flights (the vehicle started in hover, settled)."""
+
+
+def _s550():
+    from hexagen.verify.flight import scenarios as S
+
+    return S.airframe("s550")
+
+
+def tilt_and_rate(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per period, the tilt (deg: acos(cos φ cos θ)) and the Euler-rate norm (deg/s) the detector was handed."""
+    cos = np.clip(np.cos(x[:, ATT[0]]) * np.cos(x[:, ATT[1]]), -1.0, 1.0)
+    return np.degrees(np.arccos(cos)), np.degrees(np.linalg.norm(x[:, RATES], axis=1))
+
+
+def replay(af, tr, rule: DetectorRule = RULE) -> tuple[np.ndarray, int]:
+    """The reference fed what the flight's C detector was fed (the state the law saw, the mixer's
+    thrusts after it): the channel found by each period, and how many periods it decided."""
+    ref = LossDetectorReference(af, rule)
+    found, decided = np.zeros(len(tr.t), dtype=np.uint32), len(tr.t)
+    for k in range(len(tr.t)):
+        found[k] = ref.step(tr.x[k, ATT], tr.x[k, RATES], True)
+        ref.command(tr.rotor_thrust[k])
+        if not ref.decided and decided == len(tr.t):
+            decided = k
+    return found, decided
+
+
+def assert_found_only_within_the_gates(tr, what: str):
+    """Where the detector latched a rotor, it had judged the last RULE.periods periods: none of them
+    above the largest tilt or rate judged."""
+    d = tr.detected
+    if not np.any(d):
+        return
+    k = int(np.argmax(d != 0))
+    tilt, rate = tilt_and_rate(tr.x[max(k - RULE.periods + 1, 0):k + 1])
+    assert np.all(tilt <= RULE.tilt_max_deg * (1 + 1e-6)) and np.all(rate <= RULE.rate_max_deg_s * (1 + 1e-6)), \
+        f"{what}: channel {d[k]} found at {tr.t[k]:.2f} s after {tilt.round(1)} deg, {rate.round(0)} deg/s"
+
+
+def hover_loss(seed: int, noise_model: str):
+    from hexagen.verify.flight import scenarios as S
+
+    return replace(S.load_scenarios()["rotor-loss-hover-paper-law"], duration=T_FAIL + 0.5, descent_rate=0.0,
+                   noise_model=noise_model, seed=seed,
+                   rotor_failure=dict(channels=[1, 2, 3, 4, 5, 6], time=T_FAIL, reported=False, detect=True))
+
+
+@pytest.mark.parametrize("seed, noise_model", [(1, "white"), (1, "airframe"), (2, "airframe")])
+def test_each_rotor_lost_in_hover_is_found_on_its_own_channel(seed, noise_model):
+    """s550 (the committed generated/) in hover, each rotor lost in turn and never reported, without
+    estimate noise and with the airframe's (EKF2's, [noise]): the detector names that rotor's own
+    output channel within DETECT_WITHIN_S and holds it, names nothing before, never judges past the
+    gates; and the reference, fed what the C was fed in the loop, finds the same at every period."""
+    from hexagen.verify.flight.fly import fly
+
+    af = _s550()
+    for ch in range(1, 7):
+        f = fly(hover_loss(seed, noise_model), af, GENERATED, lost_channel=ch)
+        tr, what = f.trajectory, f"channel {ch} lost, {noise_model} noise seed {seed}"
+        d, t = tr.detected, tr.t
+        assert tr.completed and not np.any(d[t < T_FAIL - 1e-9]), what
+        late = d[t >= T_FAIL + DETECT_WITHIN_S - 1e-9]
+        assert late.size and np.all(late == ch), f"{what}: found {sorted(set(d.tolist()))}, " \
+            f"{'first ' + format(t[np.argmax(d != 0)] - T_FAIL, '.2f') + ' s after the loss' if d.any() else 'never'}"
+        assert_found_only_within_the_gates(tr, what)
+        want, decided = replay(af, tr)
+        np.testing.assert_array_equal(d[:decided], want[:decided], err_msg=what)
+        assert decided > np.argmax(d != 0), what
+
+
+NO_LOSS = ("hover", "noise-delay", "wind-gusts", "attitude-20deg", "inertia-plus-30", "inertia-minus-30",
+           "motor-lag-50ms", "thrust-coeff-minus-10", "feedforward-circle")
+"""s550 scenarios without a lost rotor: noise and a period of delay, gusts with rotor drag, a tilted
+start, inertia, motor constant and motor lag off the design."""
+
+
+def test_nothing_is_found_where_no_rotor_is_lost():
+    """The same detector in flights where every rotor turns (NO_LOSS, and hover with the airframe's
+    estimate noise): nothing named, ever."""
+    from hexagen.verify.flight import scenarios as S
+    from hexagen.verify.flight.fly import fly
+
+    af, scenarios = _s550(), S.load_scenarios()
+    flights = [scenarios[n] for n in NO_LOSS] + [replace(hover_loss(s, "airframe"), rotor_failure={},
+                                                         duration=10.0) for s in (1, 2, 3)]
+    for sc in flights:
+        tr = fly(sc, af, GENERATED).trajectory
+        assert tr.completed and not np.any(tr.detected), \
+            f"{sc.name}: channel {tr.detected.max()} named at {tr.t[np.argmax(tr.detected != 0)]:.2f} s"
+
+
+TUMBLES = [((50.0, 0.0, 0.0), (0.0, 0.0, 0.0), 2), ((40.0, 40.0, 0.0), (0.0, 0.0, 0.0), 6),
+           ((40.0, 40.0, 0.0), (0.0, 0.0, 0.0), 3), ((0.0, 60.0, 0.0), (0.0, 0.0, 0.0), 4),
+           ((60.0, 0.0, 0.0), (0.0, 0.0, 0.0), 1), ((30.0, -45.0, 0.0), (0.0, 0.0, 0.0), 1),
+           ((0.0, 0.0, 0.0), (0.0, 0.0, 4.5), 4), ((0.0, 0.0, 0.0), (4.2, 0.0, 0.0), 4)]
+"""(initial attitude deg, initial body rates rad/s, the channel lost at t = 0): s550 flights that
+start tilted past 45 deg or turning past 220 deg/s with a rotor gone and never reported; on six
+rotors' mixer the law cannot stop the tumble."""
+
+
+def test_nothing_is_found_past_45_deg_or_220_deg_s():
+    """In the TUMBLES (3 s each), the detector names a rotor only where the last RULE.periods
+    periods it judged were within 45 deg of tilt and 220 deg/s. The gates are what hold it back:
+    the reference fed the same, with its gates opened (tilt 90 deg, rate unbounded), names a rotor
+    past them, past the tilt alone in one flight and past the rate alone in another, and in some a
+    rotor that was turning."""
+    from hexagen.model.truth_plant import default_params
+    from hexagen.verify.flight.fly import closed_loop
+
+    af = _s550()
+    loop = closed_loop(af, GENERATED)
+    p = default_params(af)
+    p[-1] = 0.0  # no rotor drag (still air)
+    n = 300
+    ref = np.zeros((n, 11))
+    ref[:, 2] = 3.0
+    w0 = np.full(6, math.sqrt(af.mass * af.gravity / (6 * af.thrust_coefficient)))
+    opened = replace(RULE, tilt_max_deg=90.0, rate_max_deg_s=1e9)
+    past = {"tilt": 0, "rate": 0, "wrong": 0}
+    for att, rates, ch in TUMBLES:
+        s0 = np.zeros(12)
+        s0[2], s0[6:9], s0[9:12] = 3.0, np.radians(att), rates
+        tr = loop.fly(p, s0, w0, ref, np.zeros((n * 10, 3)), rotor_failure=(ch, 0.0, math.inf, True))
+        what = f"start {att} deg, {rates} rad/s, channel {ch} lost"
+        assert_found_only_within_the_gates(tr, what)
+        found, _ = replay(af, tr, opened)
+        if np.any(found):
+            k = int(np.argmax(found != 0))
+            tilt, rate = tilt_and_rate(tr.x[k - RULE.periods + 1:k + 1])
+            over_tilt, over_rate = np.any(tilt > RULE.tilt_max_deg), np.any(rate > RULE.rate_max_deg_s)
+            past["tilt"] += bool(over_tilt and not over_rate)
+            past["rate"] += bool(over_rate and not over_tilt)
+            past["wrong"] += bool((over_tilt or over_rate) and int(found[k]) != ch)
+            print(f"{what}: ungated, channel {found[k]} after {tilt.round(1)} deg, {rate.round(0)} deg/s")
+    assert past["tilt"] and past["rate"] and past["wrong"], past

@@ -64,7 +64,8 @@ class LossDetector(C.Structure):
     """hexa_loss_detector_t, its fields in the header's order (hexa_mixer.h)."""
 
     _fields_ = [("thrust", F * 6), ("command", F * 6), ("rates", F * 3), ("residual", F * 3),
-                ("measured", F * 3), ("history", (F * 3) * 3), ("fraction", F), ("allowance", F),
+                ("predicted", F * 3), ("measured", F * 3), ("history_predicted", (F * 3) * 3),
+                ("history_measured", (F * 3) * 3), ("fraction", F), ("allowance", F),
                 ("candidate", C.c_uint32), ("count", C.c_uint32), ("detected", C.c_uint32), ("started", C.c_bool),
                 ("commanded", C.c_bool), ("primed", C.c_bool)]
 
@@ -283,6 +284,10 @@ class CLossDetector:
     @property
     def residual(self) -> np.ndarray:
         return np.array(self.state.residual[:], dtype=float)
+
+    @property
+    def predicted(self) -> np.ndarray:
+        return np.array(self.state.predicted[:], dtype=float)
 
     @property
     def measured(self) -> np.ndarray:

@@ -102,8 +102,11 @@ class LossDetectorReference:
         self.lag_known = False  # the lag state follows the commands (a first command seen)
         self.last_rates: np.ndarray | None = None  # the previous step's rates; None: none held
         self.residual = np.zeros(3)  # filtered measured minus predicted angular acceleration, rad/s²
+        self.predicted = np.zeros(3)  # filtered predicted angular acceleration, rad/s²
         self.measured = np.zeros(3)  # filtered measured angular acceleration, rad/s²
-        self.recent: list[np.ndarray] = [np.zeros(3)] * self.rule.timing_periods  # its last values, newest first
+        # their last values, newest first (what their largest change over timing_periods is taken from)
+        self.recent = {"predicted": [np.zeros(3)] * self.rule.timing_periods,
+                       "measured": [np.zeros(3)] * self.rule.timing_periods}
         self.candidate = 0
         self.count = 0
         self.detected = 0
@@ -145,20 +148,23 @@ class LossDetectorReference:
         if not (math.isfinite(phi) and math.isfinite(theta) and np.all(np.isfinite(w_now))):
             # the residual restarts; the next step only records the rates
             self.last_rates, self.have_command = None, False
-            self.residual, self.measured = np.zeros(3), np.zeros(3)
+            self.residual, self.predicted, self.measured = np.zeros(3), np.zeros(3), np.zeros(3)
             self.candidate, self.count = 0, 0
             return self.detected
         mean = self.period_mean()
         judged = self.last_rates is not None and self.have_command and self.lag_known
-        shift = 0.0
+        shift = {"predicted": 0.0, "measured": 0.0}
         if judged:
             w0 = self.last_rates
             pred = self.coupling(w0) + mean @ self.direction
             measured = (w_now - w0) / self.h
             self.residual = self.residual + self.filter_gain * (measured - pred - self.residual)
+            self.predicted = self.predicted + self.filter_gain * (pred - self.predicted)
             self.measured = self.measured + self.filter_gain * (measured - self.measured)
-            shift = max(_norm(self.measured - q) for q in self.recent)
-            self.recent = [self.measured, *self.recent[:-1]]
+            for key in shift:  # the largest change over the last timing_periods, then this value the newest
+                now, recent = getattr(self, key), self.recent[key]
+                shift[key] = max(_norm(now - q) for q in recent)
+                self.recent[key] = [now, *recent[:-1]]
             terms = (np.abs(w_now) + np.abs(w0)) / self.h + (np.abs(self.cmd) + np.abs(self.lag)) @ self.abs_direction \
                 + np.abs(self.coupling(np.abs(w0)))
             self.scale = max(self.scale, float(terms.max()), float(np.abs(pred).max()))
@@ -173,8 +179,10 @@ class LossDetectorReference:
         if judging is None:
             self.decided = False
         if judging is not True:
-            self.residual, self.measured = np.zeros(3), np.zeros(3)
-        self.allowance = rule.model_error * _norm(self.measured) + shift
+            self.residual, self.predicted, self.measured = np.zeros(3), np.zeros(3), np.zeros(3)
+        # what the model may miss: its error, a share of the acceleration, and its timing, the
+        # acceleration's change; each of the smaller of the predicted and the measured
+        self.allowance = rule.model_error * min(_norm(self.predicted), _norm(self.measured)) + min(shift.values())
         best, best_fraction = 0, 0.0
         if judging is True and judged and np.any(self.residual != 0):
             best, best_fraction = self._explain(mean)
