@@ -158,10 +158,18 @@ def test_readme_rotor_loss_figures_are_the_scenarios_and_the_records():
     assert (campaign["success"]["max_xy"], campaign["success"]["tilt_deg"]) == (metres, degrees)
     for name, sc in load_scenarios().items():
         if name.startswith("rotor-loss") and not sc.report_only:
-            assert sc.rotor_failure["report_delay"] == told, name
+            if sc.rotor_failure.get("reported", True):
+                assert sc.rotor_failure["report_delay"] == told, name
             assert (sc.thresholds["max_xy"], sc.thresholds["tilt_deg"]) == (metres, degrees), name
     hover = load_scenarios()["rotor-loss-hover"]
     assert sorted(hover.rotor_failure["channels"]) == [1, 2, 3, 4, 5, 6]
+    # the unreported loss: found within the bound tests/test_scenarios.py holds the detector to, for all six
+    from hexagen.verify.flight.scenarios import DETECT_WITHIN_S
+
+    (found,) = _readme_numbers(r"in the plant each of the six within ([\d.]+) s,")
+    assert float(found) == DETECT_WITHIN_S
+    unreported = load_scenarios()["rotor-loss-hover-unreported"]
+    assert sorted(unreported.rotor_failure["channels"]) == [1, 2, 3, 4, 5, 6]
     (boots,) = _readme_numbers(r"losing a rotor in the same boots \((\w+) boots; the test asks no farther than "
                                r"the stock\)")
     assert WORDS[boots] == len(json.loads((ROOT / "docs" / "px4-sih-rotor-losses.json").read_text()))

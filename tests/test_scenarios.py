@@ -359,16 +359,13 @@ def test_a_rotor_loss_never_reported_fails_the_scenario():
           f"never told: {silent.metrics.max_xy:.3f} m, {silent.metrics.max_tilt_deg:.1f} deg")
 
 
-DETECT_WITHIN_S = 0.1
-"""s from a rotor's loss to the generated loss detector naming it in the project's plant (the
-scenarios' report delay: found no later than PX4's failure detector would tell)."""
-
-
 def test_an_unreported_rotor_loss_is_found_by_the_generated_detector(results):
     """A vehicle without ESC telemetry (rotor-loss-hover-unreported: never told): the generated loss
     detector (hexa_loss_detector_step, run in every flight) names the lost rotor's own channel within
     DETECT_WITHIN_S, nothing before the loss, and the five-rotor mixer it switches to holds the
     scenario's rules (test_scenario judges the flights)."""
+    from hexagen.verify.flight.scenarios import DETECT_WITHIN_S
+
     sc = SCENARIOS["rotor-loss-hover-unreported"]
     assert not sc.rotor_failure.get("reported", True) and sc.rotor_failure["detect"]
     assert sorted(sc.rotor_failure["channels"]) == [1, 2, 3, 4, 5, 6]

@@ -23,6 +23,11 @@ _KEYS = {"airframe", "description", "trajectory", "radius", "angular_rate", "alt
          "thresholds", "directions_deg", "seeds", "step", "step_time", "variants", "judge", "rotor_drag",
          "heading", "climb_amplitude", "climb_rate", "yaw_amplitude", "yaw_frequency", "noise_model",
          "rotor_failure", "descent_time", "descent_rate"}
+DETECT_WITHIN_S = 0.1
+"""s from a rotor's loss to the generated loss detector naming it in the project's plant (tests/
+test_scenarios.py holds rotor-loss-hover-unreported to it): no later than the reported scenarios'
+report delay, so that a vehicle without ESC telemetry is no worse off than one whose failure
+detector tells in 0.1 s."""
 ROTOR_FAILURE_KEYS = {"channels", "time", "report_delay", "reported", "detect"}
 """rotor_failure: the output channels whose rotor is lost (one flight each), when (s), how long
 after it the mixer is told (s), whether it is told at all (a vehicle without ESC telemetry), and
