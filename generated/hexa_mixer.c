@@ -358,20 +358,50 @@ static float hexa_loss_track(float f[3], float history[HEXA_LOSS_TIMING_PERIODS]
 
 void hexa_loss_detector_reset(hexa_loss_detector_t *d)
 {
-    for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
-        d->thrust[i] = 0.0f;
-        d->command[i] = 0.0f;
-    }
-    for (size_t a = 0u; a < 3u; ++a) {
-        d->rates[a] = 0.0f;
-        d->residual[a] = 0.0f;
-        d->predicted[a] = 0.0f;
-        d->measured[a] = 0.0f;
-        for (size_t j = 0u; j < HEXA_LOSS_TIMING_PERIODS; ++j) {
-            d->history_predicted[j][a] = 0.0f;
-            d->history_measured[j][a] = 0.0f;
-        }
-    }
+    /* element by element, unrolled: a zeroing loop compiles to a memset call on the Cortex-M4F, and
+     * the C calls nothing but the libm the contract lists */
+    d->thrust[0] = 0.0f;
+    d->command[0] = 0.0f;
+    d->thrust[1] = 0.0f;
+    d->command[1] = 0.0f;
+    d->thrust[2] = 0.0f;
+    d->command[2] = 0.0f;
+    d->thrust[3] = 0.0f;
+    d->command[3] = 0.0f;
+    d->thrust[4] = 0.0f;
+    d->command[4] = 0.0f;
+    d->thrust[5] = 0.0f;
+    d->command[5] = 0.0f;
+    d->rates[0] = 0.0f;
+    d->residual[0] = 0.0f;
+    d->predicted[0] = 0.0f;
+    d->measured[0] = 0.0f;
+    d->history_predicted[0][0] = 0.0f;
+    d->history_measured[0][0] = 0.0f;
+    d->history_predicted[1][0] = 0.0f;
+    d->history_measured[1][0] = 0.0f;
+    d->history_predicted[2][0] = 0.0f;
+    d->history_measured[2][0] = 0.0f;
+    d->rates[1] = 0.0f;
+    d->residual[1] = 0.0f;
+    d->predicted[1] = 0.0f;
+    d->measured[1] = 0.0f;
+    d->history_predicted[0][1] = 0.0f;
+    d->history_measured[0][1] = 0.0f;
+    d->history_predicted[1][1] = 0.0f;
+    d->history_measured[1][1] = 0.0f;
+    d->history_predicted[2][1] = 0.0f;
+    d->history_measured[2][1] = 0.0f;
+    d->rates[2] = 0.0f;
+    d->residual[2] = 0.0f;
+    d->predicted[2] = 0.0f;
+    d->measured[2] = 0.0f;
+    d->history_predicted[0][2] = 0.0f;
+    d->history_measured[0][2] = 0.0f;
+    d->history_predicted[1][2] = 0.0f;
+    d->history_measured[1][2] = 0.0f;
+    d->history_predicted[2][2] = 0.0f;
+    d->history_measured[2][2] = 0.0f;
     d->fraction = 0.0f;
     d->allowance = 0.0f;
     d->candidate = 0u;
@@ -442,7 +472,6 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
     }
     /* which rotor's loss explains the residual: nearest in direction, within the cosine */
     uint32_t best = 0u;
-    float best_cos = HEXA_LOSS_COS_MIN;
     float best_fraction = 0.0f;
     const float *r = d->residual;
     const float rr = r[0] * r[0] + r[1] * r[1] + r[2] * r[2];
@@ -454,6 +483,7 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
     const float smaller = hexa_loss_smaller(hexa_norm3(d->predicted), hexa_norm3(d->measured));
     const float allowance = HEXA_LOSS_MODEL_ERROR * smaller + hexa_loss_smaller(shift_p, shift_m);
     if (judging && judged && rr > 0.0f) {
+        float best_cos = HEXA_LOSS_COS_MIN;
         for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
             if (!(mean[i] >= HEXA_LOSS_THRUST_FLOOR_N)) {
                 continue;

@@ -666,7 +666,7 @@ def test_px4_guide_rotor_loss_figures_are_the_record():
 
     text = _prose("px4.md")
     rec = json.loads((ROOT / "docs" / "px4-sih-rotor-losses.json").read_text())
-    a, b = [r for r in rec if r["route"] == "allocator"]
+    a, b = [r for r in rec if r["route"] == "allocator"][:2]  # the prose's two boots (the third: the table's)
     (d,) = [r for r in rec if r["route"] == "direct"]
 
     def pick(r, who, path, motors=(1, 2, 3)):

@@ -56,7 +56,8 @@ STRATA = {"hover": 15, "loss": 25, "tilt": 25, "rate": 25, "floor": 20, "edges":
 rotor lost, or dropping out for 1-5 periods, a second one later in some); tilt (held at 41-49 deg
 of tilt); rate (spinning at 0.92-1.08 of 220 deg/s); floor (a rotor or two commanded 0.1-1.4 N,
 about the thrust floor); edges (non-finite measurements and commands, a period without a command,
-the detector disabled for a while, reset in flight). Every stratum but hover loses a rotor."""
+the detector disabled for a while, reset in flight, one-sample glitches of the rates, which swing
+the candidate from a rotor straight to another). Every stratum but hover loses a rotor."""
 
 ALLOWANCE_TOL = 2.35
 """The allowance's tolerance in units of the residual's: model_error (0.35) times the filtered
@@ -119,14 +120,22 @@ def sequence(rng, ref: LossDetectorReference, af, stratum: str) -> list[tuple]:
     low = {int(rng.integers(n)): rng.uniform(0.3, 1.2) for _ in range(2)} if stratum == "floor" else {}
     rate_noise = rng.normal(0, rng.uniform(0, 0.03), (STEPS, 3))
     att_noise = rng.normal(0, math.radians(rng.uniform(0, 0.5)), (STEPS, 2))
-    edge = rng.random((STEPS, 4)) if stratum == "edges" else np.ones((STEPS, 4))
+    edge = rng.random((STEPS, 5)) if stratum == "edges" else np.ones((STEPS, 5))
     k_off = int(rng.integers(0, STEPS))
     off = range(k_off, k_off + int(rng.integers(3, 15))) if stratum == "edges" else range(0)
+    spikes = {}
+    if stratum == "edges":  # big enough that the swing back reads as the opposite rotor for a period or two
+        size = RULE.fraction_min * hover * af.h / ref.filter_gain**2
+        for k in rng.integers(2, STEPS, 2):
+            i = int(rng.integers(n))
+            spikes[int(k)] = -ref.direction[i] * size * rng.uniform(0.8, 2.0)
     calls = []
     for k in range(STEPS):
         att_m, rates_m = f32(att + att_noise[k]), f32(w + rate_noise[k])
         if edge[k, 0] < 0.04:
             (att_m if edge[k, 0] < 0.015 else rates_m)[k % 2] = (np.nan, np.inf, -np.inf)[k % 3]
+        if k in spikes:  # a glitch of one sample (an estimator's reset) along a rotor's loss direction:
+            rates_m = f32(rates_m + spikes[k])  # the residual swings to that rotor, then to the opposite one
         if edge[k, 1] < 0.015:
             calls.append(("reset",))
         calls.append(("step", att_m, rates_m, k not in off))
@@ -174,11 +183,11 @@ def test_c_detector_matches_the_reference(libraries, name):
     """Every step of every sequence: the channel found, the candidate and its count identical; the
     filtered residual, measured acceleration and allowance within 64 ε of the magnitudes summed (module
     docstring), up to a step the reference calls undecided. The strata's quotas are asserted (found,
-    both sides of each gate, the floor, disabled, non-finite, a later rotor held off by the latch):
-    agreement is not agreement on nothing."""
+    both sides of each gate, the floor, disabled, non-finite, a candidate swung straight to another
+    rotor, a later rotor held off by the latch): agreement is not agreement on nothing."""
     af, lib = libraries[name]
     rng = np.random.default_rng(20260)
-    seen = dict(steps=0, compared=0, found=0, tilt_shut=0, tilt_open=0, rate_shut=0, rate_open=0, floored=0,
+    seen = dict(steps=0, compared=0, found=0, switched=0, tilt_shut=0, tilt_open=0, rate_shut=0, rate_open=0, floored=0,
                 disabled=0, nonfinite=0, latched_over=0)
     worst = 0.0
     for stratum, count in STRATA.items():
@@ -216,14 +225,15 @@ def test_c_detector_matches_the_reference(libraries, name):
                     seen[f"{gate}_open"] += g.get("enabled") is True and g.get(gate) is True and \
                         before.get(gate) is False
                 seen["floored"] += ref.floored > 0
+                seen["switched"] += bool(ref.candidate) and before.get("candidate", 0) not in (0, ref.candidate)
                 seen["latched_over"] += bool(ref.detected) and ref.candidate not in (0, ref.detected) and \
                     ref.count >= RULE.periods
                 found = found or bool(ref.detected)
-                before = g
+                before = dict(g, candidate=ref.candidate)
             seen["found"] += found
     print(f"{name}: {seen}; largest difference {worst:.3f} of its tolerance")
     assert seen["compared"] >= 0.97 * seen["steps"], seen
-    assert seen["found"] >= 40 and seen["latched_over"] >= 1, seen
+    assert seen["found"] >= 40 and seen["latched_over"] >= 1 and seen["switched"] >= 3, seen
     assert min(seen[k] for k in ("tilt_shut", "tilt_open", "rate_shut", "rate_open")) >= 15, seen
     assert min(seen[k] for k in ("floored", "disabled", "nonfinite")) >= 20, seen
 
@@ -334,20 +344,30 @@ NO_LOSS = ("hover", "noise-delay", "wind-gusts", "attitude-20deg", "inertia-plus
 """s550 scenarios without a lost rotor: noise and a period of delay, gusts with rotor drag, a tilted
 start, inertia, motor constant and motor lag off the design."""
 
+UNCERTAIN = ({"Ix": 0.8, "Iy": 0.8, "Iz": 0.8, "k": 1.05, "tau_motor": 0.5},
+             {"Ix": 1.2, "Iy": 1.2, "Iz": 1.2, "tau_motor": 2.5}, {"Ix": 0.8, "Iy": 0.8, "Iz": 0.8, "tau_motor": 2.5})
+"""Vehicles at the corners of the campaigns' ranges (inertia +-20 %, motor constant -10..+5 %, motor
+lag 10-50 ms: verify/campaign/campaigns/circle-gusts.toml), flown in wind-gusts with the airframe's
+estimate noise (EKF2's) and a period of delay, gust seeds 1-4. A detector that named a rotor on one
+residual step (persistence 1) names one in several of them."""
+
 
 def test_nothing_is_found_where_no_rotor_is_lost():
-    """The same detector in flights where every rotor turns (NO_LOSS, and hover with the airframe's
-    estimate noise): nothing named, ever."""
+    """The same detector in flights where every rotor turns (NO_LOSS; hover with the airframe's
+    estimate noise; the UNCERTAIN vehicles in gusts, noise and delay): nothing named, ever."""
     from hexagen.verify.flight import scenarios as S
     from hexagen.verify.flight.fly import fly
 
     af, scenarios = _s550(), S.load_scenarios()
-    flights = [scenarios[n] for n in NO_LOSS] + [replace(hover_loss(s, "airframe"), rotor_failure={},
-                                                         duration=10.0) for s in (1, 2, 3)]
-    for sc in flights:
-        tr = fly(sc, af, GENERATED).trajectory
+    flights = [(scenarios[n], None) for n in NO_LOSS]
+    flights += [(replace(hover_loss(s, "airframe"), rotor_failure={}, duration=10.0), None) for s in (1, 2, 3)]
+    flights += [(replace(scenarios["wind-gusts"], noise_model="airframe", plant=p, delay=1, seed=s, duration=30.0), s)
+                for s in (1, 2, 3, 4) for p in UNCERTAIN]
+    for sc, seed in flights:
+        tr = fly(sc, af, GENERATED, seed=seed).trajectory
         assert tr.completed and not np.any(tr.detected), \
-            f"{sc.name}: channel {tr.detected.max()} named at {tr.t[np.argmax(tr.detected != 0)]:.2f} s"
+            f"{sc.name} {sc.plant} seed {seed}: channel {tr.detected.max()} named at " \
+            f"{tr.t[np.argmax(tr.detected != 0)]:.2f} s"
 
 
 TUMBLES = [((50.0, 0.0, 0.0), (0.0, 0.0, 0.0), 2), ((40.0, 40.0, 0.0), (0.0, 0.0, 0.0), 6),

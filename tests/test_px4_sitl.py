@@ -278,8 +278,9 @@ def test_recorded_rotor_losses_each_pass_and_the_table_and_readme_are_current():
         assert not rotor_loss.judge_record(rec), rec["ulog"]
     hexa = [x for r in records for x in r["losses"] if x["who"] == "hexagen"]
     stock = [x for r in records for x in r["losses"] if x["who"] == "stock"]
-    spin = {1: "cw", 2: "ccw", 3: "cw"}  # the generated s550-tuned airframe's Motors 1-3 (CA_ROTORn_KM signs)
-    hover = {x["motor"] for x in hexa if x["path"] == "hover"}
+    spin = {1: "cw", 2: "ccw", 3: "cw", 4: "ccw"}  # the generated s550-tuned airframe's Motors 1-4 (CA_ROTORn_KM signs)
+    hover = {x["motor"] for x in hexa if x["path"] == "hover" and x.get("reported", True)}
+    assert any(not x.get("reported", True) for x in hexa), "no loss with the report withheld recorded (step 4f)"
     assert len(hover) >= 3 and {spin[m] for m in hover} == {"cw", "ccw"}
     assert any(x["path"] == "circle" for x in hexa)
     assert all(any(y["path"] == x["path"] for y in stock) for x in hexa)
