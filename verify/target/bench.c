@@ -87,6 +87,24 @@ int hexa_target_main(void)
         (void)hexa_controller_step(&cfg, &integ, &x, &r, m.rotor_momentum, m.saturation, &u);
         (void)hexa_mixer_step(&u.wrench, &m);
     });
+    {
+        /* the loss detector as a module runs it, one step and one command per period, in the air */
+        hexa_loss_detector_t det;
+        float attitude[2];
+        float rates[3];
+        hexa_loss_detector_reset(&det);
+        HEXA_BENCH_LOOP("controller+mixer+detector", {
+            (void)hexa_controller_step(&cfg, &integ, &x, &r, m.rotor_momentum, m.saturation, &u);
+            attitude[0] = x.phi;
+            attitude[1] = x.theta;
+            rates[0] = x.phi_dot;
+            rates[1] = x.theta_dot;
+            rates[2] = x.psi_dot;
+            sink += (float)hexa_loss_detector_step(&det, attitude, rates, true);
+            (void)hexa_mixer_step(&u.wrench, &m);
+            hexa_loss_detector_command(&det, m.thrust);
+        });
+    }
 #ifdef HEXA_BENCH_CASADI
     {
         double xd[12], rd[11], omd = 0.0, gd[4], fd[6], cd[6], wd[512];

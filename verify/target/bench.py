@@ -148,7 +148,8 @@ def _instructions(af) -> int:
     flags = " ".join(target.TARGET_FLAGS)
     print(f"Cortex-M4F under qemu-system-arm (mps2-an386, -icount; {flags}), instructions per step: "
           f"controller {n['controller']:.0f}, mixer {mixer:.0f}, controller + mixer {n['controller+mixer']:.0f} "
-          f"(goal <= {INSTRUCTION_TARGET})")
+          f"(goal <= {INSTRUCTION_TARGET}); the loss detector "
+          f"{n['controller+mixer+detector'] - n['controller+mixer']:.0f} more")
     print(f"same law by CasADi Function.generate, same flags: double {n['casadi-double']:.0f}, "
           f"float {n['casadi-float']:.0f} instructions per step; hexagen / CasADi = "
           f"{n['controller+mixer'] / n['casadi-double']:.3f} (double), "

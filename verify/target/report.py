@@ -52,7 +52,8 @@ def target_figures(af: Airframe) -> str:
         f"and {both - n['controller']:.0f} for the mixer, {both:.0f} together (the goal is 1,000), "
         f"against {n['casadi-double']:.0f} (double) and {n['casadi-float']:.0f} (float) for the same law "
         f"emitted by CasADi's `Function.generate` with the same flags: "
-        f"{both / n['casadi-double']:.3f} and {both / n['casadi-float']:.3f} of CasADi's.",
+        f"{both / n['casadi-double']:.3f} and {both / n['casadi-float']:.3f} of CasADi's. The loss detector "
+        f"(`hexa_loss_detector_step` and `_command`) adds {n['controller+mixer+detector'] - both:.0f} a step.",
         END])
 
 
