@@ -5,11 +5,13 @@ Equivalence. Seeded random sequences, each a short flight of a rigid body (Euler
 Euler-angle rates, a first-order motor lag, inertia and motor lag off the design by up to 15 % and
 50 %, rate and attitude noise) under a damping attitude law, drawn per stratum (`STRATA`): hover,
 a rotor lost or dropping out for a few periods, held near 45 deg of tilt, spinning near 220 deg/s,
-unstructured thrusts around the thrust floor, and the edges (non-finite measurements and commands,
-a missing command, the detector disabled, reset in flight). C and reference are fed the same
-float32 inputs; at every step the channel found (latched), the candidate and its count must be
-identical, and the filtered residual, measured acceleration and allowance equal within the
-reference's tolerance.
+thrusts about the thrust floor, and the edges (non-finite measurements and commands, a missing
+command, the detector disabled, reset in flight, one-sample glitches). C and reference are fed the
+same float32 inputs; at every step the channel found (latched), the candidate and its count must
+be identical, and the filtered residual, predicted and measured accelerations and the allowance
+equal within the reference's tolerance. Three airframes: the committed generated/ (s550, where the
+mutation gate seeds its faults), s550-permuted (rotors on permuted channels) and typhoon-h480
+(another geometry, Ix != Iy, another motor lag), both rendered fresh.
 
 Tolerance (float32 rounding): |c - ref| <= 64 ε · magnitude, ε = 2⁻²⁴, the magnitude being the
 largest of the terms the C has summed since the reset: the differenced rates (|ω_k| + |ω_k-1|)/h,
@@ -17,18 +19,20 @@ largest of the terms the C has summed since the reset: the differenced rates (|�
 at most 12 such terms, each rounded once (≤ ε of its magnitude), through a filter and a motor lag
 that contract (gain and decay in (0, 1): an error does not grow from step to step, it settles at
 most at 1/gain = 2.5 times one step's) with constants rounded once to float32: < 32 ε ·
-magnitude; 64 leaves a factor two (and room for a compiler's contraction to fma). A comparison
-of the rule (tilt and rate gates, thrust floor, cosine, missing share, the nearer of two rotors)
-that lies within that tolerance of its threshold may go either way in float32: the reference then
-says the step is undecided, and the sequence is compared up to it only (never exact ties: the
-draws put values near thresholds, not on them, and the quotas below assert that almost every
-step is compared).
+magnitude; 64 leaves a factor two (and room for a compiler's contraction to fma). The allowance
+adds model_error of an acceleration's error and a change of one (two of them): ALLOWANCE_TOL. A
+comparison of the rule (tilt and rate gates, thrust floor, cosine, missing share, the nearer of two
+rotors) that lies within its tolerance of its threshold may go either way in float32: the reference
+then says the step is undecided, and the sequence is compared up to it only. The draws put values
+near thresholds, never on them, so this is rare (under 1 % of the steps; the quotas assert at least
+97 % compared) and fixed by the seeds: nothing here is flaky.
 
 Physics (the compiled truth plant, verify/flight/loop.py, flying the committed generated/ s550):
 each rotor lost in hover and never reported is found on its own output channel within
-DETECT_WITHIN_S; flights without a lost rotor (noise, delay, gusts, an uncertain plant) find
-nothing; and nothing is found above 45 deg of tilt or 220 deg/s, where the same reference with
-its gates opened would have named a rotor, the wrong one among them (why the gates exist).
+DETECT_WITHIN_S (verify/flight/scenarios.py); flights without a lost rotor (noise, delay, gusts,
+uncertain vehicles) find nothing; and nothing is found above 45 deg of tilt or 220 deg/s, where the
+same reference with its gates opened would have named a rotor, the wrong one among them (why the
+gates exist).
 """
 
 import math
@@ -41,6 +45,7 @@ import pytest
 from conftest import ROOT
 from hexagen.codegen import failure
 from hexagen.model.vocabulary import STATE_NAMES
+from hexagen.verify.flight.scenarios import DETECT_WITHIN_S
 from hexagen.verify.oracle.loss_detector import DetectorRule, LossDetectorReference
 
 pytestmark = pytest.mark.verify  # part of `hexagen verify`
@@ -52,7 +57,8 @@ STEPS = 60
 """Control periods per equivalence sequence."""
 
 STRATA = {"hover": 15, "loss": 25, "tilt": 25, "rate": 25, "floor": 20, "edges": 25}
-"""Sequences per stratum (each airframe): hover (no rotor lost, a moving attitude setpoint); loss (a
+"""Sequences per stratum (each airframe): hover (no rotor lost, settling on an attitude setpoint of up
+to 10 deg from 3 deg off it); loss (a
 rotor lost, or dropping out for 1-5 periods, a second one later in some); tilt (held at 41-49 deg
 of tilt); rate (spinning at 0.92-1.08 of 220 deg/s); floor (a rotor or two commanded 0.1-1.4 N,
 about the thrust floor); edges (non-finite measurements and commands, a period without a command,
@@ -60,16 +66,11 @@ the detector disabled for a while, reset in flight, one-sample glitches of the r
 the candidate from a rotor straight to another). Every stratum but hover loses a rotor."""
 
 ALLOWANCE_TOL = 2.35
-"""The allowance's tolerance in units of the residual's: model_error (0.35) times the filtered
-measured acceleration's, plus the timing term's, a difference of two of its values (2)."""
-
-DETECT_WITHIN_S = 0.1
-"""s from a rotor's loss to the detector naming it (the scenarios' report delay: found no later than
-PX4's failure detector would tell)."""
+"""The allowance's tolerance in units of the residual's: model_error (0.35) times a filtered
+acceleration's, plus the timing term's, the difference of two of its values (2)."""
 
 ATT = [STATE_NAMES.index(n) for n in ("phi", "theta")]
 RATES = [STATE_NAMES.index(n) for n in ("phi_dot", "theta_dot", "psi_dot")]
-
 
 COMPARED = (("residual", 1.0), ("predicted", 1.0), ("measured", 1.0), ("allowance", ALLOWANCE_TOL))
 """The detector's internal values compared, each with its tolerance in units of the residual's."""
@@ -103,7 +104,7 @@ def sequence(rng, ref: LossDetectorReference, af, stratum: str) -> list[tuple]:
     elif stratum == "rate":
         d = rng.standard_normal(3)
         w_ref, gains = d / np.linalg.norm(d) * math.radians(RULE.rate_max_deg_s) * rng.uniform(0.92, 1.08), (12.0, 0.0)
-    elif stratum == "hover":  # a setpoint that moves: commanded torques the lag and timing allowances must take
+    elif stratum == "hover":  # settling on a setpoint: commanded torques the lag and timing allowances must take
         att_ref = np.radians(rng.uniform(-10, 10, 2))
     att = att_ref + np.radians(rng.uniform(-3, 3, 2))
     w = w_ref + rng.normal(0, 0.05, 3)
@@ -181,10 +182,11 @@ def state(d) -> tuple:
 @pytest.mark.parametrize("name", EQUIV)
 def test_c_detector_matches_the_reference(libraries, name):
     """Every step of every sequence: the channel found, the candidate and its count identical; the
-    filtered residual, measured acceleration and allowance within 64 ε of the magnitudes summed (module
-    docstring), up to a step the reference calls undecided. The strata's quotas are asserted (found,
-    both sides of each gate, the floor, disabled, non-finite, a candidate swung straight to another
-    rotor, a later rotor held off by the latch): agreement is not agreement on nothing."""
+    filtered residual, predicted and measured accelerations and the allowance within 64 ε of the
+    magnitudes summed (module docstring), up to a step the reference calls undecided. The strata's
+    quotas are asserted (found, both sides of each gate, the floor, disabled, non-finite, a candidate
+    swung straight to another rotor, a later rotor held off by the latch): agreement is not
+    agreement on nothing."""
     af, lib = libraries[name]
     rng = np.random.default_rng(20260)
     seen = dict(steps=0, compared=0, found=0, switched=0, tilt_shut=0, tilt_open=0, rate_shut=0, rate_open=0, floored=0,
@@ -196,15 +198,14 @@ def test_c_detector_matches_the_reference(libraries, name):
             calls = sequence(rng, ref, af, stratum)
             c, k, comparing, found, before = lib.loss_detector(), -1, True, False, {}
             for call in calls:
-                if call[0] == "reset":
-                    c.reset(), ref.reset()
-                    continue
-                if call[0] == "command":
-                    c.command(call[1]), ref.command(call[1])
+                if call[0] in ("reset", "command"):
+                    for d in (c, ref):
+                        getattr(d, call[0])(*call[1:])
                     continue
                 k += 1
                 seen["steps"] += 1
-                c.step(*call[1:]), ref.step(*call[1:])
+                for d in (c, ref):
+                    d.step(*call[1:])
                 comparing = comparing and ref.decided
                 if not comparing:
                     continue
@@ -242,13 +243,15 @@ def test_binding_is_the_header_struct():
     """verify/flight/cbind.py's LossDetector lists hexa_loss_detector_t's fields in the header's order
     with their C types and sizes (ctypes reads the struct by offset: a field added or moved in the
     template would read every later one from the wrong bytes)."""
+    import ctypes
+
     from hexagen.verify.flight.cbind import LossDetector
 
     text = (ROOT / "generated" / "hexa_mixer.h").read_text()
     body = text[:text.index("} hexa_loss_detector_t;")].rsplit("typedef struct {", 1)[1]
     fields = re.findall(r"^\s*(float|uint32_t|bool)\s+(\w+)((?:\[\w+\])*);", body, re.M)
     sizes = {"HEXA_NUM_ROTORS": 6, "HEXA_LOSS_TIMING_PERIODS": RULE.timing_periods}
-    ctype = {"float": "c_float", "uint32_t": "c_uint", "bool": "c_bool"}
+    ctype = {"float": ctypes.c_float.__name__, "uint32_t": ctypes.c_uint32.__name__, "bool": ctypes.c_bool.__name__}
     want = []
     for kind, name, dims in fields:
         n = math.prod(int(sizes.get(d, d)) for d in re.findall(r"\[(\w+)\]", dims))
@@ -316,7 +319,8 @@ def hover_loss(seed: int, noise_model: str):
                    rotor_failure=dict(channels=[1, 2, 3, 4, 5, 6], time=T_FAIL, reported=False, detect=True))
 
 
-@pytest.mark.parametrize("seed, noise_model", [(1, "white"), (1, "airframe"), (2, "airframe")])
+@pytest.mark.parametrize("seed, noise_model", [(1, "white"), (1, "airframe"), (2, "airframe")],
+                         ids=["no-noise", "ekf-noise-1", "ekf-noise-2"])  # (the scenario's white noise is 0)
 def test_each_rotor_lost_in_hover_is_found_on_its_own_channel(seed, noise_model):
     """s550 (the committed generated/) in hover, each rotor lost in turn and never reported, without
     estimate noise and with the airframe's (EKF2's, [noise]): the detector names that rotor's own

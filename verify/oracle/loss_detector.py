@@ -14,6 +14,21 @@ codegen/failure.py), not from its C: every number is derived here from the airfr
 - The residual's filter is the first-order low-pass of time constant τ_f discretised exactly for an
   input held over the period: r ← r + (1 - e^(-h/τ_f)) (e - r).
 
+The rule, as the header states it: each step the measured angular acceleration (the Euler-angle
+rates differenced over the period) less the predicted one (the coupling at the period's start plus
+each rotor's direction times its mean thrust over the period) is filtered into the residual, and
+the predicted and the measured accelerations are filtered alike. What the model may miss (the
+allowance) is model_error times the smaller of the two filtered accelerations plus the smaller of
+their largest changes over the last timing_periods steps (an estimate late, a motor slower than
+modelled). A rotor explains the residual when its mean thrust is at least the floor (a share of the
+hover thrust per rotor), the residual lies within acos(cos_min) of its missing torque's direction
+-J⁻¹ M_i, and the residual's length along that direction, less the allowance, says at least
+fraction_min of that mean thrust is missing; of those, the nearest in direction. The same rotor for
+`periods` steps running is found, and latched until the reset. Judged only while enabled, tilted
+at most tilt_max_deg and turning at most rate_max_deg_s (outside, the residual and the filtered
+accelerations restart from zero), with the previous step's rates and a command for the period held
+(a non-finite measurement restarts the residual; a non-finite command is none).
+
 The rule's parameters (codegen/failure.py's DETECT_* constants) are handed in (`DetectorRule`): the
 oracle imports nothing of hexagen.codegen (tests/test_layers.py).
 
@@ -120,8 +135,8 @@ class LossDetectorReference:
 
     @property
     def residual_tolerance(self) -> float:
-        """What float32 may have moved the residual, the filtered measured acceleration or the timing
-        allowance by (rad/s²): TOL_FACTOR ε times the largest magnitude of the terms summed."""
+        """What float32 may have moved the residual or a filtered acceleration by (rad/s²):
+        TOL_FACTOR ε times the largest magnitude of the terms the C summed since the reset."""
         return TOL_FACTOR * EPS * self.scale
 
     def command(self, thrust) -> None:
@@ -202,7 +217,9 @@ class LossDetectorReference:
         missing = (along - allowance) / gn  # N of its thrust the residual says each rotor is missing
         with np.errstate(divide="ignore", invalid="ignore"):
             fraction = missing / mean
-            frac_tol = ((3.35 * T + TOL_FACTOR * EPS * (np.abs(along) + allowance)) / gn
+            # the residual's error, the allowance's (model_error of an acceleration's, two of them in a
+            # change), the products' rounding; and the mean thrust's own error
+            frac_tol = (((1 + rule.model_error + 2) * T + TOL_FACTOR * EPS * (np.abs(along) + allowance)) / gn
                         + TOL_FACTOR * EPS * self.thrust_scale * np.abs(fraction)) / mean
         cos_tol = 2 * T / rn + TOL_FACTOR * EPS
         floor_tol = TOL_FACTOR * EPS * self.thrust_scale
