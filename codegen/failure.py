@@ -274,18 +274,26 @@ it: flown without the shaper, a 15 m/s velocity step tips the law over, and past
 the residual pointed at a rotor that was turning (verify/flight/envelope.py's law-alone flights).
 A rotor lost in hover or cruise is found in 40 ms, long before any tilt of this size."""
 DETECT_MODEL_ERROR = 0.35
-"""The share of the predicted angular acceleration the design model may be wrong by, taken off
-the residual before a rotor is judged: the body's angular acceleration is k_true / k times
-J / J_true of the prediction, and over the campaigns' vehicles (inertia +-20 %, motor constant
--10 .. +5 %, verify/campaign/campaigns/circle-wind.toml) that ratio spans 0.75 .. 1.31. Without
-it a large commanded torque on a vehicle heavier in inertia than modelled read as the loss of
-the rotor asked for least (circle-gusts: 23 of 100 runs named a rotor in their first 0.25 s)."""
+"""The share of the angular acceleration the design model may be wrong by, taken off the residual
+before a rotor is judged: the body's angular acceleration is r = k_true / k times J / J_true of
+the prediction, and over the campaigns' vehicles (inertia +-20 %, motor constant -10 .. +5 %,
+verify/campaign/campaigns/circle-wind.toml) r spans 0.75 .. 1.31, so the residual |r - 1| of the
+prediction is at most 0.35 of the smaller of the predicted and the measured acceleration (0.25 <=
+0.35 x 0.75; 0.31 <= 0.35). Of the smaller: after a loss the prediction grows with what the law
+asks of the dead rotor (in SIH the allowance on the prediction alone put off finding Motor 4 for
+370 ms) and the measurement with the missing torque itself; without a loss they agree. Without
+the allowance a large commanded torque on a vehicle heavier in inertia than modelled read as the
+loss of the rotor asked for least (circle-gusts: 23 of 100 runs named a rotor in their first 0.25 s)."""
 DETECT_TIMING_PERIODS = 3
 """Periods by which the prediction's timing may be off: a period of estimate delay (the
-campaigns' delay draw) and a motor lag up to 50 ms where the model has 20 ms. The largest change
-of the prediction over that many periods is taken off the residual too: a fast-changing torque
-command on a late estimate or a slow motor reads as a missing torque while it changes (circle-
-gusts runs with one period of delay and 40-50 ms motors named a rotor in their first 0.2 s)."""
+campaigns' delay draw) and a motor lag up to 50 ms where the model has 20 ms. The smaller of the
+predicted and the measured acceleration's largest changes over that many periods is taken off the
+residual too: a fast-changing torque command on a late estimate or a slow motor reads as a missing
+torque while it changes (circle-gusts runs with one period of delay and 40-50 ms motors named a
+rotor in their first 0.2 s). The smaller, for the same reason as DETECT_MODEL_ERROR's; it leaves
+a step's change of the prediction uncovered for the one period the late measurement has not moved
+yet, which the filter (a third of a step in one period) and DETECT_PERIODS in a row absorb: no
+campaign run named a rotor (tests/test_scenarios.py)."""
 DETECT_RATE_MAX_DEG_S = 220.0
 """The largest Euler-rate norm (deg/s) at which the residual is judged: PX4's own attitude
 controller's rate limit (MC_ROLLRATE_MAX and MC_PITCHRATE_MAX default to 220 deg/s,
@@ -315,7 +323,8 @@ def detector(M, inertia, h: float, time_constant: float, hover_n: float) -> dict
     direction = [[float(M[1 + a, i]) / float(inertia[a]) for a in range(3)] for i in range(M.shape[1])]
     Ix, Iy, Iz = (float(v) for v in inertia)
     coupling = [(Iy - Iz) / Ix, (Iz - Ix) / Iy, (Ix - Iy) / Iz]
-    return dict(loss_direction=direction, loss_coupling=coupling, loss_lag_decay=decay, loss_lag_mean=mean, loss_filter_gain=gain,
+    return dict(loss_direction=direction, loss_coupling=coupling, loss_lag_decay=decay, loss_lag_mean=mean,
+                loss_filter_gain=gain,
                 loss_fraction_min=DETECT_FRACTION_MIN, loss_cos_min=DETECT_COS_MIN, loss_periods=DETECT_PERIODS,
                 loss_tilt_cos_min=tilt_cos, loss_rate_max=rate_max, loss_model_error=DETECT_MODEL_ERROR,
                 loss_timing_periods=DETECT_TIMING_PERIODS,

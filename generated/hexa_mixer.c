@@ -356,10 +356,52 @@ static float hexa_loss_track(float f[3], float history[HEXA_LOSS_TIMING_PERIODS]
     return shift;
 }
 
+/* The filters and their histories from zero (element by element, unrolled: a zeroing loop compiles
+ * to a memset call on the Cortex-M4F, and the C calls nothing but the libm the contract lists). */
+static void hexa_loss_restart(hexa_loss_detector_t *d)
+{
+    d->residual[0] = 0.0f;
+    d->predicted[0] = 0.0f;
+    d->measured[0] = 0.0f;
+    d->history_predicted[0][0] = 0.0f;
+    d->history_measured[0][0] = 0.0f;
+    d->history_predicted[1][0] = 0.0f;
+    d->history_measured[1][0] = 0.0f;
+    d->history_predicted[2][0] = 0.0f;
+    d->history_measured[2][0] = 0.0f;
+    d->residual[1] = 0.0f;
+    d->predicted[1] = 0.0f;
+    d->measured[1] = 0.0f;
+    d->history_predicted[0][1] = 0.0f;
+    d->history_measured[0][1] = 0.0f;
+    d->history_predicted[1][1] = 0.0f;
+    d->history_measured[1][1] = 0.0f;
+    d->history_predicted[2][1] = 0.0f;
+    d->history_measured[2][1] = 0.0f;
+    d->residual[2] = 0.0f;
+    d->predicted[2] = 0.0f;
+    d->measured[2] = 0.0f;
+    d->history_predicted[0][2] = 0.0f;
+    d->history_measured[0][2] = 0.0f;
+    d->history_predicted[1][2] = 0.0f;
+    d->history_measured[1][2] = 0.0f;
+    d->history_predicted[2][2] = 0.0f;
+    d->history_measured[2][2] = 0.0f;
+}
+
+/* The motor lag over the period just ended, where a command ran in it; the next period has none yet. */
+static void hexa_loss_advance(hexa_loss_detector_t *d)
+{
+    if (d->commanded) {
+        for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
+            d->thrust[i] = d->command[i] + (d->thrust[i] - d->command[i]) * HEXA_LOSS_LAG_DECAY;
+        }
+    }
+    d->commanded = false;
+}
+
 void hexa_loss_detector_reset(hexa_loss_detector_t *d)
 {
-    /* element by element, unrolled: a zeroing loop compiles to a memset call on the Cortex-M4F, and
-     * the C calls nothing but the libm the contract lists */
     d->thrust[0] = 0.0f;
     d->command[0] = 0.0f;
     d->thrust[1] = 0.0f;
@@ -373,35 +415,9 @@ void hexa_loss_detector_reset(hexa_loss_detector_t *d)
     d->thrust[5] = 0.0f;
     d->command[5] = 0.0f;
     d->rates[0] = 0.0f;
-    d->residual[0] = 0.0f;
-    d->predicted[0] = 0.0f;
-    d->measured[0] = 0.0f;
-    d->history_predicted[0][0] = 0.0f;
-    d->history_measured[0][0] = 0.0f;
-    d->history_predicted[1][0] = 0.0f;
-    d->history_measured[1][0] = 0.0f;
-    d->history_predicted[2][0] = 0.0f;
-    d->history_measured[2][0] = 0.0f;
     d->rates[1] = 0.0f;
-    d->residual[1] = 0.0f;
-    d->predicted[1] = 0.0f;
-    d->measured[1] = 0.0f;
-    d->history_predicted[0][1] = 0.0f;
-    d->history_measured[0][1] = 0.0f;
-    d->history_predicted[1][1] = 0.0f;
-    d->history_measured[1][1] = 0.0f;
-    d->history_predicted[2][1] = 0.0f;
-    d->history_measured[2][1] = 0.0f;
     d->rates[2] = 0.0f;
-    d->residual[2] = 0.0f;
-    d->predicted[2] = 0.0f;
-    d->measured[2] = 0.0f;
-    d->history_predicted[0][2] = 0.0f;
-    d->history_measured[0][2] = 0.0f;
-    d->history_predicted[1][2] = 0.0f;
-    d->history_measured[1][2] = 0.0f;
-    d->history_predicted[2][2] = 0.0f;
-    d->history_measured[2][2] = 0.0f;
+    hexa_loss_restart(d);
     d->fraction = 0.0f;
     d->allowance = 0.0f;
     d->candidate = 0u;
@@ -416,11 +432,9 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
 {
     if (!(isfinite(rates[0]) && isfinite(rates[1]) && isfinite(rates[2]) && isfinite(attitude[0]) &&
           isfinite(attitude[1]))) {
-        d->started = false;
-        d->commanded = false;
-        d->residual[0] = d->residual[1] = d->residual[2] = 0.0f;
-        d->predicted[0] = d->predicted[1] = d->predicted[2] = 0.0f;
-        d->measured[0] = d->measured[1] = d->measured[2] = 0.0f;
+        d->started = false; /* the next step only records the rates */
+        hexa_loss_advance(d);  /* the motors ran the command all the same */
+        hexa_loss_restart(d);
         d->candidate = 0u;
         d->count = 0u;
         return d->detected;
@@ -451,24 +465,17 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
         shift_p = hexa_loss_track(d->predicted, d->history_predicted, predicted);
         shift_m = hexa_loss_track(d->measured, d->history_measured, measured);
     }
-    if (d->commanded) {
-        for (size_t i = 0u; i < HEXA_NUM_ROTORS; ++i) {
-            d->thrust[i] = d->command[i] + (d->thrust[i] - d->command[i]) * HEXA_LOSS_LAG_DECAY;
-        }
-    }
+    hexa_loss_advance(d);
     d->rates[0] = rates[0];
     d->rates[1] = rates[1];
     d->rates[2] = rates[2];
     d->started = true;
-    d->commanded = false;
     /* far from hover, or tumbling, the Euler-rate model is not the body's: nothing judged there */
     const float ww = rates[0] * rates[0] + rates[1] * rates[1] + rates[2] * rates[2];
     const bool judging = enabled && cosf(attitude[0]) * cosf(attitude[1]) >= HEXA_LOSS_TILT_COS_MIN &&
                          ww <= HEXA_LOSS_RATE_MAX * HEXA_LOSS_RATE_MAX;
     if (!judging) {
-        d->residual[0] = d->residual[1] = d->residual[2] = 0.0f;
-        d->predicted[0] = d->predicted[1] = d->predicted[2] = 0.0f;
-        d->measured[0] = d->measured[1] = d->measured[2] = 0.0f;
+        hexa_loss_restart(d);
     }
     /* which rotor's loss explains the residual: nearest in direction, within the cosine */
     uint32_t best = 0u;

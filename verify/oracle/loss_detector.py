@@ -161,9 +161,12 @@ class LossDetectorReference:
         w_now = np.array(rates, dtype=float)
         self.decided, self.gates, self.floored = True, {}, 0
         if not (math.isfinite(phi) and math.isfinite(theta) and np.all(np.isfinite(w_now))):
-            # the residual restarts; the next step only records the rates
+            # the residual restarts (its filters and their histories); the next step only records the
+            # rates; the motors ran the period's command all the same
+            if self.have_command:
+                self.lag = self.cmd + (self.lag - self.cmd) * self.lag_decay
             self.last_rates, self.have_command = None, False
-            self.residual, self.predicted, self.measured = np.zeros(3), np.zeros(3), np.zeros(3)
+            self._restart()
             self.candidate, self.count = 0, 0
             return self.detected
         mean = self.period_mean()
@@ -194,7 +197,7 @@ class LossDetectorReference:
         if judging is None:
             self.decided = False
         if judging is not True:
-            self.residual, self.predicted, self.measured = np.zeros(3), np.zeros(3), np.zeros(3)
+            self._restart()
         # what the model may miss: its error, a share of the acceleration, and its timing, the
         # acceleration's change; each of the smaller of the predicted and the measured
         self.allowance = rule.model_error * min(_norm(self.predicted), _norm(self.measured)) + min(shift.values())
@@ -206,6 +209,11 @@ class LossDetectorReference:
         if not self.detected and best and self.count >= rule.periods:
             self.detected = best
         return self.detected
+
+    def _restart(self) -> None:
+        """The filters and their histories from zero."""
+        self.residual, self.predicted, self.measured = np.zeros(3), np.zeros(3), np.zeros(3)
+        self.recent = {k: [np.zeros(3)] * self.rule.timing_periods for k in ("predicted", "measured")}
 
     def _explain(self, mean: np.ndarray) -> tuple[int, float]:
         """The rotor whose loss explains the residual, nearest in direction among those that pass
