@@ -27,7 +27,7 @@ then says the step is undecided, and the sequence is compared up to it only. The
 near thresholds, never on them, so this is rare (under 1 % of the steps; the quotas assert at least
 97 % compared) and fixed by the seeds: nothing here is flaky.
 
-Physics (the compiled truth plant, verify/flight/loop.py, flying the committed generated/ s550):
+Physics (the compiled truth plant, verify/flight/loop.py, flying s550 as the templates generate it):
 each rotor lost in hover and never reported is found on its own output channel within
 DETECT_WITHIN_S (verify/flight/scenarios.py); flights without a lost rotor (noise, delay, gusts,
 uncertain vehicles) find nothing; and nothing is found above 45 deg of tilt or 220 deg/s, where the
@@ -159,7 +159,8 @@ def sequence(rng, ref: LossDetectorReference, af, stratum: str) -> list[tuple]:
 
 
 EQUIV = ("s550", "s550-permuted", "typhoon-h480")
-"""s550: the committed generated/ (where the mutation gate seeds the C's faults); s550-permuted
+"""s550: the committed generated/ (what ships; the mutation gate seeds the templates, which the
+other two are rendered from); s550-permuted
 (rotors on permuted channels: the channel a rotor is found on) and typhoon-h480 (another geometry,
 an inertia with Ix != Iy, another motor lag) rendered fresh."""
 
@@ -267,8 +268,10 @@ def test_binding_is_the_header_struct():
 
 # -- in the truth plant ----------------------------------------------------------------------------
 
-GENERATED = ROOT / "generated"
-"""The committed generated C (s550): what the physics flights fly."""
+GENERATED = None
+"""What the physics flights fly: s550's C generated from the templates as they are (verify/flight/
+fly.py generated_for, byte for byte the committed generated/: tests/test_reproducible.py), so that
+a fault seeded in a template is flown."""
 
 T_FAIL = 2.0
 """s: when the rotor is lost in the hover flights (the vehicle started in hover, settled)."""
@@ -322,7 +325,7 @@ def hover_loss(seed: int, noise_model: str):
 @pytest.mark.parametrize("seed, noise_model", [(1, "white"), (1, "airframe"), (2, "airframe")],
                          ids=["no-noise", "ekf-noise-1", "ekf-noise-2"])  # (the scenario's white noise is 0)
 def test_each_rotor_lost_in_hover_is_found_on_its_own_channel(seed, noise_model):
-    """s550 (the committed generated/) in hover, each rotor lost in turn and never reported, without
+    """s550 (as the templates generate it) in hover, each rotor lost in turn and never reported, without
     estimate noise and with the airframe's (EKF2's, [noise]): the detector names that rotor's own
     output channel within DETECT_WITHIN_S and holds it, names nothing before, never judges past the
     gates; and the reference, fed what the C was fed in the loop, finds the same at every period."""
