@@ -106,7 +106,9 @@ static const float HEXA_LOSS_DIRECTION[HEXA_NUM_ROTORS][3] = {
 };
 /* The design model's rate coupling: phi'' += [0] theta' psi', theta'' += [1] phi' psi', psi'' += [2] phi' theta'. */
 static const float HEXA_LOSS_COUPLING[3] = { -0.902702689f, 0.902702689f, 0.0f };
-#define HEXA_LOSS_PERIOD_S 0.00999999978f
+#ifndef HEXA_CONTROLLER_PERIOD_S /* (hexa_controller.h's, where both are included) */
+#define HEXA_CONTROLLER_PERIOD_S 0.00999999978f
+#endif
 #define HEXA_LOSS_LAG_DECAY 0.606530666f /* exp(-h / tau) of the motor lag */
 #define HEXA_LOSS_LAG_MEAN 0.786938667f /* tau / h (1 - exp(-h / tau)): the period's mean */
 #define HEXA_LOSS_FILTER_GAIN 0.393469334f /* 1 - exp(-h / tau_f) */
@@ -458,7 +460,7 @@ uint32_t hexa_loss_detector_step(hexa_loss_detector_t *d, const float attitude[2
         }
         float measured[3];
         for (size_t a = 0u; a < 3u; ++a) {
-            measured[a] = (rates[a] - w[a]) / HEXA_LOSS_PERIOD_S;
+            measured[a] = (rates[a] - w[a]) / HEXA_CONTROLLER_PERIOD_S;
             d->residual[a] += HEXA_LOSS_FILTER_GAIN * ((measured[a] - predicted[a]) - d->residual[a]);
         }
         /* the prediction's and the measurement's size and change, for what the model may miss */
