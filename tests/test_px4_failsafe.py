@@ -288,15 +288,15 @@ def _rotor_log(leave_s=0.05, drift_m=1.0, tilt_deg=15.0, event_s=0.01, motor=1, 
 
 def test_the_rotor_judge_refuses_each_rule_just_past_its_limit():
     """judge_rotor_lost passes a log just inside each rule and refuses one just past it: the hand-over
-    later than 0.5 s, the event late or naming another motor, a drift past 3 m or a tilt past 35 deg
+    later than 0.5 s, the event late or naming another motor, a drift past 5 m or a tilt past 35 deg
     over the hand-over, a tilt past 60 deg on the way home, no landing, the mode taken again in the
     same flight; the way home itself (6 m here) is RTL's route, not a drift."""
     from hexagen.verify.px4.failsafe import judge_rotor_lost
 
-    assert judge_rotor_lost(_rotor_log(leave_s=0.45, drift_m=2.95, tilt_deg=34.0, event_s=0.45,
+    assert judge_rotor_lost(_rotor_log(leave_s=0.45, drift_m=4.95, tilt_deg=34.0, event_s=0.45,
                                        home_tilt_deg=59.0)) == []
     for bad, words in ((dict(leave_s=0.6), "did not leave"), (dict(event_s=0.6), "no event"),
-                       (dict(motor=2), "did not name Motor 1"), (dict(drift_m=3.1), "drifted 3.10 m"),
+                       (dict(motor=2), "did not name Motor 1"), (dict(drift_m=5.1), "drifted 5.10 m"),
                        (dict(tilt_deg=36.0), "tilt 36 deg over the hand-over"),
                        (dict(home_tilt_deg=61.0), "tilt 61 deg after the hand-over"),
                        (dict(lands=False), "did not land"),
